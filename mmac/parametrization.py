@@ -1,0 +1,429 @@
+"""Parameter vectors θ, θ_D, θ_C and their regressors Y, Y_D, Y_C, for any arm.
+
+    D(q) v̇ + C(q, q̇) v + φ(q) = Y(q, q̇, v, v̇) θ*          (3.3)
+    C(q, q̇) b                 = Y_C(q, q̇, b) θ_C*          (3.10)
+    D(q) a                    = Y_D(q, a) θ_D*              (3.13)
+
+Each block is linear in the link parameters π (see :mod:`mmac.regressors`). A
+parametrization fixes, per block, a parameter vector ``θ_block = A π[free]`` and the
+regressor ``Y_block(x) = W_block(x) N A⁺`` that satisfies ``Y_block θ_block =
+W_block π`` exactly, where ``N`` selects the free link parameters. Link parameters
+declared *known* stay at their URDF value and are folded in exactly as a known
+remainder ``W_block(x) π_fixed`` (``y0``, ``D0``, ``C0``); parameters declared *zero*
+are structurally zero.
+
+As in the thesis (3.46), θ = [θ_inertial; θ_gravity]: the inertial block (D v̇ + C v)
+and the gravity block (φ) carry separate parameters, each through its own map
+from π (SPEC §2: one map over both blocks would give a different, minimum-norm Y).
+
+By default every block's θ is a set of identifiable (base) combinations of the free
+link parameters, found by a rank-revealing (column-pivoted) QR of sampled
+regressors; a user may instead declare named linear combinations per block, which
+are validated: a declaration under which the identity fails is an error.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Mapping
+
+import numpy as np
+import scipy.linalg
+
+from .errors import ParametrizationError, check_vector
+from .regressors import BLOCKS, LinkBases, LinkRegressor, sample_block
+from .robot import PARAMETER_SUFFIXES, Robot
+
+Combinations = Mapping[str, Mapping[str, float]]
+
+
+@dataclass(frozen=True)
+class BlockMap:
+    """One regressor block: ``θ = beta π`` and ``Y(x) = W(x) G``, known remainder ``W(x) pi_fixed``.
+
+    names: (m,) names of the parameters.
+    beta: (m, p) map from link parameters π to θ.
+    G: (p, m) map from link-parameter regressor columns to θ-regressor columns.
+    pi_fixed: (p,) the known part of π (zero if nothing is declared known).
+    theta: (m,) true values for the loaded URDF.
+    """
+
+    names: tuple[str, ...]
+    beta: np.ndarray
+    G: np.ndarray
+    pi_fixed: np.ndarray
+    theta: np.ndarray
+
+    @property
+    def m(self) -> int:
+        return len(self.names)
+
+
+@dataclass(frozen=True)
+class StepRegressors:
+    """Regressor work of one control step at (q, q̇, v, v̇), shared by all N models.
+
+    Y: (nv, m) regressor of (3.3);  y0: (nv,) known remainder of (3.3).
+    YD: (nv, nv, m_D) basis of (3.13): ``Y_D(q, a) = Σ_k a_k YD[k]``;  D0: (nv, nv).
+    YC: (nv, nv, m_C) basis of (3.10): ``Y_C(q, q̇, b) = Σ_k b_k YC[k]``;  C0: (nv, nv).
+    D: (nv, nv) the model's own D(q) at the URDF parameters, and C: (nv, nv) its C(q, q̇)
+    (by-products, used by the nominal controller and the Lyapunov functions).
+    """
+
+    Y: np.ndarray
+    y0: np.ndarray
+    YD: np.ndarray
+    D0: np.ndarray
+    YC: np.ndarray
+    C0: np.ndarray
+    D: np.ndarray
+    C: np.ndarray
+
+    def Y_D(self, a: np.ndarray) -> np.ndarray:
+        """Y_D(q, a) of (3.13) for a: (nv,) or (N, nv) → (..., nv, m_D)."""
+        return np.einsum("...k,kim->...im", a, self.YD)
+
+    def Y_C(self, b: np.ndarray) -> np.ndarray:
+        """Y_C(q, q̇, b) of (3.10) for b: (nv,) or (N, nv) → (..., nv, m_C)."""
+        return np.einsum("...k,kim->...im", b, self.YC)
+
+    def D_hat(self, theta_D: np.ndarray) -> np.ndarray:
+        """D̂(q, θ_D) of (3.14) for θ_D: (m_D,) or (N, m_D) → (..., nv, nv)."""
+        return np.einsum("kim,...m->...ik", self.YD, theta_D) + self.D0
+
+    def C_hat(self, theta_C: np.ndarray) -> np.ndarray:
+        """Ĉ(q, q̇, θ_C) of (3.16) for θ_C: (m_C,) or (N, m_C) → (..., nv, nv)."""
+        return np.einsum("kim,...m->...ik", self.YC, theta_C) + self.C0
+
+
+class Parametrization:
+    """θ, θ_D, θ_C of one robot and their regressors.
+
+    Attributes:
+        robot: the :class:`~mmac.robot.Robot`.
+        blocks: the four :class:`BlockMap` (``inertial``, ``gravity``, ``D``, ``C``).
+        theta, theta_D, theta_C: true parameter vectors for the loaded URDF.
+        theta_names, theta_D_names, theta_C_names: their names.
+        inertial, gravity: slices of θ for its inertial and gravity parts.
+        free: names of the link parameters that are adapted (neither known nor zero).
+    """
+
+    def __init__(self, robot: Robot, blocks: Mapping[str, BlockMap], free: tuple[str, ...]):
+        self.robot = robot
+        self.blocks = dict(blocks)
+        self.free = free
+        self._reg = LinkRegressor(robot)
+        bi, bg = self.blocks["inertial"], self.blocks["gravity"]
+        self.inertial = slice(0, bi.m)
+        self.gravity = slice(bi.m, bi.m + bg.m)
+        self._G_Y = np.hstack([bi.G, bg.G])
+        self.theta = np.concatenate([bi.theta, bg.theta])
+        self.theta_D = self.blocks["D"].theta.copy()
+        self.theta_C = self.blocks["C"].theta.copy()
+        self.theta_names = bi.names + bg.names
+        self.theta_D_names = self.blocks["D"].names
+        self.theta_C_names = self.blocks["C"].names
+        self.has_known = any(np.any(b.pi_fixed != 0) for b in self.blocks.values())
+
+    @property
+    def m(self) -> int:
+        return self.theta.size
+
+    @property
+    def m_D(self) -> int:
+        return self.theta_D.size
+
+    @property
+    def m_C(self) -> int:
+        return self.theta_C.size
+
+    @property
+    def nv(self) -> int:
+        return self.robot.nv
+
+    # ---------------------------------------------------------- per-step work
+    def step(self, q, dq, v, dv, *, bases: LinkBases | None = None) -> StepRegressors:
+        """Every regressor one control step needs, evaluated once for all models."""
+        L = self._reg.bases(q, dq) if bases is None else bases
+        bi, bg, bd, bc = (self.blocks[k] for k in BLOCKS)
+        W_in = np.tensordot(dv, L.W_D, 1) + np.tensordot(v, L.W_C, 1)
+        Y = np.hstack([W_in @ bi.G, L.W_g @ bg.G])
+        y0 = W_in @ bi.pi_fixed + L.W_g @ bg.pi_fixed
+        pi = self.robot_pi
+        return StepRegressors(
+            Y=Y,
+            y0=y0,
+            YD=L.W_D @ bd.G,
+            D0=(L.W_D @ bd.pi_fixed).T,
+            YC=L.W_C @ bc.G,
+            C0=(L.W_C @ bc.pi_fixed).T,
+            D=(L.W_D @ pi).T,
+            C=(L.W_C @ pi).T,
+        )
+
+    @property
+    def robot_pi(self) -> np.ndarray:
+        if not hasattr(self, "_pi"):
+            self._pi = self.robot.dynamic_parameters()
+        return self._pi
+
+    # ---------------------------------------------------------- single evaluations
+    def Y(self, q, dq, v, dv) -> np.ndarray:
+        """Y(q, q̇, v, v̇) of (3.3), (nv, m): ``Y θ* + y0 = D v̇ + C v + φ``."""
+        return np.hstack([self._reg.inertial(q, dq, v, dv) @ self.blocks["inertial"].G, self._reg.gravity(q) @ self.blocks["gravity"].G])
+
+    def Y_D(self, q, a) -> np.ndarray:
+        """Y_D(q, a) of (3.13), (nv, m_D): ``Y_D θ_D* + D0 a = D(q) a``."""
+        return self._reg.D(q, a) @ self.blocks["D"].G
+
+    def Y_C(self, q, dq, b) -> np.ndarray:
+        """Y_C(q, q̇, b) of (3.10), (nv, m_C): ``Y_C θ_C* + C0 b = C(q, q̇) b``."""
+        return self._reg.C(q, dq, b) @ self.blocks["C"].G
+
+    def known_torque(self, q, dq, v, dv) -> np.ndarray:
+        """The known remainder y0 of (3.3) (zero unless parameters are declared known)."""
+        return self._reg.inertial(q, dq, v, dv) @ self.blocks["inertial"].pi_fixed + self._reg.gravity(q) @ self.blocks["gravity"].pi_fixed
+
+    def D_hat(self, q, theta_D) -> np.ndarray:
+        """D̂(q, θ_D) of (3.14): the inertia matrix the estimate θ_D describes."""
+        theta_D = check_vector(theta_D, self.m_D, "theta_D")
+        B = self._reg.inertia_basis(q)
+        bd = self.blocks["D"]
+        return ((B @ bd.G) @ theta_D + B @ bd.pi_fixed).T
+
+    def D_hat_terms(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """(D0, [D_1 … D_mD]) with D̂(q, θ_D) = D0 + Σ_j θ_Dj D_j: shapes (nv, nv), (m_D, nv, nv)."""
+        B = self._reg.inertia_basis(q)
+        bd = self.blocks["D"]
+        return (B @ bd.pi_fixed).T, np.transpose(B @ bd.G, (2, 1, 0))
+
+    # ---------------------------------------------------------- parameter maps
+    def thetas_of(self, pi) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(θ, θ_D, θ_C) of link parameters ``pi`` (e.g. a plant with a payload).
+
+        Raises :class:`ParametrizationError` if ``pi`` differs from the URDF in a
+        parameter declared known or zero: such a plant is outside the model class.
+        """
+        pi = check_vector(pi, 10 * self.nv, "pi (link parameters)")
+        fixed = np.ones(pi.size, bool)
+        fixed[[self.robot.parameter_names.index(n) for n in self.free]] = False
+        diff = np.where(fixed, pi - self.blocks["D"].pi_fixed, 0.0)
+        W = self._check_samples()
+        if np.abs(W @ diff).max() > 1e-9 * max(1.0, np.abs(W @ pi).max()):
+            k = int(np.argmax(np.abs(diff) * np.abs(W).max(axis=0)))
+            raise ParametrizationError(
+                f"link parameter {self.robot.parameter_names[k]} = {pi[k]:.6g} differs from its declared "
+                f"known/zero value {self.blocks['D'].pi_fixed[k]:.6g}: the plant is outside this parametrization"
+            )
+        bi, bg = self.blocks["inertial"], self.blocks["gravity"]
+        return (
+            np.concatenate([bi.beta @ pi, bg.beta @ pi]),
+            self.blocks["D"].beta @ pi,
+            self.blocks["C"].beta @ pi,
+        )
+
+    def _check_samples(self) -> np.ndarray:
+        """π-level regressors of all blocks at a few random states (for membership checks)."""
+        if not hasattr(self, "_W_check"):
+            rng = np.random.default_rng(1)
+            self._W_check = np.vstack([sample_block(self._reg, b, rng, 6) for b in BLOCKS])
+        return self._W_check
+
+    def describe(self) -> str:
+        """A table of the parameters and their true values."""
+        lines = []
+        for label, names, vals in (
+            ("theta", self.theta_names, self.theta),
+            ("theta_D", self.theta_D_names, self.theta_D),
+            ("theta_C", self.theta_C_names, self.theta_C),
+        ):
+            lines.append(f"{label} ({len(names)}):")
+            lines += [f"  {v: .6g}  {n}" for n, v in zip(names, vals)]
+        return "\n".join(lines)
+
+    def __repr__(self) -> str:
+        return f"Parametrization({self.robot.name!r}, m={self.m}, m_D={self.m_D}, m_C={self.m_C})"
+
+
+# ====================================================================== building
+def _expand(robot: Robot, names, what: str) -> list[int]:
+    """Indices of link parameters named directly (``link2.mx``) or by link (``link2``)."""
+    all_names = robot.parameter_names
+    index = {n: i for i, n in enumerate(all_names)}
+    out = []
+    for name in names:
+        if name in robot.link_names:
+            k = robot.link_names.index(name)
+            out += list(range(10 * k, 10 * k + 10))
+        elif name in index:
+            out.append(index[name])
+        else:
+            raise ParametrizationError(
+                f"{what}: unknown link parameter '{name}'; use a link name ({', '.join(robot.link_names)}) "
+                f"or link.param with param in {', '.join(PARAMETER_SUFFIXES)}"
+            )
+    return sorted(set(out))
+
+
+def _base_combinations(Wn: np.ndarray, free_names: list[str], rtol: float) -> tuple[np.ndarray, list[str], np.ndarray]:
+    """Identifiable combinations of the columns of ``Wn`` (rows: samples).
+
+    Returns (A, names, idx): ``Wn = Wn[:, idx] A`` with A (r, f) and r the numeric rank,
+    from a column-pivoted QR of the column-normalized matrix.
+    """
+    f = Wn.shape[1]
+    norms = np.linalg.norm(Wn, axis=0)
+    scale = norms.max() if f else 0.0
+    if scale == 0.0:
+        return np.zeros((0, f)), [], np.zeros(0, int)
+    live = np.flatnonzero(norms > 1e-12 * scale)
+    Ws = Wn[:, live] / norms[live]
+    _, R, piv = scipy.linalg.qr(Ws, mode="economic", pivoting=True)
+    d = np.abs(np.diag(R))
+    r = int(np.sum(d > rtol * d[0]))
+    idx_l, dep_l = piv[:r], piv[r:]
+    A = np.zeros((r, f))
+    A[np.arange(r), live[idx_l]] = 1.0
+    if dep_l.size:
+        coef = scipy.linalg.solve_triangular(R[:r, :r], R[:r, r:])  # Ws[:, dep] = Ws[:, idx] coef
+        coef = coef * norms[live[dep_l]][None, :] / norms[live[idx_l]][:, None]
+        coef[np.abs(coef) < 1e-12] = 0.0
+        A[:, live[dep_l]] = coef
+    names = []
+    for i in range(r):
+        terms = [free_names[live[idx_l[i]]]]
+        for j in np.flatnonzero(A[i]):
+            if j != live[idx_l[i]]:
+                c = A[i, j]
+                terms.append(f"{'+' if c >= 0 else '-'} {abs(c):.6g}*{free_names[j]}")
+        names.append(" ".join(terms))
+    return A, names, live[idx_l]
+
+
+def _declared_combinations(robot: Robot, combos: Combinations, free: list[int], block: str) -> tuple[np.ndarray, list[str]]:
+    index = {n: i for i, n in enumerate(robot.parameter_names)}
+    pos = {k: i for i, k in enumerate(free)}
+    A = np.zeros((len(combos), len(free)))
+    for r, (name, coeffs) in enumerate(combos.items()):
+        if not coeffs:
+            raise ParametrizationError(f"{block}: parameter '{name}' has no terms")
+        for pname, c in coeffs.items():
+            if pname not in index:
+                raise ParametrizationError(f"{block}: parameter '{name}' uses unknown link parameter '{pname}'")
+            if index[pname] not in pos:
+                raise ParametrizationError(
+                    f"{block}: parameter '{name}' uses '{pname}', which is declared known or zero"
+                )
+            if not np.isfinite(c):
+                raise ParametrizationError(f"{block}: parameter '{name}' has a non-finite coefficient for '{pname}'")
+            A[r, pos[index[pname]]] = float(c)
+    return A, list(combos)
+
+
+def parametrize(
+    robot: Robot,
+    *,
+    known=(),
+    zero=(),
+    inertial: Combinations | None = None,
+    gravity: Combinations | None = None,
+    D: Combinations | None = None,
+    C: Combinations | None = None,
+    samples: int = 40,
+    seed: int = 0,
+    rtol: float = 1e-9,
+) -> Parametrization:
+    """Parameter vectors θ, θ_D, θ_C and regressors Y, Y_D, Y_C for ``robot``.
+
+    Args:
+        robot: a loaded :class:`~mmac.robot.Robot`.
+        known: link parameters (``"link7.m"``) or whole links (``"link7"``) fixed at
+            their URDF values and folded into known remainders; e.g. every link but a
+            payload link, to adapt the payload only.
+        zero: link parameters that are structurally zero (e.g. ``"link2.my"`` for a
+            centre of mass on the link axis). The URDF must agree.
+        inertial, gravity, D, C: optional declarations, per block, of named linear
+            combinations of link parameters, ``{"theta1": {"link1.Izz": 1.0, ...}}``.
+            A block left out gets identifiable base combinations computed numerically.
+        samples: random states sampled per block for the rank-revealing decomposition.
+        seed: seed of that sampling.
+        rtol: relative rank tolerance on the column-normalized sample matrix.
+
+    Raises:
+        ParametrizationError: an unknown name, a "zero" parameter that the URDF sets,
+            dependent declared combinations, or a declaration under which
+            ``Y θ ≠ D v̇ + C v + φ`` (resp. D a, C b).
+    """
+    p = 10 * robot.nv
+    names = robot.parameter_names
+    pi = robot.dynamic_parameters()
+    known_idx = _expand(robot, known, "known")
+    zero_idx = _expand(robot, zero, "zero")
+    both = set(known_idx) & set(zero_idx)
+    if both:
+        raise ParametrizationError(f"link parameter {names[min(both)]} is declared both known and zero")
+    scale = max(1.0, np.abs(pi).max())
+    for k in zero_idx:
+        if abs(pi[k]) > 1e-9 * scale:
+            raise ParametrizationError(
+                f"link parameter {names[k]} is declared structurally zero but the URDF gives {pi[k]:.6g}"
+            )
+    free = [k for k in range(p) if k not in set(known_idx) | set(zero_idx)]
+    pi_fixed = np.zeros(p)
+    pi_fixed[known_idx] = pi[known_idx]
+    N = np.eye(p)[:, free]
+    free_names = [names[k] for k in free]
+    z = pi[free]
+
+    reg = LinkRegressor(robot)
+    rng = np.random.default_rng(seed)
+    declared = {"inertial": inertial, "gravity": gravity, "D": D, "C": C}
+    blocks = {}
+    for block in BLOCKS:
+        W = sample_block(reg, block, rng, samples)
+        Wn = W @ N
+        combos = declared[block]
+        if combos is None:
+            A, bnames, _ = _base_combinations(Wn, free_names, rtol)
+        else:
+            A, bnames = _declared_combinations(robot, combos, free, block)
+            if A.shape[0] and np.linalg.matrix_rank(A, tol=1e-12 * max(1.0, np.abs(A).max())) < A.shape[0]:
+                raise ParametrizationError(f"{block}: the declared combinations are linearly dependent")
+            A_pinv = np.linalg.pinv(A) if A.shape[0] else np.zeros((len(free), 0))
+            resid = Wn - Wn @ A_pinv @ A
+            ref = max(np.linalg.norm(Wn), 1e-300)
+            if np.linalg.norm(resid) > 1e-9 * ref:
+                worst = int(np.argmax(np.linalg.norm(resid, axis=0)))
+                raise ParametrizationError(
+                    f"{block}: the declared parameters {bnames} do not parametrize this block: "
+                    f"Y·θ would differ from the robot's dynamics (relative residual "
+                    f"{np.linalg.norm(resid) / ref:.3g}; the link parameter '{free_names[worst]}' is "
+                    "not covered). Declare it known or zero, or add it to a combination."
+                )
+        G = N @ (np.linalg.pinv(A) if A.shape[0] else np.zeros((len(free), 0)))
+        beta = A @ N.T
+        blocks[block] = BlockMap(tuple(bnames), beta, G, pi_fixed, beta @ pi)
+
+    par = Parametrization(robot, blocks, tuple(free_names))
+    _verify(par, np.random.default_rng(seed + 1))
+    return par
+
+
+def _verify(par: Parametrization, rng: np.random.Generator, count: int = 4) -> None:
+    """Check the identities (3.3), (3.10), (3.13) against the robot's own D, C, φ."""
+    robot = par.robot
+    n = robot.nv
+    for _ in range(count):
+        q = robot.random_configuration(rng)
+        dq, v, dv, b = (rng.standard_normal(n) for _ in range(4))
+        D, Cm, phi = robot.mass_matrix(q), robot.coriolis(q, dq), robot.gravity(q)
+        st = par.step(q, dq, v, dv)
+        checks = (
+            ("Y θ + y0 = D v̇ + C v + φ (3.3)", st.Y @ par.theta + st.y0, D @ dv + Cm @ v + phi),
+            ("Y_D θ_D + D0 a = D a (3.13)", st.Y_D(dv) @ par.theta_D + st.D0 @ dv, D @ dv),
+            ("Y_C θ_C + C0 b = C b (3.10)", st.Y_C(b) @ par.theta_C + st.C0 @ b, Cm @ b),
+        )
+        for label, lhs, rhs in checks:
+            err = np.abs(lhs - rhs).max()
+            if not err <= 1e-8 * max(1.0, np.abs(rhs).max()):
+                raise ParametrizationError(f"identity {label} fails by {err:.3g} on {robot.name}")

@@ -1,0 +1,126 @@
+"""Link-parameter regressors from ``pin.computeJointTorqueRegressor`` (SPEC §2).
+
+Pinocchio gives ``Y_π(q, w, a)`` with ``Y_π π = D(q) a + C(q, w) w + φ(q)``, where π
+stacks every body's 10 dynamic parameters. Everything mmac needs is linear in π
+and built from it, for any arm:
+
+- gravity:  ``W_g(q) = Y_π(q, 0, 0)``                         (φ = W_g π)
+- inertia:  ``W_D(q, a) = Y_π⁰(q, 0, a)``                      (D a = W_D π)
+- Coriolis: ``W_C(q, w, b) = ¼ [Y_π⁰(q, w + b, 0) − Y_π⁰(q, w − b, 0)]``
+  (C b = W_C π: the Christoffel ``C(q, w) b`` is symmetric bilinear in (w, b), so
+  polarization of ``h(w) = C(q, w) w`` is exact)
+
+with ``Y_π⁰`` the regressor of the same model under zero gravity. ``W_D(q, ·)`` and
+``W_C(q, q̇, ·)`` are linear in their last argument, so one step evaluates them once
+on the unit vectors (:func:`bases`) and every model's regressor is a contraction
+of those bases (see :class:`~mmac.parametrization.StepRegressors`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .robot import Robot
+
+
+@dataclass(frozen=True)
+class LinkBases:
+    """Link-parameter regressor bases at one (q, q̇).
+
+    W_D: (nv, nv, p), ``W_D[k] = W_D(q, e_k)``  so ``D(q) a = Σ_k a_k W_D[k] π``.
+    W_C: (nv, nv, p), ``W_C[k] = W_C(q, q̇, e_k)`` so ``C(q, q̇) b = Σ_k b_k W_C[k] π``.
+    W_g: (nv, p), ``φ(q) = W_g π``.
+    """
+
+    W_D: np.ndarray
+    W_C: np.ndarray
+    W_g: np.ndarray
+
+
+class LinkRegressor:
+    """Evaluates the link-parameter regressors of one robot (scratch data inside)."""
+
+    def __init__(self, robot: Robot):
+        self.robot = robot
+        self.nv = robot.nv
+        self.p = 10 * robot.nv
+        self._model = robot.model
+        self._data = robot.model.createData()
+        self._model0 = robot.model.copy()
+        self._model0.gravity = pin.Motion.Zero()
+        self._data0 = self._model0.createData()
+        self._zero = np.zeros(self.nv)
+        self._eye = np.eye(self.nv)
+
+    def _Y0(self, qp, w, a) -> np.ndarray:
+        return pin.computeJointTorqueRegressor(self._model0, self._data0, qp, w, a).copy()
+
+    def gravity(self, q) -> np.ndarray:
+        """W_g(q), (nv, p)."""
+        qp = self.robot.configuration(q)
+        return pin.computeJointTorqueRegressor(self._model, self._data, qp, self._zero, self._zero).copy()
+
+    def inertia_basis(self, q) -> np.ndarray:
+        """W_D[k] = W_D(q, e_k), (nv, nv, p)."""
+        qp = self.robot.configuration(q)
+        return np.stack([self._Y0(qp, self._zero, self._eye[k]) for k in range(self.nv)])
+
+    def coriolis_basis(self, q, dq) -> np.ndarray:
+        """W_C[k] = W_C(q, q̇, e_k) by polarization, (nv, nv, p)."""
+        qp = self.robot.configuration(q)
+        dq = np.asarray(dq, dtype=float)
+        out = np.empty((self.nv, self.nv, self.p))
+        for k in range(self.nv):
+            out[k] = 0.25 * (self._Y0(qp, dq + self._eye[k], self._zero) - self._Y0(qp, dq - self._eye[k], self._zero))
+        return out
+
+    def bases(self, q, dq) -> LinkBases:
+        """All three bases at (q, q̇): the per-step regressor work shared by every model."""
+        return LinkBases(self.inertia_basis(q), self.coriolis_basis(q, dq), self.gravity(q))
+
+    # π-level regressors of the four blocks, for sampling and tests
+    def inertial(self, q, dq, v, dv) -> np.ndarray:
+        """Inertial block of (3.3): ``W(q, q̇, v, v̇) π = D v̇ + C(q, q̇) v``, (nv, p)."""
+        return np.tensordot(dv, self.inertia_basis(q), 1) + np.tensordot(v, self.coriolis_basis(q, dq), 1)
+
+    def D(self, q, a) -> np.ndarray:
+        """``W_D(q, a) π = D(q) a``, (nv, p)."""
+        qp = self.robot.configuration(q)
+        return self._Y0(qp, self._zero, np.asarray(a, float))
+
+    def C(self, q, dq, b) -> np.ndarray:
+        """``W_C(q, q̇, b) π = C(q, q̇) b``, (nv, p)."""
+        qp = self.robot.configuration(q)
+        dq, b = np.asarray(dq, float), np.asarray(b, float)
+        return 0.25 * (self._Y0(qp, dq + b, self._zero) - self._Y0(qp, dq - b, self._zero))
+
+
+#: The four regressor blocks of a parametrization, with the arguments of their
+#: π-level regressor: Y = [inertial | gravity] for (3.3), D for (3.13), C for (3.10).
+BLOCKS = ("inertial", "gravity", "D", "C")
+
+
+def sample_block(reg: LinkRegressor, block: str, rng: np.random.Generator, count: int) -> np.ndarray:
+    """Stack ``count`` π-level regressors of ``block`` at random states, ((count nv), p).
+
+    q is uniform over the joint ranges; velocities and accelerations are standard normal.
+    """
+    rows = []
+    robot = reg.robot
+    n = reg.nv
+    for _ in range(count):
+        q = robot.random_configuration(rng)
+        if block == "inertial":
+            rows.append(reg.inertial(q, rng.standard_normal(n), rng.standard_normal(n), rng.standard_normal(n)))
+        elif block == "gravity":
+            rows.append(reg.gravity(q))
+        elif block == "D":
+            rows.append(reg.D(q, rng.standard_normal(n)))
+        elif block == "C":
+            rows.append(reg.C(q, rng.standard_normal(n), rng.standard_normal(n)))
+        else:  # pragma: no cover - internal
+            raise KeyError(block)
+    return np.vstack(rows)

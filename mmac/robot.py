@@ -1,0 +1,366 @@
+"""Robot models: loading a URDF into Pinocchio, validating it, and the plant (2.3).
+
+    D(q) q̈ + C(q, q̇) q̇ + φ(q) = u                                   (2.3)
+
+``D`` is Pinocchio's CRBA (lower triangle filled), ``C`` its Christoffel-consistent
+Coriolis matrix (eq. 2.4, so Ḋ − 2C is skew-symmetric), ``φ`` its generalized
+gravity. Joint coordinates ``q`` are always in R^nv (one angle or length per joint);
+continuous joints, which Pinocchio stores as (cos, sin), are converted by
+:meth:`Robot.configuration`.
+
+Naming: arguments are ordered ``(q, dq, ...)``; Pinocchio's ``nv``, ``tau`` are kept.
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import importlib.resources
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import MmacError, URDFError, UnknownRobotError, check_vector
+from .validation import validate_urdf
+
+#: Pinocchio's order of the 10 dynamic parameters of one body (first moments and
+#: inertia about the joint frame origin): π_j = [m, m c_x, m c_y, m c_z, I_xx, I_xy,
+#: I_yy, I_xz, I_yz, I_zz].
+PARAMETER_SUFFIXES = ("m", "mx", "my", "mz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
+
+#: Fixed-base arms of example-robot-data, by name (paths under its ``robots/``).
+EXAMPLE_ROBOTS = {
+    "panda": "panda_description/urdf/panda.urdf",
+    "ur3": "ur_description/urdf/ur3_robot.urdf",
+    "ur5": "ur_description/urdf/ur5_robot.urdf",
+    "ur10": "ur_description/urdf/ur10_robot.urdf",
+    "ur3_limited": "ur_description/urdf/ur3_joint_limited_robot.urdf",
+    "ur5_limited": "ur_description/urdf/ur5_joint_limited_robot.urdf",
+    "ur10_limited": "ur_description/urdf/ur10_joint_limited_robot.urdf",
+    "xarm7": "xarm_description/urdf/xarm7.urdf",
+    "z1": "z1_description/urdf/z1.urdf",
+    "kinova": "kinova_description/robots/kinova.urdf",
+    "so100": "so_arm_description/urdf/so100.urdf",
+    "so101": "so_arm_description/urdf/so101.urdf",
+    "double_pendulum": "double_pendulum_description/urdf/double_pendulum.urdf",
+    "double_pendulum_continuous": "double_pendulum_description/urdf/double_pendulum_continuous.urdf",
+    "asr_twodof": "asr_twodof_description/urdf/TwoDofs.urdf",
+    "finger_edu": "finger_edu_description/robots/finger_edu.urdf",
+}
+
+#: Robots shipped with mmac (in ``robots/``).
+BUNDLED_ROBOTS = {"thesis_2link": "thesis_2link.urdf"}
+
+_REVOLUTE = {"JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned"}
+_CONTINUOUS = {"JointModelRUBX", "JointModelRUBY", "JointModelRUBZ", "JointModelRevoluteUnboundedUnaligned"}
+_PRISMATIC = {"JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned"}
+
+
+def example_robot_data_dir() -> Path:
+    """The ``share/example-robot-data`` folder of the installed example-robot-data."""
+    try:
+        dist = importlib.metadata.distribution("example-robot-data")
+    except importlib.metadata.PackageNotFoundError as exc:  # pragma: no cover - a dependency
+        raise MmacError("example-robot-data is not installed (pip install example-robot-data)") from exc
+    root = Path(dist.locate_file("cmeel.prefix/share/example-robot-data"))
+    if not (root / "robots").is_dir():  # pragma: no cover
+        raise MmacError(f"example-robot-data is installed but has no robots/ folder under {root}")
+    return root
+
+
+def bundled_robot_path(name: str) -> Path:
+    """Path of a URDF shipped in mmac's ``robots/`` folder."""
+    try:  # installed: robots/ is the package data mmac.robots
+        folder = Path(str(importlib.resources.files("mmac.robots")))
+    except ModuleNotFoundError:  # a source checkout without install
+        folder = Path(__file__).resolve().parent.parent / "robots"
+    return folder / BUNDLED_ROBOTS[name]
+
+
+def available_robots() -> list[str]:
+    """Every name :func:`load_robot` accepts."""
+    return sorted(BUNDLED_ROBOTS) + sorted(EXAMPLE_ROBOTS)
+
+
+def _resolve(source) -> tuple[Path, list[str]]:
+    """(URDF path, package dirs for meshes) of a path or a robot name."""
+    text = str(source)
+    if isinstance(source, Path) or text.endswith((".urdf", ".xml")) or "/" in text or "\\" in text:
+        path = Path(source).expanduser()
+        if not path.is_file():
+            raise URDFError("no such URDF file", path=path)
+        return path, [str(path.parent)]
+    if text in BUNDLED_ROBOTS:
+        path = bundled_robot_path(text)
+        return path, [str(path.parent)]
+    if text in EXAMPLE_ROBOTS:
+        root = example_robot_data_dir()
+        return root / "robots" / EXAMPLE_ROBOTS[text], [str(root.parent)]
+    raise UnknownRobotError(
+        f"unknown robot '{text}': give a URDF path or one of {', '.join(available_robots())}"
+    )
+
+
+@dataclass(frozen=True)
+class JointInfo:
+    """One moving joint of the reduced model: its name, Pinocchio kind, the child link
+    whose (merged) body it moves, and its coordinate range (in R^nv units)."""
+
+    name: str
+    kind: str  # "revolute" | "continuous" | "prismatic"
+    link: str
+    lower: float
+    upper: float
+
+
+class Robot:
+    """A fixed-base arm: an immutable Pinocchio model plus scratch data.
+
+    Attributes:
+        name: the robot's name (URDF ``<robot name>``).
+        urdf_path: where it was loaded from (None for a model built in memory).
+        model: the ``pin.Model`` (after locking joints).
+        data: Pinocchio scratch data for ``model``.
+        nv: number of joint coordinates (size of q, q̇, u).
+        joints: one :class:`JointInfo` per coordinate.
+    """
+
+    def __init__(self, model: pin.Model, *, name: str | None = None, urdf_path=None, package_dirs=()):
+        self.model = model
+        self.data = model.createData()
+        self.name = name or model.name
+        self.urdf_path = None if urdf_path is None else Path(urdf_path)
+        self.package_dirs = list(package_dirs)
+        self.nv = int(model.nv)
+        self.joints = self._joint_table()
+        # continuous joints are stored as (cos, sin): index maps R^nv -> R^nq
+        lin_v, lin_q, unb_v, unb_q = [], [], [], []
+        for j in range(1, model.njoints):
+            iq, iv = model.idx_qs[j], model.idx_vs[j]
+            if model.nqs[j] == 2:
+                unb_v.append(iv)
+                unb_q.append(iq)
+            else:
+                lin_v.append(iv)
+                lin_q.append(iq)
+        self._lin_v, self._lin_q = np.array(lin_v, int), np.array(lin_q, int)
+        self._unb_v, self._unb_q = np.array(unb_v, int), np.array(unb_q, int)
+        self._identity_config = model.nq == model.nv
+
+    # ------------------------------------------------------------------ structure
+    def _joint_table(self) -> tuple[JointInfo, ...]:
+        model = self.model
+        out = []
+        for j in range(1, model.njoints):
+            jm = model.joints[j]
+            short = jm.shortname()
+            if short in _REVOLUTE:
+                kind = "revolute"
+            elif short in _CONTINUOUS:
+                kind = "continuous"
+            elif short in _PRISMATIC:
+                kind = "prismatic"
+            else:
+                raise URDFError(
+                    f"joint type {short} is not supported (fixed-base arms with revolute, continuous "
+                    "and prismatic joints only)",
+                    path=getattr(self, "urdf_path", None),
+                    joint=model.names[j],
+                )
+            link = next(
+                (f.name for f in model.frames if f.parentJoint == j and f.type == pin.FrameType.BODY),
+                model.names[j],
+            )
+            if kind == "continuous":
+                lo, hi = -np.pi, np.pi
+            else:
+                iq = model.idx_qs[j]
+                lo, hi = float(model.lowerPositionLimit[iq]), float(model.upperPositionLimit[iq])
+                if not (np.isfinite(lo) and np.isfinite(hi)) or lo >= hi:
+                    lo, hi = (-np.pi, np.pi) if kind == "revolute" else (-1.0, 1.0)
+            out.append(JointInfo(model.names[j], kind, link, lo, hi))
+        return tuple(out)
+
+    @property
+    def joint_names(self) -> list[str]:
+        return [j.name for j in self.joints]
+
+    @property
+    def link_names(self) -> list[str]:
+        """The body moved by each joint (child link; fixed children are merged into it)."""
+        return [j.link for j in self.joints]
+
+    @property
+    def lower(self) -> np.ndarray:
+        return np.array([j.lower for j in self.joints])
+
+    @property
+    def upper(self) -> np.ndarray:
+        return np.array([j.upper for j in self.joints])
+
+    @property
+    def parameter_names(self) -> list[str]:
+        """Names of the link parameters π (10 per body, Pinocchio's order), e.g. ``link2.mx``."""
+        return [f"{link}.{s}" for link in self.link_names for s in PARAMETER_SUFFIXES]
+
+    def dynamic_parameters(self) -> np.ndarray:
+        """π: the stacked ``toDynamicParameters()`` of every body, shape (10 nv,)."""
+        return np.concatenate([self.model.inertias[j].toDynamicParameters() for j in range(1, self.model.njoints)])
+
+    # ------------------------------------------------------------------ variants
+    def with_parameters(self, pi) -> "Robot":
+        """A copy of this robot whose bodies carry the link parameters ``pi`` (10 nv,).
+
+        Used for plants that differ from the controller's model (an added payload,
+        a wrong URDF). The parameters must describe physical bodies.
+        """
+        pi = check_vector(pi, 10 * self.nv, "pi (link parameters)")
+        model = self.model.copy()
+        for k, j in enumerate(range(1, model.njoints)):
+            p = pi[10 * k : 10 * k + 10]
+            _check_body(p, self.link_names[k], self.urdf_path)
+            model.inertias[j] = pin.Inertia.FromDynamicParameters(p)
+        return Robot(model, name=self.name, urdf_path=self.urdf_path, package_dirs=self.package_dirs)
+
+    def with_payload(self, mass: float, com=(0.0, 0.0, 0.0), inertia=None, *, link: str | None = None) -> "Robot":
+        """A copy with a rigid payload added to a body (default: the last one).
+
+        ``com`` is the payload's centre of mass in that body's joint frame, ``inertia`` its
+        3×3 tensor about its centre of mass (default: a point mass).
+        """
+        link = self.link_names[-1] if link is None else link
+        if link not in self.link_names:
+            raise URDFError(f"no moving link '{link}'; links are {self.link_names}", link=link)
+        if not (np.isfinite(mass) and mass > 0):
+            raise URDFError(f"payload mass must be positive and finite, got {mass}", link=link)
+        com = check_vector(com, 3, "payload com")
+        inertia = np.zeros((3, 3)) if inertia is None else np.asarray(inertia, float).reshape(3, 3)
+        k = self.link_names.index(link)
+        pi = self.dynamic_parameters()
+        pi[10 * k : 10 * k + 10] += pin.Inertia(float(mass), com, inertia).toDynamicParameters()
+        return self.with_parameters(pi)
+
+    # ------------------------------------------------------------------ dynamics
+    def configuration(self, q) -> np.ndarray:
+        """Pinocchio configuration (size nq) of joint coordinates ``q`` (size nv)."""
+        if self._identity_config:
+            return np.asarray(q, dtype=float)
+        q = np.asarray(q, dtype=float)
+        out = np.empty(self.model.nq)
+        out[self._lin_q] = q[self._lin_v]
+        out[self._unb_q] = np.cos(q[self._unb_v])
+        out[self._unb_q + 1] = np.sin(q[self._unb_v])
+        return out
+
+    def mass_matrix(self, q) -> np.ndarray:
+        """D(q) of (2.3): CRBA with the lower triangle filled."""
+        D = pin.crba(self.model, self.data, self.configuration(q))
+        return np.triu(D) + np.triu(D, 1).T
+
+    def coriolis(self, q, dq) -> np.ndarray:
+        """C(q, q̇) of (2.3), the Christoffel factorization (2.4)."""
+        return pin.computeCoriolisMatrix(self.model, self.data, self.configuration(q), np.asarray(dq, float)).copy()
+
+    def gravity(self, q) -> np.ndarray:
+        """φ(q) of (2.3)."""
+        return pin.computeGeneralizedGravity(self.model, self.data, self.configuration(q)).copy()
+
+    def inverse_dynamics(self, q, dq, ddq) -> np.ndarray:
+        """D q̈ + C q̇ + φ (RNEA)."""
+        return pin.rnea(self.model, self.data, self.configuration(q), np.asarray(dq, float), np.asarray(ddq, float)).copy()
+
+    def forward_dynamics(self, q, dq, tau) -> np.ndarray:
+        """q̈ = D⁻¹ (u − C q̇ − φ) (ABA), for the simulator."""
+        return pin.aba(self.model, self.data, self.configuration(q), np.asarray(dq, float), np.asarray(tau, float)).copy()
+
+    def kinetic_energy(self, q, dq) -> float:
+        dq = np.asarray(dq, float)
+        return 0.5 * float(dq @ self.mass_matrix(q) @ dq)
+
+    def potential_energy(self, q) -> float:
+        return float(pin.computePotentialEnergy(self.model, self.data, self.configuration(q)))
+
+    def random_configuration(self, rng: np.random.Generator) -> np.ndarray:
+        """Uniform joint coordinates within the joint ranges."""
+        return rng.uniform(self.lower, self.upper)
+
+    def __repr__(self) -> str:
+        return f"Robot({self.name!r}, nv={self.nv}, joints={self.joint_names})"
+
+
+def _check_body(p: np.ndarray, link: str, path) -> None:
+    """Physical checks of one body's dynamic parameters (about the joint origin)."""
+    m = p[0]
+    if not np.all(np.isfinite(p)):
+        raise URDFError("non-finite inertial parameters", path=path, link=link)
+    if m <= 0:
+        raise URDFError(f"moving body has non-positive mass {m}", path=path, link=link)
+    c = p[1:4] / m
+    I_o = np.array([[p[4], p[5], p[7]], [p[5], p[6], p[8]], [p[7], p[8], p[9]]])
+    S = np.array([[0, -c[2], c[1]], [c[2], 0, -c[0]], [-c[1], c[0], 0]])
+    I_c = I_o - m * S.T @ S
+    _check_inertia_tensor(I_c, link, path)
+
+
+def _check_inertia_tensor(I_c: np.ndarray, link: str, path, *, rtol: float = 1e-9, definite: bool = True) -> None:
+    """Positive definite (semi-definite if not ``definite``: idealized rods and point
+    masses of single URDF links), and principal moments meeting the triangle inequality."""
+    if not np.all(np.isfinite(I_c)):
+        raise URDFError("inertia tensor has non-finite entries", path=path, link=link)
+    if np.abs(I_c - I_c.T).max() > 1e-12 * max(1.0, np.abs(I_c).max()):
+        raise URDFError("inertia tensor is not symmetric", path=path, link=link)
+    lam = np.linalg.eigvalsh(I_c)
+    scale = max(abs(lam).max(), 1e-300)
+    if lam[0] <= 0 if definite else lam[0] < -rtol * scale:
+        kind = "positive definite" if definite else "positive semi-definite"
+        raise URDFError(f"inertia tensor is not {kind} (principal moments {lam})", path=path, link=link)
+    if lam[0] + lam[1] < lam[2] * (1 - rtol) - rtol * scale:
+        raise URDFError(
+            f"inertia tensor breaks the triangle inequality: principal moments {lam} "
+            f"({lam[0]:.6g} + {lam[1]:.6g} < {lam[2]:.6g})",
+            path=path,
+            link=link,
+        )
+
+
+def load_robot(source, *, locked_joints=()) -> Robot:
+    """Load a fixed-base arm from a URDF path or a robot name, validated.
+
+    Args:
+        source: a URDF file path, ``"thesis_2link"`` (shipped with mmac), or an
+            example-robot-data name such as ``"panda"``, ``"ur5"`` (see
+            :func:`available_robots`).
+        locked_joints: names of joints held at their neutral position and removed
+            from the model (their child bodies merge into the parent), e.g. Panda's
+            ``("panda_finger_joint1", "panda_finger_joint2")``.
+
+    Raises:
+        URDFError: the file is missing, malformed or physically invalid; the message
+            names the file and the link or joint at fault.
+        UnknownRobotError: ``source`` is neither a file nor a known name.
+    """
+    path, package_dirs = _resolve(source)
+    locked = tuple(locked_joints)
+    validate_urdf(path, locked_joints=locked)
+    try:
+        full = pin.buildModelFromUrdf(str(path))
+    except Exception as exc:  # Pinocchio's parser error, after ours passed
+        raise URDFError(f"Pinocchio could not build the model: {exc}", path=path) from exc
+    if locked:
+        ids = []
+        for name in locked:
+            if not full.existJointName(name):
+                movable = [full.names[j] for j in range(1, full.njoints)]
+                raise URDFError(f"cannot lock unknown joint '{name}'; moving joints are {movable}", path=path, joint=name)
+            ids.append(full.getJointId(name))
+        model = pin.buildReducedModel(full, ids, pin.neutral(full))
+    else:
+        model = full
+    if model.nv == 0:
+        raise URDFError("the arm has no moving joint left", path=path)
+    robot = Robot(model, name=model.name, urdf_path=path, package_dirs=package_dirs)
+    pi = robot.dynamic_parameters()
+    for k, link in enumerate(robot.link_names):
+        _check_body(pi[10 * k : 10 * k + 10], link, path)
+    return robot
