@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from .errors import MmacError, URDFError, UnknownRobotError, check_vector
+from .errors import MmacError, ShapeError, URDFError, UnknownRobotError, check_vector
 from .validation import validate_urdf
 
 #: Pinocchio's order of the 10 dynamic parameters of one body (first moments and
@@ -71,11 +71,10 @@ def example_robot_data_dir() -> Path:
 
 def bundled_robot_path(name: str) -> Path:
     """Path of a URDF shipped in mmac's ``robots/`` folder."""
-    try:  # installed: robots/ is the package data mmac.robots
-        folder = Path(str(importlib.resources.files("mmac.robots")))
+    try:  # installed: robots/ is the package data mmac.robots (a namespace package)
+        return Path(str(importlib.resources.files("mmac.robots").joinpath(BUNDLED_ROBOTS[name])))
     except ModuleNotFoundError:  # a source checkout without install
-        folder = Path(__file__).resolve().parent.parent / "robots"
-    return folder / BUNDLED_ROBOTS[name]
+        return Path(__file__).resolve().parent.parent / "robots" / BUNDLED_ROBOTS[name]
 
 
 def available_robots() -> list[str]:
@@ -244,9 +243,11 @@ class Robot:
     # ------------------------------------------------------------------ dynamics
     def configuration(self, q) -> np.ndarray:
         """Pinocchio configuration (size nq) of joint coordinates ``q`` (size nv)."""
-        if self._identity_config:
-            return np.asarray(q, dtype=float)
         q = np.asarray(q, dtype=float)
+        if q.shape != (self.nv,):  # an nq-sized Pinocchio q would otherwise pass silently
+            raise ShapeError(f"q: expected shape ({self.nv},) (one coordinate per joint), got {q.shape}")
+        if self._identity_config:
+            return q
         out = np.empty(self.model.nq)
         out[self._lin_q] = q[self._lin_v]
         out[self._unb_q] = np.cos(q[self._unb_v])

@@ -1,0 +1,217 @@
+"""Unit tests of the controllers: equations, switching logic, validation, real-time object."""
+
+import numpy as np
+import pytest
+
+import mmac
+import mmac.thesis as th
+from mmac.controller import AdaptiveController, AdaptiveModel, NominalController, project
+from mmac.trajectories import MinimumJerk, SetPoint, Sinusoid, as_trajectory
+
+
+@pytest.fixture(scope="module")
+def arm():
+    robot = mmac.load_robot("thesis_2link")
+    return robot, th.parametrization(robot)
+
+
+def test_projection_3_36_cases():
+    lo, hi = np.array([0.0, 0.0, 0.0, 0.0]), np.array([1.0, 1.0, 1.0, 1.0])
+    x = np.array([0.5, 0.0, 1.0, 0.0])
+    g = np.array([-3.0, -2.0, 2.0, 5.0])
+    # inside: free; at lower with g<0: stopped; at upper with g>0: stopped; at lower with g>=0: free
+    np.testing.assert_array_equal(project(x, g, lo, hi), [-3.0, 0.0, 0.0, 5.0])
+    # erratum (SPEC §6): at the upper bound with g <= 0 the law is free
+    np.testing.assert_array_equal(project(np.array([1.0]), np.array([-1.0]), lo[:1], hi[:1]), [-1.0])
+    # (3.37): (θ - θ*) f <= 0 for any θ* in the box
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        xs = rng.choice([0.0, 1.0, 0.3], size=4)
+        gs = rng.standard_normal(4)
+        f = project(xs, gs, lo, hi) - gs
+        star = rng.uniform(0, 1, 4)
+        assert np.all((xs - star) * f <= 1e-15)
+
+
+def test_active_predictor_reduces_to_3_42_and_inactive_use_own_D_hat(arm):
+    robot, par = arm
+    c = th.controller("II", "multiple", robot=robot)
+    c.reset()
+    c.update(0.0, th.Q0, th.DQ0)
+    x = c._x.copy()
+    u, dx, s_tilde = c.rhs(0.0, th.Q0, th.DQ0, x, 0)
+    s_hat, theta, theta_D, theta_C, J = c.unpack(x)
+    ds = c.unpack(dx)[0]
+    np.testing.assert_allclose(ds[0], -0.8 * s_hat[0], atol=1e-12)  # (3.42)
+    # inactive model i: D̂_(i) dŝ_(i) + Ĉ_(i) ŝ_(i) = u − Y θ_(i) + K0 s̃_(i)  (4.1)
+    e, de, v, dv, s = c.signals(0.0, th.Q0, th.DQ0)
+    for i in (1, 2):
+        lhs = par.D_hat(th.Q0, theta_D[i]) @ ds[i] + par.Y_C(th.Q0, th.DQ0, s_hat[i]) @ theta_C[i]
+        rhs = u - par.Y(th.Q0, th.DQ0, v, dv) @ theta[i] + s_tilde[i]
+        np.testing.assert_allclose(lhs, rhs, atol=1e-10)
+    np.testing.assert_allclose(s_tilde, s[None] - s_hat)
+
+
+def test_candidate_control_is_3_40(arm):
+    robot, par = arm
+    c = th.controller("I", "single", robot=robot)
+    q, dq = np.array([0.3, -0.7]), np.array([0.2, 1.1])
+    c.reset()
+    u = c.update(0.0, q, dq)
+    e, de, v, dv, s = c.signals(0.0, q, dq)
+    st = c.state
+    sh, sT = st.s_hat[0], st.s_tilde[0]
+    expected = (
+        par.Y(q, dq, v, dv) @ st.theta[0] - sT - par.D_hat(q, st.theta_D[0]) @ (0.8 * sh) + par.Y_C(q, dq, sh) @ st.theta_C[0]
+    )
+    np.testing.assert_allclose(u, expected, atol=1e-12)
+
+
+def test_single_model_is_N_equal_1_of_the_same_class(arm):
+    robot, par = arm
+    single = th.controller("I", "single", robot=robot)
+    multi = th.controller("I", "multiple", robot=robot)
+    assert type(single) is type(multi) is AdaptiveController
+    assert single.N == 1 and multi.N == 3
+    # model 1 of the multiple scheme evolves exactly as the single model while it is applied
+    q, dq = th.Q0.copy(), th.DQ0.copy()
+    for k in range(5):
+        u1 = single.update(k * 1e-3, q, dq)
+        u3 = multi.update(k * 1e-3, q, dq)
+        np.testing.assert_allclose(u1, u3, atol=1e-13)
+        q, dq = q + 1e-3 * dq, dq + 1e-3 * robot.forward_dynamics(q, dq, u1)
+    np.testing.assert_allclose(single.state.theta[0], multi.state.theta[0], atol=1e-13)
+
+
+def test_theta_D0_outside_box_is_clipped_with_warning(arm):
+    robot, par = arm
+    models = th.models("I", "multiple")
+    with pytest.warns(UserWarning, match="outside its projection box"):
+        c = AdaptiveController(par, models, theta_D_bounds=th.THETA_D_BOUNDS, dt=1e-3, trajectory=th.trajectory("I"))
+    lo, hi = th.THETA_D_BOUNDS
+    np.testing.assert_allclose(c.state.theta_D[0], np.clip([0.01, 0.01, 0.01], lo, hi))
+    np.testing.assert_allclose(c.state.theta_D[1], hi)
+
+
+def test_dwell_time_counts_integer_ticks_and_first_switch_at_T_min(arm):
+    robot, par = arm
+    dt = 1e-3
+    c = th.controller("I", "multiple", robot=robot, dt=dt, T_min=0.5)
+    assert c.dwell_ticks == 500
+    # force J so that model 3 is best from the start
+    c.reset()
+    c._x[c._slices[4]] = [1.0, 2.0, 0.5]
+    for k in range(499):
+        c.decide(k, k * dt)
+        assert c._sigma == 0
+    c.decide(500, 0.5)
+    assert c._sigma == 2
+    assert c.state.switches[0].tick == 500 and c.state.switches[0].from_model == 0
+    # the next switch waits another 500 ticks
+    c._x[c._slices[4]] = [0.1, 2.0, 0.5]
+    c.decide(999, 0.999)
+    assert c._sigma == 2
+    c.decide(1000, 1.0)
+    assert c._sigma == 0
+
+
+def test_eps0_stops_switching_for_good(arm):
+    robot, par = arm
+    c = th.controller("I", "multiple", robot=robot, T_min=0.0, eps0=1e-3)
+    c.reset()
+    c._x[c._slices[4]] = [5e-4, 2e-4, 1e-4]
+    c.decide(1, 1e-3)
+    assert c.switching_stopped and c._sigma == 0
+    c._x[c._slices[4]] = [1.0, 2.0, 0.5]
+    c.decide(2, 2e-3)
+    assert c._sigma == 0
+
+
+def test_update_checks_rate_shapes_and_reset(arm):
+    robot, par = arm
+    c = th.controller("I", "single", robot=robot)
+    with pytest.raises(mmac.ShapeError, match="q"):
+        c.update(0.0, [0.0, 0.0, 0.0], [0.0, 0.0])
+    with pytest.raises(mmac.ShapeError, match="dq"):
+        c.update(0.0, [0.0, 0.0], [np.nan, 0.0])
+    c.update(0.0, th.Q0, th.DQ0)
+    with pytest.raises(mmac.ConfigurationError, match="fixed rate"):
+        c.update(0.005, th.Q0, th.DQ0)
+    c.update(0.001, th.Q0, th.DQ0)
+    assert c.state.tick == 1
+    c.reset()
+    st = c.state
+    assert st.tick == -1 and st.t is None and st.u is None and st.switches == []
+    np.testing.assert_allclose(st.s_hat[0], th.S_HAT0)
+    np.testing.assert_allclose(st.J, 0.0)
+
+
+def test_configuration_errors(arm):
+    robot, par = arm
+    good = th.models("I", "single")[0]
+    with pytest.raises(mmac.ShapeError, match="model 1 theta"):
+        AdaptiveController(par, [AdaptiveModel([1.0, 2.0], good.theta_D, good.theta_C)], dt=1e-3)
+    with pytest.raises(mmac.ConfigurationError, match="K0"):
+        AdaptiveController(par, [AdaptiveModel(good.theta, good.theta_D, good.theta_C, K0=-1.0)], dt=1e-3)
+    with pytest.raises(mmac.ConfigurationError, match="Lambda1"):
+        AdaptiveController(par, [AdaptiveModel(good.theta, good.theta_D, good.theta_C, Lambda1=[1.0, -1.0])], dt=1e-3)
+    with pytest.raises(mmac.ConfigurationError, match="diagonal"):
+        AdaptiveController(
+            par,
+            [AdaptiveModel(good.theta, [0.3, 0.02, 0.01], good.theta_C, Gamma_D=np.ones((3, 3)) + np.eye(3))],
+            theta_D_bounds=th.THETA_D_BOUNDS,
+            dt=1e-3,
+        )
+    with pytest.raises(mmac.ConfigurationError, match="lower > upper"):
+        AdaptiveController(par, [good], theta_D_bounds=([1.0, 0, 0], [0.0, 1, 1]), dt=1e-3)
+    with pytest.raises(mmac.ConfigurationError, match="models"):
+        AdaptiveController(par, [], dt=1e-3)
+    c = AdaptiveController(par, [AdaptiveModel(good.theta, [0.3, 0.02, 0.01], good.theta_C)], dt=1e-3)
+    with pytest.raises(mmac.ConfigurationError, match="trajectory"):
+        c.update(0.0, th.Q0, th.DQ0)
+
+
+def test_nominal_controller_gives_3_6(arm):
+    """With (3.5) applied, D(ṡ + Λ1 s) = 0: ṡ = −Λ1 s along the plant."""
+    robot, par = arm
+    traj = th.trajectory("II")
+    c = NominalController(par, Lambda=1.0, Lambda1=0.8, dt=1e-3, trajectory=traj)
+    q, dq = np.array([0.4, 0.9]), np.array([0.3, -0.2])
+    u = c.update(0.0, q, dq)
+    ddq = robot.forward_dynamics(q, dq, u)
+    qd, dqd, ddqd = traj(0.0)
+    s = (dq - dqd) + (q - qd)
+    ds = (ddq - ddqd) + (dq - dqd)
+    np.testing.assert_allclose(ds, -0.8 * s, atol=1e-10)
+
+
+def test_trajectories():
+    sp = SetPoint([np.pi, np.pi / 2])
+    qd, dqd, ddqd = sp(3.0)
+    np.testing.assert_allclose(qd, [np.pi, np.pi / 2])
+    assert not dqd.any() and not ddqd.any()
+    sin = th.trajectory("II")
+    t = 0.7
+    qd, dqd, ddqd = sin(t)
+    np.testing.assert_allclose(qd, [np.pi / 3 + np.sin(t), np.pi / 6 + np.cos(t)])
+    np.testing.assert_allclose(dqd, [np.cos(t), -np.sin(t)])
+    np.testing.assert_allclose(ddqd, [-np.sin(t), -np.cos(t)])
+    mj = MinimumJerk([0.0, 1.0], [1.0, -1.0], 2.0)
+    np.testing.assert_allclose(mj(0.0)[0], [0.0, 1.0])
+    np.testing.assert_allclose(mj(2.0)[0], [1.0, -1.0])
+    np.testing.assert_allclose(mj(5.0)[1], 0.0)
+    np.testing.assert_allclose(mj(1.0)[0], [0.5, 0.0])
+    # derivatives consistent by finite differences
+    h = 1e-6
+    for traj in (sin, mj):
+        for t in (0.3, 1.1):
+            q1, dq1, _ = traj(t - h)
+            q2, dq2, _ = traj(t + h)
+            np.testing.assert_allclose((q2 - q1) / (2 * h), traj(t)[1], atol=1e-6)
+            np.testing.assert_allclose((dq2 - dq1) / (2 * h), traj(t)[2], atol=1e-5)
+    user = as_trajectory(lambda t: (np.ones(2) * t, np.ones(2), np.zeros(2)), 2)
+    np.testing.assert_allclose(user(2.0)[0], [2.0, 2.0])
+    with pytest.raises(mmac.ShapeError, match="q_d"):
+        as_trajectory(lambda t: (np.ones(3), np.ones(2), np.zeros(2)), 2)
+    with pytest.raises(mmac.ConfigurationError):
+        as_trajectory(lambda t: 1.0, 2)

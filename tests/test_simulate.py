@@ -1,0 +1,171 @@
+"""Simulation: agreement of update() and simulate, step refinement, results, failures."""
+
+import json
+
+import numpy as np
+import pytest
+
+import mmac
+import mmac.thesis as th
+from mmac.controller import AdaptiveController, AdaptiveModel
+from mmac.results import ARRAYS, load_result
+from mmac.simulate import simulate
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return mmac.load_robot("thesis_2link")
+
+
+def _rk4_plant(robot, q, dq, u, h):
+    f = robot.forward_dynamics
+    a1 = f(q, dq, u)
+    a2 = f(q + h / 2 * dq, dq + h / 2 * a1, u)
+    a3 = f(q + h / 2 * (dq + h / 2 * a1), dq + h / 2 * a2, u)
+    a4 = f(q + h * (dq + h / 2 * a2), dq + h * a3, u)
+    v2, v3, v4 = dq + h / 2 * a1, dq + h / 2 * a2, dq + h * a3
+    return q + h / 6 * (dq + 2 * v2 + 2 * v3 + v4), dq + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+
+
+def test_update_loop_and_simulate_give_the_same_trajectory(robot):
+    """A hand-written real-time loop (update() + an independent RK4 plant) equals
+    simulate(method="sampled") to round-off, switches included."""
+    dt, T = 2e-3, 1.5
+    ctrl = th.controller("I", "multiple", robot=robot, dt=dt)
+    res = simulate(robot, ctrl, ctrl.trajectory, th.Q0, th.DQ0, t_final=T, dt=dt, method="sampled")
+    loop = th.controller("I", "multiple", robot=robot, dt=dt)
+    q, dq = th.Q0.copy(), th.DQ0.copy()
+    qs, us, sig = [], [], []
+    for k in range(int(round(T / dt)) + 1):
+        u = loop.update(k * dt, q, dq)
+        qs.append(q), us.append(u), sig.append(loop.state.sigma)
+        q, dq = _rk4_plant(robot, q, dq, u, dt)
+    np.testing.assert_allclose(np.array(qs), res.q, atol=1e-12)
+    np.testing.assert_allclose(np.array(us), res.u, atol=1e-10)
+    np.testing.assert_array_equal(sig, res.sigma)
+    assert [s.tick for s in loop.state.switches] == [s["tick"] for s in res.switches] == [250]
+    np.testing.assert_allclose(loop.state.theta, res.theta[-1], atol=1e-12)
+
+
+def test_sampled_converges_to_continuous_rk4(robot):
+    """The zero-order-hold loop tends to the continuous-time loop as dt -> 0.
+
+    Measured (Case I, single, 2 s): 0.17, 0.066, 0.013 rad at dt = 2, 1, 0.5 ms. The
+    gap is large because the closed loop has a fast mode (D̂ at its lower bounds makes
+    D̂⁻¹ large), which the held torque perturbs; see README "Integration".
+    """
+    T = 2.0
+    ref = th.run("I", "single", t_final=T, dt=5e-4)
+    errs = []
+    for dt in (2e-3, 1e-3, 5e-4):
+        s = th.run("I", "single", t_final=T, dt=dt, method="sampled")
+        step = int(round(dt / 5e-4))
+        errs.append(np.abs(s.q - ref.q[::step]).max())
+    assert errs[1] < errs[0] / 2 and errs[2] < errs[1] / 2, errs
+    assert errs[2] < 2e-2, errs
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", ["I", "II"])
+def test_step_refinement_multiple_model(case):
+    """RK4 with projection and switching: halving dt changes q by less than the stated
+    accuracy (1e-4 rad at dt = 1e-3, README), and the differences shrink."""
+    runs = {dt: th.run(case, "multiple", t_final=10.0, dt=dt) for dt in (2e-3, 1e-3, 5e-4)}
+    d1 = np.abs(runs[2e-3].q - runs[1e-3].q[::2]).max()
+    d2 = np.abs(runs[1e-3].q - runs[5e-4].q[::2]).max()
+    # measured: Case I 1.9e-4 -> 2.8e-5; Case II 2.6e-5 -> 2.5e-5 (first order at the
+    # projection events, where θ_D hits or leaves a bound inside a step)
+    assert d2 < 1e-4, (d1, d2)
+    assert d2 <= d1, (d1, d2)
+    assert all([(s["from_model"], s["to_model"]) for s in r.switches] == [(0, 2)] for r in runs.values())
+
+
+def test_step_refinement_single_model_short():
+    a = th.run("II", "single", t_final=3.0, dt=2e-3)
+    b = th.run("II", "single", t_final=3.0, dt=1e-3)
+    c = th.run("II", "single", t_final=3.0, dt=5e-4)
+    d1 = np.abs(a.q - b.q[::2]).max()
+    d2 = np.abs(b.q - c.q[::2]).max()
+    assert d2 < 1e-5 and d2 < d1 / 4
+
+
+def test_result_arrays_metrics_and_save_load(robot, tmp_path):
+    res = th.run("I", "multiple", t_final=1.0, dt=2e-3)
+    K = res.t.size
+    assert K == 501
+    assert res.q.shape == res.e.shape == res.u.shape == (K, 2)
+    assert res.J.shape == res.V.shape == (K, 3)
+    assert res.theta.shape == (K, 3, 5) and res.theta_D.shape == (K, 3, 3) and res.theta_C.shape == (K, 3, 1)
+    assert res.s_hat.shape == res.s_tilde.shape == (K, 3, 2)
+    np.testing.assert_allclose(res.s_hat[0], np.ones((3, 2)))
+    np.testing.assert_allclose(res.J[0], 0.0)
+    np.testing.assert_allclose(res.e, res.q - np.array([np.pi, np.pi / 2]))
+    m = res.metrics()
+    assert m["switches"][0]["t"] == pytest.approx(0.5) and m["switches"][0]["to_model"] == 2
+    assert m["status"] == "complete"
+    # metric definitions
+    err = np.abs(res.e).max(axis=1)
+    tc = res.convergence_time(1.0)
+    assert tc is not None and np.all(err[res.t >= tc] <= 1.0) and err[res.t < tc][-1] > 1.0
+    assert res.convergence_time(1e-9) is None
+    assert res.convergence_time(10.0) == 0.0
+    np.testing.assert_allclose(res.ise(), np.trapezoid(res.e**2, res.t, axis=0))
+    np.testing.assert_allclose(m["peak_abs_u"], np.abs(res.u).max(axis=0))
+    npz, js = res.save(tmp_path / "run1")
+    assert npz.name == "run1.npz" and js.name == "run1.json"
+    with np.load(npz) as data:
+        assert set(ARRAYS) <= set(data.files)
+    meta = json.loads(js.read_text())
+    assert meta["metrics"]["convergence_time"]["0.05"] == m["convergence_time"]["0.05"]
+    back = load_result(tmp_path / "run1.npz")
+    for name in ARRAYS:
+        np.testing.assert_array_equal(getattr(back, name), getattr(res, name))
+    assert back.switches == m["switches"] and back.info["case"] == "I"
+    with pytest.raises(mmac.MmacError, match="no such result"):
+        load_result(tmp_path / "missing")
+
+
+def test_plant_with_payload_differs_from_model(robot):
+    """A plant with a payload: the controller still uses the URDF model; V is evaluated
+    with the plant's own parameters (a payload on link2 stays in the thesis class)."""
+    plant = robot.with_payload(1.0, com=(0.26, 0.0, 0.0))
+    assert plant.dynamic_parameters()[10] > robot.dynamic_parameters()[10]
+    ctrl = th.controller("II", "single", robot=robot, dt=2e-3)
+    a = simulate(plant, ctrl, ctrl.trajectory, th.Q0, th.DQ0, t_final=2.0, dt=2e-3)
+    b = th.run("II", "single", t_final=2.0, dt=2e-3)
+    assert np.abs(a.q - b.q).max() > 1e-2
+    assert np.all(np.isfinite(a.V))
+    assert np.max(np.diff(a.V[:, 0])) <= 1e-9 * a.V[0, 0]
+
+
+def test_failure_keeps_and_saves_partial_result(robot, tmp_path):
+    """No projection and a wrong inertia estimate: D̂ turns singular; the run stops with
+    a SimulationError whose partial result (saved) holds every step up to there."""
+    par = th.parametrization(robot)
+    bad = AdaptiveModel(par.theta, [0.02, 0.0127, 0.0122], par.theta_C, s_hat=[5.0, -5.0], Gamma_D=50.0)
+    ctrl = AdaptiveController(par, [bad], dt=2e-3, trajectory=th.trajectory("II"))
+    with pytest.raises(mmac.SimulationError) as info:
+        simulate(robot, ctrl, ctrl.trajectory, th.Q0, th.DQ0, t_final=5.0, dt=2e-3, save_path=tmp_path / "failed")
+    partial = info.value.partial
+    assert partial is not None and 0 < partial.t.size < 2501
+    assert partial.info["status"].startswith("failed")
+    back = load_result(tmp_path / "failed")
+    np.testing.assert_array_equal(back.q, partial.q)
+    assert str(tmp_path / "failed") in str(info.value)
+
+
+def test_simulate_argument_errors(robot):
+    ctrl = th.controller("I", "single", robot=robot, dt=1e-3)
+    with pytest.raises(mmac.ConfigurationError, match="dt"):
+        simulate(robot, ctrl, ctrl.trajectory, th.Q0, th.DQ0, t_final=1.0, dt=2e-3)
+    with pytest.raises(mmac.ConfigurationError, match="method"):
+        simulate(robot, ctrl, ctrl.trajectory, th.Q0, th.DQ0, t_final=1.0, dt=1e-3, method="euler")
+    with pytest.raises(mmac.ShapeError, match="q0"):
+        simulate(robot, ctrl, ctrl.trajectory, [0.0], th.DQ0, t_final=1.0, dt=1e-3)
+    ur5 = mmac.load_robot("ur5")
+    with pytest.raises(mmac.ConfigurationError, match="nv"):
+        simulate(ur5, ctrl, ctrl.trajectory, np.zeros(6), np.zeros(6), t_final=1.0, dt=1e-3)
+    with pytest.raises(mmac.ConfigurationError, match="case"):
+        th.run("IV")
+    with pytest.raises(mmac.ConfigurationError, match="scheme"):
+        th.run("I", "double")
