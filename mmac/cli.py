@@ -2,6 +2,7 @@
 
     mmac demo [--robot NAME|URDF] [--lock JOINT ...]   a short tour of the library
     mmac robots                                        the robot names mmac knows
+    mmac thesis [--dt DT] [--t-final T] [--out DIR]    the thesis reproduction (SPEC §5)
 
 Each subcommand is one :class:`Command` in :data:`COMMANDS`: a name, a one-line
 help, a function that adds its arguments to its parser, and a function that runs
@@ -98,12 +99,41 @@ def _run_robots(args: argparse.Namespace) -> int:
     return 0
 
 
+# ====================================================================== mmac thesis
+def _configure_thesis(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--dt", type=float, default=1e-3, help="control period and RK4 step in s (default: %(default)s)")
+    p.add_argument("--t-final", type=float, default=20.0, help="horizon of every run in s (default: %(default)s)")
+    p.add_argument("--out", default="runs/thesis", help="folder for the saved runs (.npz + .json) (default: %(default)s)")
+    p.add_argument("--jobs", type=int, default=2, help="runs in parallel processes (default: %(default)s)")
+    p.add_argument("--markdown", action="store_true", help="print the claims as a Markdown table")
+
+
+def _run_thesis(args: argparse.Namespace) -> int:
+    import time
+
+    from . import thesis
+
+    t0 = time.perf_counter()
+    items, runs = thesis.reproduce(t_final=args.t_final, dt=args.dt, save_dir=args.out, jobs=max(1, args.jobs))
+    if args.markdown:
+        print(thesis.claims_table(items))
+    else:
+        print(f"Thesis reproduction (SPEC §5): {len(runs)} runs of {args.t_final:g} s at dt = {args.dt:g} s, "
+              f"saved in {args.out}/ ({time.perf_counter() - t0:.0f} s)")
+        for c in items:
+            verdict = "reproduced    " if c.reproduced else "NOT reproduced"
+            print(f"  [{verdict}] {c.claim} ({c.source}): thesis {c.thesis}; ours {c.ours}  [{c.criterion}]")
+    n_ok = sum(c.reproduced for c in items)
+    print(f"{n_ok} of {len(items)} claims reproduced")
+    return 0
+
+
 # ====================================================================== registry
 #: Every subcommand, by name, in the order ``mmac --help`` lists them.
-#: A later ``mmac thesis`` goes here: ``"thesis": Command(help, configure, run)``.
 COMMANDS: dict[str, Command] = {
     "demo": Command("a short demo: the thesis arm's parameters and a robot's parametrization sizes", _configure_demo, _run_demo),
     "robots": Command("list the robot names mmac can load", _configure_robots, _run_robots),
+    "thesis": Command("run the thesis scenarios (Cases I-III) and report every claim as reproduced or not", _configure_thesis, _run_thesis),
 }
 
 

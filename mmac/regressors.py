@@ -56,12 +56,13 @@ class LinkRegressor:
         self._eye = np.eye(self.nv)
 
     def _Y0(self, qp, w, a) -> np.ndarray:
-        return pin.computeJointTorqueRegressor(self._model0, self._data0, qp, w, a).copy()
+        # reshape: for nv = 1 Pinocchio returns the 1×p regressor as a 1-D array
+        return pin.computeJointTorqueRegressor(self._model0, self._data0, qp, w, a).copy().reshape(self.nv, self.p)
 
     def gravity(self, q) -> np.ndarray:
         """W_g(q), (nv, p)."""
         qp = self.robot.configuration(q)
-        return pin.computeJointTorqueRegressor(self._model, self._data, qp, self._zero, self._zero).copy()
+        return pin.computeJointTorqueRegressor(self._model, self._data, qp, self._zero, self._zero).copy().reshape(self.nv, self.p)
 
     def inertia_basis(self, q) -> np.ndarray:
         """W_D[k] = W_D(q, e_k), (nv, nv, p)."""

@@ -15,6 +15,8 @@ checks that the declaration parametrizes it exactly.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from .errors import ConfigurationError, ParametrizationError
@@ -135,3 +137,162 @@ def run(case: str = "I", scheme: str = "multiple", *, t_final: float = 20.0, dt:
     result = simulate(plant or robot, ctrl, ctrl.trajectory, Q0, DQ0, t_final=t_final, dt=dt, method=method, save_path=save_path)
     result.info.update(case=case, scheme=scheme)
     return result
+
+
+# ============================================================================ claims
+@dataclass(frozen=True)
+class Claim:
+    """One claim of the thesis text (SPEC §5), with our number and a verdict.
+
+    criterion: how "reproduced" is decided (stated before looking at our number).
+    """
+
+    key: str
+    source: str
+    claim: str
+    thesis: str
+    ours: str
+    criterion: str
+    reproduced: bool
+
+
+#: The runs the claims need: (case, scheme).
+RUNS = (("I", "single"), ("I", "multiple"), ("II", "single"), ("II", "multiple"), ("III", "multiple"))
+
+
+def _fmt(x, unit=" s"):
+    return "not within the run" if x is None else f"{x:.3g}{unit}"
+
+
+def _settle_time(res, frac: float = 0.05):
+    """First time after which every estimate of the applied model stays within ``frac`` of its
+    total excursion from its final value."""
+    k = res.sigma[-1] if res.sigma[-1] >= 0 else 0
+    est = np.hstack([res.theta[:, k], res.theta_D[:, k], res.theta_C[:, k]])
+    dev = np.abs(est - est[-1])
+    span = np.maximum(dev.max(axis=0), 1e-300)
+    above = np.flatnonzero((dev / span > frac).any(axis=1))
+    if above.size == 0:
+        return 0.0
+    return None if above[-1] + 1 >= res.t.size else float(res.t[above[-1] + 1])
+
+
+def _sooner(single, multiple, tol):
+    a, b = single.convergence_time(tol), multiple.convergence_time(tol)
+    if a is None or b is None or a == 0:
+        return None, a, b
+    return 1.0 - b / a, a, b
+
+
+def claims(runs: dict) -> list[Claim]:
+    """Evaluate every claim SPEC §5 lists on the runs ``{(case, scheme): SimulationResult}``."""
+    out = []
+
+    def add(key, source, claim, thesis, ours, criterion, ok):
+        out.append(Claim(key, source, claim, thesis, ours, criterion, bool(ok)))
+
+    I1, IM, II1, IIM, IIIM = (runs[k] for k in RUNS)
+    t = I1.convergence_time(0.02)
+    add("ch3_I_convergence", "Ch. 3.5", "Case I tracking converges after about 6 s", "≈ 6 s",
+        f"{_fmt(t)} (‖e‖∞ < 0.02)", "convergence time at 0.02 in [4.5, 8] s", t is not None and 4.5 <= t <= 8)
+    t, t5 = II1.convergence_time(0.02), II1.convergence_time(0.05)
+    add("ch3_II_convergence", "Ch. 3.5", "Case II tracking converges after about 10 s", "≈ 10 s",
+        f"{_fmt(t)} at 0.02; {_fmt(t5)} at 0.05", "convergence time at 0.02 in [7.5, 12.5] s", t is not None and 7.5 <= t <= 12.5)
+    o = I1.overshoot()
+    add("ch3_I_overshoot", "Ch. 3.5", "Case I tracking-error overshoot about 0.2", "≈ 0.2",
+        f"e2: {o[1]:.3f} (e1: {o[0]:.3f})", "overshoot of e2 in [0.15, 0.35]", 0.15 <= o[1] <= 0.35)
+    o = II1.overshoot()
+    add("ch3_II_overshoot", "Ch. 3.5", "Case II tracking-error overshoot about 0.3", "≈ 0.3",
+        f"max {o.max():.3f} (e1 {o[0]:.3f}, e2 {o[1]:.3f})", "largest overshoot in [0.2, 0.45]", 0.2 <= o.max() <= 0.45)
+    for case, res, about, band in (("I", I1, "6 s", (4.5, 8.0)), ("II", II1, "10 s", (7.5, 12.5))):
+        ts = _settle_time(res)
+        add(f"ch3_{case}_parameters", "Ch. 3.5", f"Case {case} parameter errors converge after about {about}", f"≈ {about}",
+            f"estimates settle (within 5% of their excursion) at {_fmt(ts)}; final ‖θ − θ*‖∞ = "
+            f"{np.abs(res.theta[-1, 0] - parametrization_theta()).max():.3g}",
+            f"settling time in [{band[0]:g}, {band[1]:g}] s", ts is not None and band[0] <= ts <= band[1])
+    finite = all(np.all(np.isfinite(r.theta)) and np.all(np.isfinite(r.V)) and np.max(np.diff(r.V, axis=0)) <= 1e-9 * np.abs(r.V[0]).max() for r in runs.values())
+    add("bounded", "Ch. 3.4, 4.5", "parameter errors stay bounded", "bounded",
+        "every V_(i) non-increasing in every run" if finite else "a V_(i) increased", "all V_(i) (3.22)/(4.18) non-increasing", finite)
+    t5 = IM.convergence_time(0.05)
+    add("ch4_I_multiple_4s", "Ch. 4.5", "Case I converges in about 4 s with multiple models", "≈ 4 s",
+        f"{_fmt(t5)} at 0.05; {_fmt(IM.convergence_time(0.02))} at 0.02", "convergence time at 0.05 in [3, 5] s", t5 is not None and 3 <= t5 <= 5)
+    t5 = I1.convergence_time(0.05)
+    add("ch4_I_single_10s", "Ch. 4.5", "Case I single model takes around 10 s (Ch. 4's figure; Ch. 3 says 6 s)", "≈ 10 s",
+        f"{_fmt(t5)} at 0.05", "single-model convergence time at 0.05 in [7.5, 12.5] s", t5 is not None and 7.5 <= t5 <= 12.5)
+    for case, s, m, need in (("I", I1, IM, 0.15), ("II", II1, IIM, 0.40)):
+        gain, a, b = _sooner(s, m, 0.05)
+        add(f"ch4_{case}_faster", "Ch. 4.5", f"Case {case}: multiple models converge faster than the single model", "significantly faster",
+            f"{_fmt(b)} vs {_fmt(a)}: {'—' if gain is None else f'{100 * gain:.1f}% sooner'}",
+            f"at least {100 * need:.0f}% sooner at ‖e‖∞ < 0.05", gain is not None and gain >= need)
+    o1, om = I1.overshoot().max(), IM.overshoot().max()
+    add("ch4_I_overshoot_avoided", "Ch. 4.5", "Case I: overshoot is avoided with multiple models", "avoided",
+        f"{om:.3f} (single {o1:.3f})", "largest overshoot ≤ 0.05", om <= 0.05)
+    o1, om = II1.overshoot().max(), IIM.overshoot().max()
+    add("ch4_II_overshoot_smaller", "Ch. 4.5", "Case II: much smaller overshoot with multiple models", "much smaller",
+        f"{om:.3f} (single {o1:.3f})", "largest overshoot ≤ half the single model's", om <= 0.5 * o1)
+    for case, res in (("I", IM), ("II", IIM)):
+        sw = [(s["tick"], s["from_model"], s["to_model"]) for s in res.switches]
+        dwell = int(round(T_MIN / res.info["dt"]))
+        ok = sw == [(dwell, 0, 2)]
+        add(f"ch4_{case}_switch", "Ch. 4.5", f"Case {case}: σ goes 1 → 3 after a short time and never switches again",
+            "1 → 3 once", "; ".join(f"{f + 1} → {g + 1} at t = {k * res.info['dt']:.3f} s (J = {', '.join(f'{j:.4g}' for j in s['J'])})"
+                                    for (k, f, g), s in zip(sw, res.switches)) or "no switch",
+            "exactly one switch, 1 → 3 at the first allowed tick (t = T_min)", ok)
+        after = res.t >= T_MIN
+        J = res.J[after]
+        margin = (np.min(np.delete(J, 2, axis=1), axis=1) - J[:, 2]) / np.maximum(J[:, 2], 1e-300)
+        add(f"ch4_{case}_J3_smallest", "Ch. 4.5", f"Case {case}: J_3 stays the smallest", "J_3 smallest",
+            f"J_3 smallest at every instant from t = {T_MIN} s: {bool(np.all(margin > 0))}; smallest relative margin "
+            f"{100 * margin.min():.2f}%; final J = {np.array2string(res.J[-1], precision=4)}",
+            "J_3 < min(J_1, J_2) at every instant from the first allowed switch, and at the end", np.all(margin > 0))
+    final = int(IIIM.sigma[-1]) + 1
+    sw = ", ".join(f"{s['from_model'] + 1} → {s['to_model'] + 1} at {s['t']:.3f} s" for s in IIIM.switches) or "no switch"
+    add("ch4_III_model2", "Ch. 4.5.2", "Case III settles on controller 2", "controller 2",
+        f"controller {final} ({sw}); final J = {np.array2string(IIIM.J[-1], precision=4)}", "final σ is model 2", final == 2)
+    gain, a, b = _sooner(II1, IIIM, 0.05)
+    add("ch4_III_no_better", "Ch. 4.5.2", "Case III does no better than the single model", "no better",
+        f"{_fmt(b)} vs single {_fmt(a)} at 0.05", "multiple-model convergence time at 0.05 not more than 10% sooner than single",
+        gain is None or gain <= 0.10)
+    return out
+
+
+def parametrization_theta() -> np.ndarray:
+    """θ* of the shipped thesis arm."""
+    return parametrization(load_robot("thesis_2link")).theta
+
+
+def _run_one(args):
+    case, scheme, kw = args
+    return run(case, scheme, **kw)
+
+
+def reproduce(*, t_final: float = 20.0, dt: float = 1e-3, method: str = "rk4", save_dir=None, jobs: int = 1):
+    """Run every scenario the claims need (in ``jobs`` processes) and evaluate the claims.
+
+    Returns (claims, runs); each run is saved under ``save_dir`` as
+    ``case_<case>_<scheme>.npz/.json`` when given.
+    """
+    from pathlib import Path
+
+    tasks = []
+    for case, scheme in RUNS:
+        path = None if save_dir is None else Path(save_dir) / f"case_{case}_{scheme}"
+        tasks.append((case, scheme, dict(t_final=t_final, dt=dt, method=method, save_path=path)))
+    if jobs > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=jobs) as pool:
+            results = list(pool.map(_run_one, tasks))
+    else:
+        results = [_run_one(t) for t in tasks]
+    runs = dict(zip(RUNS, results))
+    return claims(runs), runs
+
+
+def claims_table(items: list[Claim]) -> str:
+    """A Markdown table of the claims."""
+    rows = ["| claim | source | thesis | ours | criterion | verdict |", "|---|---|---|---|---|---|"]
+    for c in items:
+        rows.append(f"| {c.claim} | {c.source} | {c.thesis} | {c.ours} | {c.criterion} | "
+                    f"{'reproduced' if c.reproduced else '**not reproduced**'} |")
+    return "\n".join(rows)

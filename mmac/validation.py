@@ -21,7 +21,16 @@ _SUPPORTED = _MOVING | {"fixed"}
 
 def _parse(path: Path):
     import yourdfpy
+    from lxml import etree
 
+    # yourdfpy silently falls back to a recovering parser on XML syntax errors (a
+    # truncated file then loads partly): parse strictly first
+    try:
+        root = etree.parse(str(path), etree.XMLParser()).getroot()
+    except etree.XMLSyntaxError as exc:
+        raise URDFError(f"malformed URDF (XML syntax error: {exc})", path=path) from exc
+    if root.tag != "robot":
+        raise URDFError(f"malformed URDF: the root element is <{root.tag}>, not <robot>", path=path)
     # yourdfpy logs schema problems and collects them in .errors
     logging.getLogger("yourdfpy").setLevel(logging.CRITICAL)
     try:

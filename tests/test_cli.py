@@ -99,3 +99,13 @@ def test_bundled_urdf_ships_with_the_package():
         site = Path(sysconfig.get_paths()["purelib"]).resolve()
         assert site in Path(mmac.__file__).resolve().parents, mmac.__file__
         assert site in path.resolve().parents, path
+
+
+def test_thesis_command_short_run(tmp_path, capsys):
+    from mmac.cli import main
+
+    code = main(["thesis", "--t-final", "0.6", "--dt", "0.002", "--jobs", "1", "--out", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert code == 0
+    assert "claims reproduced" in out and "Case III settles on controller 2" in out
+    assert (tmp_path / "case_I_multiple.npz").is_file() and (tmp_path / "case_III_multiple.json").is_file()

@@ -139,19 +139,33 @@ def test_plant_with_payload_differs_from_model(robot):
 
 
 def test_failure_keeps_and_saves_partial_result(robot, tmp_path):
-    """No projection and a wrong inertia estimate: D̂ turns singular; the run stops with
-    a SimulationError whose partial result (saved) holds every step up to there."""
-    par = th.parametrization(robot)
-    bad = AdaptiveModel(par.theta, [0.02, 0.0127, 0.0122], par.theta_C, s_hat=[5.0, -5.0], Gamma_D=50.0)
-    ctrl = AdaptiveController(par, [bad], dt=2e-3, trajectory=th.trajectory("II"))
+    """A trajectory that turns non-finite at t = 0.5 s stops the run with a
+    SimulationError whose partial result (also saved) holds every tick before it."""
+    base = th.trajectory("II")
+
+    def traj(t):
+        qd, dqd, ddqd = base(t)
+        return (qd * np.nan if t > 0.5 else qd), dqd, ddqd
+
+    ctrl = th.controller("II", "multiple", robot=robot, dt=2e-3)
     with pytest.raises(mmac.SimulationError) as info:
-        simulate(robot, ctrl, ctrl.trajectory, th.Q0, th.DQ0, t_final=5.0, dt=2e-3, save_path=tmp_path / "failed")
+        simulate(robot, ctrl, traj, th.Q0, th.DQ0, t_final=2.0, dt=2e-3, save_path=tmp_path / "failed")
     partial = info.value.partial
-    assert partial is not None and 0 < partial.t.size < 2501
-    assert partial.info["status"].startswith("failed")
+    assert partial.t.size == 251 and partial.t[-1] == pytest.approx(0.5)
+    assert partial.info["status"].startswith("failed") and "q_d" in partial.info["status"]
+    assert np.all(np.isfinite(partial.q)) and partial.switches[0]["tick"] == 250
     back = load_result(tmp_path / "failed")
     np.testing.assert_array_equal(back.q, partial.q)
     assert str(tmp_path / "failed") in str(info.value)
+
+
+def test_singular_inertia_estimate_is_a_named_failure(robot):
+    """Without projection nothing keeps D̂ invertible: θ_D = 0 fails at once, clearly."""
+    par = th.parametrization(robot)
+    ctrl = AdaptiveController(par, [AdaptiveModel(par.theta, np.zeros(3), par.theta_C)], dt=2e-3, trajectory=th.trajectory("I"))
+    with pytest.raises(mmac.SimulationError, match="Singular|singular") as info:
+        simulate(robot, ctrl, ctrl.trajectory, th.Q0, th.DQ0, t_final=1.0, dt=2e-3)
+    assert info.value.partial.t.size == 0
 
 
 def test_simulate_argument_errors(robot):

@@ -1,0 +1,330 @@
+"""URDFs that mmac must reject with a URDFError naming the file and the link or joint
+at fault (never a NaN later, never a bare parser or Pinocchio traceback), plus the
+unknown-name and locked-joint errors of load_robot."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+import mmac
+
+GOOD_INERTIAL = """
+    <inertial>
+      <origin xyz="0.1 0 0" rpy="0 0 0"/>
+      <mass value="1.0"/>
+      <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.012" iyz="0" izz="0.015"/>
+    </inertial>"""
+
+
+def inertial(mass="1.0", ixx="0.01", iyy="0.012", izz="0.015", ixy="0", ixz="0", iyz="0", xyz="0.1 0 0"):
+    return f"""
+    <inertial>
+      <origin xyz="{xyz}" rpy="0 0 0"/>
+      <mass value="{mass}"/>
+      <inertia ixx="{ixx}" ixy="{ixy}" ixz="{ixz}" iyy="{iyy}" iyz="{iyz}" izz="{izz}"/>
+    </inertial>"""
+
+
+def arm(
+    link1=GOOD_INERTIAL,
+    link2=GOOD_INERTIAL,
+    type1="revolute",
+    type2="revolute",
+    axis1="0 0 1",
+    axis2="0 1 0",
+    extra="",
+):
+    """A two-joint arm base -> link1 -> link2 -> (fixed) tool, with replaceable parts."""
+    limit = '<limit lower="-3" upper="3" effort="10" velocity="5"/>'
+    return f"""<?xml version="1.0"?>
+<robot name="bad_arm">
+  <link name="base"/>
+  <joint name="shoulder" type="{type1}">
+    <parent link="base"/>
+    <child link="link1"/>
+    <origin xyz="0 0 0.1" rpy="0 0 0"/>
+    <axis xyz="{axis1}"/>
+    {limit}
+  </joint>
+  <link name="link1">{link1}
+  </link>
+  <joint name="elbow" type="{type2}">
+    <parent link="link1"/>
+    <child link="link2"/>
+    <origin xyz="0.3 0 0" rpy="0 0 0"/>
+    <axis xyz="{axis2}"/>
+    {limit}
+  </joint>
+  <link name="link2">{link2}
+  </link>
+  <joint name="tool_joint" type="fixed">
+    <parent link="link2"/>
+    <child link="tool"/>
+    <origin xyz="0.2 0 0" rpy="0 0 0"/>
+  </joint>
+  <link name="tool"/>{extra}
+</robot>
+"""
+
+
+def write(tmp_path: Path, text: str, name: str = "arm.urdf") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def expect_urdf_error(path, *, link=None, joint=None, **kw) -> mmac.URDFError:
+    with pytest.raises(mmac.URDFError) as info:
+        mmac.load_robot(path, **kw)
+    err = info.value
+    msg = str(err)
+    assert str(path) in msg, msg
+    assert err.path is not None and Path(err.path) == Path(path)
+    if link is not None:
+        assert err.link == link, msg
+        assert f"'{link}'" in msg, msg
+    if joint is not None:
+        assert err.joint == joint, msg
+        assert f"'{joint}'" in msg, msg
+    return err
+
+
+# ------------------------------------------------------------------ the template is fine
+def test_template_loads(tmp_path):
+    robot = mmac.load_robot(write(tmp_path, arm()))
+    assert robot.joint_names == ["shoulder", "elbow"]
+    assert robot.link_names == ["link1", "link2"]
+
+
+# ------------------------------------------------------------------ masses and inertias
+def test_moving_link_without_inertial(tmp_path):
+    expect_urdf_error(write(tmp_path, arm(link2="")), link="link2")
+
+
+def test_moving_link_with_zero_mass(tmp_path):
+    err = expect_urdf_error(write(tmp_path, arm(link1=inertial(mass="0", ixx="0", iyy="0", izz="0"))), link="link1")
+    assert "massless" in str(err)
+
+
+def test_massless_link_with_massless_fixed_child(tmp_path):
+    """The tool (fixed child of link2) has no mass either: the moving body is massless."""
+    expect_urdf_error(write(tmp_path, arm(link2="")), link="link2")
+
+
+def test_massless_link_with_massive_fixed_child_is_fine(tmp_path):
+    """Mass carried by a fixed child counts: the merged body is a valid body."""
+    text = arm(link2="").replace('<link name="tool"/>', f'<link name="tool">{GOOD_INERTIAL}\n  </link>')
+    robot = mmac.load_robot(write(tmp_path, text))
+    assert robot.link_names == ["link1", "link2"]
+    assert robot.dynamic_parameters()[10] == pytest.approx(1.0)
+
+
+def test_negative_mass(tmp_path):
+    err = expect_urdf_error(write(tmp_path, arm(link2=inertial(mass="-1.0"))), link="link2")
+    assert "negative" in str(err)
+
+
+def test_nan_mass(tmp_path):
+    expect_urdf_error(write(tmp_path, arm(link1=inertial(mass="nan"))), link="link1")
+
+
+def test_infinite_inertia(tmp_path):
+    expect_urdf_error(write(tmp_path, arm(link1=inertial(izz="inf"))), link="link1")
+
+
+def test_triangle_inequality(tmp_path):
+    err = expect_urdf_error(write(tmp_path, arm(link2=inertial(ixx="1", iyy="1", izz="3"))), link="link2")
+    assert "triangle" in str(err)
+
+
+def test_triangle_inequality_rotated_tensor(tmp_path):
+    """Principal moments (1, 1, 3) of a tensor given in a rotated frame (not diagonal)."""
+    # R = rotation by 45° about z of diag(1, 3, 1): [[2, -1, 0], [-1, 2, 0], [0, 0, 1]]
+    err = expect_urdf_error(
+        write(tmp_path, arm(link1=inertial(ixx="2", iyy="2", izz="1", ixy="-1"))), link="link1"
+    )
+    assert "triangle" in str(err)
+
+
+def test_not_positive_semidefinite(tmp_path):
+    expect_urdf_error(write(tmp_path, arm(link2=inertial(ixx="0.01", iyy="0.01", izz="-0.01"))), link="link2")
+
+
+def test_inertia_without_mass(tmp_path):
+    expect_urdf_error(write(tmp_path, arm(link2=GOOD_INERTIAL, link1=inertial(mass="0"))), link="link1")
+
+
+def test_non_pd_merged_body(tmp_path):
+    """link2 and its fixed child are both thin rods along x, on the x axis: each is a
+    valid (semi-definite) idealized link, but the merged moving body has no moment about
+    x, so its inertia tensor is singular."""
+    rod = inertial(ixx="0", iyy="0.01", izz="0.01", xyz="0.1 0 0")
+    text = arm(link2=rod).replace('<link name="tool"/>', f'<link name="tool">{rod}\n  </link>')
+    err = expect_urdf_error(write(tmp_path, text), link="link2")
+    assert "positive definite" in str(err)
+
+
+def test_point_mass_link(tmp_path):
+    """A point mass (zero tensor) alone is not a body Pinocchio can carry on a joint."""
+    expect_urdf_error(write(tmp_path, arm(link2=inertial(ixx="0", iyy="0", izz="0"))), link="link2")
+
+
+# ------------------------------------------------------------------ joints and structure
+def test_zero_joint_axis(tmp_path):
+    err = expect_urdf_error(write(tmp_path, arm(axis2="0 0 0")), joint="elbow")
+    assert "axis" in str(err)
+
+
+def test_nan_joint_axis(tmp_path):
+    expect_urdf_error(write(tmp_path, arm(axis1="nan 0 1")), joint="shoulder")
+
+
+@pytest.mark.parametrize("jtype", ["floating", "planar"])
+def test_unsupported_joint_type(tmp_path, jtype):
+    err = expect_urdf_error(write(tmp_path, arm(type2=jtype)), joint="elbow")
+    assert jtype in str(err)
+
+
+def test_dangling_link(tmp_path):
+    extra = f'\n  <link name="orphan">{GOOD_INERTIAL}\n  </link>'
+    err = expect_urdf_error(write(tmp_path, arm(extra=extra)), link="orphan")
+    assert "dangling" in str(err)
+
+
+def test_joint_to_unknown_link(tmp_path):
+    text = arm().replace('<child link="tool"/>', '<child link="nowhere"/>')
+    expect_urdf_error(write(tmp_path, text), joint="tool_joint")
+
+
+def test_link_with_two_parents(tmp_path):
+    extra = """
+  <joint name="second_parent" type="fixed">
+    <parent link="base"/>
+    <child link="link2"/>
+  </joint>"""
+    expect_urdf_error(write(tmp_path, arm(extra=extra)), link="link2")
+
+
+def test_no_moving_joint(tmp_path):
+    expect_urdf_error(write(tmp_path, arm(type1="fixed", type2="fixed")))
+
+
+# ------------------------------------------------------------------ files and names
+@pytest.mark.parametrize(
+    "cut",
+    [
+        pytest.param(lambda t: t[:-40], id="truncated"),  # yourdfpy alone would recover a partial tree
+        pytest.param(lambda t: t[:-10], id="no-closing-robot"),
+        pytest.param(lambda t: t.replace("</joint>", "</joinx>", 1), id="mismatched-tag"),
+        pytest.param(lambda t: t.replace('name="elbow"', 'name="elbow', 1), id="unterminated-attribute"),
+    ],
+)
+def test_malformed_xml(tmp_path, cut):
+    path = write(tmp_path, cut(arm()), name="broken.urdf")
+    err = expect_urdf_error(path)
+    # the words must be in the message proper, not just in pytest's tmp path
+    message = str(err).replace(str(path), "<path>")
+    assert message.startswith("<path>: ")
+    assert "malformed" in message and "XML" in message, message
+
+
+def test_not_a_robot(tmp_path):
+    path = write(tmp_path, '<?xml version="1.0"?>\n<html><body/></html>\n', name="page.urdf")
+    err = expect_urdf_error(path)
+    assert "robot" in str(err).replace(str(path), "<path>")
+
+
+def test_missing_file(tmp_path):
+    path = tmp_path / "does_not_exist.urdf"
+    err = expect_urdf_error(path)
+    assert "no such" in str(err).replace(str(path), "<path>")
+
+
+def test_unknown_robot_name():
+    with pytest.raises(mmac.UnknownRobotError) as info:
+        mmac.load_robot("no_such_robot")
+    msg = str(info.value)
+    assert "no_such_robot" in msg
+    for name in ("panda", "ur5", "thesis_2link"):
+        assert name in msg
+    assert isinstance(info.value, KeyError)  # also a KeyError, as a lookup failure
+    assert not msg.startswith("'")  # not KeyError's quoted repr
+
+
+def test_available_robots_all_listed():
+    names = mmac.available_robots()
+    assert {"panda", "ur5", "thesis_2link", "double_pendulum_continuous"} <= set(names)
+
+
+def test_lock_unknown_joint(tmp_path):
+    path = write(tmp_path, arm())
+    err = expect_urdf_error(path, joint="wrist", locked_joints=("wrist",))
+    assert "lock" in str(err)
+
+
+def test_lock_unknown_joint_named_robot():
+    with pytest.raises(mmac.URDFError) as info:
+        mmac.load_robot("panda", locked_joints=("panda_finger_joint1", "panda_finger_joint2", "panda_joint8"))
+    assert info.value.joint == "panda_joint8"
+    assert "panda_joint8" in str(info.value)
+
+
+def test_mimic_joint_must_be_locked():
+    """Panda's second finger mimics the first: unlocked, it is rejected by name."""
+    with pytest.raises(mmac.URDFError) as info:
+        mmac.load_robot("panda")
+    assert info.value.joint == "panda_finger_joint2"
+    assert "mimic" in str(info.value)
+
+
+def test_lock_every_joint(tmp_path):
+    expect_urdf_error(write(tmp_path, arm()), locked_joints=("shoulder", "elbow"))
+
+
+def test_locking_makes_a_massless_body_valid(tmp_path):
+    """link1 carries no mass itself; locking the elbow merges link2 into it."""
+    robot = mmac.load_robot(write(tmp_path, arm(link1="")), locked_joints=("elbow",))
+    assert robot.joint_names == ["shoulder"]
+    assert robot.dynamic_parameters()[0] == pytest.approx(1.0)
+
+
+def test_lock_fixed_joint(tmp_path):
+    """A fixed joint is not a moving joint that can be locked."""
+    err = expect_urdf_error(write(tmp_path, arm()), joint="tool_joint", locked_joints=("tool_joint",))
+    assert "shoulder" in str(err) and "elbow" in str(err)  # the lockable joints are listed
+
+
+# ------------------------------------------------------------------ bad parameters of a loaded robot
+def test_with_parameters_rejects_unphysical_bodies(tmp_path):
+    robot = mmac.load_robot(write(tmp_path, arm()))
+    pi = robot.dynamic_parameters()
+    pi[10] = -1.0  # link2.m
+    with pytest.raises(mmac.URDFError) as info:
+        robot.with_parameters(pi)
+    assert info.value.link == "link2" and "mass" in str(info.value)
+    pi = robot.dynamic_parameters()
+    pi[4] = 100.0  # link1.Ixx: principal moments break the triangle inequality
+    with pytest.raises(mmac.URDFError) as info:
+        robot.with_parameters(pi)
+    assert info.value.link == "link1" and "triangle" in str(info.value)
+    pi = robot.dynamic_parameters()
+    pi[19] = float("nan")
+    with pytest.raises((mmac.URDFError, mmac.ShapeError)):
+        robot.with_parameters(pi)
+
+
+@pytest.mark.parametrize("mass", [0.0, -1.0, float("nan"), float("inf")])
+def test_with_payload_rejects_bad_mass(tmp_path, mass):
+    robot = mmac.load_robot(write(tmp_path, arm()))
+    with pytest.raises(mmac.URDFError) as info:
+        robot.with_payload(mass)
+    assert info.value.link == "link2"  # the default payload link: the last one
+
+
+def test_with_payload_unknown_link(tmp_path):
+    robot = mmac.load_robot(write(tmp_path, arm()))
+    with pytest.raises(mmac.URDFError) as info:
+        robot.with_payload(1.0, link="tool")  # merged into link2, not a moving body of its own
+    assert info.value.link == "tool" and "link1" in str(info.value)
