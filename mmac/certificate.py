@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.optimize
 
-from .errors import ConfigurationError, ShapeError, check_vector
+from .errors import ConfigurationError, check_vector
 from .parametrization import Parametrization
 
 __all__ = ["InertiaCertificate", "certify_inertia_box"]

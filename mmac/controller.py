@@ -36,7 +36,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .errors import ConfigurationError, ShapeError, check_matrix, check_vector
+from .errors import ConfigurationError, check_matrix, check_vector
 from .parametrization import Parametrization, StepRegressors
 from .trajectories import as_trajectory
 

@@ -373,7 +373,6 @@ def parametrize(
     pi_fixed[known_idx] = pi[known_idx]
     N = np.eye(p)[:, free]
     free_names = [names[k] for k in free]
-    z = pi[free]
 
     reg = LinkRegressor(robot)
     rng = np.random.default_rng(seed)

@@ -128,7 +128,7 @@ def run(case: str = "I", scheme: str = "multiple", *, t_final: float = 20.0, dt:
     shipped arm itself), the control period/RK4 step ``dt``, the horizon ``t_final``,
     the integration ``method``, and the switching settings ``lam``, ``T_min``, ``eps0``.
     """
-    from .simulate import simulate
+    from .simulation import simulate
 
     if case not in CASES:
         raise ConfigurationError(f"case must be one of {CASES}, got {case!r}")

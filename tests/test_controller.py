@@ -6,7 +6,7 @@ import pytest
 import mmac
 import mmac.thesis as th
 from mmac.controller import AdaptiveController, AdaptiveModel, NominalController, project
-from mmac.trajectories import MinimumJerk, SetPoint, Sinusoid, as_trajectory
+from mmac.trajectories import MinimumJerk, SetPoint, as_trajectory
 
 
 @pytest.fixture(scope="module")

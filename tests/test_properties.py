@@ -15,7 +15,7 @@ import pytest
 import mmac
 import mmac.thesis as th
 from mmac.controller import AdaptiveController, AdaptiveModel, NominalController
-from mmac.simulate import simulate
+from mmac.simulation import simulate
 from mmac.trajectories import Sinusoid
 
 ARMS = ["thesis_2link", "ur5", "panda"]

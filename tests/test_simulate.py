@@ -9,7 +9,7 @@ import mmac
 import mmac.thesis as th
 from mmac.controller import AdaptiveController, AdaptiveModel
 from mmac.results import ARRAYS, load_result
-from mmac.simulate import simulate
+from mmac.simulation import simulate
 
 
 @pytest.fixture(scope="module")

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .controller import AdaptiveController, NominalController, _Base
+from .controller import AdaptiveController, _Base
 from .errors import ConfigurationError, MmacError, ParametrizationError, SimulationError, check_vector
 from .results import SimulationResult
 from .robot import Robot
@@ -265,4 +265,4 @@ def _run_rk4(robot, controller, rec, q, dq, steps, dt, fail):
     assert q.shape == (n,)
 
 
-__all__ = ["simulate", "METHODS", "NominalController", "AdaptiveController"]
+__all__ = ["simulate", "METHODS"]
