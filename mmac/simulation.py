@@ -242,7 +242,8 @@ def _run_rk4(robot, controller, rec, q, dq, steps, dt, fail):
         controller.decide(k, t)
         sigma = controller._sigma
         a1, x1, u, s_tilde = F(t, q, dq, x, sigma)
-        controller._u, controller._s_tilde = u, s_tilde
+        # the controller is left as update() would leave it, so a real-time loop can go on
+        controller._u, controller._s_tilde, controller._f = u, s_tilde, x1
         rec.record(t, q, dq, u, sigma, x, s_tilde)
         if not (np.all(np.isfinite(u)) and np.all(np.isfinite(a1)) and np.all(np.isfinite(x1))):
             fail("non-finite torque, acceleration or controller state")

@@ -183,3 +183,16 @@ def test_simulate_argument_errors(robot):
         th.run("IV")
     with pytest.raises(mmac.ConfigurationError, match="scheme"):
         th.run("I", "double")
+
+
+def test_controller_left_in_its_final_state_can_go_on(robot):
+    """After simulate() the controller holds the final state; update() continues from it."""
+    dt = 2e-3
+    ctrl = th.controller("I", "multiple", robot=robot, dt=dt)
+    res = simulate(robot, ctrl, ctrl.trajectory, th.Q0, th.DQ0, t_final=0.6, dt=dt)
+    st = ctrl.state
+    assert st.tick == 300 and st.sigma == res.sigma[-1] == 2
+    np.testing.assert_allclose(st.theta, res.theta[-1])
+    np.testing.assert_allclose(st.J, res.J[-1])
+    tau = ctrl.update(0.6 + dt, res.q[-1], res.dq[-1])
+    assert np.all(np.isfinite(tau)) and ctrl.state.tick == 301
