@@ -7,19 +7,40 @@ each estimate inside the box, and the proofs of Lemma 3.2, Theorem 3.1 and
 Lemma 4.1 rely on D̂ being nonsingular (in fact positive definite) along the
 whole run. This module decides, for a given box, whether that holds.
 
-θ_D direction (exact). D̂(q, θ_D) = D0(q) + Σ_j θ_Dj D_j(q) is affine in θ_D and
-λ_min is concave on symmetric matrices (a minimum of the linear functions
-θ_D ↦ uᵀ D̂ u over unit u), so θ_D ↦ λ_min(D̂(q, θ_D)) is concave and its minimum
-over the box is attained at one of its vertices. For up to ``max_vertices``
-vertices they are enumerated, which is exact in θ_D. For larger boxes Weyl's
-inequality gives a sufficient (conservative) bound,
+θ_D direction. D̂(q, θ_D) = D0(q) + Σ_j θ_Dj D_j(q) is affine in θ_D and λ_min is
+concave on symmetric matrices (a minimum of the linear functions θ_D ↦ uᵀ D̂ u
+over unit u), so θ_D ↦ λ_min(D̂(q, θ_D)) is concave and its minimum over the box
+is attained at one of its vertices. Three ways to use that, c the box centre and
+r its half-widths:
 
-    λ_min(D̂(q, θ_D)) ≥ λ_min(D̂(q, c)) − Σ_j r_j ‖D_j(q)‖₂,
+* ``"vertices"``: enumerate all 2^k vertices (k parameters with lower < upper).
+  Exact in θ_D.
+* ``"weyl"``: Weyl's inequality, λ_min(D̂(q, θ_D)) ≥ λ_min(D̂(q, c)) − Σ_j r_j ‖D_j(q)‖₂.
+  A sufficient (conservative) bound; loose, since it pays every ‖D_j‖ in full.
+* ``"hybrid"``: split the parameters into E (enumerated) and R (the rest). With
+  D̂ = A(θ_E) + B(θ_R), both affine, Weyl on the R part only gives
 
-with c the box centre and r its half-widths.
+      λ_min(D̂(q, θ_D)) ≥ λ_min(A(θ_E) + B(c_R)) − Σ_{j∈R} r_j ‖D_j(q)‖₂,
 
-q direction (sampled, not proven). Both quantities are evaluated on a set of
-joint configurations (a grid for nv ≤ 3 plus uniform random draws over the joint
+  and the first term is concave in θ_E, so its minimum over the E-box is at one of
+  its 2^|E| vertices, which are enumerated. E holds the k parameters with the
+  largest max over the sampled q of r_j ‖D_j(q)‖₂, k as large as ``max_vertices``
+  allows (2^k ≤ max_vertices). Sufficient, never looser than plain Weyl (k = 0),
+  exact when every parameter is enumerated. Enumerating a parameter replaces its
+  full Weyl penalty by its actual effect on the smallest eigenvalue, which for
+  the heavy parameters (the large links' masses and inertias) is most of the
+  difference: on the UR5 the box θ_D* ± (1 % |θ_D*| + 1e-4) has plain-Weyl bound
+  −0.075 but hybrid bound +0.0115 (λ_min of the true D is about 0.0158 at its
+  worst sampled q).
+
+The vertex minima are computed exactly, in batches: a local descent over the
+vertices (each step moves to the vertex minimizing the linearization, which by
+concavity never increases λ_min) gives an incumbent per q, a batched LDLᵀ test
+discards every vertex whose λ_min is above it, and only the few remaining are
+handed to ``eigvalsh``.
+
+q direction (sampled, not proven). The bound is evaluated on a set of joint
+configurations (a grid for nv ≤ 3 plus uniform random draws over the joint
 ranges), then the worst few are refined by a bounded local search. A minimum
 narrower than the sampling could be missed; the result says how many
 configurations were sampled.
@@ -42,9 +63,12 @@ from .parametrization import Parametrization
 
 __all__ = ["InertiaCertificate", "certify_inertia_box"]
 
-_METHODS = ("auto", "vertices", "weyl")
+_METHODS = ("auto", "vertices", "hybrid", "weyl")
 _CHUNK_FLOATS = 1 << 22  # entries of one batch of matrices handed to eigvalsh (32 MB)
 _REFINE_STARTS = 3
+_BRUTE_VERTICES = 64  # up to this many vertices per q, eigvalsh all of them (no screening)
+_SCREEN_TOL = 1e-10  # relative slack of the LDLᵀ screen (rounding is ~1e-15 relative)
+_DESCENT_STEPS = 50
 
 
 @dataclass(frozen=True, eq=False)
@@ -53,30 +77,42 @@ class InertiaCertificate:
 
     Attributes:
         passed: ``min_eigenvalue > margin``.
-        min_eigenvalue: for ``method="vertices"``, the smallest λ_min(D̂(q, θ_D)) over
-            all box vertices and all sampled q (exact in θ_D); for ``method="weyl"``,
-            the smallest Weyl lower bound over the sampled q (conservative in θ_D).
+        min_eigenvalue: the smallest, over the sampled (and refined) q, of: for
+            ``method="vertices"``, λ_min(D̂(q, θ_D)) over all box vertices (exact in θ_D);
+            for ``"hybrid"``, the hybrid lower bound min over the E-vertices of
+            λ_min(D̂(q, θ_E, c_R)) − Σ_{j∈R} r_j ‖D_j(q)‖₂ (conservative in θ_D unless
+            every parameter was enumerated); for ``"weyl"``, the Weyl lower bound
+            λ_min(D̂(q, c)) − Σ_j r_j ‖D_j(q)‖₂ (conservative in θ_D).
         q_worst: (nv,) configuration where ``min_eigenvalue`` was found.
-        theta_D_worst: (m_D,) the minimizing vertex (``"vertices"``) or the box
-            centre (``"weyl"``).
-        method: ``"vertices"`` or ``"weyl"``.
+        theta_D_worst: (m_D,) the box point whose λ_min enters ``min_eigenvalue``:
+            the minimizing vertex (``"vertices"``), the minimizing E-vertex with the
+            other parameters at the box centre (``"hybrid"``), or the box centre
+            (``"weyl"``). Always ``min_eigenvalue = λ_min(D̂(q_worst, theta_D_worst))
+            − weyl_penalty``.
+        method: ``"vertices"``, ``"hybrid"`` or ``"weyl"``.
         n_q_samples: number of configurations sampled (grid plus random; the local
             refinement evaluations are not counted).
         n_grid: how many of those formed a regular grid (0 for nv > 3).
         n_vertices: number of vertices of the box (``2**k``, k the number of
-            parameters with ``lower < upper``); all of them were evaluated for
-            ``"vertices"``, none exhaustively for ``"weyl"``.
+            parameters with ``lower < upper``). ``"vertices"`` evaluates all of them,
+            ``"hybrid"`` the ``2**len(theta_D_enumerated)`` vertices of the enumerated
+            parameters, ``"weyl"`` none.
         margin: the threshold ``min_eigenvalue`` had to exceed.
         attained_min: the smallest λ_min(D̂(q_worst, θ_D)) found at an actual point
-            of the box. Equal to ``min_eigenvalue`` for ``"vertices"``; for ``"weyl"``
-            it is an upper estimate of the true minimum (the truth lies between
-            ``min_eigenvalue`` and ``attained_min``), so ``attained_min <= margin``
-            means the box really violates the requirement at ``q_worst``.
+            of the box. Equal to ``min_eigenvalue`` when the result is exact (not
+            :attr:`conservative`); otherwise an upper estimate of the true minimum
+            (the truth lies between ``min_eigenvalue`` and ``attained_min``), so
+            ``attained_min <= margin`` means the box really violates the
+            requirement at ``q_worst``.
         theta_D_attained: (m_D,) the box point giving ``attained_min``.
         refined: whether the worst samples were refined by local search.
         lower, upper: (m_D,) the box.
         theta_D_names: names of the parameters.
         robot: name of the robot.
+        theta_D_enumerated: names of the parameters whose intervals were enumerated
+            (all non-degenerate ones for ``"vertices"``, none for ``"weyl"``).
+        weyl_penalty: Σ_{j∈R} r_j ‖D_j(q_worst)‖₂ over the parameters that were not
+            enumerated (0 when exact).
     """
 
     passed: bool
@@ -95,30 +131,44 @@ class InertiaCertificate:
     upper: np.ndarray
     theta_D_names: tuple[str, ...]
     robot: str
+    theta_D_enumerated: tuple[str, ...] = ()
+    weyl_penalty: float = 0.0
+
+    @property
+    def n_free(self) -> int:
+        """Number of parameters with ``lower < upper``."""
+        return int(np.sum(self.upper > self.lower))
+
+    @property
+    def n_enumerated_vertices(self) -> int:
+        """Vertices evaluated per configuration: ``2**len(theta_D_enumerated)``."""
+        return 2 ** len(self.theta_D_enumerated)
 
     @property
     def conservative(self) -> bool:
-        """True when ``min_eigenvalue`` is a sufficient bound rather than exact in θ_D."""
-        return self.method == "weyl"
+        """True when ``min_eigenvalue`` is a sufficient bound rather than exact in θ_D
+        (some non-degenerate interval was bounded by Weyl's inequality, not enumerated)."""
+        return len(self.theta_D_enumerated) < self.n_free
 
     @property
     def verdict(self) -> str:
         """``"certified"``, ``"violated"`` (a box point with λ_min ≤ margin was found) or
-        ``"inconclusive"`` (the Weyl bound failed but no violating point was found)."""
+        ``"inconclusive"`` (the conservative bound failed but no violating point was found)."""
         if self.passed:
             return "certified"
         return "violated" if self.attained_min <= self.margin else "inconclusive"
 
     def summary(self) -> str:
         """A one-paragraph report."""
-        fmt = lambda a: "[" + ", ".join(f"{x:.6g}" for x in np.asarray(a)) + "]"  # noqa: E731
-        k = int(np.sum(self.upper > self.lower))
+        fmt = lambda a: "[" + ", ".join(f"{x:.6g}" for x in np.asarray(a)) + "]"
+        k = self.n_free
         head = (
             f"Assumption 3.1 inertia-box check for {self.robot} (m_D = {self.lower.size}, "
             f"{k} non-degenerate interval(s)): {self.verdict.upper()}"
             f" ({'passed' if self.passed else 'failed'}, margin {self.margin:g})."
         )
-        if self.method == "vertices":
+        n_e = len(self.theta_D_enumerated)
+        if not self.conservative:
             body = (
                 f" The minimum of λ_min(D̂(q, θ_D)) is {self.min_eigenvalue:.6g}, at q = {fmt(self.q_worst)} "
                 f"and the vertex θ_D = {fmt(self.theta_D_worst)}. All {self.n_vertices} vertices of the box "
@@ -126,13 +176,26 @@ class InertiaCertificate:
                 "θ_D) and so attains its minimum over the box at a vertex."
             )
         else:
-            body = (
-                f" Weyl's bound λ_min(D̂(q, c)) − Σ_j r_j ‖D_j(q)‖₂ (c the centre, r the half-widths) has "
-                f"minimum {self.min_eigenvalue:.6g}, at q = {fmt(self.q_worst)}. This is a conservative "
-                f"sufficient bound (the box's {self.n_vertices} vertices were not enumerated): the "
-                f"true minimum lies between {self.min_eigenvalue:.6g} and the smallest value found at a "
-                f"point of the box, {self.attained_min:.6g} (at θ_D = {fmt(self.theta_D_attained)})."
+            between = (
+                f" This is a conservative sufficient bound (the box's {self.n_vertices} vertices were not all "
+                f"enumerated): the true minimum lies between {self.min_eigenvalue:.6g} and the smallest value "
+                f"found at a point of the box, {self.attained_min:.6g} (at θ_D = {fmt(self.theta_D_attained)})."
             )
+            if n_e:
+                body = (
+                    f" Hybrid bound: the {n_e} parameter(s) with the largest r_j ‖D_j(q)‖₂ "
+                    f"({', '.join(self.theta_D_enumerated)}) were enumerated over their {self.n_enumerated_vertices} "
+                    f"vertices (exact in them, λ_min being concave in θ_D), the other {k - n_e} bounded by Weyl's "
+                    "inequality around the centre c with half-widths r: min over those vertices of "
+                    "λ_min(D̂(q, θ_E, c_R)) − Σ_{j∈R} r_j ‖D_j(q)‖₂ has minimum "
+                    f"{self.min_eigenvalue:.6g} (Weyl penalty {self.weyl_penalty:.6g}), at q = {fmt(self.q_worst)}."
+                    + between
+                )
+            else:
+                body = (
+                    f" Weyl's bound λ_min(D̂(q, c)) − Σ_j r_j ‖D_j(q)‖₂ (c the centre, r the half-widths) has "
+                    f"minimum {self.min_eigenvalue:.6g}, at q = {fmt(self.q_worst)}." + between
+                )
         grid = f"a {self.n_grid}-point grid plus {self.n_q_samples - self.n_grid} uniform random draws" if self.n_grid else "uniform random draws"
         tail = (
             f" The configuration q is sampled, not proven: {self.n_q_samples} configurations over the joint "
@@ -148,7 +211,8 @@ class InertiaCertificate:
     def __repr__(self) -> str:
         return (
             f"InertiaCertificate(passed={self.passed}, min_eigenvalue={self.min_eigenvalue:.6g}, "
-            f"method={self.method!r}, n_q_samples={self.n_q_samples}, n_vertices={self.n_vertices})"
+            f"method={self.method!r}, n_q_samples={self.n_q_samples}, n_vertices={self.n_vertices}, "
+            f"n_enumerated={len(self.theta_D_enumerated)})"
         )
 
 
@@ -177,29 +241,128 @@ def _chunks(n: int, per_item: int):
         yield slice(s, min(n, s + step))
 
 
-def _vertex_lambdas(D0: np.ndarray, Dj: np.ndarray, V: np.ndarray) -> np.ndarray:
-    """λ_min(D̂(q_i, V_v)) for all q_i × vertices V_v: (n, n_vert)."""
-    n, nv = D0.shape[0], D0.shape[-1]
-    out = np.empty((n, V.shape[0]))
-    for sl in _chunks(n, V.shape[0] * nv * nv):
-        Dh = D0[sl, None] + np.einsum("vj,qjab->qvab", V, Dj[sl], optimize=True)
+def _signs(k: int) -> np.ndarray:
+    """(2^k, k) sign vectors; row v has s_i = +1 where bit i of v is set."""
+    bits = (np.arange(2**k)[:, None] >> np.arange(k)[None, :]) & 1
+    return 2.0 * bits - 1.0
+
+
+def _vertex_index(s: np.ndarray) -> np.ndarray:
+    """Row index in :func:`_signs` of each sign vector (last axis)."""
+    return ((s > 0).astype(np.int64) << np.arange(s.shape[-1])).sum(axis=-1)
+
+
+def _norms(Dj: np.ndarray) -> np.ndarray:
+    """‖D_j(q_i)‖₂ (symmetric D_j): shape Dj.shape[:-2]."""
+    out = np.zeros(Dj.shape[:-2])
+    if out.size:
+        flat, res = Dj.reshape(-1, *Dj.shape[-2:]), out.reshape(-1)
+        for sl in _chunks(flat.shape[0], Dj.shape[-1] ** 2):
+            ev = np.linalg.eigvalsh(flat[sl])
+            res[sl] = np.maximum(np.abs(ev[:, 0]), np.abs(ev[:, -1]))
+    return out
+
+
+def _vertex_lambdas(Dc: np.ndarray, rD: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """λ_min(Dc_i + Σ_j S_vj rD_ij) for all q_i × sign rows S_v: (n, n_vert)."""
+    n, nv = Dc.shape[0], Dc.shape[-1]
+    out = np.empty((n, S.shape[0]))
+    for sl in _chunks(n, S.shape[0] * nv * nv):
+        Dh = Dc[sl, None] + np.einsum("vj,qjab->qvab", S, rD[sl], optimize=True)
         out[sl] = np.linalg.eigvalsh(Dh)[..., 0]
     return out
 
 
-def _weyl_bounds(D0: np.ndarray, Dj: np.ndarray, c: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """λ_min(D̂(q_i, c)) − Σ_j r_j ‖D_j(q_i)‖₂ for each q_i: (n,)."""
-    n, m, nv = Dj.shape[0], Dj.shape[1], D0.shape[-1]
-    out = np.empty(n)
-    for sl in _chunks(n, (m + 1) * nv * nv):
-        lam_c = np.linalg.eigvalsh(D0[sl] + np.einsum("j,qjab->qab", c, Dj[sl]))[:, 0]
-        if m:
-            ev = np.linalg.eigvalsh(Dj[sl])
-            norms = np.maximum(np.abs(ev[..., 0]), np.abs(ev[..., -1]))
-            out[sl] = lam_c - norms @ r
-        else:
-            out[sl] = lam_c
-    return out
+def _descend(Dc: np.ndarray, rD: np.ndarray, s: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Local descent of λ_min(Dc_i + Σ_j s_j rD_ij) over sign vectors s ∈ {±1}^k, per q_i.
+
+    From s (default: the centre, s = 0) it moves to the vertex minimizing the
+    linearization uᵀ(Dc + Σ s_j rD_j)u, u the current lowest eigenvector. By concavity
+    λ_min(new) ≤ λ_min(old) + (linear decrease) ≤ λ_min(old): it never goes up, and
+    stops at a vertex no worse than any of its neighbours along the supergradient.
+    Returns (s, λ_min at s): shapes (n, k), (n,).
+    """
+    n, k = rD.shape[:2]
+    s = np.zeros((n, k)) if s is None else np.array(s, dtype=float)
+    best_s, best = np.ones((n, k)), np.full(n, np.inf)
+    for _ in range(_DESCENT_STEPS):
+        w, U = np.linalg.eigh(Dc + np.einsum("qj,qjab->qab", s, rD))
+        vertex = np.all(s != 0, axis=1)
+        better = vertex & (w[:, 0] < best)
+        best[better], best_s[better] = w[better, 0], s[better]
+        u = U[..., 0]
+        g = np.einsum("qa,qjab,qb->qj", u, rD, u)
+        s_new = np.where(g > 0, -1.0, np.where(g < 0, 1.0, np.where(s == 0, 1.0, s)))
+        if np.array_equal(s_new, s):
+            break
+        s = s_new
+    else:
+        w = np.linalg.eigvalsh(Dc + np.einsum("qj,qjab->qab", s, rD))
+        better = w[:, 0] < best
+        best[better], best_s[better] = w[better, 0], s[better]
+    return best_s, best
+
+
+def _pd_packed(X: np.ndarray, nv: int) -> np.ndarray:
+    """Positive definiteness of symmetric matrices stored as their upper triangles.
+
+    X: (nv(nv+1)/2, ...) rows in ``np.triu_indices(nv)`` order, destroyed. LDLᵀ
+    elimination without pivoting, vectorized over the trailing axes; a matrix is PD
+    iff every pivot is positive (backward stable like Cholesky).
+    """
+    pos = np.zeros((nv, nv), dtype=int)
+    pos[np.triu_indices(nv)] = np.arange(nv * (nv + 1) // 2)
+    ok = X[pos[0, 0]] > 0
+    with np.errstate(all="ignore"):
+        for k in range(nv - 1):
+            inv = 1.0 / np.where(ok, X[pos[k, k]], 1.0)
+            rows = X[pos[k, k + 1 :]]
+            ii, jj = np.triu_indices(nv - k - 1)
+            X[pos[k + 1 + ii, k + 1 + jj]] -= (rows * inv)[ii] * rows[jj]
+            ok &= X[pos[k + 1, k + 1]] > 0
+    return ok
+
+
+def _enumerate(Dc: np.ndarray, rD: np.ndarray, scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Exact min over s ∈ {±1}^k of λ_min(Dc_i + Σ_j s_j rD_ij) and its vertex index, per q_i.
+
+    ``scale`` (n,) bounds ‖Dc_i + Σ_j s_j rD_ij‖ (it sets the screening slack). Up to
+    ``_BRUTE_VERTICES`` vertices, all are handed to eigvalsh. Beyond, :func:`_descend`
+    gives an incumbent t_i, a batched LDLᵀ test of Dc_i + Σ s_j rD_ij − (t_i + δ_i) I
+    discards every vertex whose λ_min exceeds it, and only the rest go to eigvalsh:
+    the same minimum, usually at a fraction of the cost.
+    """
+    n, k, nv = rD.shape[0], rD.shape[1], Dc.shape[-1]
+    if k == 0:
+        return np.linalg.eigvalsh(Dc)[:, 0], np.zeros(n, dtype=np.int64)
+    S = _signs(k)
+    if S.shape[0] <= _BRUTE_VERTICES:
+        lam = _vertex_lambdas(Dc, rD, S)
+        return lam.min(axis=1), lam.argmin(axis=1)
+    s, best = _descend(Dc, rD)
+    arg = _vertex_index(s)
+    iu = np.triu_indices(nv)
+    n_up = iu[0].size
+    thr = best + _SCREEN_TOL * scale
+    base = (Dc - thr[:, None, None] * np.eye(nv))[:, iu[0], iu[1]]  # (n, n_up)
+    rDp = rD[:, :, iu[0], iu[1]]  # (n, k, n_up)
+    for sl in _chunks(n, S.shape[0] * n_up * 3):
+        X = np.matmul(np.transpose(rDp[sl], (2, 0, 1)), S.T)  # (n_up, nq, n_vert)
+        X += base[sl].T[:, :, None]
+        qi, vi = np.nonzero(~_pd_packed(X, nv))
+        del X
+        if not qi.size:
+            continue
+        qi = qi + sl.start
+        lam = np.empty(qi.size)
+        for sub in _chunks(qi.size, nv * nv):
+            lam[sub] = np.linalg.eigvalsh(Dc[qi[sub]] + np.einsum("pj,pjab->pab", S[vi[sub]], rD[qi[sub]]))[:, 0]
+        order = np.lexsort((lam, qi))  # by q, then λ: the first of each q is its minimum
+        first = order[np.r_[True, qi[order][1:] != qi[order][:-1]]]
+        better = lam[first] < best[qi[first]]
+        best[qi[first][better]] = lam[first][better]
+        arg[qi[first][better]] = vi[first][better]
+    return best, arg
 
 
 def _q_samples(par: Parametrization, samples: int, rng: np.random.Generator) -> tuple[np.ndarray, int]:
@@ -276,28 +439,49 @@ def certify_inertia_box(
     of (3.36) to keep D̂(q, θ_D) nonsingular; Lemma 3.2, Theorem 3.1 and Lemma 4.1 rest on
     it. Since D̂ is affine in θ_D and λ_min is concave on symmetric matrices,
     θ_D ↦ λ_min(D̂(q, θ_D)) is concave, and its minimum over the box is attained at a
-    vertex. Hence:
+    vertex. With c the box centre and r the half-widths:
 
     * ``method="vertices"`` enumerates all 2^k vertices (k = number of parameters with
       ``lower < upper``): exact in θ_D.
-    * ``method="weyl"`` uses Weyl's inequality,
-      ``λ_min(D̂(q, θ_D)) ≥ λ_min(D̂(q, c)) − Σ_j r_j ‖D_j(q)‖₂`` with c the box centre
-      and r the half-widths: a sufficient, conservative bound, for boxes with too many
-      vertices.
-    * ``method="auto"`` enumerates vertices when ``2^k ≤ max_vertices``, else uses Weyl.
+    * ``method="hybrid"`` enumerates the 2^|E| vertices of a subset E of the parameters
+      and bounds the rest R by Weyl's inequality:
+      ``λ_min(D̂(q, θ_D)) ≥ min over E-vertices of λ_min(D̂(q, θ_E, c_R)) − Σ_{j∈R} r_j ‖D_j(q)‖₂``.
+      E is the ``floor(log2(max_vertices))`` parameters (all, if fewer) with the largest
+      max over the sampled q of r_j ‖D_j(q)‖₂. A sufficient bound, exact when E holds
+      every non-degenerate parameter, and never below plain Weyl at the same q.
+    * ``method="weyl"`` is plain Weyl,
+      ``λ_min(D̂(q, θ_D)) ≥ λ_min(D̂(q, c)) − Σ_j r_j ‖D_j(q)‖₂``: a sufficient,
+      conservative bound (the hybrid with E empty).
+    * ``method="auto"`` enumerates all vertices when ``2^k ≤ max_vertices``, else uses
+      the hybrid.
+
+    When the bound is conservative and fails, ``attained_min`` (λ_min at actual box
+    points at ``q_worst``: the minimizing E-vertex with R at the centre, first-order worst
+    R corners, a local vertex descent from there, random R corners) tells a real
+    violation (``verdict == "violated"``) from an inconclusive bound.
 
     In q the check is sampled, not proven: a grid over the joint ranges
     ``par.robot.lower``–``par.robot.upper`` (for nv ≤ 3, at most ``samples`` points)
     plus ``samples`` uniform random configurations, the worst few then refined by a
     bounded local search (``refine``).
 
+    Cost: the enumeration is exact but screened (a vertex descent gives an incumbent
+    per q, a batched LDLᵀ test discards the vertices above it, eigvalsh runs on the
+    rest), roughly 0.3–0.5 µs per q and vertex for nv = 6–7, about 5× less than
+    eigvalsh on every vertex. Measured with the default ``max_vertices = 4096``
+    (12 parameters enumerated): UR5 (nv = 6, m_D = 34) about 2.5 s with the default
+    2000 samples and 1 s with ``samples=500``; Panda (nv = 7, m_D = 39) about 3.5 s
+    and 1.4 s. Lower ``samples`` or ``max_vertices`` for a quicker, coarser check.
+
     Args:
         par: the parametrization whose D̂(q, θ_D) = D0(q) + Σ_j θ_Dj D_j(q) is checked.
         lower, upper: (m_D,) bounds of the box, in the order of ``par.theta_D_names``.
         samples: number of random configurations (and the grid budget for nv ≤ 3).
-        seed: seed of the random configurations.
-        method: ``"auto"``, ``"vertices"`` or ``"weyl"``.
-        max_vertices: the most vertices ``"auto"`` (and ``"vertices"``) will enumerate.
+        seed: seed of the random configurations (and of the random box points tried
+            for ``attained_min``).
+        method: ``"auto"``, ``"vertices"``, ``"hybrid"`` or ``"weyl"``.
+        max_vertices: the most vertices per configuration ``"auto"``, ``"vertices"`` and
+            ``"hybrid"`` will enumerate.
         margin: the box passes when the minimum (or bound) exceeds ``margin``.
         refine: locally refine the worst sampled configurations.
 
@@ -337,11 +521,11 @@ def certify_inertia_box(
     k = free.size
     n_vertices = 2**k
     if method == "auto":
-        method = "vertices" if n_vertices <= max_vertices else "weyl"
+        method = "vertices" if n_vertices <= max_vertices else "hybrid"
     elif method == "vertices" and n_vertices > max_vertices:
         raise ConfigurationError(
             f"the box has 2^{k} = {n_vertices} vertices, more than max_vertices = {max_vertices}: "
-            "use method='weyl' (a conservative bound) or raise max_vertices"
+            "use method='hybrid' or 'weyl' (conservative bounds) or raise max_vertices"
         )
 
     robot = par.robot
@@ -354,61 +538,80 @@ def certify_inertia_box(
     centre = 0.5 * (lower + upper)
     radius = 0.5 * (upper - lower)
 
-    def lam_min(q, theta):
-        return float(np.linalg.eigvalsh(par.D_hat(q, theta))[0])
-
+    # ---- split the non-degenerate parameters into E (enumerated) and R (Weyl)
+    norms = _norms(Dj[:, free])  # (n_q, k)
     if method == "vertices":
-        bits = (np.arange(n_vertices)[:, None] >> np.arange(k)[None, :]) & 1
-        V = np.tile(lower, (n_vertices, 1))
-        V[:, free] = lower[free] + bits * (upper - lower)[free]
-        lam = _vertex_lambdas(D0, Dj, V)  # (n_q, n_vert)
-        per_q = lam.min(axis=1)
-        i = int(np.argmin(per_q))
-        q_best, v_best, f_best = Q[i].copy(), V[int(np.argmin(lam[i]))].copy(), float(per_q[i])
-        if refine:
-            starts = _distinct_worst(Q, per_q, _REFINE_STARTS, h)
-            # the vertices that are worst somewhere among the starts' neighbourhoods
-            rows = np.argsort(per_q, kind="stable")[:50]
-            cand = np.unique(np.argsort(lam[rows], axis=1)[:, :4])
-            Vc = V[cand]
-
-            def f(q):
-                a, b = par.D_hat_terms(q)
-                return float(_vertex_lambdas(a[None], b[None], Vc).min())
-
-            q_ref, _ = _refine(f, starts, lo, hi, h)
-            a, b = _terms(par, q_ref[None])
-            lam_ref = _vertex_lambdas(a, b, V)[0]
-            if lam_ref.min() < f_best:
-                q_best, v_best, f_best = q_ref, V[int(np.argmin(lam_ref))].copy(), float(lam_ref.min())
-        f_best = min(f_best, lam_min(q_best, v_best))  # the reported value is attained exactly
-        theta_worst, attained, theta_att = v_best, f_best, v_best
+        n_e = k
+    elif method == "weyl":
+        n_e = 0
     else:
-        bound = _weyl_bounds(D0, Dj, centre, radius)
-        i = int(np.argmin(bound))
-        q_best, f_best = Q[i].copy(), float(bound[i])
-        if refine:
-            starts = _distinct_worst(Q, bound, _REFINE_STARTS, h)
+        n_e = min(k, int(max_vertices).bit_length() - 1)
+    weight = (norms * radius[free]).max(axis=0)
+    in_E = np.zeros(k, bool)
+    in_E[np.argsort(-weight, kind="stable")[:n_e]] = True
+    E, R = free[in_E], free[~in_E]  # both in increasing parameter order
+    rE, rR = radius[E], radius[R]
 
-            def f(q):
-                a, b = _terms(par, q[None])
-                return float(_weyl_bounds(a, b, centre, radius)[0])
+    def parts(D0_, Dj_, norms_):
+        """D̂ at the centre, r_j D_j for j ∈ E and the Weyl penalty Σ_{j∈R} r_j ‖D_j‖₂, per q."""
+        Dc = D0_ + np.einsum("j,qjab->qab", centre, Dj_)
+        return Dc, Dj_[:, E] * rE[:, None, None], norms_[:, ~in_E] @ rR
 
-            q_ref, f_ref = _refine(f, starts, lo, hi, h)
-            if f_ref < f_best:
-                q_best, f_best = q_ref, f_ref
-        theta_worst = centre
-        # points of the box at q_best: the centre, the first-order worst vertex, random vertices
-        a, b = _terms(par, q_best[None])
-        Dc = a[0] + np.einsum("j,jab->ab", centre, b[0])
-        _, U = np.linalg.eigh(Dc)
+    def bound_at(D0_, Dj_, norms_):
+        Dc, rD, pen = parts(D0_, Dj_, norms_)
+        scale = _norms(Dc) + norms_[:, in_E] @ rE  # ≥ ‖D̂(q, θ_E, c_R)‖₂ over the E-box
+        lam, arg = _enumerate(Dc, rD, scale)
+        return lam - pen, arg, pen
+
+    bound, arg, pen = bound_at(D0, Dj, norms)
+    i = int(np.argmin(bound))
+    q_best, f_best, v_best, pen_best = Q[i].copy(), float(bound[i]), int(arg[i]), float(pen[i])
+    S = _signs(n_e)
+    if refine:
+        starts = _distinct_worst(Q, bound, _REFINE_STARTS, h)
+        # the E-vertices that are worst at the worst samples
+        rows = np.argsort(bound, kind="stable")[:50]
+        Sc = S[np.unique(arg[rows])]
+
+        def f(q):
+            a, b = _terms(par, q[None])
+            Dc, rD, pen_q = parts(a, b, _norms(b[:, free]))
+            return float(_vertex_lambdas(Dc, rD, Sc).min() - pen_q[0])
+
+        q_ref, _ = _refine(f, starts, lo, hi, h)
+        a, b = _terms(par, q_ref[None])
+        b_ref, arg_ref, pen_ref = bound_at(a, b, _norms(b[:, free]))
+        if b_ref[0] < f_best:
+            q_best, f_best, v_best, pen_best = q_ref, float(b_ref[0]), int(arg_ref[0]), float(pen_ref[0])
+
+    theta_worst = centre.copy()
+    theta_worst[E] = np.where(S[v_best] > 0, upper[E], lower[E])
+    a, b = _terms(par, q_best[None])
+
+    def lam_at(thetas):
+        return np.linalg.eigvalsh(a[0] + np.einsum("vj,jab->vab", thetas, b[0]))[:, 0]
+
+    if R.size == 0:  # exact: the reported value is attained at theta_worst
+        f_best = min(f_best, float(lam_at(theta_worst[None])[0]))
+        attained, theta_att = f_best, theta_worst
+    else:
+        # box points at q_best: theta_worst (E-vertex, R at the centre), its first-order worst
+        # R corner, a vertex descent over all free parameters from there, random R corners
+        _, U = np.linalg.eigh(a[0] + np.einsum("j,jab->ab", theta_worst, b[0]))
         u = U[:, 0]
-        slope = np.einsum("a,jab,b->j", u, b[0], u)
-        greedy = centre - radius * np.sign(slope)
-        n_rand = int(min(max_vertices, n_vertices))
-        signs = rng.choice([-1.0, 1.0], size=(n_rand, m))
-        cand = np.vstack([centre, greedy, centre + signs * radius])
-        lam_c = _vertex_lambdas(a, b, cand)[0]
+        slope = np.einsum("a,jab,b->j", u, b[0][R], u)
+        corner = theta_worst.copy()
+        corner[R] = np.where(slope > 0, lower[R], upper[R])
+        s0 = np.where(corner[free] > centre[free], 1.0, -1.0)
+        Dc0 = a[0] + np.einsum("j,jab->ab", centre, b[0])
+        s_desc, _ = _descend(Dc0[None], (b[0][free] * radius[free][:, None, None])[None], s0[None])
+        descended = centre.copy()
+        descended[free] = np.where(s_desc[0] > 0, upper[free], lower[free])
+        n_rand = int(min(max_vertices, 2**R.size))
+        rand = np.tile(theta_worst, (n_rand, 1))
+        rand[:, R] = np.where(rng.random((n_rand, R.size)) < 0.5, lower[R], upper[R])
+        cand = np.vstack([theta_worst, corner, descended, rand])
+        lam_c = lam_at(cand)
         j = int(np.argmin(lam_c))
         attained, theta_att = float(lam_c[j]), cand[j]
 
@@ -429,4 +632,6 @@ def certify_inertia_box(
         upper=_frozen(upper),
         theta_D_names=names,
         robot=robot.name,
+        theta_D_enumerated=tuple(names[j] for j in E),
+        weyl_penalty=float(pen_best),
     )

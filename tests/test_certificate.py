@@ -1,4 +1,4 @@
-"""Assumption 3.1 box check (mmac.certificate): exact vertex enumeration, Weyl bound, errors."""
+"""Assumption 3.1 box check (mmac.certificate): exact vertex enumeration, hybrid and Weyl bounds, errors."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import pytest
 import mmac
 import mmac.thesis
 from mmac import ConfigurationError, ShapeError
+from mmac import certificate as cert_mod
 from mmac.certificate import InertiaCertificate, certify_inertia_box
 
 LOWER = np.array([0.28, 0.0125, 0.0085])  # bounds (3.51)
@@ -148,20 +149,149 @@ def test_margin(par, thesis_cert):
     assert not certify_inertia_box(par, LOWER, UPPER, margin=2 * lam).passed
 
 
-def test_ur5_auto_uses_weyl(ur5):
+def ur5_box(th, rel, ab):
+    d = rel * np.abs(th) + ab
+    return th - d, th + d
+
+
+def check_hybrid_identity(par, cert):
+    """min_eigenvalue = λ_min(D̂(q_worst, θ_worst)) − Σ_{j∈R} r_j ‖D_j(q_worst)‖₂, θ_worst an E-vertex with R at the centre."""
+    names = list(par.theta_D_names)
+    E = np.array([names.index(n) for n in cert.theta_D_enumerated], dtype=int)
+    R = np.setdiff1d(np.flatnonzero(cert.upper > cert.lower), E)
+    centre, radius = 0.5 * (cert.lower + cert.upper), 0.5 * (cert.upper - cert.lower)
+    assert is_vertex(cert.theta_D_worst[E], cert.lower[E], cert.upper[E])
+    np.testing.assert_allclose(cert.theta_D_worst[R], centre[R], rtol=0, atol=1e-15)
+    _, Dj = par.D_hat_terms(cert.q_worst)
+    Dj = 0.5 * (Dj + np.swapaxes(Dj, -1, -2))
+    pen = sum(radius[j] * np.abs(np.linalg.eigvalsh(Dj[j])).max() for j in R)
+    assert cert.weyl_penalty == pytest.approx(pen, rel=1e-9, abs=1e-15)
+    lam = lam_min(par, cert.q_worst, cert.theta_D_worst)
+    assert cert.min_eigenvalue == pytest.approx(lam - cert.weyl_penalty, rel=1e-9, abs=1e-13)
+    # attained_min is λ_min at a reported box point, never below the bound
+    assert np.all(cert.theta_D_attained >= cert.lower) and np.all(cert.theta_D_attained <= cert.upper)
+    assert lam_min(par, cert.q_worst, cert.theta_D_attained) == pytest.approx(cert.attained_min, rel=1e-9, abs=1e-14)
+    assert cert.min_eigenvalue <= cert.attained_min <= lam + 1e-14
+
+
+@pytest.mark.parametrize(
+    "max_vertices, enumerated, verdict",
+    [(2, ("theta_D1",), "inconclusive"), (4, ("theta_D1", "theta_D2"), "certified"), (7, ("theta_D1", "theta_D2"), "certified")],
+)
+def test_hybrid_between_weyl_and_exact_on_thesis_box(par, thesis_cert, max_vertices, enumerated, verdict):
+    """r_j ‖D_j‖₂ = 0.135, 0.023, 0.0048 (‖D_1‖ = 1, ‖D_2‖ = 1.618, ‖D_3‖ = (1+√2)|cos q2|): E is taken in that order."""
+    hyb = certify_inertia_box(par, LOWER, UPPER, method="hybrid", max_vertices=max_vertices)
+    assert hyb.method == "hybrid" and hyb.conservative
+    assert hyb.theta_D_enumerated == enumerated and hyb.n_enumerated_vertices == 2 ** len(enumerated)
+    assert hyb.n_vertices == 8 and hyb.verdict == verdict
+    weyl = certify_inertia_box(par, LOWER, UPPER, method="weyl")
+    assert weyl.min_eigenvalue < hyb.min_eigenvalue <= thesis_cert.min_eigenvalue
+    check_hybrid_identity(par, hyb)
+    assert hyb.attained_min >= thesis_cert.min_eigenvalue - 1e-12
+    # on one and the same sample set (no refinement) the ordering holds sample by sample
+    kw = {"samples": 200, "seed": 2, "refine": False}
+    raw = [
+        certify_inertia_box(par, LOWER, UPPER, method=m, max_vertices=max_vertices, **kw).min_eigenvalue
+        for m in ("weyl", "hybrid")
+    ] + [certify_inertia_box(par, LOWER, UPPER, method="vertices", **kw).min_eigenvalue]
+    assert raw[0] <= raw[1] + 1e-12 and raw[1] <= raw[2] + 1e-12
+    summary = hyb.summary()
+    assert "Hybrid bound" in summary and "conservative" in summary and ", ".join(enumerated) in summary
+
+
+def test_hybrid_all_enumerated_is_exact(par, thesis_cert):
+    hyb = certify_inertia_box(par, LOWER, UPPER, method="hybrid", max_vertices=8)
+    assert hyb.method == "hybrid" and not hyb.conservative
+    assert hyb.theta_D_enumerated == ("theta_D1", "theta_D2", "theta_D3") == thesis_cert.theta_D_enumerated
+    assert hyb.min_eigenvalue == pytest.approx(thesis_cert.min_eigenvalue, rel=1e-12)
+    np.testing.assert_array_equal(hyb.theta_D_worst, thesis_cert.theta_D_worst)
+    np.testing.assert_allclose(hyb.q_worst, thesis_cert.q_worst, rtol=0, atol=1e-12)
+    assert hyb.attained_min == hyb.min_eigenvalue and hyb.weyl_penalty == 0
+    assert "exact in θ_D" in hyb.summary() and "conservative" not in hyb.summary()
+
+
+def test_hybrid_without_enumeration_is_weyl(par):
+    weyl = certify_inertia_box(par, LOWER, UPPER, method="weyl", samples=300)
+    hyb = certify_inertia_box(par, LOWER, UPPER, method="hybrid", max_vertices=1, samples=300)
+    assert weyl.theta_D_enumerated == hyb.theta_D_enumerated == ()
+    assert hyb.min_eigenvalue == pytest.approx(weyl.min_eigenvalue, rel=1e-12)
+    assert weyl.weyl_penalty == pytest.approx(0.135 + 0.01425 * (1 + 5**0.5) / 2 + 0.002 * (1 + 2**0.5), rel=1e-9)
+    assert "Weyl's bound" in weyl.summary()
+
+
+def test_hybrid_finds_violation(par):
+    """The singular box of test_singular_box_fails_and_reports_where, with only 1 or 2 parameters enumerated."""
+    th1, th3 = 0.28, 0.0125
+    th2_sing = 0.5 * (th1 - np.sqrt(th1**2 - 4 * th3**2))
+    lower = np.array([0.28, 0.5 * th2_sing, 0.0085])
+    exact = certify_inertia_box(par, lower, UPPER)
+    for mv in (2, 4):
+        hyb = certify_inertia_box(par, lower, UPPER, method="hybrid", max_vertices=mv)
+        assert hyb.verdict == "violated" and hyb.conservative
+        assert hyb.min_eigenvalue <= exact.min_eigenvalue <= hyb.attained_min < 0
+        assert lam_min(par, hyb.q_worst, hyb.theta_D_attained) < 0
+
+
+def test_ur5_auto_uses_hybrid(ur5):
     th = ur5.theta_D
-    d = 0.01 * np.abs(th) + 1e-4
-    cert = certify_inertia_box(ur5, th - d, th + d, samples=500)
+    lower, upper = ur5_box(th, 0.01, 1e-4)
+    cert = certify_inertia_box(ur5, lower, upper, samples=500)
     assert ur5.m_D > 12
-    assert cert.method == "weyl"
-    assert cert.n_vertices == 2**ur5.m_D
+    assert cert.method == "hybrid" and cert.conservative
+    assert cert.n_vertices == 2**ur5.m_D and cert.n_enumerated_vertices == 4096
+    assert len(cert.theta_D_enumerated) == 12 and set(cert.theta_D_enumerated) <= set(ur5.theta_D_names)
+    order = [ur5.theta_D_names.index(n) for n in cert.theta_D_enumerated]
+    assert order == sorted(order)
     assert np.isfinite(cert.min_eigenvalue) and np.isfinite(cert.attained_min)
     assert cert.q_worst.shape == (ur5.nv,) and cert.theta_D_worst.shape == (ur5.m_D,)
-    np.testing.assert_allclose(cert.theta_D_worst, th)
-    assert cert.min_eigenvalue <= cert.attained_min
+    check_hybrid_identity(ur5, cert)
     assert cert.attained_min > 0  # the true inertia is positive definite nearby
     assert cert.n_q_samples == 500 and cert.n_grid == 0
     assert "q is sampled, not proven" in str(cert)
+    # plain Weyl pays every ‖D_j‖ in full and cannot certify this box (measured −0.075); the hybrid does (0.0115)
+    weyl = certify_inertia_box(ur5, lower, upper, samples=500, method="weyl")
+    np.testing.assert_allclose(weyl.theta_D_worst, th)
+    assert weyl.verdict == "inconclusive" and weyl.min_eigenvalue < -0.05
+    assert cert.verdict == "certified" and cert.min_eigenvalue > 0.005
+
+
+def test_ur5_small_box_hybrid_certifies_weyl_does_not(ur5):
+    """±0.5 % + 1e-5: hybrid bound 0.0150 (λ_min(D) ≈ 0.0158 at its worst q), Weyl −0.028 (measured, 2000 samples)."""
+    lower, upper = ur5_box(ur5.theta_D, 0.005, 1e-5)
+    hyb = certify_inertia_box(ur5, lower, upper, samples=300)
+    weyl = certify_inertia_box(ur5, lower, upper, samples=300, method="weyl")
+    assert hyb.method == "hybrid" and hyb.verdict == "certified" and hyb.min_eigenvalue > 0.01
+    assert weyl.verdict == "inconclusive" and weyl.min_eigenvalue < 0 < weyl.attained_min
+    assert hyb.min_eigenvalue <= hyb.attained_min
+    assert "CERTIFIED" in str(hyb) and "Hybrid bound" in str(hyb)
+
+
+@pytest.mark.parametrize("rel", [0.01, 0.3])
+def test_screened_enumeration_matches_brute_force(ur5, rel):
+    """The LDLᵀ-screened vertex minimum equals eigvalsh on all 2^12 vertices (also for a wide box)."""
+    rng = np.random.default_rng(7)
+    Q = rng.uniform(ur5.robot.lower, ur5.robot.upper, size=(12, ur5.nv))
+    D0, Dj = cert_mod._terms(ur5, Q)
+    th = ur5.theta_D
+    r = rel * np.abs(th) + 1e-4
+    E = np.sort(rng.choice(ur5.m_D, 12, replace=False))
+    Dc = D0 + np.einsum("j,qjab->qab", th, Dj)
+    rD = Dj[:, E] * r[E][:, None, None]
+    scale = cert_mod._norms(Dc) + cert_mod._norms(Dj[:, E]) @ r[E]
+    lam, arg = cert_mod._enumerate(Dc, rD, scale)
+    full = cert_mod._vertex_lambdas(Dc, rD, cert_mod._signs(12))
+    np.testing.assert_allclose(lam, full.min(axis=1), rtol=0, atol=1e-14)
+    np.testing.assert_allclose(full[np.arange(Q.shape[0]), arg], full.min(axis=1), rtol=0, atol=1e-14)
+
+
+def test_pd_packed_matches_eigenvalues():
+    rng = np.random.default_rng(5)
+    for nv in (1, 2, 6, 7):
+        A = rng.standard_normal((400, nv, nv))
+        A = A @ np.swapaxes(A, 1, 2) - rng.uniform(0, 2, (400, 1, 1)) * np.eye(nv)
+        iu = np.triu_indices(nv)
+        ok = cert_mod._pd_packed(np.ascontiguousarray(A[:, iu[0], iu[1]].T), nv)
+        np.testing.assert_array_equal(ok, np.linalg.eigvalsh(A)[:, 0] > 0)
 
 
 def test_degenerate_box_is_a_point(ur5):
@@ -223,5 +353,8 @@ def test_option_errors(par, ur5):
     th = ur5.theta_D
     with pytest.raises(ConfigurationError, match="max_vertices"):
         certify_inertia_box(ur5, th - 1e-3, th + 1e-3, method="vertices")
-    # auto switches to Weyl when max_vertices is exceeded
-    assert certify_inertia_box(par, LOWER, UPPER, max_vertices=4, samples=50).method == "weyl"
+    with pytest.raises(ConfigurationError, match="hybrid"):
+        certify_inertia_box(par, LOWER, UPPER, method="vertices", max_vertices=4)
+    # auto switches to the hybrid (2 of the 3 parameters enumerated) when max_vertices is exceeded
+    cert = certify_inertia_box(par, LOWER, UPPER, max_vertices=4, samples=50)
+    assert cert.method == "hybrid" and cert.theta_D_enumerated == ("theta_D1", "theta_D2")
