@@ -231,8 +231,10 @@ class Robot:
         link = self.link_names[-1] if link is None else link
         if link not in self.link_names:
             raise URDFError(f"no moving link '{link}'; links are {self.link_names}", link=link)
-        if not (np.isfinite(mass) and mass > 0):
-            raise URDFError(f"payload mass must be positive and finite, got {mass}", link=link)
+        if not (np.isfinite(mass) and mass >= 0):
+            raise URDFError(f"payload mass must be non-negative and finite, got {mass}", link=link)
+        if mass == 0:
+            return self.with_parameters(self.dynamic_parameters())
         com = check_vector(com, 3, "payload com")
         inertia = np.zeros((3, 3)) if inertia is None else np.asarray(inertia, float).reshape(3, 3)
         k = self.link_names.index(link)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import mmac
@@ -315,12 +316,17 @@ def test_with_parameters_rejects_unphysical_bodies(tmp_path):
         robot.with_parameters(pi)
 
 
-@pytest.mark.parametrize("mass", [0.0, -1.0, float("nan"), float("inf")])
+@pytest.mark.parametrize("mass", [-1.0, float("nan"), float("inf")])
 def test_with_payload_rejects_bad_mass(tmp_path, mass):
     robot = mmac.load_robot(write(tmp_path, arm()))
     with pytest.raises(mmac.URDFError) as info:
         robot.with_payload(mass)
     assert info.value.link == "link2"  # the default payload link: the last one
+
+
+def test_with_zero_payload_is_an_unchanged_copy(tmp_path):
+    robot = mmac.load_robot(write(tmp_path, arm()))
+    np.testing.assert_array_equal(robot.with_payload(0.0).dynamic_parameters(), robot.dynamic_parameters())
 
 
 def test_with_payload_unknown_link(tmp_path):
