@@ -151,3 +151,27 @@ def test_tracking_error_goes_to_zero_thesis_arm():
     err = np.abs(res.e).max(axis=1)
     early, late = err[res.t < 2.0].max(), err[res.t > 28.0].max()
     assert late < 0.02 * early, (early, late)
+
+
+def test_optional_boxes_on_theta_and_theta_C_hold_and_keep_V_nonincreasing():
+    """Projection on θ and θ_C (optional) keeps them in their boxes; with θ*, θ_C* inside
+    the boxes, (3.37)-type terms keep every V_(i) non-increasing."""
+    robot = mmac.load_robot("thesis_2link")
+    par = th.parametrization(robot)
+    t_lo, t_hi = 0.9 * par.theta, 1.1 * par.theta
+    c_lo, c_hi = 0.9 * par.theta_C, 1.1 * par.theta_C
+    models = [
+        AdaptiveModel(np.clip(m.theta, t_lo, t_hi), m.theta_D, np.clip(m.theta_C, c_lo, c_hi), s_hat=m.s_hat, **th.GAINS)
+        for m in th.models("II", "multiple")
+    ]
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ctrl = AdaptiveController(par, models, theta_D_bounds=th.THETA_D_BOUNDS, theta_bounds=(t_lo, t_hi),
+                                  theta_C_bounds=(c_lo, c_hi), T_min=0.5, dt=2e-3)
+    res = simulate(robot, ctrl, th.trajectory("II"), th.Q0, th.DQ0, t_final=3.0, dt=2e-3)
+    assert np.all(res.theta >= t_lo) and np.all(res.theta <= t_hi)
+    assert np.all(res.theta_C >= c_lo) and np.all(res.theta_C <= c_hi)
+    assert (np.isclose(res.theta, t_lo) | np.isclose(res.theta, t_hi)).any()  # the box is active
+    _assert_nonincreasing(res.V)
