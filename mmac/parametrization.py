@@ -66,8 +66,9 @@ class StepRegressors:
     Y: (nv, m) regressor of (3.3);  y0: (nv,) known remainder of (3.3).
     YD: (nv, nv, m_D) basis of (3.13): ``Y_D(q, a) = Σ_k a_k YD[k]``;  D0: (nv, nv).
     YC: (nv, nv, m_C) basis of (3.10): ``Y_C(q, q̇, b) = Σ_k b_k YC[k]``;  C0: (nv, nv).
-    D: (nv, nv) the model's own D(q) at the URDF parameters, and C: (nv, nv) its C(q, q̇)
-    (by-products, used by the nominal controller and the Lyapunov functions).
+    D, C: (nv, nv) the model's own D(q) and C(q, q̇) at the URDF parameters, computed on
+    first use from the shared bases (the nominal controller needs them, the adaptive
+    one does not).
     """
 
     Y: np.ndarray
@@ -76,8 +77,16 @@ class StepRegressors:
     D0: np.ndarray
     YC: np.ndarray
     C0: np.ndarray
-    D: np.ndarray
-    C: np.ndarray
+    bases: LinkBases
+    pi: np.ndarray
+
+    @property
+    def D(self) -> np.ndarray:
+        return (self.bases.W_D @ self.pi).T
+
+    @property
+    def C(self) -> np.ndarray:
+        return (self.bases.W_C @ self.pi).T
 
     def Y_D(self, a: np.ndarray) -> np.ndarray:
         """Y_D(q, a) of (3.13) for a: (nv,) or (N, nv) → (..., nv, m_D)."""
@@ -157,8 +166,8 @@ class Parametrization:
             D0=(L.W_D @ bd.pi_fixed).T,
             YC=L.W_C @ bc.G,
             C0=(L.W_C @ bc.pi_fixed).T,
-            D=(L.W_D @ pi).T,
-            C=(L.W_C @ pi).T,
+            bases=L,
+            pi=pi,
         )
 
     @property
