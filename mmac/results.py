@@ -14,7 +14,7 @@ Metric definitions (stated here once):
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -135,7 +135,3 @@ def load_result(path) -> SimulationResult:
         arrays = {n: data[n] for n in ARRAYS}
     meta = json.loads(js.read_text())
     return SimulationResult(**arrays, switches=meta["metrics"]["switches"], info=meta["info"])
-
-
-def _field_names() -> tuple[str, ...]:
-    return tuple(f.name for f in fields(SimulationResult))

@@ -227,7 +227,6 @@ def simulate(
 
 def _run_rk4(robot, controller, rec, q, dq, steps, dt, fail):
     """Joint RK4 of plant and controller states, σ held over each step (see module doc)."""
-    n = robot.nv
     x = controller.initial_state()
     clip = controller.clip
 
@@ -263,7 +262,6 @@ def _run_rk4(robot, controller, rec, q, dq, steps, dt, fail):
             controller._x = x
             fail("non-finite plant state")
     controller._x = x
-    assert q.shape == (n,)
 
 
 __all__ = ["simulate", "METHODS"]
