@@ -20,6 +20,7 @@ from .errors import (
     ParametrizationError,
     ShapeError,
     SimulationError,
+    Diverged,
     UnknownRobotError,
     URDFError,
 )
@@ -45,6 +46,7 @@ __all__ = [
     "SetPoint",
     "ShapeError",
     "SimulationError",
+    "Diverged",
     "SimulationResult",
     "Sinusoid",
     "StepRegressors",

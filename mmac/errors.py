@@ -66,6 +66,22 @@ class SimulationError(MmacError):
         self.partial = partial
 
 
+class Diverged(SimulationError):
+    """A run whose state left the plausible region: non-finite or exploding signals,
+    a near-singular D̂_(i), or an implausible plant acceleration.
+
+    ``t`` is the time, ``signal`` the quantity at fault (e.g. ``"q"``, ``"ddq"``,
+    ``"D_hat"``), ``model`` the 0-based model index when one model is at fault
+    (else None); ``partial`` holds the result up to ``t``.
+    """
+
+    def __init__(self, message: str, partial=None, *, t: float | None = None, signal: str | None = None, model: int | None = None):
+        super().__init__(message, partial)
+        self.t = t
+        self.signal = signal
+        self.model = model
+
+
 def check_vector(x, n: int, name: str):
     """Return ``x`` as a float vector of length ``n``, or raise :class:`ShapeError`."""
     import numpy as np

@@ -119,14 +119,16 @@ class Robot:
     Attributes:
         name: the robot's name (URDF ``<robot name>``).
         urdf_path: where it was loaded from (None for a model built in memory).
+        locked_joints: the joints locked at neutral when it was loaded.
         model: the ``pin.Model`` (after locking joints).
         data: Pinocchio scratch data for ``model``.
         nv: number of joint coordinates (size of q, q̇, u).
         joints: one :class:`JointInfo` per coordinate.
     """
 
-    def __init__(self, model: pin.Model, *, name: str | None = None, urdf_path=None, package_dirs=()):
+    def __init__(self, model: pin.Model, *, name: str | None = None, urdf_path=None, package_dirs=(), locked_joints=()):
         self.model = model
+        self.locked_joints = tuple(locked_joints)
         self.data = model.createData()
         self.name = name or model.name
         self.urdf_path = None if urdf_path is None else Path(urdf_path)
@@ -220,7 +222,7 @@ class Robot:
             p = pi[10 * k : 10 * k + 10]
             _check_body(p, self.link_names[k], self.urdf_path)
             model.inertias[j] = pin.Inertia.FromDynamicParameters(p)
-        return Robot(model, name=self.name, urdf_path=self.urdf_path, package_dirs=self.package_dirs)
+        return Robot(model, name=self.name, urdf_path=self.urdf_path, package_dirs=self.package_dirs, locked_joints=self.locked_joints)
 
     def with_payload(self, mass: float, com=(0.0, 0.0, 0.0), inertia=None, *, link: str | None = None) -> "Robot":
         """A copy with a rigid payload added to a body (default: the last one).
@@ -362,7 +364,7 @@ def load_robot(source, *, locked_joints=()) -> Robot:
         model = full
     if model.nv == 0:
         raise URDFError("the arm has no moving joint left", path=path)
-    robot = Robot(model, name=model.name, urdf_path=path, package_dirs=package_dirs)
+    robot = Robot(model, name=model.name, urdf_path=path, package_dirs=package_dirs, locked_joints=locked)
     pi = robot.dynamic_parameters()
     for k, link in enumerate(robot.link_names):
         _check_body(pi[10 * k : 10 * k + 10], link, path)

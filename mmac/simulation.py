@@ -187,6 +187,8 @@ def simulate(
     controller.reset(trajectory=trajectory)
     rec = _Recorder(robot, controller)
     info = {"method": method, "dt": dt, "t_final": steps * dt, "substeps": int(substeps), "plant": robot.name,
+            "robot": {"name": robot.name, "urdf": None if robot.urdf_path is None else str(robot.urdf_path),
+                      "locked_joints": list(robot.locked_joints)},
             "controller": type(controller).__name__, "N": getattr(controller, "N", 0)}
 
     def fail(reason: str, exc: BaseException | None = None):
