@@ -31,12 +31,18 @@ applied, decides the switch at tick k, and evaluates the control law.
 from __future__ import annotations
 
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 
-from .errors import ConfigurationError, check_matrix, check_vector
+from .errors import (
+    ConfigurationError,
+    check_matrix,
+    check_scalar,
+    check_vector,
+    fast_vector,
+)
 from .parametrization import Parametrization, StepRegressors
 from .trajectories import as_trajectory
 
@@ -99,31 +105,44 @@ class ControllerState:
 
 
 def _check_stable(M: np.ndarray, name: str) -> None:
-    if np.any(np.linalg.eigvals(M).real <= 0):
-        raise ConfigurationError(f"{name}: eigenvalues must have positive real parts, got {np.linalg.eigvals(M)}")
+    """−M Hurwitz: every eigenvalue of M with a positive real part (Λ, Λ1)."""
+    lam = np.linalg.eigvals(M)
+    if np.any(lam.real <= 0):
+        raise ConfigurationError(f"{name}: expected eigenvalues with positive real parts, got eigenvalues {lam}")
 
 
 def _check_spd(M: np.ndarray, name: str) -> None:
+    """Symmetric positive definite (K0, Γ, Γ_D, Γ_C)."""
     if M.size == 0:
         return
-    if np.abs(M - M.T).max() > 1e-12 * max(1.0, np.abs(M).max()):
-        raise ConfigurationError(f"{name} must be symmetric")
-    if np.linalg.eigvalsh(M)[0] <= 0:
-        raise ConfigurationError(f"{name} must be positive definite, eigenvalues {np.linalg.eigvalsh(M)}")
+    asym = np.abs(M - M.T).max()
+    if asym > 1e-12 * max(1.0, np.abs(M).max()):
+        raise ConfigurationError(f"{name}: expected a symmetric positive definite matrix, got an asymmetric one (max |M − Mᵀ| = {asym:.3g})")
+    lam = np.linalg.eigvalsh(M)
+    if lam[0] <= 0:
+        raise ConfigurationError(f"{name}: expected a symmetric positive definite matrix, got eigenvalues {lam}")
 
 
 def _bounds(bounds, m: int, name: str):
+    """A projection box (lower, upper) of m entries (scalars broadcast), lower ≤ upper."""
     if bounds is None:
         return None
+    if isinstance(bounds, (str, bytes)):
+        raise ConfigurationError(f"{name}: expected a pair (lower, upper), got {bounds!r}")
     try:
         lo, hi = bounds
     except (TypeError, ValueError) as exc:
-        raise ConfigurationError(f"{name} must be a pair (lower, upper)") from exc
-    lo = check_vector(np.broadcast_to(np.asarray(lo, float), (m,)), m, f"{name} lower")
-    hi = check_vector(np.broadcast_to(np.asarray(hi, float), (m,)), m, f"{name} upper")
+        raise ConfigurationError(f"{name}: expected a pair (lower, upper), got {type(bounds).__name__} {bounds!r}") from exc
+
+    def side(x, label):
+        if np.ndim(x) == 0 and not isinstance(x, (str, bytes)) and x is not None:
+            x = [x] * m
+        return check_vector(x, m, f"{name} {label}")
+
+    lo, hi = side(lo, "lower"), side(hi, "upper")
     bad = np.flatnonzero(lo > hi)
     if bad.size:
-        raise ConfigurationError(f"{name}: lower > upper at index {bad[0]} ({lo[bad[0]]} > {hi[bad[0]]})")
+        raise ConfigurationError(f"{name}: expected lower ≤ upper, got lower > upper at index {bad[0]} ({lo[bad[0]]} > {hi[bad[0]]})")
     return lo, hi
 
 
@@ -134,14 +153,40 @@ def project(x: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.
     erratum: the text says ≥ at the upper bound); otherwise f_i = −g_i, so the
     estimate stops at the bound. A component at or beyond a bound counts as on it
     (RK stages may step slightly past). Needs a diagonal Γ for (3.37)–(3.38).
+    ``g`` is overwritten.
     """
     blocked = ((x <= lo) & (g < 0)) | ((x >= hi) & (g > 0))
-    return np.where(blocked, 0.0, g)
+    np.putmask(g, blocked, 0.0)
+    return g
 
 
-def _bmv(A: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Batched matrix-vector product: (N, a, b) @ (N, b) -> (N, a)."""
-    return np.einsum("nij,nj->ni", A, x)
+def _diagonal(M: np.ndarray):
+    """The diagonals (N, a) of a stack of gain matrices (N, a, a) if every one is
+    diagonal (then a gain is an elementwise product), else None."""
+    d = np.diagonal(M, axis1=1, axis2=2)
+    return d.copy() if np.array_equal(M, d[:, :, None] * np.eye(M.shape[1])) else None
+
+
+try:  # numpy's batched solve kernel without np.linalg.solve's Python wrapper (4x faster here)
+    from numpy.linalg._umath_linalg import solve1 as _solve1
+except ImportError:  # pragma: no cover - other numpy versions
+    _solve1 = None
+
+
+def _solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Batched solve (N, a, a), (N, a) -> (N, a); a singular A gives non-finite entries
+    (caught by the callers' finiteness checks), not an exception."""
+    if _solve1 is not None:  # (numpy warns if an A is singular)
+        return _solve1(A, b)
+    try:
+        return np.linalg.solve(A, b[:, :, None])[:, :, 0]
+    except np.linalg.LinAlgError:
+        return np.full(b.shape, np.nan)
+
+
+def _gain(M: np.ndarray, diag, x: np.ndarray) -> np.ndarray:
+    """Per-model gain times vector, (N, a, b) @ (N, b) -> (N, a): elementwise when diagonal."""
+    return diag * x if diag is not None else (M @ x[:, :, None])[:, :, 0]
 
 
 class _Base:
@@ -156,10 +201,14 @@ class _Base:
         self.par = par
         self.nv = par.nv
         self.Lambda = check_matrix(Lambda, (self.nv, self.nv), "Lambda")
+        d = np.diag(self.Lambda)
+        self._Lambda_diag = d.copy() if np.array_equal(self.Lambda, np.diag(d)) else None
         _check_stable(self.Lambda, "Lambda")
-        if not (np.isfinite(dt) and dt > 0):
-            raise ConfigurationError(f"dt must be positive, got {dt}")
-        self.dt = float(dt)
+        self.dt = check_scalar(dt, "dt (control period)", positive=True)
+        #: optional (nv,) torque limits: the applied torque is clipped to ±limit and the
+        #: predictors are driven by the clipped torque (set by ``simulate(saturate=True)``)
+        self.torque_limit = None
+        self._saturated = False
         self.trajectory = None if trajectory is None else as_trajectory(trajectory, self.nv)
 
     def signals(self, t: float, q: np.ndarray, dq: np.ndarray):
@@ -169,8 +218,13 @@ class _Base:
         qd, dqd, ddqd = self.trajectory(t)
         e = q - qd
         de = dq - dqd
-        v = dqd - self.Lambda @ e
-        dv = ddqd - self.Lambda @ de
+        L = self._Lambda_diag
+        if L is not None:  # a diagonal Λ (the usual case): elementwise
+            v = dqd - L * e
+            dv = ddqd - L * de
+        else:
+            v = dqd - self.Lambda @ e
+            dv = ddqd - self.Lambda @ de
         return e, de, v, dv, dq - v
 
     # ---- real-time interface ------------------------------------------------------
@@ -194,11 +248,15 @@ class _Base:
         """One control instant: measurements (q, q̇) at time t in, torque u out.
 
         Call at a fixed rate: t = t_0 + k·dt. The returned torque is meant to be held
-        until the next call.
+        until the next call. The regressors are evaluated once per call (both Heun
+        evaluations are at the same measurement).
         """
-        q = check_vector(q, self.nv, "q")
-        dq = check_vector(dq, self.nv, "dq")
+        q = fast_vector(q, self.nv, "q")
+        dq = fast_vector(dq, self.nv, "dq")
         t = float(t)
+        if self.trajectory is None:
+            raise ConfigurationError("no trajectory: pass trajectory= or call reset(trajectory=...)")
+        reg = self.regressors(t, q, dq)
         if self._t is not None:
             step = t - self._t
             if abs(step - self.dt) > 1e-9 * max(1.0, abs(t)):
@@ -208,12 +266,12 @@ class _Base:
             # Heun step of the continuous states over [t_{k-1}, t_k], with the held torque
             x0 = self._x
             x_pred = self.clip(x0 + step * self._f)
-            _, f1, _ = self.rhs(t, q, dq, x_pred, self._sigma, u_applied=self._u)
-            self._x = self.clip(x0 + 0.5 * step * (self._f + f1))
+            f1 = self.evaluate(reg, x_pred, self._sigma, self._u)[1]
+            self._x = self.clip(x0 + (0.5 * step) * (self._f + f1))
         self._tick += 1
         self._t = t
         self.decide(self._tick, t)
-        u, f, s_tilde = self.rhs(t, q, dq, self._x, self._sigma)
+        u, f, s_tilde = self.evaluate(reg, self._x, self._sigma)
         self._u, self._f, self._s_tilde = u, f, s_tilde
         return u.copy()
 
@@ -230,8 +288,26 @@ class _Base:
     def decide(self, tick: int, t: float) -> None:
         """Switching decision at a control tick (none for a fixed controller)."""
 
-    def rhs(self, t, q, dq, x, sigma, u_applied=None):
+    def saturate(self, u: np.ndarray) -> np.ndarray:
+        """u clipped to ±``torque_limit`` (records whether it was active)."""
+        lim = self.torque_limit
+        clipped = np.clip(u, -lim, lim)
+        self._saturated = bool(np.any(clipped != u))
+        return clipped
+
+    def regressors(self, t: float, q: np.ndarray, dq: np.ndarray):
+        """The measurement-dependent work at (t, q, q̇), shared by every model and every
+        evaluation at that measurement: ``(s, StepRegressors)``."""
+        _, _, v, dv, s = self.signals(t, q, dq)
+        return s, self.par.step_fast(q, dq, v, dv)
+
+    def evaluate(self, reg, x, sigma, u_applied=None):
+        """(u, ẋ, s̃) at the controller state x, given :meth:`regressors` at the measurement."""
         raise NotImplementedError
+
+    def rhs(self, t, q, dq, x, sigma, u_applied=None):
+        """(u, ẋ, s̃) at (t, q, q̇, x): :meth:`regressors` then :meth:`evaluate`."""
+        return self.evaluate(self.regressors(t, q, dq), x, sigma, u_applied)
 
 
 class NominalController(_Base):
@@ -249,11 +325,16 @@ class NominalController(_Base):
         _check_stable(self.Lambda1, "Lambda1")
         self.reset()
 
-    def rhs(self, t, q, dq, x, sigma, u_applied=None):
+    def regressors(self, t, q, dq):
+        _, _, v, dv, s = self.signals(t, q, dq)
+        return s, self.par.step(q, dq, v, dv)  # with the model's own D and C
+
+    def evaluate(self, reg, x, sigma, u_applied=None):
         """Nominal controller (3.5): u = C s + Y θ* − D Λ1 s."""
-        e, de, v, dv, s = self.signals(t, q, dq)
-        st = self.par.step(q, dq, v, dv)
+        s, st = reg
         u = st.C @ s + st.Y @ self.par.theta + st.y0 - st.D @ (self.Lambda1 @ s)
+        if self.torque_limit is not None and u_applied is None:
+            u = self.saturate(u)
         return u, x, np.zeros((0, self.nv))
 
     @property
@@ -296,19 +377,26 @@ class AdaptiveController(_Base):
         trajectory=None,
     ):
         super().__init__(par, Lambda=Lambda, dt=dt, trajectory=trajectory)
-        models = list(models)
-        if not models or not all(isinstance(mo, AdaptiveModel) for mo in models):
-            raise ConfigurationError("models must be a non-empty sequence of AdaptiveModel")
+        if isinstance(models, AdaptiveModel):
+            raise ConfigurationError("models: expected a sequence of AdaptiveModel, got one AdaptiveModel (use [model])")
+        try:
+            models = list(models)
+        except TypeError as exc:
+            raise ConfigurationError(f"models: expected a sequence of AdaptiveModel, got {type(models).__name__}") from exc
+        if not models:
+            raise ConfigurationError("models: expected at least one AdaptiveModel, got none (N = 0)")
+        for i, mo in enumerate(models):
+            if not isinstance(mo, AdaptiveModel):
+                raise ConfigurationError(f"models[{i}] (model {i + 1}): expected an AdaptiveModel, got {type(mo).__name__}")
         n, m, mD, mC = self.nv, par.m, par.m_D, par.m_C
         self.N = len(models)
-        if not (np.isfinite(lam) and lam >= 0):
-            raise ConfigurationError(f"lam (λ of the cost 4.16) must be ≥ 0, got {lam}")
-        if not (np.isfinite(T_min) and T_min >= 0):
-            raise ConfigurationError(f"T_min must be ≥ 0, got {T_min}")
-        if not (np.isfinite(eps0) and eps0 >= 0):
-            raise ConfigurationError(f"eps0 must be ≥ 0, got {eps0}")
-        self.lam, self.T_min, self.eps0 = float(lam), float(T_min), float(eps0)
-        self.dwell_ticks = int(round(self.T_min / self.dt))
+        self.lam = check_scalar(lam, "lam (λ of the cost 4.16)", nonnegative=True)
+        self.T_min = check_scalar(T_min, "T_min (dwell time)", nonnegative=True)
+        self.eps0 = check_scalar(eps0, "eps0", nonnegative=True)
+        dwell = self.T_min / self.dt
+        if not dwell < 2**62:
+            raise ConfigurationError(f"T_min: expected at most 2^62 control periods, got T_min / dt = {dwell:.3g}")
+        self.dwell_ticks = round(dwell)
         self.theta_D_bounds = _bounds(theta_D_bounds, mD, "theta_D_bounds")
         self.theta_bounds = _bounds(theta_bounds, m, "theta_bounds")
         self.theta_C_bounds = _bounds(theta_C_bounds, mC, "theta_C_bounds")
@@ -357,12 +445,28 @@ class AdaptiveController(_Base):
         self._slices = [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
         self._shapes = [(self.N, n), (self.N, m), (self.N, mD), (self.N, mC), (self.N,)]
         self._x0 = np.concatenate([shat0.ravel(), theta0.ravel(), thetaD0.ravel(), thetaC0.ravel(), np.zeros(self.N)])
+        for name in ("K0", "Lambda1", "Gamma", "Gamma_D", "Gamma_C"):
+            setattr(self, f"_{name}_diag", _diagonal(getattr(self, name)))
+        # −Γ of the adaptive laws (4.9)–(4.11), so the laws need no extra negation
+        for name in ("Gamma", "Gamma_D", "Gamma_C"):
+            d = getattr(self, f"_{name}_diag")
+            setattr(self, f"_neg_{name}", -getattr(self, name))
+            setattr(self, f"_neg_{name}_diag", None if d is None else -d)
+        # the box of the flat state: projection boxes (3.34), J ≥ 0, everything else free
+        lower, upper = np.full(self._x0.size, -np.inf), np.full(self._x0.size, np.inf)
+        for sl, box in zip(self._slices[1:4], (self.theta_bounds, self.theta_D_bounds, self.theta_C_bounds)):
+            if box is not None:
+                lower[sl], upper[sl] = np.tile(box[0], self.N), np.tile(box[1], self.N)
+        lower[self._slices[4]] = 0.0
+        self.state_lower, self.state_upper = lower, upper
         self.reset()
 
     # ---- state layout ---------------------------------------------------------------
     def unpack(self, x: np.ndarray):
         """Views (s_hat, theta, theta_D, theta_C, J) into a flat state vector."""
-        return tuple(x[s].reshape(shape) for s, shape in zip(self._slices, self._shapes))
+        a, b, c, d, e = self._slices
+        sa, sb, sc, sd, _ = self._shapes
+        return x[a].reshape(sa), x[b].reshape(sb), x[c].reshape(sc), x[d].reshape(sd), x[e]
 
     def initial_state(self) -> np.ndarray:
         return self._x0.copy()
@@ -371,57 +475,70 @@ class AdaptiveController(_Base):
         return 0
 
     def clip(self, x: np.ndarray) -> np.ndarray:
-        """Keep projected estimates inside their boxes (RK stages may overshoot slightly)."""
-        s_hat, theta, theta_D, theta_C, J = self.unpack(x)
-        for arr, box in ((theta_D, self.theta_D_bounds), (theta, self.theta_bounds), (theta_C, self.theta_C_bounds)):
-            if box is not None:
-                np.clip(arr, box[0], box[1], out=arr)
-        np.maximum(J, 0.0, out=J)
-        return x
+        """Keep projected estimates inside their boxes and J ≥ 0, in place (RK stages
+        may overshoot slightly)."""
+        np.maximum(x, self.state_lower, out=x)
+        return np.minimum(x, self.state_upper, out=x)
 
     # ---- the equations ------------------------------------------------------------
-    def rhs(self, t, q, dq, x, sigma, u_applied=None):
+    def evaluate(self, reg, x, sigma, u_applied=None):
         """Candidate controls, predictors, adaptive laws and costs of all N models.
 
-        Returns (u, ẋ, s̃): the applied torque u = u_(σ) (4.17) (or ``u_applied`` if
-        given: the predictors (4.1) are driven by the torque actually applied), the
-        time derivative of the flat state, and s̃ (N, nv).
+        ``reg`` is :meth:`regressors` at the measurement. Returns (u, ẋ, s̃): the applied
+        torque u = u_(σ) (4.17) (or ``u_applied`` if given: the predictors (4.1) are
+        driven by the torque actually applied), the time derivative of the flat state,
+        and s̃ (N, nv). Every per-model quantity is batched over the leading model axis.
         """
-        e, de, v, dv, s = self.signals(t, q, dq)
-        st = self.par.step(q, dq, v, dv)
+        s, st = reg
+        N, n = self.N, self.nv
         s_hat, theta, theta_D, theta_C, J = self.unpack(x)
-        s_tilde = s[None, :] - s_hat
-        D_hat = st.D_hat(theta_D)  # (N, n, n), (3.14)
-        YC = st.Y_C(s_hat)  # (N, n, mC)
-        C_hat_s = np.einsum("nim,nm->ni", YC, theta_C) + s_hat @ st.C0.T  # Ĉ ŝ, (4.15)
-        Y_theta = theta @ st.Y.T + st.y0  # (N, n)
-        u_models = self.candidate_controls(Y_theta, s_tilde, D_hat, s_hat, C_hat_s)
+        s_tilde = s - s_hat
+        # YD2 = YD as (nv², m_D), rows (k, i);  YCf = YC as (nv, nv m_C)
+        D_hat = (theta_D @ st.YD2.T).reshape(N, n, n).transpose(0, 2, 1)  # D̂_(i) (3.14)
+        YCs = (s_hat @ st.YCf).reshape(N, n, -1)  # Y_C(q, q̇, ŝ_(i)) (3.10)
+        C_hat_s = (YCs @ theta_C[:, :, None])[:, :, 0]  # Ĉ_(i) ŝ_(i) (3.16)
+        Y_theta = theta @ st.Y.T
+        if self.par.has_known:
+            D_hat = D_hat + st.D0
+            C_hat_s += s_hat @ st.C0.T
+            Y_theta += st.y0
+        L1_s_hat = _gain(self.Lambda1, self._Lambda1_diag, s_hat)
+        u_models = self.candidate_controls(Y_theta, s_tilde, D_hat, L1_s_hat, C_hat_s)
         u = u_models[sigma] if u_applied is None else u_applied
-        ds_hat = self.predictor(u, Y_theta, s_tilde, D_hat, C_hat_s)
-        dtheta, dtheta_D, dtheta_C = self.adaptive_laws(st, s_tilde, ds_hat, YC, theta, theta_D, theta_C)
+        if self.torque_limit is not None and u_applied is None:
+            u = self.saturate(u)
+        self._D_hat = D_hat
+        ds_hat = self.predictor(u, u_models, D_hat, L1_s_hat)
+        dtheta, dtheta_D, dtheta_C = self.adaptive_laws(st, s_tilde, ds_hat, YCs, theta, theta_D, theta_C)
         dJ = self.cost_rate(J, s_tilde)
-        dx = np.concatenate([ds_hat.ravel(), dtheta.ravel(), dtheta_D.ravel(), dtheta_C.ravel(), dJ])
+        dx = np.concatenate((ds_hat.ravel(), dtheta.ravel(), dtheta_D.ravel(), dtheta_C.ravel(), dJ))
         return u, dx, s_tilde
 
-    def candidate_controls(self, Y_theta, s_tilde, D_hat, s_hat, C_hat_s):
+    def candidate_controls(self, Y_theta, s_tilde, D_hat, L1_s_hat, C_hat_s):
         """Control signals (4.13) of all models (erratum: Ĉ is Ĉ_(i)); (3.40) for N = 1:
         u_(i) = Y θ_(i) − K0(i) s̃_(i) − D̂_(i) Λ1(i) ŝ_(i) + Ĉ_(i) ŝ_(i)."""
-        return Y_theta - _bmv(self.K0, s_tilde) - _bmv(D_hat, _bmv(self.Lambda1, s_hat)) + C_hat_s
+        return Y_theta - _gain(self.K0, self._K0_diag, s_tilde) - (D_hat @ L1_s_hat[:, :, None])[:, :, 0] + C_hat_s
 
-    def predictor(self, u, Y_theta, s_tilde, D_hat, C_hat_s):
+    def predictor(self, u, u_models, D_hat, L1_s_hat):
         """Adaptive predictors (4.1) (3.7 for N = 1), solved for dŝ_(i)/dt with each model's
-        own D̂_(i)⁻¹: D̂_(i) dŝ_(i) + Ĉ_(i) ŝ_(i) = u − Y θ_(i) + K0(i) s̃_(i). For the
-        applied model this reduces to dŝ/dt = −Λ1 ŝ (3.41)–(3.42)."""
-        rhs = u[None, :] - Y_theta + _bmv(self.K0, s_tilde) - C_hat_s
-        return np.linalg.solve(D_hat, rhs[..., None])[..., 0]
+        own D̂_(i)⁻¹: D̂_(i) dŝ_(i) + Ĉ_(i) ŝ_(i) = u − Y θ_(i) + K0(i) s̃_(i). With (4.13)
+        the right side minus Ĉ_(i) ŝ_(i) is u − u_(i) + D̂_(i) Λ1(i) ŝ_(i), so
+        dŝ_(i)/dt = D̂_(i)⁻¹ (u − u_(i)) − Λ1(i) ŝ_(i): for the applied model u = u_(σ)
+        and it is exactly dŝ/dt = −Λ1 ŝ (3.41)–(3.42)."""
+        return _solve(D_hat, u - u_models) - L1_s_hat
 
-    def adaptive_laws(self, st: StepRegressors, s_tilde, ds_hat, YC, theta, theta_D, theta_C):
+    def adaptive_laws(self, st: StepRegressors, s_tilde, ds_hat, YCs, theta, theta_D, theta_C):
         """Adaptive laws (4.9)–(4.11) (3.19–3.21 and 3.34 for N = 1):
         θ̇_D(i) = −Γ_D(i) Y_D(q, dŝ_(i))ᵀ s̃_(i) + f_D(i),  θ̇_C(i) = −Γ_C(i) Y_C(q, q̇, ŝ_(i))ᵀ s̃_(i),
-        θ̇_(i) = −Γ_(i) Yᵀ s̃_(i)."""
-        g_D = -_bmv(self.Gamma_D, np.einsum("nim,ni->nm", st.Y_D(ds_hat), s_tilde))  # (3.35)
-        g_C = -_bmv(self.Gamma_C, np.einsum("nim,ni->nm", YC, s_tilde))
-        g = -_bmv(self.Gamma, s_tilde @ st.Y)
+        θ̇_(i) = −Γ_(i) Yᵀ s̃_(i).
+
+        Y_D(q, a)ᵀ b = Σ_(k,j) a_k b_j YD[k, j] is one product with the outer products
+        dŝ_(i) s̃_(i)ᵀ; ``YCs`` is Y_C(q, q̇, ŝ_(i)) of every model."""
+        N, n = self.N, self.nv
+        outer = (ds_hat[:, :, None] * s_tilde[:, None, :]).reshape(N, n * n)
+        g_D = _gain(self._neg_Gamma_D, self._neg_Gamma_D_diag, outer @ st.YD2)  # (3.35)
+        g_C = _gain(self._neg_Gamma_C, self._neg_Gamma_C_diag, (s_tilde[:, None, :] @ YCs)[:, 0, :])
+        g = _gain(self._neg_Gamma, self._neg_Gamma_diag, s_tilde @ st.Y)
         if self.theta_D_bounds is not None:
             g_D = project(theta_D, g_D, *self.theta_D_bounds)
         if self.theta_C_bounds is not None:
@@ -432,12 +549,12 @@ class AdaptiveController(_Base):
 
     def cost_rate(self, J, s_tilde):
         """Cost (4.16) as an ODE: J̇_(i) = −λ J_(i) + s̃_(i)ᵀ s̃_(i), J_(i)(0) = 0."""
-        return -self.lam * J + np.einsum("ni,ni->n", s_tilde, s_tilde)
+        return (s_tilde * s_tilde).sum(axis=1) - self.lam * J
 
     def decide(self, tick: int, t: float) -> None:
         """Switching (4.17) at a control tick: σ = argmin_k J_(k), at least ``dwell_ticks``
         after the last switch (or t = 0), never once every J_(i) ≤ ε0."""
-        J = self.unpack(self._x)[4]
+        J = self._x[self._slices[4]]
         if self._stopped or self.N == 1:
             return
         if self.eps0 > 0 and np.all(J <= self.eps0):

@@ -24,13 +24,20 @@ are validated: a declaration under which the identity fails is an error.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Mapping
+from types import SimpleNamespace
 
 import numpy as np
 import scipy.linalg
 
-from .errors import ParametrizationError, check_vector
+from .errors import (
+    ConfigurationError,
+    ParametrizationError,
+    check_scalar,
+    check_vector,
+    nearest,
+)
 from .regressors import BLOCKS, LinkBases, LinkRegressor, sample_block
 from .robot import PARAMETER_SUFFIXES, Robot
 
@@ -59,26 +66,26 @@ class BlockMap:
         return len(self.names)
 
 
-@dataclass(frozen=True)
 class StepRegressors:
     """Regressor work of one control step at (q, q̇, v, v̇), shared by all N models.
 
     Y: (nv, m) regressor of (3.3);  y0: (nv,) known remainder of (3.3).
     YD: (nv, nv, m_D) basis of (3.13): ``Y_D(q, a) = Σ_k a_k YD[k]``;  D0: (nv, nv).
     YC: (nv, nv, m_C) basis of (3.10): ``Y_C(q, q̇, b) = Σ_k b_k YC[k]``;  C0: (nv, nv).
-    D, C: (nv, nv) the model's own D(q) and C(q, q̇) at the URDF parameters, computed on
-    first use from the shared bases (the nominal controller needs them, the adaptive
-    one does not).
+    D, C: (nv, nv) the model's own D(q) and C(q, q̇) at the URDF parameters (from the
+    link-parameter bases, kept only by :meth:`Parametrization.step`; the adaptive hot
+    path does not need them).
     """
 
-    Y: np.ndarray
-    y0: np.ndarray
-    YD: np.ndarray
-    D0: np.ndarray
-    YC: np.ndarray
-    C0: np.ndarray
-    bases: LinkBases
-    pi: np.ndarray
+    __slots__ = ("C0", "D0", "Y", "YC", "YCf", "YD", "YD2", "bases", "pi", "y0")
+
+    def __init__(self, Y, y0, YD, D0, YC, C0, bases: LinkBases | None = None, pi=None, *, YD2=None, YCf=None):
+        self.Y, self.y0, self.YD, self.D0, self.YC, self.C0 = Y, y0, YD, D0, YC, C0
+        self.bases, self.pi = bases, pi
+        n = Y.shape[0]
+        # the same arrays, flattened for the batched products of the controller:
+        self.YD2 = YD.reshape(n * n, -1) if YD2 is None else YD2  # YD2[(k, i)] = YD[k, i]: Y_D(q, a)ᵀ b = (a ⊗ b) YD2
+        self.YCf = YC.reshape(n, -1) if YCf is None else YCf  # Y_C(q, q̇, b) = (b YCf).reshape(nv, m_C)
 
     @property
     def D(self) -> np.ndarray:
@@ -125,7 +132,6 @@ class Parametrization:
         bi, bg = self.blocks["inertial"], self.blocks["gravity"]
         self.inertial = slice(0, bi.m)
         self.gravity = slice(bi.m, bi.m + bg.m)
-        self._G_Y = np.hstack([bi.G, bg.G])
         self.theta = np.concatenate([bi.theta, bg.theta])
         self.theta_D = self.blocks["D"].theta.copy()
         self.theta_C = self.blocks["C"].theta.copy()
@@ -133,6 +139,18 @@ class Parametrization:
         self.theta_D_names = self.blocks["D"].names
         self.theta_C_names = self.blocks["C"].names
         self.has_known = any(np.any(b.pi_fixed != 0) for b in self.blocks.values())
+        bd, bc = self.blocks["D"], self.blocks["C"]
+        n = robot.nv
+        zn, znn = np.zeros(n), np.zeros((n, n))
+        zn.flags.writeable = znn.flags.writeable = False  # shared by every step without a known part
+        p = 10 * n
+        G_Y = np.zeros((2 * p, bi.m + bg.m))  # block-diagonal: [W_in | W_g] G_Y = [W_in G_in | W_g G_g]
+        G_Y[:p, : bi.m], G_Y[p:, bi.m :] = bi.G, bg.G
+        self._fast = SimpleNamespace(
+            p=p, G_Y=G_Y, G_D=np.ascontiguousarray(bd.G), G_C=np.ascontiguousarray(bc.G),
+            pf_Y=np.concatenate([bi.pi_fixed, bg.pi_fixed]), pf_D=bd.pi_fixed, pf_C=bc.pi_fixed,
+            dvv=np.empty(2 * n), Wcat=np.empty((n, 2 * p)), zn=zn, znn=znn,
+        )
 
     @property
     def m(self) -> int:
@@ -151,24 +169,42 @@ class Parametrization:
         return self.robot.nv
 
     # ---------------------------------------------------------- per-step work
-    def step(self, q, dq, v, dv, *, bases: LinkBases | None = None) -> StepRegressors:
-        """Every regressor one control step needs, evaluated once for all models."""
-        L = self._reg.bases(q, dq) if bases is None else bases
-        bi, bg, bd, bc = (self.blocks[k] for k in BLOCKS)
-        W_in = np.tensordot(dv, L.W_D, 1) + np.tensordot(v, L.W_C, 1)
-        Y = np.hstack([W_in @ bi.G, L.W_g @ bg.G])
-        y0 = W_in @ bi.pi_fixed + L.W_g @ bg.pi_fixed
-        pi = self.robot_pi
-        return StepRegressors(
-            Y=Y,
-            y0=y0,
-            YD=L.W_D @ bd.G,
-            D0=(L.W_D @ bd.pi_fixed).T,
-            YC=L.W_C @ bc.G,
-            C0=(L.W_C @ bc.pi_fixed).T,
-            bases=L,
-            pi=pi,
-        )
+    def step(self, q, dq, v, dv) -> StepRegressors:
+        """Every regressor one control step needs, evaluated once for all models
+        (independent arrays; also keeps the link-parameter bases for ``.D``, ``.C``)."""
+        st = self.step_fast(q, dq, v, dv)
+        n = self.nv
+        W, Wg = self._reg._WDC, self._reg._Wg  # the buffers step_fast just filled
+        st.bases = LinkBases(W[:n].copy(), W[n:].copy(), Wg.copy())
+        st.pi = self.robot_pi
+        return st
+
+    def step_fast(self, q, dq, v, dv) -> StepRegressors:
+        """:meth:`step` without the link-parameter bases: the controllers' hot path.
+
+        3 nv + 1 Pinocchio calls (:meth:`LinkRegressor.evaluate`), then four matrix
+        products: Y = [W_in | W_g] G_Y with W_in = Σ_k v̇_k W_D[k] + v_k W_C[k] (3.3),
+        YD = W_D G_D (3.13), YC = W_C G_C (3.10).
+        """
+        n = self.nv
+        W, Wg = self._reg.evaluate(q, dq)
+        f = self._fast
+        dvv, Wcat, p = f.dvv, f.Wcat, f.p
+        dvv[:n] = dv
+        dvv[n:] = v
+        W_in = (dvv @ W.reshape(2 * n, -1)).reshape(n, p)
+        Wcat[:, :p] = W_in
+        Wcat[:, p:] = Wg
+        Y = Wcat @ f.G_Y
+        YD2 = W[:n].reshape(n * n, p) @ f.G_D
+        YCf = (W[n:] @ f.G_C).reshape(n, -1)
+        if self.has_known:
+            y0 = Wcat @ f.pf_Y
+            D0 = (W[:n] @ f.pf_D).T
+            C0 = (W[n:] @ f.pf_C).T
+        else:
+            y0, D0, C0 = f.zn, f.znn, f.znn
+        return StepRegressors(Y, y0, YD2.reshape(n, n, -1), D0, YCf.reshape(n, n, -1), C0, YD2=YD2, YCf=YCf)
 
     @property
     def robot_pi(self) -> np.ndarray:
@@ -177,31 +213,41 @@ class Parametrization:
         return self._pi
 
     # ---------------------------------------------------------- single evaluations
+    def _vectors(self, **named) -> list[np.ndarray]:
+        """The arguments of a single evaluation, each checked as a finite (nv,) vector."""
+        return [check_vector(x, self.nv, name) for name, x in named.items()]
+
     def Y(self, q, dq, v, dv) -> np.ndarray:
         """Y(q, q̇, v, v̇) of (3.3), (nv, m): ``Y θ* + y0 = D v̇ + C v + φ``."""
+        q, dq, v, dv = self._vectors(q=q, dq=dq, v=v, dv=dv)
         return np.hstack([self._reg.inertial(q, dq, v, dv) @ self.blocks["inertial"].G, self._reg.gravity(q) @ self.blocks["gravity"].G])
 
     def Y_D(self, q, a) -> np.ndarray:
         """Y_D(q, a) of (3.13), (nv, m_D): ``Y_D θ_D* + D0 a = D(q) a``."""
+        q, a = self._vectors(q=q, a=a)
         return self._reg.D(q, a) @ self.blocks["D"].G
 
     def Y_C(self, q, dq, b) -> np.ndarray:
         """Y_C(q, q̇, b) of (3.10), (nv, m_C): ``Y_C θ_C* + C0 b = C(q, q̇) b``."""
+        q, dq, b = self._vectors(q=q, dq=dq, b=b)
         return self._reg.C(q, dq, b) @ self.blocks["C"].G
 
     def known_torque(self, q, dq, v, dv) -> np.ndarray:
         """The known remainder y0 of (3.3) (zero unless parameters are declared known)."""
+        q, dq, v, dv = self._vectors(q=q, dq=dq, v=v, dv=dv)
         return self._reg.inertial(q, dq, v, dv) @ self.blocks["inertial"].pi_fixed + self._reg.gravity(q) @ self.blocks["gravity"].pi_fixed
 
     def D_hat(self, q, theta_D) -> np.ndarray:
         """D̂(q, θ_D) of (3.14): the inertia matrix the estimate θ_D describes."""
         theta_D = check_vector(theta_D, self.m_D, "theta_D")
+        (q,) = self._vectors(q=q)
         B = self._reg.inertia_basis(q)
         bd = self.blocks["D"]
         return ((B @ bd.G) @ theta_D + B @ bd.pi_fixed).T
 
     def D_hat_terms(self, q) -> tuple[np.ndarray, np.ndarray]:
         """(D0, [D_1 … D_mD]) with D̂(q, θ_D) = D0 + Σ_j θ_Dj D_j: shapes (nv, nv), (m_D, nv, nv)."""
+        (q,) = self._vectors(q=q)
         B = self._reg.inertia_basis(q)
         bd = self.blocks["D"]
         return (B @ bd.pi_fixed).T, np.transpose(B @ bd.G, (2, 1, 0))
@@ -260,7 +306,16 @@ def _expand(robot: Robot, names, what: str) -> list[int]:
     all_names = robot.parameter_names
     index = {n: i for i, n in enumerate(all_names)}
     out = []
+    given = names
+    try:
+        names = None if isinstance(names, (str, bytes)) else list(names)
+    except TypeError:
+        names = None
+    if names is None:
+        raise ParametrizationError(f"{what}: expected a sequence of link parameter names, e.g. ('link2.mx',), got {given!r}")
     for name in names:
+        if not isinstance(name, str):
+            raise ParametrizationError(f"{what}: expected link parameter names (str), got {type(name).__name__} {name!r}")
         if name in robot.link_names:
             k = robot.link_names.index(name)
             out += list(range(10 * k, 10 * k + 10))
@@ -268,8 +323,8 @@ def _expand(robot: Robot, names, what: str) -> list[int]:
             out.append(index[name])
         else:
             raise ParametrizationError(
-                f"{what}: unknown link parameter '{name}'; use a link name ({', '.join(robot.link_names)}) "
-                f"or link.param with param in {', '.join(PARAMETER_SUFFIXES)}"
+                f"{what}: unknown link parameter '{name}'{nearest(name, robot.link_names + all_names)}; use a link "
+                f"name ({', '.join(robot.link_names)}) or link.param with param in {', '.join(PARAMETER_SUFFIXES)}"
             )
     return sorted(set(out))
 
@@ -312,20 +367,30 @@ def _base_combinations(Wn: np.ndarray, free_names: list[str], rtol: float) -> tu
 def _declared_combinations(robot: Robot, combos: Combinations, free: list[int], block: str) -> tuple[np.ndarray, list[str]]:
     index = {n: i for i, n in enumerate(robot.parameter_names)}
     pos = {k: i for i, k in enumerate(free)}
+    if not isinstance(combos, Mapping):
+        raise ParametrizationError(f"{block}: expected a mapping {{name: {{link parameter: coefficient}}}}, got {type(combos).__name__}")
     A = np.zeros((len(combos), len(free)))
     for r, (name, coeffs) in enumerate(combos.items()):
+        if not isinstance(coeffs, Mapping):
+            raise ParametrizationError(
+                f"{block}: parameter '{name}': expected a mapping {{link parameter: coefficient}}, got {type(coeffs).__name__}"
+            )
         if not coeffs:
             raise ParametrizationError(f"{block}: parameter '{name}' has no terms")
         for pname, c in coeffs.items():
             if pname not in index:
-                raise ParametrizationError(f"{block}: parameter '{name}' uses unknown link parameter '{pname}'")
+                raise ParametrizationError(
+                    f"{block}: parameter '{name}' uses unknown link parameter '{pname}'{nearest(pname, list(index))}"
+                )
+            try:
+                c = check_scalar(c, f"{block}: parameter '{name}': coefficient of '{pname}'")
+            except ConfigurationError as exc:
+                raise ParametrizationError(str(exc)) from exc
             if index[pname] not in pos:
                 raise ParametrizationError(
                     f"{block}: parameter '{name}' uses '{pname}', which is declared known or zero"
                 )
-            if not np.isfinite(c):
-                raise ParametrizationError(f"{block}: parameter '{name}' has a non-finite coefficient for '{pname}'")
-            A[r, pos[index[pname]]] = float(c)
+            A[r, pos[index[pname]]] = c
     return A, list(combos)
 
 
@@ -363,6 +428,11 @@ def parametrize(
             dependent declared combinations, or a declaration under which
             ``Y θ ≠ D v̇ + C v + φ`` (resp. D a, C b).
     """
+    if not isinstance(robot, Robot):
+        raise ConfigurationError(f"robot: expected a mmac Robot (mmac.load_robot(...)), got {type(robot).__name__}")
+    samples = check_scalar(samples, "samples", positive=True, integer=True)
+    seed = check_scalar(seed, "seed", nonnegative=True, integer=True)
+    rtol = check_scalar(rtol, "rtol", positive=True)
     p = 10 * robot.nv
     names = robot.parameter_names
     pi = robot.dynamic_parameters()

@@ -54,10 +54,38 @@ class LinkRegressor:
         self._data0 = self._model0.createData()
         self._zero = np.zeros(self.nv)
         self._eye = np.eye(self.nv)
+        self._pm_eye = np.vstack([self._eye, -self._eye])
 
     def _Y0(self, qp, w, a) -> np.ndarray:
         # reshape: for nv = 1 Pinocchio returns the 1×p regressor as a 1-D array
         return pin.computeJointTorqueRegressor(self._model0, self._data0, qp, w, a).copy().reshape(self.nv, self.p)
+
+    def evaluate(self, q, dq) -> tuple[np.ndarray, np.ndarray]:
+        """The per-step regressor work at (q, q̇), into reused buffers: ``(WDC, W_g)``.
+
+        ``WDC`` (2 nv, nv, p) stacks the inertia basis ``WDC[k] = W_D(q, e_k)`` and the
+        Coriolis basis ``WDC[nv + k] = W_C(q, q̇, e_k)`` (polarization, module doc);
+        ``W_g`` (nv, p) is the gravity regressor. That is 3 nv + 1 Pinocchio calls.
+        The arrays are overwritten by the next call: copy what must outlive it.
+        """
+        n = self.nv
+        if not hasattr(self, "_WDC"):
+            self._WDC = np.empty((2 * n, n, self.p))
+            self._Wpm = np.empty((2 * n, n, self.p))
+            self._Wg = np.empty((n, self.p))
+        qp = self.robot.configuration(q)
+        dq = np.asarray(dq, dtype=float)
+        W, P, eye, zero = self._WDC, self._Wpm, self._eye, self._zero
+        reg, m0, d0 = pin.computeJointTorqueRegressor, self._model0, self._data0
+        pm = dq + self._pm_eye  # rows q̇ + e_k, then q̇ − e_k
+        for k in range(n):
+            W[k] = reg(m0, d0, qp, zero, eye[k])
+            P[k] = reg(m0, d0, qp, pm[k], zero)
+            P[n + k] = reg(m0, d0, qp, pm[n + k], zero)
+        self._Wg[...] = reg(self._model, self._data, qp, zero, zero)
+        np.subtract(P[:n], P[n:], out=W[n:])
+        W[n:] *= 0.25
+        return W, self._Wg
 
     def gravity(self, q) -> np.ndarray:
         """W_g(q), (nv, p)."""
@@ -71,16 +99,12 @@ class LinkRegressor:
 
     def coriolis_basis(self, q, dq) -> np.ndarray:
         """W_C[k] = W_C(q, q̇, e_k) by polarization, (nv, nv, p)."""
-        qp = self.robot.configuration(q)
-        dq = np.asarray(dq, dtype=float)
-        out = np.empty((self.nv, self.nv, self.p))
-        for k in range(self.nv):
-            out[k] = 0.25 * (self._Y0(qp, dq + self._eye[k], self._zero) - self._Y0(qp, dq - self._eye[k], self._zero))
-        return out
+        return self.evaluate(q, dq)[0][self.nv :].copy()
 
     def bases(self, q, dq) -> LinkBases:
         """All three bases at (q, q̇): the per-step regressor work shared by every model."""
-        return LinkBases(self.inertia_basis(q), self.coriolis_basis(q, dq), self.gravity(q))
+        W, Wg = self.evaluate(q, dq)
+        return LinkBases(W[: self.nv].copy(), W[self.nv :].copy(), Wg.copy())
 
     # π-level regressors of the four blocks, for sampling and tests
     def inertial(self, q, dq, v, dv) -> np.ndarray:

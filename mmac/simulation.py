@@ -20,10 +20,22 @@ measure it.
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
+import pinocchio as pin
 
 from .controller import AdaptiveController, _Base
-from .errors import ConfigurationError, MmacError, ParametrizationError, SimulationError, check_vector
+from .errors import (
+    ConfigurationError,
+    Diverged,
+    MmacError,
+    ParametrizationError,
+    SimulationError,
+    check_scalar,
+    check_vector,
+    unknown_name,
+)
 from .results import SimulationResult
 from .robot import Robot
 
@@ -31,12 +43,14 @@ METHODS = ("rk4", "sampled")
 
 
 class _Recorder:
-    """Collects the per-tick arrays, and the Lyapunov functions with the plant's truth."""
+    """Collects the raw per-tick signals; the derived ones (e, the controller's state
+    parts, the Lyapunov functions with the plant's truth) are computed at the end,
+    batched over the ticks."""
 
     def __init__(self, plant: Robot, controller: _Base):
         self.plant = plant
         self.c = controller
-        self.rows: dict[str, list] = {k: [] for k in ("t", "q", "dq", "e", "u", "sigma", "J", "theta", "theta_D", "theta_C", "s_hat", "s_tilde", "V")}
+        self.rows: dict[str, list] = {k: [] for k in ("t", "q", "dq", "u", "sigma", "x", "s_tilde")}
         self.truth = None
         self.truth_note = None
         if isinstance(controller, AdaptiveController):
@@ -49,72 +63,140 @@ class _Recorder:
             self.GCi = np.linalg.inv(controller.Gamma_C) if controller.par.m_C else controller.Gamma_C
 
     def lyapunov(self, q, s_tilde, theta, theta_D, theta_C) -> np.ndarray:
-        """V_(i) of (3.22)/(4.18): ½(s̃ᵀ D s̃ + θ̃_Dᵀ Γ_D⁻¹ θ̃_D + θ̃_Cᵀ Γ_C⁻¹ θ̃_C + θ̃ᵀ Γ⁻¹ θ̃),
-        with the plant's D(q) and true parameters."""
+        """V_(i) of (3.22)/(4.18) at every tick, (T, N): ½(s̃ᵀ D s̃ + θ̃_Dᵀ Γ_D⁻¹ θ̃_D +
+        θ̃_Cᵀ Γ_C⁻¹ θ̃_C + θ̃ᵀ Γ⁻¹ θ̃), with the plant's D(q) and true parameters."""
         if self.truth is None:
-            return np.full(s_tilde.shape[0], np.nan)
+            return np.full(s_tilde.shape[:2], np.nan)
         th, thD, thC = self.truth
-        D = self.plant.mass_matrix(q)
+        D = np.array([self.plant.mass_matrix(qk) for qk in q]).reshape(len(q), self.c.nv, self.c.nv)
         dt_, dD, dC = theta - th, theta_D - thD, theta_C - thC
 
         def quad(M, x):
-            return np.einsum("ni,nij,nj->n", x, M, x)
+            return np.einsum("tni,nij,tnj->tn", x, M, x)
 
-        return 0.5 * (np.einsum("ni,ij,nj->n", s_tilde, D, s_tilde) + quad(self.GDi, dD) + quad(self.GCi, dC) + quad(self.Gi, dt_))
+        return 0.5 * (np.einsum("tni,tij,tnj->tn", s_tilde, D, s_tilde) + quad(self.GDi, dD) + quad(self.GCi, dC) + quad(self.Gi, dt_))
 
     def record(self, t, q, dq, u, sigma, x, s_tilde):
-        c = self.c
-        e = c.signals(t, q, dq)[0]
         r = self.rows
         r["t"].append(t)
-        r["q"].append(q.copy())
-        r["dq"].append(dq.copy())
-        r["e"].append(e)
-        r["u"].append(np.array(u, dtype=float))
+        r["q"].append(q)
+        r["dq"].append(dq)
+        r["u"].append(u)
         r["sigma"].append(sigma)
-        if isinstance(c, AdaptiveController):
-            s_hat, theta, theta_D, theta_C, J = (a.copy() for a in c.unpack(x))
-            V = self.lyapunov(q, s_tilde, theta, theta_D, theta_C)
-        else:
-            n = c.nv
-            s_hat = np.zeros((0, n))
-            theta, theta_D, theta_C = (np.zeros((0, k)) for k in (c.par.m, c.par.m_D, c.par.m_C))
-            J = V = np.zeros(0)
-        for key, val in (("J", J), ("theta", theta), ("theta_D", theta_D), ("theta_C", theta_C), ("s_hat", s_hat), ("s_tilde", np.array(s_tilde)), ("V", V)):
-            r[key].append(val)
+        r["x"].append(x)
+        r["s_tilde"].append(s_tilde)
 
     def result(self, info: dict) -> SimulationResult:
         r = self.rows
-        nv = self.c.nv
-        N = getattr(self.c, "N", 0)
-        par = self.c.par
+        c = self.c
+        nv = c.nv
+        N = getattr(c, "N", 0)
+        par = c.par
+        T = len(r["t"])
+        t = np.array(r["t"], dtype=float)
 
         def arr(key, shape):
-            return np.array(r[key], dtype=float).reshape((len(r["t"]),) + shape)
+            return np.array(r[key], dtype=float).reshape((T,) + shape)
 
+        q, dq = arr("q", (nv,)), arr("dq", (nv,))
+        e = np.array([q[k] - c.trajectory(t[k])[0] for k in range(T)]).reshape(T, nv)
+        s_tilde = arr("s_tilde", (N, nv))
+        if isinstance(c, AdaptiveController):
+            X = np.array(r["x"], dtype=float).reshape(T, c._x0.size)
+            s_hat, theta, theta_D, theta_C, J = (X[:, sl].reshape((T,) + sh) for sl, sh in zip(c._slices, c._shapes))
+            V = self.lyapunov(q, s_tilde, theta, theta_D, theta_C)
+        else:
+            s_hat = np.zeros((T, 0, nv))
+            theta, theta_D, theta_C = (np.zeros((T, 0, k)) for k in (par.m, par.m_D, par.m_C))
+            J = V = np.zeros((T, 0))
         switches = [
             {"t": s.t, "tick": s.tick, "from_model": s.from_model, "to_model": s.to_model, "J": list(s.J)}
-            for s in getattr(self.c, "_switches", [])
+            for s in getattr(c, "_switches", [])
         ]
         if self.truth_note:
             info = dict(info, V_note=self.truth_note)
         return SimulationResult(
-            t=np.array(r["t"], dtype=float),
-            q=arr("q", (nv,)),
-            dq=arr("dq", (nv,)),
-            e=arr("e", (nv,)),
-            u=arr("u", (nv,)),
-            sigma=np.array(r["sigma"], dtype=int),
-            J=arr("J", (N,)),
-            theta=arr("theta", (N, par.m)),
-            theta_D=arr("theta_D", (N, par.m_D)),
-            theta_C=arr("theta_C", (N, par.m_C)),
-            s_hat=arr("s_hat", (N, nv)),
-            s_tilde=arr("s_tilde", (N, nv)),
-            V=arr("V", (N,)),
-            switches=switches,
-            info=info,
+            t=t, q=q, dq=dq, e=e, u=arr("u", (nv,)), sigma=np.array(r["sigma"], dtype=int),
+            J=J.copy(), theta=theta.copy(), theta_D=theta_D.copy(), theta_C=theta_C.copy(), s_hat=s_hat.copy(),
+            s_tilde=s_tilde, V=V, switches=switches, info=info,
         )
+
+
+#: Divergence limits (SI units): beyond them a run stops with :class:`~mmac.errors.Diverged`.
+#: ``dq``: joint speed; ``ddq``: plant acceleration; ``state``: any controller state
+#: entry; ``cond``: condition number of any model's D̂_(i).
+LIMITS = {"dq": 1e4, "ddq": 1e7, "state": 1e12, "cond": 1e12}
+
+
+class _Guard:
+    """Runtime checks at every control tick; a failure names the time, the signal and
+    the model (see :data:`LIMITS`)."""
+
+    def __init__(self, controller: _Base, fail):
+        self.c = controller
+        self.fail = fail
+        self.adaptive = isinstance(controller, AdaptiveController)
+
+    def check(self, t, q, dq, u, x, ddq=None):
+        """Raise :class:`Diverged` (through ``fail``) if a signal is non-finite or beyond
+        :data:`LIMITS`, or a model's D̂ is near singular. Cheap when all is well."""
+        sq = float(q.dot(q) + u.dot(u))
+        v2 = float(dq.dot(dq))
+        a2 = 0.0 if ddq is None else float(ddq.dot(ddq))
+        if not (sq < np.inf and v2 <= LIMITS["dq"] ** 2 and a2 <= LIMITS["ddq"] ** 2):
+            self._name_plant_fault(t, q, dq, u, ddq)
+        if not self.adaptive:
+            return
+        if not float(x.dot(x)) <= LIMITS["state"] ** 2:
+            self._name_state_fault(t, x)
+        D_hat = getattr(self.c, "_D_hat", None)
+        if D_hat is not None:
+            lam = np.abs(_eigvalsh(D_hat))
+            cond = lam.max(axis=1) / lam.min(axis=1) if np.all(lam > 0) else np.full(len(lam), np.inf)
+            if not np.all(cond <= LIMITS["cond"]):
+                worst = int(np.argmax(np.where(np.isfinite(cond), cond, np.inf)))
+                self.fail(f"D̂ of model {worst + 1} is (near) singular: condition number {cond[worst]:.3g} > {LIMITS['cond']:g} "
+                          "(θ_D without a certified projection box?)", signal="D_hat", model=worst, t=t)
+
+    def _name_plant_fault(self, t, q, dq, u, ddq):
+        """The plant or the torque is at fault: named with the model that was applied."""
+        sigma = getattr(self.c, "_sigma", -1)
+        model = sigma if sigma >= 0 else None
+        applied = f" (model {sigma + 1} applied)" if model is not None else ""
+
+        def fail(msg, signal):
+            self.fail(msg + applied, signal=signal, model=model, t=t)
+
+        for name, val in (("q", q), ("dq", dq), ("u", u), ("ddq", ddq)):
+            if val is not None and not np.all(np.isfinite(val)):
+                fail(f"non-finite {name} = {val}", name)
+        if np.abs(dq).max() > LIMITS["dq"]:
+            fail(f"joint speed |dq| = {np.abs(dq).max():.3g} rad/s exceeds {LIMITS['dq']:g}", "dq")
+        if ddq is not None and np.abs(ddq).max() > LIMITS["ddq"]:
+            fail(f"implausible plant acceleration |ddq| = {np.abs(ddq).max():.3g} rad/s² (limit {LIMITS['ddq']:g})", "ddq")
+        fail(f"torque or joint state overflow (q = {q}, u = {u})", "u")
+
+    def _name_state_fault(self, t, x):
+        c = self.c
+        bad = ~np.isfinite(x) | (np.abs(x) > LIMITS["state"])
+        k = int(np.flatnonzero(bad)[0]) if bad.any() else int(np.argmax(np.abs(x)))
+        part = next(i for i, sl in enumerate(c._slices) if sl.start <= k < sl.stop)
+        name = ("s_hat", "theta", "theta_D", "theta_C", "J")[part]
+        width = c._shapes[part][1] if len(c._shapes[part]) > 1 else 1
+        model = (k - c._slices[part].start) // width
+        self.fail(f"controller state {name} of model {model + 1} is {x[k]:.3g} (non-finite or beyond {LIMITS['state']:g})",
+                  signal=name, model=model, t=t)
+
+
+try:  # numpy's symmetric eigenvalue kernel without the Python wrapper
+    from numpy.linalg._umath_linalg import eigvalsh_lo as _eigvalsh_lo
+
+    def _eigvalsh(A):
+        with np.errstate(invalid="ignore"):
+            return _eigvalsh_lo(A)
+except ImportError:  # pragma: no cover - other numpy versions
+    def _eigvalsh(A):
+        return np.linalg.eigvalsh(A) if np.isfinite(A).all() else np.full(A.shape[:-1], np.nan)
 
 
 def _rk4_plant(plant: Robot, q, dq, u, h: float, substeps: int):
@@ -145,6 +227,8 @@ def simulate(
     method: str = "rk4",
     substeps: int = 1,
     save_path=None,
+    progress=None,
+    saturate: bool = False,
 ) -> SimulationResult:
     """Run ``controller`` on the plant ``robot`` along ``trajectory``.
 
@@ -162,10 +246,19 @@ def simulate(
         substeps: plant RK4 steps per control period (``"sampled"`` only).
         save_path: if given, the result is saved there (``.npz`` + ``.json``), also
             when the run fails part-way.
+        progress: if given, ``progress(t, t_final)`` is called about every 1% of the
+            ticks and at the last one (simulated time; e.g. for a progress bar).
+        saturate: clip the applied torque to the plant URDF's effort limits (off for
+            the thesis runs); the predictors are driven by the clipped torque. The
+            result's ``info["saturation"]`` records how many ticks it was active and
+            when it first was.
 
     Raises:
-        SimulationError: the run could not go on (e.g. non-finite state); its
-            ``partial`` result holds everything up to the failure (and was saved).
+        Diverged: a non-finite or exploding state, a near-singular D̂_(i) or an
+            implausible plant acceleration (see :data:`LIMITS`); names the time, the
+            signal and the model. Its ``partial`` result holds everything up to the
+            failure (and was saved).
+        SimulationError: the run could not go on for another reason (same ``partial``).
     """
     if not isinstance(robot, Robot):
         raise ConfigurationError(f"robot must be a mmac Robot (the plant), got {type(robot).__name__}")
@@ -174,16 +267,23 @@ def simulate(
     if robot.nv != controller.nv:
         raise ConfigurationError(f"plant has nv={robot.nv} but the controller was built for nv={controller.nv}")
     if method not in METHODS:
-        raise ConfigurationError(f"method must be one of {METHODS}, got {method!r}")
-    if not (np.isfinite(t_final) and t_final > 0):
-        raise ConfigurationError(f"t_final must be positive, got {t_final}")
+        raise ConfigurationError(unknown_name("method", method, METHODS))
+    t_final = check_scalar(t_final, "t_final", positive=True)
+    dt = check_scalar(dt, "dt", positive=True)
     if abs(dt - controller.dt) > 1e-12 * dt:
         raise ConfigurationError(f"dt={dt:g} differs from the controller's control period dt={controller.dt:g}")
-    if int(substeps) < 1:
-        raise ConfigurationError(f"substeps must be ≥ 1, got {substeps}")
+    substeps = check_scalar(substeps, "substeps", positive=True, integer=True)
+    if not (t_final / dt < 2**62 and round(t_final / dt) >= 1):
+        raise ConfigurationError(
+            f"t_final: expected between one and 2^62 control periods dt={dt:g}, got t_final={t_final:g} "
+            f"(t_final / dt = {t_final / dt:.3g})"
+        )
     q = check_vector(q0, robot.nv, "q0")
     dq = check_vector(dq0, robot.nv, "dq0")
+    if save_path is not None and not isinstance(save_path, (str, os.PathLike)):
+        raise ConfigurationError(f"save_path: expected a file path (str or Path), got {type(save_path).__name__} {save_path!r}")
     steps = int(round(t_final / dt))
+    every = max(1, steps // 100)  # progress reports
     controller.reset(trajectory=trajectory)
     rec = _Recorder(robot, controller)
     info = {"method": method, "dt": dt, "t_final": steps * dt, "substeps": int(substeps), "plant": robot.name,
@@ -191,28 +291,44 @@ def simulate(
                       "locked_joints": list(robot.locked_joints)},
             "controller": type(controller).__name__, "N": getattr(controller, "N", 0)}
 
-    def fail(reason: str, exc: BaseException | None = None):
+    def fail(reason: str, exc: BaseException | None = None, *, signal=None, model=None, t=None):
         partial = rec.result(dict(info, status=f"failed: {reason}"))
         where = ""
         if save_path is not None:
             partial.save(save_path)
             where = f"; the partial result is saved at {save_path}"
-        raise SimulationError(f"simulation stopped at t={partial.t[-1] if partial.t.size else 0.0:g}: {reason}{where}", partial) from exc
+        when = t if t is not None else (partial.t[-1] if partial.t.size else 0.0)
+        message = f"simulation stopped at t={when:g}: {reason}{where}"
+        if signal is None:
+            raise SimulationError(message, partial) from exc
+        raise Diverged(message, partial, t=when, signal=signal, model=model) from exc
+
+    guard = _Guard(controller, fail)
+    limit = None
+    if saturate:
+        limit = np.asarray(robot.model.effortLimit, dtype=float).copy()
+        if not (limit.shape == (robot.nv,) and np.all(np.isfinite(limit)) and np.all(limit > 0)):
+            raise ConfigurationError(f"saturate=True needs positive finite effort limits in the URDF of {robot.name!r}, got {limit}")
+        info["saturation"] = {"limits": limit.tolist(), "ticks": 0, "first_t": None}
 
     try:
         if method == "sampled":
+            controller.torque_limit = limit
             for k in range(steps + 1):
                 t = k * dt
+                if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
+                    fail(f"non-finite plant state q = {q}, dq = {dq}", signal="q", t=t)
                 u = controller.update(t, q, dq)
-                rec.record(t, q, dq, u, controller._sigma, controller._x, controller._s_tilde)
-                if not (np.all(np.isfinite(u)) and np.all(np.isfinite(controller._x))):
-                    fail("non-finite torque or controller state")
+                guard.check(t, q, dq, u, controller._x)
+                rec.record(t, q, dq, u, controller._sigma, controller._x.copy(), controller._s_tilde)
+                _count_saturation(info, limit, controller, t)
+                if progress is not None and (k % every == 0 or k == steps):
+                    progress(t, steps * dt)
                 if k < steps:
                     q, dq = _rk4_plant(robot, q, dq, u, dt, int(substeps))
-                    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
-                        fail("non-finite plant state")
         else:
-            _run_rk4(robot, controller, rec, q, dq, steps, dt, fail)
+            controller.torque_limit = limit
+            _run_rk4(robot, controller, rec, guard, q, dq, steps, dt, info, limit, progress=progress, every=every)
     except SimulationError:
         raise
     except (np.linalg.LinAlgError, FloatingPointError, ValueError, RuntimeError) as exc:
@@ -221,49 +337,119 @@ def simulate(
         if save_path is not None and rec.rows["t"]:
             rec.result(dict(info, status="interrupted")).save(save_path)
         raise
+    finally:
+        controller.torque_limit = None
     result = rec.result(dict(info, status="complete"))
     if save_path is not None:
         result.save(save_path)
     return result
 
 
-def _run_rk4(robot, controller, rec, q, dq, steps, dt, fail):
-    """Joint RK4 of plant and controller states, σ held over each step (see module doc)."""
+def _count_saturation(info, limit, controller, t):
+    if limit is not None and getattr(controller, "_saturated", False):
+        sat = info["saturation"]
+        sat["ticks"] += 1
+        if sat["first_t"] is None:
+            sat["first_t"] = t
+
+
+#: Projection events located per RK4 step at most (then the step ends with a clip).
+MAX_EVENTS = 8
+
+
+def _rk4(F, t, y, sigma, h, k1):
+    """One classical RK4 step of the joint state y = [q, q̇, x] over [t, t + h];
+    ``k1`` = F(t, y)."""
+    hh = 0.5 * h
+    k2 = F(t + hh, y + hh * k1, sigma)[0]
+    k3 = F(t + hh, y + hh * k2, sigma)[0]
+    k4 = F(t + h, y + h * k3, sigma)[0]
+    return y + (h / 6) * (k1 + 2 * (k2 + k3) + k4)
+
+
+def _step_with_events(F, t, y, sigma, h, k1, lo, hi, clip):
+    """RK4 over [t, t + h] that stops at projection events (SPEC §5).
+
+    The projected right-hand side (3.36) switches when a free estimate reaches its
+    bound; a step across that instant is only first-order accurate. So a trial step
+    that carries a free component past its bound is redone in two parts: up to the
+    crossing (located from the trial step), where the component is set onto its bound
+    (it is then blocked), and the rest of the step. ``lo``, ``hi`` bound y (±inf
+    where free); ``clip`` clips y in place.
+    """
+    for _ in range(MAX_EVENTS):
+        yn = _rk4(F, t, y, sigma, h, k1)
+        free = (y > lo) & (y < hi)
+        below, above = free & (yn < lo), free & (yn > hi)
+        crossing = below | above
+        if not crossing.any():
+            break
+        bound = np.where(below, lo, hi)
+        frac = np.where(crossing, (bound - y) / np.where(crossing, yn - y, 1.0), 1.0)
+        h1 = h * float(frac.min())
+        if h1 <= 1e-9 * h:  # already on the bound: blocked from here
+            y = y.copy()
+            first = crossing & (frac <= 1e-9)
+            y[first] = bound[first]
+            k1 = F(t, y, sigma)[0]
+            continue
+        y1 = _rk4(F, t, y, sigma, h1, k1)
+        # components that reached their bound up to the location error are put onto it
+        arrived = crossing & ((np.abs(y1 - bound) <= 1e-3 * np.abs(yn - y) + 1e-12 * np.abs(bound)) | (y1 <= lo) | (y1 >= hi))
+        y1[arrived] = bound[arrived]
+        y = clip(y1)
+        t, h = t + h1, h - h1
+        k1 = F(t, y, sigma)[0]
+    return clip(yn)
+
+
+def _run_rk4(robot, controller, rec, guard, q, dq, steps, dt, info, limit, *, progress=None, every=1):
+    """Joint RK4 of plant and controller states, σ held over each step, projection
+    events located inside steps (see module doc)."""
+    n = robot.nv
     x = controller.initial_state()
-    clip = controller.clip
+    adaptive = isinstance(controller, AdaptiveController)
+    # bounds of the joint state y = [q, q̇, x] (J is not an event variable: it never reaches 0 from above)
+    lo, hi = np.full(2 * n + x.size, -np.inf), np.full(2 * n + x.size, np.inf)
+    if adaptive:
+        lo[2 * n :], hi[2 * n :] = controller.state_lower, controller.state_upper
+    clip_lo = lo.copy()
+    if adaptive:
+        lo[2 * n + controller._slices[4].start : 2 * n + controller._slices[4].stop] = -np.inf
 
-    def F(t, q, dq, x, sigma):
-        u, dx, s_tilde = controller.rhs(t, q, dq, clip(x), sigma)
-        return robot.forward_dynamics(q, dq, u), dx, u, s_tilde
+    def clip(y):
+        np.maximum(y, clip_lo, out=y)
+        return np.minimum(y, hi, out=y)
 
+    model, data, configuration = robot.model, robot.data, robot.configuration
+    aba, regressors, evaluate, clip_x = pin.aba, controller.regressors, controller.evaluate, controller.clip
+
+    def F(t, y, sigma):
+        """ẏ at (t, y) with σ held, and the torque and s̃ there."""
+        q, dq, x = y[:n], y[n : 2 * n], y[2 * n :]
+        u, dx, s_tilde = evaluate(regressors(t, q, dq), clip_x(x), sigma)
+        return np.concatenate((dq, aba(model, data, configuration(q), dq, u), dx)), u, s_tilde
+
+    y = np.concatenate((q, dq, x))
     for k in range(steps + 1):
         t = k * dt
+        q, dq, x = y[:n], y[n : 2 * n], y[2 * n :]
         controller._x = x
         controller._tick, controller._t = k, t
         controller.decide(k, t)
         sigma = controller._sigma
-        a1, x1, u, s_tilde = F(t, q, dq, x, sigma)
+        k1, u, s_tilde = F(t, y, sigma)
         # the controller is left as update() would leave it, so a real-time loop can go on
-        controller._u, controller._s_tilde, controller._f = u, s_tilde, x1
+        controller._u, controller._s_tilde, controller._f = u, s_tilde, k1[2 * n :]
+        guard.check(t, q, dq, u, x, k1[n : 2 * n])
         rec.record(t, q, dq, u, sigma, x, s_tilde)
-        if not (np.all(np.isfinite(u)) and np.all(np.isfinite(a1)) and np.all(np.isfinite(x1))):
-            fail("non-finite torque, acceleration or controller state")
+        _count_saturation(info, limit, controller, t)
+        if progress is not None and (k % every == 0 or k == steps):
+            progress(t, steps * dt)
         if k == steps:
             break
-        h = dt
-        q2, v2, xs2 = q + 0.5 * h * dq, dq + 0.5 * h * a1, x + 0.5 * h * x1
-        a2, x2, _, _ = F(t + 0.5 * h, q2, v2, xs2, sigma)
-        q3, v3, xs3 = q + 0.5 * h * v2, dq + 0.5 * h * a2, x + 0.5 * h * x2
-        a3, x3, _, _ = F(t + 0.5 * h, q3, v3, xs3, sigma)
-        q4, v4, xs4 = q + h * v3, dq + h * a3, x + h * x3
-        a4, x4, _, _ = F(t + h, q4, v4, xs4, sigma)
-        q = q + h / 6 * (dq + 2 * v2 + 2 * v3 + v4)
-        dq = dq + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
-        x = clip(x + h / 6 * (x1 + 2 * x2 + 2 * x3 + x4))
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
-            controller._x = x
-            fail("non-finite plant state")
-    controller._x = x
+        y = _step_with_events(F, t, y, sigma, dt, k1, lo, hi, clip)
+    controller._x = y[2 * n :].copy()
 
 
-__all__ = ["simulate", "METHODS"]
+__all__ = ["LIMITS", "METHODS", "simulate"]

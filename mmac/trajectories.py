@@ -9,7 +9,27 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import ConfigurationError, ShapeError, check_vector
+from .errors import (
+    ConfigurationError,
+    MmacError,
+    ShapeError,
+    check_scalar,
+    check_vector,
+)
+
+
+def _joint_vector(x, name: str) -> np.ndarray:
+    """A finite 1-D float array (any length: the arm is not known yet)."""
+    got = f"{type(x).__name__} {x!r}"
+    if x is None or isinstance(x, (str, bytes)):
+        raise ShapeError(f"{name}: expected a vector of joint values, got {got}")
+    try:
+        a = np.atleast_1d(np.asarray(x, dtype=float))
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise ShapeError(f"{name}: expected a vector of joint values, got {got}") from exc
+    if a.ndim != 1:
+        raise ShapeError(f"{name}: expected a vector of joint values, got shape {a.shape}")
+    return check_vector(a, a.size, name)
 
 
 @dataclass(frozen=True)
@@ -19,11 +39,13 @@ class SetPoint:
     q_d: np.ndarray
 
     def __post_init__(self):
-        object.__setattr__(self, "q_d", np.atleast_1d(np.asarray(self.q_d, dtype=float)))
+        object.__setattr__(self, "q_d", _joint_vector(self.q_d, "SetPoint q_d"))
+        q, z = self.q_d.copy(), np.zeros_like(self.q_d)
+        q.flags.writeable = z.flags.writeable = False
+        object.__setattr__(self, "_out", (q, z, z))  # read-only, made once: the call is in the hot path
 
     def __call__(self, t: float):
-        z = np.zeros_like(self.q_d)
-        return self.q_d.copy(), z, z.copy()
+        return self._out
 
 
 @dataclass(frozen=True)
@@ -40,9 +62,13 @@ class Sinusoid:
     phase: np.ndarray = 0.0
 
     def __post_init__(self):
-        off = np.atleast_1d(np.asarray(self.offset, dtype=float))
+        off = _joint_vector(self.offset, "Sinusoid offset")
         for name in ("amplitude", "omega", "phase"):
-            val = np.broadcast_to(np.asarray(getattr(self, name), dtype=float), off.shape).copy()
+            val = _joint_vector(getattr(self, name), f"Sinusoid {name}")
+            if val.size == 1:
+                val = np.full(off.shape, val[0])
+            elif val.shape != off.shape:
+                raise ShapeError(f"Sinusoid {name}: expected a scalar or shape {off.shape} (as offset), got shape {val.shape}")
             object.__setattr__(self, name, val)
         object.__setattr__(self, "offset", off)
 
@@ -67,12 +93,12 @@ class MinimumJerk:
     t0: float = 0.0
 
     def __post_init__(self):
-        a = np.atleast_1d(np.asarray(self.q_start, dtype=float))
-        b = np.atleast_1d(np.asarray(self.q_goal, dtype=float))
+        a = _joint_vector(self.q_start, "MinimumJerk q_start")
+        b = _joint_vector(self.q_goal, "MinimumJerk q_goal")
         if a.shape != b.shape:
-            raise ShapeError(f"q_start {a.shape} and q_goal {b.shape} differ in shape")
-        if not (np.isfinite(self.duration) and self.duration > 0):
-            raise ConfigurationError(f"duration must be positive, got {self.duration}")
+            raise ShapeError(f"MinimumJerk q_goal: expected shape {a.shape} (as q_start), got shape {b.shape}")
+        object.__setattr__(self, "duration", check_scalar(self.duration, "MinimumJerk duration", positive=True))
+        object.__setattr__(self, "t0", check_scalar(self.t0, "MinimumJerk t0"))
         object.__setattr__(self, "q_start", a)
         object.__setattr__(self, "q_goal", b)
 
@@ -86,35 +112,53 @@ class MinimumJerk:
         return self.q_start + s * d, ds * d, dds * d
 
 
+def _label(f) -> str:
+    """How a trajectory is named in messages: its class or function name."""
+    name = getattr(f, "__qualname__", None) or type(f).__name__
+    return f"trajectory {name}"
+
+
 class _Checked:
     """A user callable whose output is checked once per call (shape, finiteness)."""
 
     def __init__(self, f, nv: int):
         self.f = f
         self.nv = nv
+        self.label = _label(f)
 
     def __call__(self, t: float):
         try:
             out = self.f(t)
-            qd, dqd, ddqd = out
-        except (TypeError, ValueError) as exc:
-            raise ConfigurationError(f"trajectory(t) must return (q_d, dq_d, ddq_d): {exc}") from exc
+        except MmacError:
+            raise
+        except Exception as exc:  # a user function's own failure, named with its time
+            raise ConfigurationError(f"{self.label}({t:g}) raised {type(exc).__name__}: {exc}") from exc
+        if not isinstance(out, (tuple, list)) or len(out) != 3:
+            got = f"a {len(out)}-tuple" if isinstance(out, (tuple, list)) else f"{type(out).__name__}"
+            raise ConfigurationError(f"{self.label}({t:g}): expected a tuple (q_d, dq_d, ddq_d), got {got}")
+        qd, dqd, ddqd = out
         return (
-            check_vector(qd, self.nv, f"trajectory q_d at t={t:g}"),
-            check_vector(dqd, self.nv, f"trajectory dq_d at t={t:g}"),
-            check_vector(ddqd, self.nv, f"trajectory ddq_d at t={t:g}"),
+            check_vector(qd, self.nv, f"{self.label} q_d at t={t:g}"),
+            check_vector(dqd, self.nv, f"{self.label} dq_d at t={t:g}"),
+            check_vector(ddqd, self.nv, f"{self.label} ddq_d at t={t:g}"),
         )
 
 
 def as_trajectory(trajectory, nv: int):
-    """Validate ``trajectory`` for an arm with ``nv`` joints (its value at t = 0)."""
+    """Validate ``trajectory`` for an arm with ``nv`` joints (once, by its value at t = 0).
+
+    The built-in trajectories are returned as they are (their parameters are checked
+    when they are made); any other callable is wrapped to check every value it returns.
+    """
     if isinstance(trajectory, (SetPoint, Sinusoid, MinimumJerk)):
+        label = _label(trajectory)
         for name, val in zip(("q_d", "dq_d", "ddq_d"), trajectory(0.0)):
-            if val.shape != (nv,):
-                raise ShapeError(f"trajectory {name}: expected shape ({nv},), got {val.shape}")
+            check_vector(val, nv, f"{label} {name} at t=0 (for an arm with nv={nv})")
+        return trajectory
+    if isinstance(trajectory, _Checked) and trajectory.nv == nv:
         return trajectory
     if not callable(trajectory):
-        raise ConfigurationError(f"trajectory must be callable t -> (q_d, dq_d, ddq_d), got {trajectory!r}")
+        raise ConfigurationError(f"trajectory: expected a callable t -> (q_d, dq_d, ddq_d), got {type(trajectory).__name__} {trajectory!r}")
     checked = _Checked(trajectory, nv)
     checked(0.0)
     return checked

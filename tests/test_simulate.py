@@ -163,9 +163,75 @@ def test_singular_inertia_estimate_is_a_named_failure(robot):
     """Without projection nothing keeps D̂ invertible: θ_D = 0 fails at once, clearly."""
     par = th.parametrization(robot)
     ctrl = AdaptiveController(par, [AdaptiveModel(par.theta, np.zeros(3), par.theta_C)], dt=2e-3, trajectory=th.trajectory("I"))
-    with pytest.raises(mmac.SimulationError, match="Singular|singular") as info:
+    with pytest.raises(mmac.Diverged, match="Singular|singular") as info:
         simulate(robot, ctrl, ctrl.trajectory, th.Q0, th.DQ0, t_final=1.0, dt=2e-3)
     assert info.value.partial.t.size == 0
+    assert (info.value.signal, info.value.model, info.value.t) == ("D_hat", 0, 0.0)
+    assert "model 1" in str(info.value)
+
+
+def test_absurd_gains_diverge_and_the_partial_result_reloads(robot, tmp_path):
+    """A deliberately unstable run (Γ = 1e6, K0 = 50) stops with Diverged naming the time
+    and the signal; the partial result was saved and reloads into equal arrays."""
+    par = th.parametrization(robot)
+    model = AdaptiveModel(0.5 * par.theta, th.MODELS[3][1], par.theta_C, s_hat=th.S_HAT0, K0=50.0, Lambda1=0.8, Gamma=1e6)
+    ctrl = AdaptiveController(par, [model], theta_D_bounds=th.THETA_D_BOUNDS, dt=1e-3, trajectory=th.trajectory("II"))
+    path = tmp_path / "unstable"
+    with pytest.raises(mmac.Diverged) as info:
+        simulate(robot, ctrl, ctrl.trajectory, th.Q0, th.DQ0, t_final=5.0, dt=1e-3, save_path=path)
+    err = info.value
+    assert err.signal in ("dq", "ddq", "q", "u") and err.model == 0 and err.t > 0
+    assert f"t={err.t:g}" in str(err) and "model 1 applied" in str(err) and str(path) in str(err)
+    back = load_result(path)
+    assert back.info["status"].startswith("failed") and back.t.size == err.partial.t.size >= 1
+    for name in ARRAYS:
+        np.testing.assert_array_equal(getattr(back, name), getattr(err.partial, name))
+    assert np.all(np.isfinite(back.q))  # what was kept is the run up to the last sane tick
+
+
+def test_exploding_controller_state_names_the_estimate_and_model(robot, monkeypatch):
+    """Beyond LIMITS["state"] an estimate counts as diverged: the message names it and its model."""
+    import mmac.simulation as sim
+
+    monkeypatch.setitem(sim.LIMITS, "state", 10.0)
+    ctrl = th.controller("I", "multiple", robot=robot, dt=1e-3)
+    with pytest.raises(mmac.Diverged) as info:
+        simulate(robot, ctrl, ctrl.trajectory, th.Q0, th.DQ0, t_final=1.0, dt=1e-3)
+    assert info.value.signal == "theta" and info.value.model in (0, 1, 2)
+    assert f"theta of model {info.value.model + 1}" in str(info.value)
+
+
+def test_torque_saturation_is_optional_and_recorded(robot):
+    """saturate=True clips u at the URDF effort limits and records when it acted;
+    the default (the thesis runs) leaves u alone."""
+    ctrl = th.controller("I", "single", robot=robot, dt=1e-3)
+    free = simulate(robot, ctrl, ctrl.trajectory, th.Q0, th.DQ0, t_final=0.5, dt=1e-3)
+    assert "saturation" not in free.info
+    limits = np.round(0.5 * np.abs(free.u).max(axis=0), 3)  # half the torque the run used
+    limited = robot.with_parameters(robot.dynamic_parameters())
+    limited.model.effortLimit[:] = limits
+    sat = simulate(limited, ctrl, ctrl.trajectory, th.Q0, th.DQ0, t_final=0.5, dt=1e-3, saturate=True)
+    info = sat.info["saturation"]
+    assert info["limits"] == limits.tolist() and info["ticks"] > 0 and info["first_t"] is not None
+    assert np.all(np.abs(sat.u) <= limits) and not np.allclose(sat.q, free.q)
+    assert ctrl.torque_limit is None  # the controller is left as it was
+    no_limits = robot.with_parameters(robot.dynamic_parameters())
+    no_limits.model.effortLimit[:] = 0.0
+    with pytest.raises(mmac.ConfigurationError, match="effort limits"):
+        simulate(no_limits, ctrl, ctrl.trajectory, th.Q0, th.DQ0, t_final=0.1, dt=1e-3, saturate=True)
+
+
+def test_projection_events_keep_rk4_accurate(robot):
+    """Step refinement on a multiple-model run where θ_D sits on its bounds most of the
+    time (SPEC §5): with the events located, halving the step from 2 ms shrinks the error
+    by more than a first-order method would (measured ≈ 4.9 over 2 s; 13 over 20 s),
+    and 1 ms is within 1e-4 rad of 0.5 ms."""
+    runs = [th.run("I", "multiple", t_final=2.0, dt=dt) for dt in (2e-3, 1e-3, 5e-4)]
+    on_bound = np.isclose(runs[1].theta_D, th.THETA_D_BOUNDS[0]) | np.isclose(runs[1].theta_D, th.THETA_D_BOUNDS[1])
+    assert on_bound.any(axis=(1, 2)).mean() > 0.5
+    e1 = np.abs(runs[0].q - runs[1].q[::2]).max()
+    e2 = np.abs(runs[1].q - runs[2].q[::2]).max()
+    assert e2 < 1e-4 and e1 / e2 > 3.0, (e1, e2)
 
 
 def test_simulate_argument_errors(robot):

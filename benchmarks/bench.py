@@ -1,0 +1,158 @@
+"""Benchmark of the real-time tick and of a thesis simulation (the performance issue).
+
+Prints a table and optionally writes JSON (``--json FILE``) with
+
+- ``tick_us``: median µs of one ``AdaptiveController.update()`` over ``--ticks``
+  ticks (after warm-up) along a moving trajectory, for ``thesis_2link`` at N ∈ {1, 3}
+  and ``panda`` (fingers locked) at N ∈ {1, 3, 8};
+- ``irreducible_us``: same layout; the median µs, measured in the same run, of just
+  the Pinocchio calls one tick makes (the 3 nv + 1 ``computeJointTorqueRegressor``
+  calls of :meth:`mmac.regressors.LinkRegressor.evaluate`);
+- ``thesis_mm_case1_wall_s``: wall time of ``mmac.thesis.run("I", "multiple")`` at its
+  default settings, and ``thesis_mm_case1_error_rad``: that run's max |Δq| against
+  the same run at a quarter of its step (sampled at the coarse run's ticks);
+- ``machine``: CPU, cores, Python, pin and numpy versions.
+
+Figures only; nothing is asserted (no timed assertions live in the test suite).
+
+    python benchmarks/bench.py [--json FILE] [--ticks 2000] [--skip-run]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+
+import numpy as np
+import pinocchio as pin
+
+import mmac
+import mmac.thesis as th
+
+ARMS = {"thesis_2link": ((), (1, 3)), "panda": (("panda_finger_joint1", "panda_finger_joint2"), (1, 3, 8))}
+
+
+def _cpu() -> str:
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def machine() -> dict:
+    return {
+        "cpu": _cpu(),
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+        "pin": pin.__version__,
+        "numpy": np.__version__,
+        "platform": platform.platform(),
+    }
+
+
+def _median_us(samples: list[float]) -> float:
+    return 1e6 * statistics.median(samples)
+
+
+def _controller(name: str, robot, N: int):
+    if name == "thesis_2link":
+        par = th.parametrization(robot)
+        base = th.models("I", "multiple")
+        models = [base[i % len(base)] for i in range(N)]
+        return mmac.AdaptiveController(par, models, Lambda=th.LAMBDA, theta_D_bounds=th.THETA_D_BOUNDS, lam=th.LAM,
+                                       T_min=th.T_MIN, dt=1e-3)
+    par = mmac.parametrize(robot)
+    rng = np.random.default_rng(N)
+    models = [mmac.AdaptiveModel(par.theta * (1 + 0.1 * rng.standard_normal(par.m)), par.theta_D, par.theta_C,
+                                 s_hat=np.full(robot.nv, 0.05), Gamma=1.0, Gamma_D=0.01, Gamma_C=0.01)
+              for _ in range(N)]
+    return mmac.AdaptiveController(par, models, dt=1e-3)
+
+
+def tick_figures(name: str, locks, N: int, ticks: int) -> tuple[float, float]:
+    """(median update() µs, median µs of the tick's Pinocchio calls alone)."""
+    robot = mmac.load_robot(name, locked_joints=locks)
+    ctrl = _controller(name, robot, N)
+    q0 = 0.5 * (robot.lower + robot.upper) if np.all(np.isfinite(robot.lower)) else np.zeros(robot.nv)
+    traj = mmac.Sinusoid(q0, 0.3, 1.5)
+    ctrl.reset(trajectory=traj)
+    dt = ctrl.dt
+    # a moving measurement: the desired motion plus a slowly varying offset
+    meas = []
+    for k in range(ticks + 200):
+        qd, dqd, _ = traj(k * dt)
+        meas.append((qd + 0.02 * np.sin(3.0 * k * dt), dqd + 0.06 * np.cos(3.0 * k * dt)))
+    samples = []
+    for k, (q, dq) in enumerate(meas):
+        t0 = time.perf_counter()
+        ctrl.update(k * dt, q, dq)
+        samples.append(time.perf_counter() - t0)
+    tick = _median_us(samples[200:])
+
+    # the same Pinocchio calls LinkRegressor.evaluate makes, nothing else
+    reg = ctrl.par._reg
+    m0, d0, m, d = reg._model0, reg._data0, reg._model, reg._data
+    eye, zero, n = reg._eye, reg._zero, robot.nv
+    call = pin.computeJointTorqueRegressor
+    samples = []
+    for q, dq in meas:
+        qp = robot.configuration(q)
+        plus, minus = dq + eye, dq - eye
+        t0 = time.perf_counter()
+        for k in range(n):
+            call(m0, d0, qp, zero, eye[k])
+            call(m0, d0, qp, plus[k], zero)
+            call(m0, d0, qp, minus[k], zero)
+        call(m, d, qp, zero, zero)
+        samples.append(time.perf_counter() - t0)
+    return tick, _median_us(samples[200:])
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
+    ap.add_argument("--ticks", type=int, default=2000, help="timed ticks per configuration (default %(default)s)")
+    ap.add_argument("--skip-run", action="store_true", help="skip the thesis simulation figures")
+    args = ap.parse_args(argv)
+    out: dict = {"tick_us": {}, "irreducible_us": {}, "machine": machine()}
+    print(f"machine: {out['machine']['cpu']}, {out['machine']['cores']} cores, Python {out['machine']['python']}, "
+          f"pin {out['machine']['pin']}, numpy {out['machine']['numpy']}")
+    print(f"{'arm':14s} {'N':>3s} {'tick us':>9s} {'pinocchio us':>13s} {'ratio':>6s}")
+    for name, (locks, Ns) in ARMS.items():
+        out["tick_us"][name], out["irreducible_us"][name] = {}, {}
+        for N in Ns:
+            tick, irr = tick_figures(name, locks, N, args.ticks)
+            out["tick_us"][name][str(N)] = round(tick, 1)
+            out["irreducible_us"][name][str(N)] = round(irr, 1)
+            print(f"{name:14s} {N:3d} {tick:9.1f} {irr:13.1f} {tick / irr:6.2f}", flush=True)
+    if not args.skip_run:
+        th.run("I", "multiple", t_final=0.5)  # warm-up (imports, first-call costs)
+        t0 = time.perf_counter()
+        res = th.run("I", "multiple")
+        wall = time.perf_counter() - t0
+        dt = res.info["dt"]
+        fine = th.run("I", "multiple", dt=dt / 4)
+        err = float(np.abs(res.q - fine.q[::4]).max())
+        out["thesis_mm_case1_wall_s"] = round(wall, 3)
+        out["thesis_mm_case1_error_rad"] = err
+        out["thesis_mm_case1_dt_s"] = dt
+        print(f"thesis Case I, multiple models, 20 s simulated at dt = {dt * 1e3:g} ms: {wall:.2f} s wall; "
+              f"max |Δq| against dt/4: {err:.2e} rad")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(out, f, indent=2)
+        print(f"wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
