@@ -1,25 +1,34 @@
 """The ``mmac`` command line (console script ``mmac = mmac.cli:main``).
 
-    mmac demo [--robot NAME|URDF] [--lock JOINT ...]   a short tour of the library
-    mmac robots                                        the robot names mmac knows
-    mmac thesis [--dt DT] [--t-final T] [--out DIR]    the thesis reproduction (SPEC §5)
+    mmac thesis [--case I|II|III|all] [--out DIR] [--force]    the thesis reproduction (SPEC §5):
+                                                               claims table, Figs 3.1-4.10, results, replay pages
+    mmac run CONFIG.toml [--out DIR] [--force]                 one run of any arm (mmac.config), same artifacts
+    mmac replay RESULT.npz [--html FILE | --live]              a replay page, or live meshcat
+    mmac check-bounds CONFIG.toml | --robot NAME --lo .. --hi ..   the Assumption 3.1 certificate (exit 1 if not)
+    mmac demo [--robot NAME|URDF] [--lock JOINT ...]           a short tour of the library
+    mmac robots                                                the robot names mmac knows
 
 Each subcommand is one :class:`Command` in :data:`COMMANDS`: a name, a one-line
 help, a function that adds its arguments to its parser, and a function that runs
-it and returns the exit code. To add a subcommand (e.g. ``mmac thesis``), write
-those two functions and add an entry to :data:`COMMANDS`; nothing else changes.
+it and returns the exit code. To add a subcommand, write those two functions and
+add an entry to :data:`COMMANDS`; nothing else changes.
 
 Errors that mmac raises on purpose (:class:`mmac.MmacError`) are printed as one
-line ``mmac: error: ...`` on stderr with exit code 2, without a traceback. Usage
-errors are argparse's own (also exit code 2).
+line ``mmac: error: ...`` on stderr with exit code 2, without a traceback; warnings
+as ``mmac: warning: ...``. Usage errors are argparse's own (also exit code 2).
+Existing results are never overwritten without ``--force``. Long runs draw a
+progress bar on stderr (``--no-progress`` turns it off).
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import time
+import warnings
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from pathlib import Path
 
 import numpy as np
 
@@ -99,41 +108,275 @@ def _run_robots(args: argparse.Namespace) -> int:
     return 0
 
 
+# ====================================================================== progress
+class ProgressBar:
+    """A progress bar on stderr: ``bar(done, total)`` (e.g. simulated seconds), ``bar.close()``.
+
+    On a terminal it redraws one line (at most every ``min_interval`` s); elsewhere (a
+    log, CI) it prints a line at every tenth of the way. Nothing is drawn during the
+    first ``delay`` seconds, so a short job stays quiet.
+    """
+
+    def __init__(self, label: str, *, unit: str = "s simulated", stream=None, width: int = 28, min_interval: float = 0.2,
+                 delay: float = 1.0):
+        self.label, self.unit, self.width, self.min_interval, self.delay = label, unit, width, min_interval, delay
+        self.stream = sys.stderr if stream is None else stream
+        isatty = getattr(self.stream, "isatty", None)
+        self.tty = bool(isatty and isatty())
+        self.t0 = time.perf_counter()
+        self._last = -float("inf")
+        self._tenth = -1
+        self._drawn = False
+
+    def __call__(self, done: float, total: float) -> None:
+        frac = 1.0 if total <= 0 else min(1.0, max(0.0, done / total))
+        now = time.perf_counter()
+        if now - self.t0 < self.delay:
+            return
+        if self.tty:
+            if frac < 1.0 and now - self._last < self.min_interval:
+                return
+            self._last = now
+            self.stream.write("\r" + self._line(frac, done, total, now))
+            self._drawn = True
+        else:
+            tenth = int(10 * frac + 1e-9)
+            if tenth <= self._tenth:
+                return
+            self._tenth = tenth
+            self.stream.write(self._line(frac, done, total, now) + "\n")
+        self.stream.flush()
+
+    def _line(self, frac, done, total, now) -> str:
+        k = round(self.width * frac)
+        elapsed = now - self.t0
+        eta = f", ~{elapsed * (1 - frac) / frac:.0f} s left" if 0.02 < frac < 1.0 else ""
+        return (f"{self.label} [{'#' * k}{'.' * (self.width - k)}] {100 * frac:3.0f}%  "
+                f"{done:.3g}/{total:.3g} {self.unit}, {elapsed:.0f} s{eta}")
+
+    def close(self) -> None:
+        if self.tty and self._drawn:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def _progress(args: argparse.Namespace, label: str):
+    return None if args.no_progress else ProgressBar(label)
+
+
+def _add_output_options(p: argparse.ArgumentParser, default_out: str) -> None:
+    p.add_argument("--out", default=default_out, metavar="DIR", help="output folder (default: %(default)s)")
+    p.add_argument("--force", action="store_true", help="overwrite existing results in DIR (refused otherwise)")
+    p.add_argument("--no-replay", action="store_true", help="do not write the HTML replay page(s)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+
+
+def _choices(values: Sequence[str], valid: Sequence[str], what: str) -> tuple[str, ...]:
+    """``values`` with "all" expanded; an unknown name is an error naming the nearest valid one."""
+    from .errors import ConfigurationError, unknown_name
+
+    out = []
+    for v in values:
+        if v == "all":
+            out += list(valid)
+        elif v in valid:
+            out.append(v)
+        else:
+            raise ConfigurationError(unknown_name(what, v, (*valid, "all")))
+    return tuple(dict.fromkeys(out))
+
+
 # ====================================================================== mmac thesis
 def _configure_thesis(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--case", nargs="+", default=["all"], metavar="CASE",
+                   help="I, II, III or all (default: all); only the runs of these cases, and the claims they allow")
+    p.add_argument("--scheme", nargs="+", default=["all"], metavar="SCHEME", help="single, multiple or all (default: all)")
     p.add_argument("--dt", type=float, default=1e-3, help="control period and RK4 step in s (default: %(default)s)")
     p.add_argument("--t-final", type=float, default=20.0, help="horizon of every run in s (default: %(default)s)")
-    p.add_argument("--out", default="runs/thesis", help="folder for the saved runs (.npz + .json) (default: %(default)s)")
     p.add_argument("--jobs", type=int, default=2, help="runs in parallel processes (default: %(default)s)")
     p.add_argument("--markdown", action="store_true", help="print the claims as a Markdown table")
+    _add_output_options(p, "mmac-out")
 
 
 def _run_thesis(args: argparse.Namespace) -> int:
-    import time
+    from . import artifacts, thesis
 
-    from . import thesis
+    cases = _choices(args.case, thesis.CASES, "case")
+    schemes = _choices(args.scheme, thesis.SCHEMES, "scheme")
+    keys = thesis.runs_of(cases, schemes)
+    if not keys:
+        raise MmacError(f"no thesis run has case {'/'.join(cases)} with scheme {'/'.join(schemes)} (runs: {thesis.RUNS})")
+    out = Path(args.out)
+    replay = not args.no_replay
+    artifacts.refuse_overwrite(artifacts.thesis_paths(out, keys, replay=replay), force=args.force)
 
     t0 = time.perf_counter()
-    items, runs = thesis.reproduce(t_final=args.t_final, dt=args.dt, save_dir=args.out, jobs=max(1, args.jobs))
+    print(f"Thesis reproduction (SPEC §5): {len(keys)} run(s) of {args.t_final:g} s at dt = {args.dt:g} s "
+          f"({', '.join(f'Case {c} {s}' for c, s in keys)}), {max(1, args.jobs)} process(es)", flush=True)
+    bar = _progress(args, "simulating")
+    try:
+        items, runs = thesis.reproduce(t_final=args.t_final, dt=args.dt, jobs=max(1, args.jobs),
+                                       cases=cases, schemes=schemes, progress=bar)
+    finally:
+        if bar is not None:
+            bar.close()
+    t_sim = time.perf_counter() - t0
+    print()
+    print(thesis.claims_table(items) if args.markdown else artifacts.claims_text(items))
     if args.markdown:
-        print(thesis.claims_table(items))
+        print(f"{sum(c.reproduced for c in items)} of {len(items)} claims reproduced")
+    print()
+    t1 = time.perf_counter()
+    settings = {"t_final": args.t_final, "dt": args.dt, "runs": [f"{c} {s}" for c, s in keys]}
+    written = artifacts.write_thesis(items, runs, out, force=True, replay=replay, settings=settings)  # checked above
+    print(f"simulated in {t_sim:.0f} s; figures{' and replay pages' if replay else ''} written in "
+          f"{time.perf_counter() - t1:.0f} s")
+    print(f"  claims:  {written['claims'][1]} (and .json)")
+    print(f"  figures: {out / artifacts.FIGURES_DIR}/ (Figures {', '.join(written['figures'])})")
+    for (c, s), a in written["runs"].items():
+        print(f"  Case {c} {s}: {a.npz} (+ .json{', .html replay' if a.replay else ''})")
+    return 0
+
+
+# ====================================================================== mmac run
+def _configure_run(p: argparse.ArgumentParser) -> None:
+    p.add_argument("config", metavar="CONFIG.toml", help="the run configuration (see mmac.config; examples/*.toml)")
+    p.add_argument("--t-final", type=float, default=None, help="override the configuration's horizon t_final (s)")
+    p.add_argument("--dt", type=float, default=None, help="override the configuration's control period dt (s)")
+    _add_output_options(p, "mmac-out")
+
+
+def _fmt_time(t) -> str:
+    if t is None:
+        return "not within the run"
+    return "0 s (never above)" if t == 0 else f"{t:.3g} s"
+
+
+def _run_run(args: argparse.Namespace) -> int:
+    from . import artifacts
+    from .config import load_config
+
+    cfg = load_config(args.config, t_final=args.t_final, dt=args.dt)
+    out = Path(args.out)
+    replay = not args.no_replay
+    c = cfg.controller
+    artifacts.refuse_overwrite(artifacts.run_paths(out, cfg.name, c.N, replay=replay), force=args.force)
+    par = cfg.par
+    print(f"{cfg.source}: {cfg.robot!r}; θ: {par.m}, θ_D: {par.m_D}, θ_C: {par.m_C} parameters; N = {c.N} model(s) "
+          f"({', '.join(cfg.labels)}); plant{' = model' if cfg.plant is cfg.robot else ' differs from the model'}"
+          f"{'' if cfg.truth is not None else ' (outside the parametrization: no parameter errors)'}; "
+          f"{cfg.t_final:g} s at dt = {cfg.dt:g} s ({cfg.method})", flush=True)
+    bar = _progress(args, "simulating")
+    try:
+        res = cfg.simulate(save_path=out / cfg.name, progress=bar)
+    finally:
+        if bar is not None:
+            bar.close()
+    written = artifacts.write_run(res, out, cfg.name, truth=cfg.truth, robot=cfg.plant, force=True, replay=replay, save=False)
+    err = np.abs(res.e).max(axis=1)
+    print(f"‖e‖∞: {err[0]:.4g} at t = 0, {err.max():.4g} at most, {err[-1]:.4g} at the end (rad or m)")
+    for tol in (0.02, 0.05):
+        print(f"convergence time at ‖e‖∞ ≤ {tol:g}: {_fmt_time(res.convergence_time(tol))}")
+    if c.N > 1:
+        log = "; ".join(f"{s['from_model'] + 1} → {s['to_model'] + 1} at {s['t']:.3f} s" for s in res.switches) or "none"
+        print(f"switches: {log}; final model {int(res.sigma[-1]) + 1}; final J = "
+              + "[" + ", ".join(f"{j:.3g}" for j in res.J[-1]) + "]")
+    print(f"wrote {written.npz} (+ .json), {len(written.figures)} figure(s) {out}/{cfg.name}_*.png"
+          + (f", replay page {written.replay}" if written.replay else ""))
+    return 0
+
+
+# ====================================================================== mmac check-bounds
+def _configure_check_bounds(p: argparse.ArgumentParser) -> None:
+    p.add_argument("config", nargs="?", metavar="CONFIG.toml", help="a run configuration: its arm, parametrization and bounds.theta_D")
+    p.add_argument("--robot", metavar="NAME", help="instead of a config: a robot name or URDF path")
+    p.add_argument("--lock", nargs="+", action="extend", default=[], metavar="JOINT", help="joints to lock (with --robot)")
+    p.add_argument("--known", nargs="+", action="extend", default=[], metavar="LINK",
+                   help="links (or link parameters) known from the URDF (with --robot, default parametrization)")
+    p.add_argument("--parametrization", choices=("auto", "thesis", "default"), default="auto",
+                   help="with --robot: the thesis's (3.46)-(3.49) or the default numeric one; auto: thesis for "
+                        "thesis_2link, else default")
+    p.add_argument("--lo", nargs="+", type=float, metavar="X", help="lower bounds of θ_D (with --robot)")
+    p.add_argument("--hi", nargs="+", type=float, metavar="X", help="upper bounds of θ_D (with --robot)")
+    p.add_argument("--samples", type=int, default=2000, help="configurations q sampled (default: %(default)s)")
+
+
+def _run_check_bounds(args: argparse.Namespace) -> int:
+    from . import load_robot, parametrize, thesis
+    from .certificate import certify_inertia_box
+    from .errors import ConfigurationError, check_vector
+
+    if args.config is not None:
+        if args.robot or args.lo or args.hi or args.lock or args.known:
+            raise ConfigurationError("give either CONFIG.toml or --robot with --lo and --hi, not both")
+        from .config import load_config
+
+        cfg = load_config(args.config)
+        if cfg.theta_D_bounds is None:
+            raise ConfigurationError(f"{cfg.source}: no bounds.theta_D to check")
+        par, (lo, hi) = cfg.par, cfg.theta_D_bounds
     else:
-        print(f"Thesis reproduction (SPEC §5): {len(runs)} runs of {args.t_final:g} s at dt = {args.dt:g} s, "
-              f"saved in {args.out}/ ({time.perf_counter() - t0:.0f} s)")
-        for c in items:
-            verdict = "reproduced    " if c.reproduced else "NOT reproduced"
-            print(f"  [{verdict}] {c.claim} ({c.source}): thesis {c.thesis}; ours {c.ours}  [{c.criterion}]")
-    n_ok = sum(c.reproduced for c in items)
-    print(f"{n_ok} of {len(items)} claims reproduced")
+        if args.robot is None or args.lo is None or args.hi is None:
+            raise ConfigurationError("give a CONFIG.toml, or --robot NAME with --lo and --hi (the θ_D box)")
+        robot = load_robot(args.robot, locked_joints=tuple(args.lock))
+        kind = args.parametrization
+        if kind == "auto":
+            kind = "thesis" if robot.name == "thesis_2link" and not args.known else "default"
+        if kind == "thesis" and args.known:
+            raise ConfigurationError("--known applies to the default parametrization only")
+        par = thesis.parametrization(robot) if kind == "thesis" else parametrize(robot, known=tuple(args.known))
+        names = ", ".join(par.theta_D_names)
+        lo = check_vector(args.lo, par.m_D, f"--lo (θ_D: {names})")
+        hi = check_vector(args.hi, par.m_D, f"--hi (θ_D: {names})")
+    print("θ_D box: " + ", ".join(f"{n} ∈ [{a:.6g}, {b:.6g}]" for n, a, b in zip(par.theta_D_names, lo, hi)))
+    cert = certify_inertia_box(par, lo, hi, samples=args.samples)
+    print(cert.summary())
+    return 0 if cert.passed else 1
+
+
+# ====================================================================== mmac replay
+def _configure_replay(p: argparse.ArgumentParser) -> None:
+    p.add_argument("result", metavar="RESULT.npz", help="a saved result (.npz, .json or their common stem)")
+    how = p.add_mutually_exclusive_group()
+    how.add_argument("--html", metavar="FILE", help="write a self-contained HTML replay page (default: next to the result)")
+    how.add_argument("--live", action="store_true",
+                     help="play it on a live meshcat server: prints the URL, waits for a browser, plays (Ctrl-C stops)")
+    p.add_argument("--fps", type=int, default=30, help="frames per second of the replay (default: %(default)s)")
+    p.add_argument("--loop", action="store_true", help="with --live: play in a loop")
+    p.add_argument("--open", action="store_true", help="with --live: open the browser")
+    p.add_argument("--force", action="store_true", help="overwrite an existing HTML file")
+
+
+def _run_replay(args: argparse.Namespace) -> int:
+    from . import artifacts, replay
+    from .results import load_result
+
+    res = load_result(args.result)
+    if args.live:  # serve() prints the URL, waits for a browser, plays, and stops the server
+        replay.serve(res, fps=args.fps, loop=args.loop, open_browser=args.open)
+        return 0
+    stem = Path(args.result)
+    if stem.suffix in (".npz", ".json"):
+        stem = stem.with_suffix("")
+    path = Path(args.html) if args.html else stem.with_name(stem.name + ".html")
+    artifacts.refuse_overwrite([path], force=args.force)
+    path = replay.save_html(res, path, fps=args.fps)
+    print(f"wrote {path}")
     return 0
 
 
 # ====================================================================== registry
 #: Every subcommand, by name, in the order ``mmac --help`` lists them.
 COMMANDS: dict[str, Command] = {
+    "thesis": Command("run the thesis scenarios (Cases I-III): claims table, Figures 3.1-4.10, results, replay pages",
+                      _configure_thesis, _run_thesis),
+    "run": Command("run the configuration CONFIG.toml (any arm) and write its results, figures and replay page",
+                   _configure_run, _run_run),
+    "replay": Command("replay a saved result: a self-contained HTML page, or live meshcat", _configure_replay, _run_replay),
+    "check-bounds": Command("check Assumption 3.1 (D-hat positive definite on the θ_D box) for a config or a robot",
+                            _configure_check_bounds, _run_check_bounds),
     "demo": Command("a short demo: the thesis arm's parameters and a robot's parametrization sizes", _configure_demo, _run_demo),
     "robots": Command("list the robot names mmac can load", _configure_robots, _run_robots),
-    "thesis": Command("run the thesis scenarios (Cases I-III) and report every claim as reproduced or not", _configure_thesis, _run_thesis),
 }
 
 
@@ -150,6 +393,10 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    print(f"mmac: warning: {' '.join(str(message).split())}", file=sys.stderr)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``mmac`` with ``argv`` (default ``sys.argv[1:]``); returns the exit code.
 
@@ -157,12 +404,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     printed as ``mmac: error: ...`` on stderr and gives 2.
     """
     args = build_parser().parse_args(None if argv is None else list(argv))
-    try:
-        return COMMANDS[args.command].run(args)
-    except MmacError as exc:
-        message = " ".join(str(exc).split("\n"))
-        print(f"mmac: error: {message}", file=sys.stderr)
-        return 2
+    with warnings.catch_warnings():
+        warnings.showwarning = _show_warning
+        try:
+            return COMMANDS[args.command].run(args)
+        except MmacError as exc:
+            message = " ".join(str(exc).split("\n"))
+            print(f"mmac: error: {message}", file=sys.stderr)
+            return 2
 
 
 if __name__ == "__main__":  # python -m mmac.cli

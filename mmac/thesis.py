@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import ConfigurationError, ParametrizationError
+from .errors import ConfigurationError, ParametrizationError, unknown_name
 from .parametrization import Parametrization, parametrize
 from .robot import Robot, load_robot
 
@@ -90,15 +90,17 @@ def trajectory(case: str):
         return SetPoint([np.pi, np.pi / 2])
     if case in ("II", "III"):
         return Sinusoid([np.pi / 3, np.pi / 6], [1.0, 1.0], 1.0, [0.0, np.pi / 2])
-    raise ConfigurationError(f"case must be one of {CASES}, got {case!r}")
+    raise ConfigurationError(unknown_name("case", case, CASES))
 
 
 def models(case: str, scheme: str):
     """The AdaptiveModel list of a scenario: model 1 alone (single), or models 1, 2, 3."""
     from .controller import AdaptiveModel
 
+    if case not in CASES:
+        raise ConfigurationError(unknown_name("case", case, CASES))
     if scheme not in SCHEMES:
-        raise ConfigurationError(f"scheme must be one of {SCHEMES}, got {scheme!r}")
+        raise ConfigurationError(unknown_name("scheme", scheme, SCHEMES))
     keys = [1] if scheme == "single" else [1, "2-III" if case == "III" else 2, 3]
     return [AdaptiveModel(*MODELS[k], s_hat=S_HAT0, **GAINS) for k in keys]
 
@@ -121,20 +123,25 @@ def controller(case: str = "I", scheme: str = "multiple", *, robot: Robot | None
 
 
 def run(case: str = "I", scheme: str = "multiple", *, t_final: float = 20.0, dt: float = 1e-3, method: str = "rk4",
-        lam: float = LAM, T_min: float = T_MIN, eps0: float = 0.0, plant: Robot | None = None, save_path=None):
+        lam: float = LAM, T_min: float = T_MIN, eps0: float = 0.0, plant: Robot | None = None, save_path=None,
+        progress=None):
     """Simulate a thesis scenario: Case "I", "II" or "III" with the "single" or "multiple" scheme.
 
     Every setting is the thesis's (SPEC §5) unless overridden: the plant (default the
     shipped arm itself), the control period/RK4 step ``dt``, the horizon ``t_final``,
     the integration ``method``, and the switching settings ``lam``, ``T_min``, ``eps0``.
+    ``progress(t, t_final)`` is passed on to :func:`mmac.simulate` (a progress hook).
     """
     from .simulation import simulate
 
     if case not in CASES:
-        raise ConfigurationError(f"case must be one of {CASES}, got {case!r}")
+        raise ConfigurationError(unknown_name("case", case, CASES))
+    if scheme not in SCHEMES:
+        raise ConfigurationError(unknown_name("scheme", scheme, SCHEMES))
     robot = load_robot("thesis_2link")
     ctrl = controller(case, scheme, robot=robot, dt=dt, lam=lam, T_min=T_min, eps0=eps0)
-    result = simulate(plant or robot, ctrl, ctrl.trajectory, Q0, DQ0, t_final=t_final, dt=dt, method=method, save_path=save_path)
+    result = simulate(plant or robot, ctrl, ctrl.trajectory, Q0, DQ0, t_final=t_final, dt=dt, method=method, save_path=save_path,
+                      progress=progress)
     result.info.update(case=case, scheme=scheme)
     return result
 
@@ -185,54 +192,77 @@ def _sooner(single, multiple, tol):
 
 
 def claims(runs: dict) -> list[Claim]:
-    """Evaluate every claim SPEC §5 lists on the runs ``{(case, scheme): SimulationResult}``."""
+    """Evaluate the claims SPEC §5 lists on the runs ``{(case, scheme): SimulationResult}``.
+
+    Every claim whose runs are all present is evaluated (all of them when ``runs`` holds
+    every entry of :data:`RUNS`); a claim that needs a missing run is left out.
+    """
     out = []
 
     def add(key, source, claim, thesis, ours, criterion, ok):
         out.append(Claim(key, source, claim, thesis, ours, criterion, bool(ok)))
 
-    I1, IM, II1, IIM, IIIM = (runs[k] for k in RUNS)
-    t = I1.convergence_time(0.02)
-    add("ch3_I_convergence", "Ch. 3.5", "Case I tracking converges after about 6 s", "≈ 6 s",
-        f"{_fmt(t)} (‖e‖∞ < 0.02)", "convergence time at 0.02 in [4.5, 8] s", t is not None and 4.5 <= t <= 8)
-    t, t5 = II1.convergence_time(0.02), II1.convergence_time(0.05)
-    add("ch3_II_convergence", "Ch. 3.5", "Case II tracking converges after about 10 s", "≈ 10 s",
-        f"{_fmt(t)} at 0.02; {_fmt(t5)} at 0.05", "convergence time at 0.02 in [7.5, 12.5] s", t is not None and 7.5 <= t <= 12.5)
-    o = I1.overshoot()
-    add("ch3_I_overshoot", "Ch. 3.5", "Case I tracking-error overshoot about 0.2", "≈ 0.2",
-        f"e2: {o[1]:.3f} (e1: {o[0]:.3f})", "overshoot of e2 in [0.15, 0.35]", 0.15 <= o[1] <= 0.35)
-    o = II1.overshoot()
-    add("ch3_II_overshoot", "Ch. 3.5", "Case II tracking-error overshoot about 0.3", "≈ 0.3",
-        f"max {o.max():.3f} (e1 {o[0]:.3f}, e2 {o[1]:.3f})", "largest overshoot in [0.2, 0.45]", 0.2 <= o.max() <= 0.45)
+    def have(*keys):
+        return all(k in runs for k in keys)
+
+    I1, IM, II1, IIM, IIIM = (runs.get(k) for k in RUNS)
+    if have(("I", "single")):
+        t = I1.convergence_time(0.02)
+        add("ch3_I_convergence", "Ch. 3.5", "Case I tracking converges after about 6 s", "≈ 6 s",
+            f"{_fmt(t)} (‖e‖∞ < 0.02)", "convergence time at 0.02 in [4.5, 8] s", t is not None and 4.5 <= t <= 8)
+    if have(("II", "single")):
+        t, t5 = II1.convergence_time(0.02), II1.convergence_time(0.05)
+        add("ch3_II_convergence", "Ch. 3.5", "Case II tracking converges after about 10 s", "≈ 10 s",
+            f"{_fmt(t)} at 0.02; {_fmt(t5)} at 0.05", "convergence time at 0.02 in [7.5, 12.5] s", t is not None and 7.5 <= t <= 12.5)
+    if have(("I", "single")):
+        o = I1.overshoot()
+        add("ch3_I_overshoot", "Ch. 3.5", "Case I tracking-error overshoot about 0.2", "≈ 0.2",
+            f"e2: {o[1]:.3f} (e1: {o[0]:.3f})", "overshoot of e2 in [0.15, 0.35]", 0.15 <= o[1] <= 0.35)
+    if have(("II", "single")):
+        o = II1.overshoot()
+        add("ch3_II_overshoot", "Ch. 3.5", "Case II tracking-error overshoot about 0.3", "≈ 0.3",
+            f"max {o.max():.3f} (e1 {o[0]:.3f}, e2 {o[1]:.3f})", "largest overshoot in [0.2, 0.45]", 0.2 <= o.max() <= 0.45)
     for case, res, about, band in (("I", I1, "6 s", (4.5, 8.0)), ("II", II1, "10 s", (7.5, 12.5))):
+        if res is None:
+            continue
         ts = _settle_time(res)
         add(f"ch3_{case}_parameters", "Ch. 3.5", f"Case {case} parameter errors converge after about {about}", f"≈ {about}",
             f"estimates settle (within 5% of their excursion) at {_fmt(ts)}; final ‖θ − θ*‖∞ = "
             f"{np.abs(res.theta[-1, 0] - parametrization_theta()).max():.3g}",
             f"settling time in [{band[0]:g}, {band[1]:g}] s", ts is not None and band[0] <= ts <= band[1])
-    finite = all(np.all(np.isfinite(r.theta)) and np.all(np.isfinite(r.V)) and np.max(np.diff(r.V, axis=0)) <= 1e-9 * np.abs(r.V[0]).max() for r in runs.values())
-    add("bounded", "Ch. 3.4, 4.5", "parameter errors stay bounded", "bounded",
-        "every V_(i) non-increasing in every run" if finite else "a V_(i) increased", "all V_(i) (3.22)/(4.18) non-increasing", finite)
-    t5 = IM.convergence_time(0.05)
-    add("ch4_I_multiple_4s", "Ch. 4.5", "Case I converges in about 4 s with multiple models", "≈ 4 s",
-        f"{_fmt(t5)} at 0.05; {_fmt(IM.convergence_time(0.02))} at 0.02", "convergence time at 0.05 in [3, 5] s", t5 is not None and 3 <= t5 <= 5)
-    t5 = I1.convergence_time(0.05)
-    add("ch4_I_single_10s", "Ch. 4.5", "Case I single model takes around 10 s (Ch. 4's figure; Ch. 3 says 6 s)", "≈ 10 s",
-        f"{_fmt(t5)} at 0.05", "single-model convergence time at 0.05 in [7.5, 12.5] s", t5 is not None and 7.5 <= t5 <= 12.5)
+    if runs:
+        finite = all(np.all(np.isfinite(r.theta)) and np.all(np.isfinite(r.V)) and np.max(np.diff(r.V, axis=0)) <= 1e-9 * np.abs(r.V[0]).max()
+                     for r in runs.values())
+        add("bounded", "Ch. 3.4, 4.5", "parameter errors stay bounded", "bounded",
+            "every V_(i) non-increasing in every run" if finite else "a V_(i) increased", "all V_(i) (3.22)/(4.18) non-increasing", finite)
+    if have(("I", "multiple")):
+        t5 = IM.convergence_time(0.05)
+        add("ch4_I_multiple_4s", "Ch. 4.5", "Case I converges in about 4 s with multiple models", "≈ 4 s",
+            f"{_fmt(t5)} at 0.05; {_fmt(IM.convergence_time(0.02))} at 0.02", "convergence time at 0.05 in [3, 5] s", t5 is not None and 3 <= t5 <= 5)
+    if have(("I", "single")):
+        t5 = I1.convergence_time(0.05)
+        add("ch4_I_single_10s", "Ch. 4.5", "Case I single model takes around 10 s (Ch. 4's figure; Ch. 3 says 6 s)", "≈ 10 s",
+            f"{_fmt(t5)} at 0.05", "single-model convergence time at 0.05 in [7.5, 12.5] s", t5 is not None and 7.5 <= t5 <= 12.5)
     for case, s, m, need in (("I", I1, IM, 0.15), ("II", II1, IIM, 0.40)):
+        if s is None or m is None:
+            continue
         gain, a, b = _sooner(s, m, 0.05)
         add(f"ch4_{case}_faster", "Ch. 4.5", f"Case {case}: multiple models converge faster than the single model", "significantly faster",
             f"{_fmt(b)} vs {_fmt(a)}: {'—' if gain is None else f'{100 * gain:.1f}% sooner'}",
             f"at least {100 * need:.0f}% sooner at ‖e‖∞ < 0.05", gain is not None and gain >= need)
-    o1, om = I1.overshoot().max(), IM.overshoot().max()
-    add("ch4_I_overshoot_avoided", "Ch. 4.5", "Case I: overshoot is avoided with multiple models", "avoided",
-        f"{om:.3f} (single {o1:.3f})", "largest overshoot ≤ 0.05", om <= 0.05)
-    o1, om = II1.overshoot().max(), IIM.overshoot().max()
-    add("ch4_II_overshoot_smaller", "Ch. 4.5", "Case II: much smaller overshoot with multiple models", "much smaller",
-        f"{om:.3f} (single {o1:.3f})", "largest overshoot ≤ half the single model's", om <= 0.5 * o1)
+    if have(("I", "single"), ("I", "multiple")):
+        o1, om = I1.overshoot().max(), IM.overshoot().max()
+        add("ch4_I_overshoot_avoided", "Ch. 4.5", "Case I: overshoot is avoided with multiple models", "avoided",
+            f"{om:.3f} (single {o1:.3f})", "largest overshoot ≤ 0.05", om <= 0.05)
+    if have(("II", "single"), ("II", "multiple")):
+        o1, om = II1.overshoot().max(), IIM.overshoot().max()
+        add("ch4_II_overshoot_smaller", "Ch. 4.5", "Case II: much smaller overshoot with multiple models", "much smaller",
+            f"{om:.3f} (single {o1:.3f})", "largest overshoot ≤ half the single model's", om <= 0.5 * o1)
     for case, res in (("I", IM), ("II", IIM)):
+        if res is None:
+            continue
         sw = [(s["tick"], s["from_model"], s["to_model"]) for s in res.switches]
-        dwell = int(round(T_MIN / res.info["dt"]))
+        dwell = round(T_MIN / res.info["dt"])
         ok = sw == [(dwell, 0, 2)]
         add(f"ch4_{case}_switch", "Ch. 4.5", f"Case {case}: σ goes 1 → 3 after a short time and never switches again",
             "1 → 3 once", "; ".join(f"{f + 1} → {g + 1} at t = {k * res.info['dt']:.3f} s (J = {', '.join(f'{j:.4g}' for j in s['J'])})"
@@ -241,18 +271,22 @@ def claims(runs: dict) -> list[Claim]:
         after = res.t >= T_MIN
         J = res.J[after]
         margin = (np.min(np.delete(J, 2, axis=1), axis=1) - J[:, 2]) / np.maximum(J[:, 2], 1e-300)
-        add(f"ch4_{case}_J3_smallest", "Ch. 4.5", f"Case {case}: J_3 stays the smallest", "J_3 smallest",
-            f"J_3 smallest at every instant from t = {T_MIN} s: {bool(np.all(margin > 0))}; smallest relative margin "
-            f"{100 * margin.min():.2f}%; final J = {np.array2string(res.J[-1], precision=4)}",
-            "J_3 < min(J_1, J_2) at every instant from the first allowed switch, and at the end", np.all(margin > 0))
-    final = int(IIIM.sigma[-1]) + 1
-    sw = ", ".join(f"{s['from_model'] + 1} → {s['to_model'] + 1} at {s['t']:.3f} s" for s in IIIM.switches) or "no switch"
-    add("ch4_III_model2", "Ch. 4.5.2", "Case III settles on controller 2", "controller 2",
-        f"controller {final} ({sw}); final J = {np.array2string(IIIM.J[-1], precision=4)}", "final σ is model 2", final == 2)
-    gain, a, b = _sooner(II1, IIIM, 0.05)
-    add("ch4_III_no_better", "Ch. 4.5.2", "Case III does no better than the single model", "no better",
-        f"{_fmt(b)} vs single {_fmt(a)} at 0.05", "multiple-model convergence time at 0.05 not more than 10% sooner than single",
-        gain is None or gain <= 0.10)
+        ours = (f"J_3 smallest at every instant from t = {T_MIN} s: {bool(np.all(margin > 0))}; smallest relative margin "
+                f"{100 * margin.min():.2f}%; final J = {np.array2string(res.J[-1], precision=4)}" if margin.size
+                else f"the run ends before t = {T_MIN} s")
+        add(f"ch4_{case}_J3_smallest", "Ch. 4.5", f"Case {case}: J_3 stays the smallest", "J_3 smallest", ours,
+            "J_3 < min(J_1, J_2) at every instant from the first allowed switch, and at the end",
+            margin.size > 0 and np.all(margin > 0))
+    if have(("III", "multiple")):
+        final = int(IIIM.sigma[-1]) + 1
+        sw = ", ".join(f"{s['from_model'] + 1} → {s['to_model'] + 1} at {s['t']:.3f} s" for s in IIIM.switches) or "no switch"
+        add("ch4_III_model2", "Ch. 4.5.2", "Case III settles on controller 2", "controller 2",
+            f"controller {final} ({sw}); final J = {np.array2string(IIIM.J[-1], precision=4)}", "final σ is model 2", final == 2)
+    if have(("II", "single"), ("III", "multiple")):
+        gain, a, b = _sooner(II1, IIIM, 0.05)
+        add("ch4_III_no_better", "Ch. 4.5.2", "Case III does no better than the single model", "no better",
+            f"{_fmt(b)} vs single {_fmt(a)} at 0.05", "multiple-model convergence time at 0.05 not more than 10% sooner than single",
+            gain is None or gain <= 0.10)
     return out
 
 
@@ -261,31 +295,87 @@ def parametrization_theta() -> np.ndarray:
     return parametrization(load_robot("thesis_2link")).theta
 
 
+def _check_names(given, valid, what: str) -> tuple[str, ...]:
+    """``given`` as a tuple, each checked against ``valid`` (the nearest valid name in the error)."""
+    given = (given,) if isinstance(given, str) else tuple(given)
+    for name in given:
+        if name not in valid:
+            raise ConfigurationError(unknown_name(what, name, valid))
+    return given
+
+
+def runs_of(cases=CASES, schemes=SCHEMES) -> tuple[tuple[str, str], ...]:
+    """The entries of :data:`RUNS` of the given cases and schemes (names checked)."""
+    cases = _check_names(cases, CASES, "case")
+    schemes = _check_names(schemes, SCHEMES, "scheme")
+    return tuple((c, s) for c, s in RUNS if c in cases and s in schemes)
+
+
+#: Worker side of the progress hook of :func:`reproduce`: simulated seconds per run.
+_SHARED_PROGRESS = None
+
+
+def _init_worker(shared) -> None:
+    global _SHARED_PROGRESS
+    _SHARED_PROGRESS = shared
+
+
 def _run_one(args):
-    case, scheme, kw = args
+    i, case, scheme, kw = args
+    if _SHARED_PROGRESS is not None:
+        shared = _SHARED_PROGRESS
+
+        def report(t, t_final):
+            shared[i] = t
+
+        kw = dict(kw, progress=report)
     return run(case, scheme, **kw)
 
 
-def reproduce(*, t_final: float = 20.0, dt: float = 1e-3, method: str = "rk4", save_dir=None, jobs: int = 1):
-    """Run every scenario the claims need (in ``jobs`` processes) and evaluate the claims.
+def reproduce(*, t_final: float = 20.0, dt: float = 1e-3, method: str = "rk4", save_dir=None, jobs: int = 1,
+              cases=CASES, schemes=SCHEMES, progress=None):
+    """Run the scenarios of ``cases`` and ``schemes`` (default: every entry of :data:`RUNS`,
+    which is what every claim needs) in ``jobs`` processes and evaluate the claims.
 
-    Returns (claims, runs); each run is saved under ``save_dir`` as
-    ``case_<case>_<scheme>.npz/.json`` when given.
+    Returns (claims, runs): the claims that the runs made allow (see :func:`claims`) and
+    ``{(case, scheme): SimulationResult}``. Each run is saved under ``save_dir`` as
+    ``case_<case>_<scheme>.npz/.json`` when given. ``progress(done, total)``, if given,
+    is called in this process about every 1% of each run and at the end, with the
+    simulated seconds done over all runs and their total.
     """
     from pathlib import Path
 
+    keys = runs_of(cases, schemes)
     tasks = []
-    for case, scheme in RUNS:
+    for i, (case, scheme) in enumerate(keys):
         path = None if save_dir is None else Path(save_dir) / f"case_{case}_{scheme}"
-        tasks.append((case, scheme, dict(t_final=t_final, dt=dt, method=method, save_path=path)))
-    if jobs > 1:
-        from concurrent.futures import ProcessPoolExecutor
+        tasks.append((i, case, scheme, {"t_final": t_final, "dt": dt, "method": method, "save_path": path}))
+    total = len(tasks) * round(t_final / dt) * dt
+    if jobs > 1 and len(tasks) > 1:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor, wait
 
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            results = list(pool.map(_run_one, tasks))
+        shared = multiprocessing.RawArray("d", len(tasks)) if progress is not None else None
+        with ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), initializer=_init_worker, initargs=(shared,)) as pool:
+            futures = [pool.submit(_run_one, t) for t in tasks]
+            if progress is not None:
+                pending = futures
+                while pending:
+                    _, pending = wait(futures, timeout=0.25)
+                    progress(min(sum(shared), total), total)
+            results = [f.result() for f in futures]
     else:
-        results = [_run_one(t) for t in tasks]
-    runs = dict(zip(RUNS, results))
+        done = np.zeros(len(tasks))
+        results = []
+        for i, case, scheme, kw in tasks:
+            if progress is not None:
+                def report(t, t_final, i=i):
+                    done[i] = t
+                    progress(min(float(done.sum()), total), total)
+
+                kw = dict(kw, progress=report)
+            results.append(run(case, scheme, **kw))
+    runs = dict(zip(keys, results))
     return claims(runs), runs
 
 

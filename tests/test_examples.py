@@ -88,3 +88,78 @@ def test_custom_urdf(tmp_path, capsys):
     assert out.count("URDFError:") == 2
     assert "moving link is massless" in out and "triangle inequality" in out
     assert "default parametrization" in out and "CERTIFIED" in out
+
+
+def test_thesis_case_i(tmp_path, capsys):
+    out = run_quick("thesis_case_i", tmp_path, capsys)
+    single, multiple = (load_saved(tmp_path, f"case_I_{s}") for s in ("single", "multiple"))
+    # Ch. 4.5: σ goes 1 → 3 once, at the first allowed instant t = T_min
+    assert [(s["from_model"], s["to_model"]) for s in multiple.switches] == [(0, 2)]
+    assert multiple.switches[0]["t"] == pytest.approx(mmac.thesis.T_MIN)
+    assert single.switches == [] and np.all(single.sigma == 0)
+    for res in (single, multiple):
+        err = np.abs(res.e).max(axis=1)
+        assert err[-1] < 0.05 * err[0]  # from 2.6 rad to well under 0.13 rad in the quick 4 s
+    # the Case I figures (and only those), from the two runs
+    assert sorted(p.name for p in (tmp_path / "figures").iterdir()) == [
+        f"figure_{n}.png" for n in ("3_1", "3_2", "3_3", "4_1", "4_2", "4_3", "4_4")]
+    for text in ("Case I, single model", "Case I, multiple models", "thesis:", "model 1 → 3", "claims reproduced"):
+        assert text in out
+
+
+def test_panda_sinusoid(tmp_path, capsys):
+    out = run_quick("panda_sinusoid", tmp_path, capsys)
+    res = load_saved(tmp_path, "panda_sinusoid")
+    assert res.q.shape[1] == 7 and res.J.shape[1] == 3
+    assert np.abs(res.e).max() < 0.05  # rad: it tracks, starting at rest on q_d(0)
+    assert np.max(np.diff(res.V, axis=0)) <= 1e-9 * np.abs(res.V).max()  # Lemma 4.1, plant inside the class
+    assert "CERTIFIED" in out and "inside the box" in out and "switch log" in out
+    for kind in ("tracking", "theta", "theta_D_C", "switching"):
+        assert (tmp_path / f"panda_sinusoid_{kind}.png").is_file()
+
+
+def test_panda_sinusoid_is_the_panda_config():
+    """examples/panda.toml builds the example's controller: same models, gains and box."""
+    from mmac.config import load_config
+
+    module = load_example("panda_sinusoid")
+    cfg = load_config(EXAMPLES / "panda.toml", t_final=0.1)
+    lo, hi = cfg.theta_D_bounds
+    half = module.BOX["relative"] * np.abs(cfg.par.theta_D) + module.BOX["absolute"]
+    np.testing.assert_allclose(lo, cfg.par.theta_D - half)
+    np.testing.assert_allclose(hi, cfg.par.theta_D + half)
+    labels, models = module.make_models(cfg.par, lo, hi, cfg.controller.K0[0])
+    assert tuple(labels) == cfg.labels
+    _, theta, theta_D, theta_C, _ = cfg.controller.unpack(cfg.controller.initial_state())
+    np.testing.assert_array_equal(theta, [m.theta for m in models])
+    np.testing.assert_array_equal(theta_D, [m.theta_D for m in models])
+    np.testing.assert_array_equal(theta_C, [m.theta_C for m in models])
+    K0 = np.diag(module.GAINS["kappa"] * np.diag(cfg.robot.mass_matrix(module.Q_READY)))
+    np.testing.assert_allclose(cfg.controller.K0[0], K0)
+
+
+def test_ur5_payload(tmp_path, capsys):
+    out = run_quick("ur5_payload", tmp_path, capsys)
+    single, multiple = (load_saved(tmp_path, f"ur5_{s}") for s in ("single", "multiple"))
+    assert single.q.shape[1] == 6 and multiple.J.shape[1] == 3 and single.J.shape[1] == 1
+    # the 1.5 kg payload: the switched models track better than the 0 kg single model
+    assert multiple.ise().sum() < 0.5 * single.ise().sum()
+    assert multiple.switches and multiple.switches[0]["to_model"] != 0
+    assert "CERTIFIED" in out and "inside the box" in out and "payload implied" in out
+    assert (tmp_path / "ur5_multiple_switching.png").is_file() and not (tmp_path / "ur5_single_switching.png").exists()
+
+
+def test_ur5_payload_is_the_ur5_config():
+    """examples/ur5.toml is the example's switched run (same box, models and plant)."""
+    from mmac.config import load_config
+
+    module = load_example("ur5_payload")
+    cfg = load_config(EXAMPLES / "ur5.toml", t_final=0.1, dt=2e-3)
+    thetas, lo, hi = module.guess_box(cfg.par, cfg.robot)
+    np.testing.assert_allclose(cfg.theta_D_bounds[0], lo)
+    np.testing.assert_allclose(cfg.theta_D_bounds[1], hi)
+    ctrl = module.controller(cfg.par, cfg.robot, thetas, (lo, hi), dt=2e-3)
+    np.testing.assert_array_equal(ctrl.initial_state(), cfg.controller.initial_state())
+    np.testing.assert_allclose(ctrl.K0, cfg.controller.K0)
+    plant = cfg.robot.with_payload(1.5, com=module.TRUE_COM, inertia=1.5 * module.CUBE**2 / 6 * np.eye(3))
+    np.testing.assert_allclose(plant.dynamic_parameters(), cfg.plant.dynamic_parameters())

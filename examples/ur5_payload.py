@@ -1,0 +1,141 @@
+"""UR5 point-to-point motion with a payload the controller does not know.
+
+Not a thesis figure: the single-model scheme of Ch. 3 against the switched models of
+Ch. 4 on a 6-joint arm. The UR5 makes a minimum-jerk move (2 s, then holds the goal)
+carrying a 1.5 kg payload (slightly off the tool axis, with the inertia of a 6 cm
+cube) that is not in its URDF. Links 1–5 are known, ``mmac.parametrize(robot,
+known=links 1-5)``; the last link (wrist 3 with the tool) is adapted. The models start
+from the URDF arm carrying a guessed point payload at the tool, 0, 1 or 2 kg:
+θ_(i)(0) = ``par.thetas_of(robot.with_payload(m_i, com=tool).dynamic_parameters())``.
+The θ_D box is the hull of the three guesses widened by 10 % of its width + 0.01; it
+holds the plant's θ_D and passes the Assumption 3.1 certificate (printed).
+
+Two runs: the single model that guesses 0 kg (what a controller that trusts the URDF
+does), and the three models switched by (4.16)–(4.17). The switched run is
+``examples/ur5.toml`` (``mmac run examples/ur5.toml``). Printed: the certificate, a
+metrics table of both runs (tracking errors, ISE, the payload mass the applied model's
+gravity parameters imply at the end), and the switch log; ``--out DIR`` saves both
+runs (``ur5_single``, ``ur5_multiple``: ``.npz`` + ``.json``) and their figures.
+
+    python examples/ur5_payload.py [--payload-mass 1.5] [--t-final 3] [--dt 1e-3] [--out DIR] [--quick]
+
+``--quick`` (for CI) runs 1 s at dt = 2 ms with a coarser certificate.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+import mmac
+from mmac import AdaptiveController, AdaptiveModel, MinimumJerk, simulate
+from mmac.plots import run_figures
+
+TOOL = np.array([0.0, 0.12, 0.0])  # payload point in wrist_3_link's frame (the flange is at y = 0.0823)
+GUESSES = (0.0, 1.0, 2.0)  # kg, one model each
+TRUE_COM = np.array([0.004, 0.125, -0.003])
+CUBE = 0.06  # m: the payload's inertia is that of a cube of this side
+Q_START = np.array([0.0, -1.571, 1.571, -1.571, -1.571, 0.0])
+Q_GOAL = np.array([0.8, -1.2, 1.0, -1.2, -1.3, 0.6])
+MOVE_DURATION = 2.0  # s, then held
+PAD = {"relative": 0.1, "absolute": 0.01}  # of the hull of the guesses
+GAINS = {"kappa": 30.0, "Lambda": 5.0, "Lambda1": 5.0, "Gamma": 2.0, "Gamma_D": 0.1, "Gamma_C": 0.1}
+LAM, T_MIN = 2.0, 0.1
+
+
+def guess_box(par, robot) -> tuple[list, np.ndarray, np.ndarray]:
+    """(θ, θ_D, θ_C) of each guess, and the padded hull of their θ_D."""
+    thetas = [par.thetas_of(robot.with_payload(m, com=TOOL).dynamic_parameters()) for m in GUESSES]
+    TD = np.array([t[1] for t in thetas])
+    lo, hi = TD.min(axis=0), TD.max(axis=0)
+    pad = PAD["relative"] * (hi - lo) + PAD["absolute"]
+    return thetas, lo - pad, hi + pad
+
+
+def controller(par, robot, thetas, box, *, dt: float) -> AdaptiveController:
+    g = GAINS
+    K0 = np.diag(g["kappa"] * np.diag(robot.mass_matrix(Q_START)))  # ≈ a 30/s bandwidth per joint
+    models = [AdaptiveModel(*th, K0=K0, Lambda1=g["Lambda1"], Gamma=g["Gamma"], Gamma_D=g["Gamma_D"], Gamma_C=g["Gamma_C"])
+              for th in thetas]
+    return AdaptiveController(par, models, Lambda=g["Lambda"], theta_D_bounds=box, lam=LAM, T_min=T_MIN, dt=dt)
+
+
+def implied_payload(par, res, link: str, m_link: float) -> float:
+    """The payload mass the applied model's gravity parameters imply at the end (kg)."""
+    k = par.theta_names.index(f"{link}.m", par.gravity.start)
+    return float(res.theta[-1, res.sigma[-1], k] - m_link)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--payload-mass", type=float, default=1.5, help="the real (unknown) payload in kg (default: %(default)s)")
+    ap.add_argument("--t-final", type=float, default=None, help="horizon in s (default 3, or 1 with --quick)")
+    ap.add_argument("--dt", type=float, default=None, help="control period and RK4 step in s (default 1e-3, or 2e-3 with --quick)")
+    ap.add_argument("--samples", type=int, default=None, help="configurations the certificate samples (default 2000, or 200 with --quick)")
+    ap.add_argument("--out", type=Path, default=None, metavar="DIR", help="save both runs and their figures there")
+    ap.add_argument("--quick", action="store_true", help="a short run for CI (1 s at dt = 2 ms, coarse certificate)")
+    args = ap.parse_args(argv)
+    t_final = args.t_final if args.t_final is not None else (1.0 if args.quick else 3.0)
+    dt = args.dt if args.dt is not None else (2e-3 if args.quick else 1e-3)
+    samples = args.samples if args.samples is not None else (200 if args.quick else 2000)
+
+    robot = mmac.load_robot("ur5")
+    link = robot.link_names[-1]
+    par = mmac.parametrize(robot, known=robot.link_names[:-1])
+    thetas, lo, hi = guess_box(par, robot)
+    t0 = time.perf_counter()
+    cert = mmac.certify_inertia_box(par, lo, hi, samples=samples)
+    print(f"{robot!r}; adapting {link}: θ: {par.m}, θ_D: {par.m_D}, θ_C: {par.m_C} parameters")
+    print(f"θ_D box: hull of the guesses {', '.join(f'{m:g}' for m in GUESSES)} kg at {TOOL.tolist()} m, padded: "
+          f"{cert.verdict.upper()}, min λ(D̂) = {cert.min_eigenvalue:.4g} over {cert.n_q_samples} sampled q "
+          f"({time.perf_counter() - t0:.1f} s)")
+
+    plant = robot.with_payload(args.payload_mass, com=TRUE_COM, inertia=args.payload_mass * CUBE**2 / 6 * np.eye(3))
+    truth = par.thetas_of(plant.dynamic_parameters())
+    inside = bool(np.all((truth[1] >= lo) & (truth[1] <= hi)))
+    print(f"plant: {args.payload_mass:g} kg at {TRUE_COM.tolist()} m on {link}, unknown to the controller; "
+          f"its θ_D is {'inside' if inside else 'OUTSIDE'} the box")
+    traj = MinimumJerk(Q_START, Q_GOAL, MOVE_DURATION)
+    print(f"minimum-jerk move ‖Δq‖∞ = {np.abs(Q_GOAL - Q_START).max():.2f} rad in {MOVE_DURATION:g} s, then held; "
+          f"{t_final:g} s at dt = {dt:g} s\n")
+
+    runs = {}
+    for name, idx in (("single", [0]), ("multiple", list(range(len(GUESSES))))):
+        ctrl = controller(par, robot, [thetas[i] for i in idx], (lo, hi), dt=dt)
+        t0 = time.perf_counter()
+        res = simulate(plant, ctrl, traj, Q_START, np.zeros(robot.nv), t_final=t_final, dt=dt)
+        res.info.update(models=[f"{GUESSES[i]:g} kg" for i in idx], wall_time_s=time.perf_counter() - t0)
+        runs[name] = res
+
+    m_link = float(robot.dynamic_parameters()[10 * (robot.nv - 1)])
+    rows = [
+        ("max ‖e‖∞ (mrad)", lambda r: f"{1e3 * np.abs(r.e).max():.2f}"),
+        ("final ‖e‖∞ (mrad)", lambda r: f"{1e3 * np.abs(r.e[-1]).max():.3f}"),
+        ("ISE ∫‖e‖² dt (rad² s)", lambda r: f"{r.ise().sum():.3e}"),
+        ("peak |u| (N m)", lambda r: f"{np.abs(r.u).max():.1f}"),
+        ("final applied model", lambda r: r.info["models"][r.sigma[-1]]),
+        ("payload implied by θ̂ (kg)", lambda r: f"{implied_payload(par, r, link, m_link):.3f}"),
+        ("wall time (s)", lambda r: f"{r.info['wall_time_s']:.1f}"),
+    ]
+    heads = ("single (guess 0 kg)", f"multiple (N = {len(GUESSES)})")
+    w0 = max(len(label) for label, _ in rows)
+    print(f"  {'':{w0}}  {heads[0]:>20}  {heads[1]:>20}")
+    for label, f in rows:
+        print(f"  {label:{w0}}  {f(runs['single']):>20}  {f(runs['multiple']):>20}")
+    res = runs["multiple"]
+    print("\nswitch log: " + ("; ".join(f"t = {s['t']:.3f} s: {res.info['models'][s['from_model']]} → "
+                                          f"{res.info['models'][s['to_model']]}" for s in res.switches) or "no switch"))
+    print("final J: [" + ", ".join(f"{j:.3g}" for j in res.J[-1]) + "]")
+    if args.out is not None:
+        for name, r in runs.items():
+            r.save(args.out / f"ur5_{name}")
+            run_figures(r, args.out, f"ur5_{name}", truth=truth)
+        print(f"\nsaved: {args.out}/ur5_single, ur5_multiple (.npz + .json) and their figures (ur5_*_<kind>.png)")
+    return 0 if all(r.complete for r in runs.values()) and cert.passed else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,649 @@
+"""Run configurations: one closed-loop run of any arm, described in a TOML file (``mmac run``).
+
+A configuration names the arm (the controller's model), how it is parametrized, the
+plant (the arm as it really is: the model plus payloads or scaled parameters), the
+desired trajectory, the N adaptive models (4.1) with their initial estimates and
+gains, the projection boxes (3.34)–(3.36), the switching settings (4.16)–(4.17), and
+the horizon. Every key is checked: an unknown key is an error naming the key, where
+it is (``models[1].gains.K0x``; ``models[i]`` counts from 0 in file order) and the
+nearest valid key; a value of the wrong shape is named with the expected and the
+actual shape; a missing required key is named.
+
+    name = "case_I"                     # optional: the run's file names (default: the file's stem)
+    t_final = 20.0                      # required, s
+    dt = 1e-3                           # control period and RK4 step, s (default 1e-3)
+    method = "rk4"                      # or "sampled" (see mmac.simulation); substeps = 1
+
+    [arm]
+    robot = "thesis_2link"              # a robot name (`mmac robots`) or a URDF path, relative to this file
+    locked_joints = []
+
+    [parametrization]
+    preset = "default"                  # "default" (numeric base parameters) or "thesis" ((3.46)-(3.49), 2-link)
+    known = ["link1"]                   # link parameters or whole links at their URDF values (default only)
+    zero = []
+    # inertial / gravity / D / C = {theta1 = {"link1.Izz" = 1.0, ...}, ...}: declared combinations
+
+    [initial]
+    q = ["pi/6", "pi/3"]                # default: q_d(0)
+    dq = ["pi/4", "pi/4"]               # default: zeros
+
+    [trajectory]
+    kind = "set-point"                  # "set-point" (q_d), "sinusoid" (offset, amplitude, omega, phase),
+    q_d = ["pi", "pi/2"]                # or "minimum-jerk" (q_start = initial q, q_goal, duration, t0 = 0)
+
+    [gains]                             # shared: Lambda of (3.1); defaults of every model's gains
+    Lambda = 1.0
+    K0 = 1.0                            # scalar, diagonal list, matrix, or "30*diag(D(q0))"
+    Lambda1 = 0.8
+    Gamma = 10.0
+    Gamma_D = 0.1
+    Gamma_C = 0.1
+
+    [switching]
+    lam = 0.5                           # λ of the cost (4.16)
+    T_min = 0.5                         # dwell time, s
+    eps0 = 0.0                          # no switching once every J ≤ eps0 (0: never stops)
+
+    [bounds.theta_D]                    # also [bounds.theta], [bounds.theta_C] (optional)
+    lower = [0.28, 0.0125, 0.0085]      # or center = "true", relative = 0.2, absolute = 1e-3
+    upper = [0.55, 0.0410, 0.0125]      # or hull = "models" (of the models' initial estimates), relative, absolute
+
+    [[models]]                          # one table per model, in order (model 1 first)
+    label = "light"                     # optional: its name in messages and figures
+    theta = [0.3, 0.01, 0.01, 10, 1]    # numbers, "true" (the default), "true*0.8", or {random = {seed = 1, within = "bounds"}}
+    theta_D = "true*1.2"                # ({random = {seed = 1, scale = [0.5, 1.5]}}: true × uniform factors)
+    theta_C = {random = {seed = 3, within = "bounds"}}
+    s_hat = [1.0, 1.0]                  # ŝ(0) (default zeros)
+    payload = {mass = 1.0, com = [0, 0, 0.1]}  # optional: "true" means the arm carrying this guessed payload
+    gains = {K0 = 2.0}                  # optional: overrides of [gains] for this model
+
+    [plant]                             # optional: how the simulated arm differs from the model
+    payload = {mass = 1.8, com = [0, 0, 0.2], inertia = 0.001, link = "wrist_3_link"}  # or a list of them
+    scale = {"wrist_3_link" = 1.1}      # factors on link parameters ("link.m") or whole links; or one number
+
+Numbers may be written as arithmetic strings in ``pi`` ("pi/3", "-pi/2 + 0.1").
+"true" estimates and bound centres are the parameters of the model's URDF (with a
+model's ``payload`` guess, of the URDF arm carrying it), not the plant's.
+"""
+
+from __future__ import annotations
+
+import ast
+import math
+import operator
+import re
+import sys
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .controller import AdaptiveController, AdaptiveModel
+from .errors import (
+    ConfigurationError,
+    MmacError,
+    ParametrizationError,
+    ShapeError,
+    check_matrix,
+    nearest,
+)
+from .parametrization import Parametrization, parametrize
+from .robot import Robot, load_robot
+from .simulation import METHODS
+from .trajectories import MinimumJerk, SetPoint, Sinusoid
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+__all__ = ["RunConfig", "load_config", "parse_config"]
+
+TRAJECTORIES = ("set-point", "sinusoid", "minimum-jerk")
+PRESETS = ("default", "thesis")
+GAIN_KEYS = ("K0", "Lambda1", "Gamma", "Gamma_D", "Gamma_C")
+ESTIMATES = ("theta", "theta_D", "theta_C")
+
+_TOP = ("name", "t_final", "dt", "method", "substeps", "arm", "parametrization", "initial", "trajectory", "gains",
+        "switching", "bounds", "models", "plant")
+_TRAJECTORY_KEYS = {
+    "set-point": ("kind", "q_d"),
+    "sinusoid": ("kind", "offset", "amplitude", "omega", "phase"),
+    "minimum-jerk": ("kind", "q_start", "q_goal", "duration", "t0"),
+}
+_D_DIAG = re.compile(r"^\s*(.+?)\s*\*\s*diag\(\s*D\(\s*q0\s*\)\s*\)\s*$")
+_TRUE = re.compile(r"^\s*true\s*(?:\*\s*(.+?))?\s*$")
+
+
+@dataclass(frozen=True, eq=False)
+class RunConfig:
+    """A validated run: everything :func:`mmac.simulate` needs, built from a configuration.
+
+    robot: the controller's model (the URDF);  plant: the simulated arm (may differ).
+    par: the parametrization;  controller: the N-model :class:`AdaptiveController`
+    (its trajectory bound);  q0, dq0: (nv,) initial plant state.
+    truth: (θ*, θ_D*, θ_C*) of the plant, or None when the plant lies outside the
+    parametrization (e.g. a payload on a link declared known).
+    theta_D_bounds: (lower, upper), each (m_D,), or None (no projection).
+    labels: one name per model (its ``label`` key, else "model i").
+    """
+
+    source: str
+    name: str
+    robot: Robot
+    plant: Robot
+    par: Parametrization
+    controller: AdaptiveController
+    q0: np.ndarray
+    dq0: np.ndarray
+    t_final: float
+    dt: float
+    method: str
+    substeps: int
+    truth: tuple | None
+    theta_D_bounds: tuple | None
+    labels: tuple[str, ...]
+
+    @property
+    def trajectory(self):
+        return self.controller.trajectory
+
+    def simulate(self, *, save_path=None, progress=None):
+        """Run it: :func:`mmac.simulate` on the plant, saved at ``save_path`` (``.npz`` + ``.json``,
+        also a partial result if it fails) when given; ``progress(t, t_final)`` optional."""
+        from .simulation import simulate
+
+        result = simulate(self.plant, self.controller, self.controller.trajectory, self.q0, self.dq0, t_final=self.t_final,
+                          dt=self.dt, method=self.method, substeps=self.substeps, save_path=save_path, progress=progress)
+        result.info.update(config=self.source, name=self.name, models=list(self.labels))
+        if save_path is not None:  # again, with the run's name and model labels in the .json
+            result.save(save_path)
+        return result
+
+
+# ============================================================================ loading
+def load_config(path, *, t_final: float | None = None, dt: float | None = None) -> RunConfig:
+    """Read and validate the TOML run configuration at ``path`` (see the module doc).
+
+    ``t_final`` and ``dt`` override the file's values (e.g. a short test run).
+
+    Raises:
+        ConfigurationError: a missing file, invalid TOML, an unknown or missing key, or
+            an invalid value, with the file and the key's path in the message;
+            :class:`~mmac.errors.ShapeError` for a value of the wrong shape.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigurationError(f"{path}: no such config file")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigurationError(f"{path}: not valid TOML: {exc}") from exc
+    return parse_config(data, base_dir=path.resolve().parent, source=str(path), default_name=re.sub(r"[^A-Za-z0-9_-]", "_", path.stem),
+                        t_final=t_final, dt=dt)
+
+
+def parse_config(data: dict, *, base_dir=".", source: str = "<config>", default_name: str = "run",
+                 t_final: float | None = None, dt: float | None = None) -> RunConfig:
+    """Validate a configuration already read into a dict (the TOML's tables) and build the run.
+
+    ``base_dir`` resolves a relative URDF path; ``source`` prefixes every error message.
+    """
+    try:
+        return _Builder(data, Path(base_dir), source).build(default_name, t_final, dt)
+    except MmacError as exc:
+        if str(exc).startswith(f"{source}: "):
+            raise
+        try:  # the same type (ShapeError, URDFError, ...), the file named first
+            new = type(exc)(f"{source}: {exc}")
+        except TypeError:
+            new = ConfigurationError(f"{source}: {exc}")
+        raise new from exc
+
+
+# ============================================================================ values
+_OPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv,
+        ast.Pow: operator.pow, ast.USub: operator.neg, ast.UAdd: operator.pos}
+
+
+def _eval(node):
+    if isinstance(node, ast.Expression):
+        return _eval(node.body)
+    if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) and not isinstance(node.value, bool):
+        return float(node.value)
+    if isinstance(node, ast.Name) and node.id == "pi":
+        return math.pi
+    if isinstance(node, ast.BinOp) and type(node.op) in _OPS:
+        return _OPS[type(node.op)](_eval(node.left), _eval(node.right))
+    if isinstance(node, ast.UnaryOp) and type(node.op) in _OPS:
+        return _OPS[type(node.op)](_eval(node.operand))
+    raise ValueError("not an arithmetic expression in numbers and pi")
+
+
+def _number(value, where: str) -> float:
+    """A TOML number, or an arithmetic string in ``pi``."""
+    if isinstance(value, bool):
+        raise ConfigurationError(f"{where}: expected a number, got {value!r}")
+    if isinstance(value, (int, float)):
+        x = float(value)
+    elif isinstance(value, str):
+        try:
+            x = float(_eval(ast.parse(value, mode="eval")))
+        except (SyntaxError, ValueError, ZeroDivisionError, OverflowError, RecursionError) as exc:
+            raise ConfigurationError(f"{where}: expected a number or an expression such as \"pi/3\", got {value!r}") from exc
+    else:
+        raise ConfigurationError(f"{where}: expected a number, got {type(value).__name__} {value!r}")
+    if not math.isfinite(x):
+        raise ConfigurationError(f"{where}: expected a finite number, got {value!r}")
+    return x
+
+
+def _shape_of(value) -> str:
+    if isinstance(value, list):
+        if value and all(isinstance(v, list) for v in value):
+            inner = {len(v) for v in value}
+            return f"({len(value)}, {inner.pop()})" if len(inner) == 1 else f"{len(value)} rows of lengths {sorted(inner)}"
+        return f"({len(value)},)"
+    return "a scalar" if isinstance(value, (int, float, str)) else type(value).__name__
+
+
+def _vector(value, n: int, where: str, *, names=None, broadcast: bool = False) -> np.ndarray:
+    """``n`` numbers from a list (or one number when ``broadcast`` or n = 1)."""
+    if not isinstance(value, list):
+        if broadcast or n == 1:
+            return np.full(n, _number(value, where))
+        raise ShapeError(f"{where}: expected a list of {n} numbers{_named(names)}, got {_shape_of(value)} {value!r}")
+    if len(value) != n or any(isinstance(v, (list, dict)) for v in value):
+        raise ShapeError(f"{where}: expected shape ({n},){_named(names)}, got shape {_shape_of(value)}")
+    return np.array([_number(v, f"{where}[{k}]") for k, v in enumerate(value)])
+
+
+def _named(names) -> str:
+    if not names:
+        return ""
+    names = list(names)
+    return f" ({', '.join(names[:6])}{', ...' if len(names) > 6 else ''})"
+
+
+class _Table:
+    """A TOML table at ``path``, its keys checked against ``allowed`` up front."""
+
+    def __init__(self, data, path: str, allowed, *, context: str | None = None):
+        if not isinstance(data, dict):
+            raise ConfigurationError(f"{path or 'the file'}: expected a table, got {type(data).__name__} {data!r}")
+        self.data, self.path = data, path
+        for key in data:
+            if key not in allowed:
+                where = f"{path}.{key}" if path else key
+                raise ConfigurationError(
+                    f"unknown key '{where}'{nearest(key, allowed)}; valid keys in {context or path or 'the top level'}: "
+                    f"{', '.join(allowed)}")
+
+    def where(self, key: str) -> str:
+        return f"{self.path}.{key}" if self.path else key
+
+    def has(self, key: str) -> bool:
+        return key in self.data
+
+    def get(self, key: str, default=None):
+        return self.data.get(key, default)
+
+    def require(self, key: str, what: str = ""):
+        if key not in self.data:
+            raise ConfigurationError(f"missing required key '{self.where(key)}'{': ' + what if what else ''}")
+        return self.data[key]
+
+    def table(self, key: str, allowed, *, required: bool = False) -> _Table:
+        if key not in self.data and not required:
+            return _Table({}, self.where(key), allowed)
+        return _Table(self.require(key), self.where(key), allowed)
+
+    def number(self, key: str, default=None, *, positive: bool = False, nonnegative: bool = False) -> float:
+        if key not in self.data:
+            if default is None:
+                self.require(key)
+            return default
+        x = _number(self.data[key], self.where(key))
+        if positive and not x > 0:
+            raise ConfigurationError(f"{self.where(key)}: expected a number > 0, got {x:g}")
+        if nonnegative and not x >= 0:
+            raise ConfigurationError(f"{self.where(key)}: expected a number ≥ 0, got {x:g}")
+        return x
+
+    def string(self, key: str, choices=None, default=None) -> str:
+        value = self.data.get(key, default)
+        if value is None:
+            self.require(key)
+        if not isinstance(value, str):
+            raise ConfigurationError(f"{self.where(key)}: expected a string, got {type(value).__name__} {value!r}")
+        if choices is not None and value not in choices:
+            raise ConfigurationError(f"{self.where(key)}: unknown value {value!r}{nearest(value, choices)}; "
+                                     f"valid: {', '.join(choices)}")
+        return value
+
+    def strings(self, key: str) -> tuple[str, ...]:
+        value = self.data.get(key, [])
+        if isinstance(value, str) or not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+            raise ConfigurationError(f"{self.where(key)}: expected a list of strings, got {value!r}")
+        return tuple(value)
+
+
+# ============================================================================ building
+class _Builder:
+    def __init__(self, data: dict, base_dir: Path, source: str):
+        self.top = _Table(data, "", _TOP)
+        self.base_dir = base_dir
+        self.source = source
+
+    def build(self, default_name: str, t_final, dt) -> RunConfig:
+        top = self.top
+        name = top.string("name", default=default_name)
+        if not re.fullmatch(r"[A-Za-z0-9_-]+", name):
+            raise ConfigurationError(f"name: expected letters, digits, '_' or '-' (it names the output files), got {name!r}")
+        t_final = top.number("t_final", positive=True) if t_final is None else float(t_final)
+        dt = top.number("dt", 1e-3, positive=True) if dt is None else float(dt)
+        method = top.string("method", METHODS, default="rk4")
+        substeps = top.number("substeps", 1.0, positive=True)
+        if substeps != int(substeps):
+            raise ConfigurationError(f"substeps: expected an integer ≥ 1, got {substeps:g}")
+        robot = self.arm()
+        par = self.parametrization(robot)
+        nv = robot.nv
+        traj, q_first = self.trajectory(nv)
+        initial = top.table("initial", ("q", "dq"))
+        if initial.has("q"):
+            q0 = _vector(initial.get("q"), nv, initial.where("q"), names=robot.joint_names)
+        elif q_first is None:
+            raise ConfigurationError("missing required key 'trajectory.q_start' (or 'initial.q'): where the minimum-jerk motion starts")
+        else:
+            q0 = q_first
+        dq0 = _vector(initial.get("dq"), nv, initial.where("dq"), names=robot.joint_names) if initial.has("dq") else np.zeros(nv)
+        if traj is None:  # minimum-jerk from the initial q
+            traj = self.minimum_jerk(nv, q0)
+        plant = self.plant(robot)
+        try:
+            truth = par.thetas_of(plant.dynamic_parameters())
+        except ParametrizationError:
+            truth = None
+
+        models_raw = top.require("models", "one [[models]] table per adaptive model")
+        if not isinstance(models_raw, list) or not models_raw or not all(isinstance(m, dict) for m in models_raw):
+            raise ConfigurationError("models: expected one or more [[models]] tables")
+        model_tables = [_Table(m, f"models[{i}]", ("label", "theta", "theta_D", "theta_C", "s_hat", "payload", "gains"),
+                               context=f"models[{i}] (model {i + 1})") for i, m in enumerate(models_raw)]
+        # "true" of each model: the URDF arm, or the arm carrying the model's payload guess
+        trues = []
+        for mt in model_tables:
+            arm = self.payloads(robot, mt.get("payload"), mt.where("payload")) if mt.has("payload") else robot
+            try:
+                trues.append(par.thetas_of(arm.dynamic_parameters()))
+            except ParametrizationError as exc:
+                raise ConfigurationError(f"{mt.where('payload')}: {exc}") from exc
+        sizes = {"theta": (par.m, par.theta_names), "theta_D": (par.m_D, par.theta_D_names), "theta_C": (par.m_C, par.theta_C_names)}
+        bounds_t = top.table("bounds", ESTIMATES)
+        # boxes given explicitly (or about "true") first; a "hull" box needs the estimates
+        fixed = {k: self.box(bounds_t, k, sizes[k], par, None) for k in ESTIMATES if not _is_hull(bounds_t.get(k))}
+        estimates = [
+            {k: self.estimate(mt, k, sizes[k], true, fixed.get(k)) for k, true in zip(ESTIMATES, trues[i])}
+            for i, mt in enumerate(model_tables)
+        ]
+        boxes = dict(fixed)
+        for k in ESTIMATES:
+            if k not in boxes:
+                boxes[k] = self.box(bounds_t, k, sizes[k], par, [e[k] for e in estimates])
+                for i, e in enumerate(estimates):
+                    if e[k] is None:
+                        raise ConfigurationError(f"models[{i}].{k}: random within 'bounds' needs an explicit "
+                                                 f"bounds.{k} (not a hull of the models)")
+
+        gains_t = top.table("gains", ("Lambda", *GAIN_KEYS))
+        Lambda = self.gain(gains_t, "Lambda", nv, robot, q0, 1.0)
+        shared = {k: gains_t.get(k, 1.0) for k in GAIN_KEYS}
+        models, labels = [], []
+        for i, mt in enumerate(model_tables):
+            own = _Table(mt.get("gains", {}), mt.where("gains"), GAIN_KEYS, context=f"{mt.where('gains')} (Lambda is "
+                         "shared by every model: set it in [gains])")
+            dims = {"K0": nv, "Lambda1": nv, "Gamma": par.m, "Gamma_D": par.m_D, "Gamma_C": par.m_C}
+            g = {}
+            for k in GAIN_KEYS:
+                table = own if own.has(k) else gains_t
+                g[k] = self.gain(table, k, dims[k], robot, q0, shared[k])
+            s_hat = _vector(mt.get("s_hat"), nv, mt.where("s_hat")) if mt.has("s_hat") else None
+            models.append(AdaptiveModel(estimates[i]["theta"], estimates[i]["theta_D"], estimates[i]["theta_C"], s_hat=s_hat, **g))
+            label = mt.get("label", f"model {i + 1}")
+            if not isinstance(label, str):
+                raise ConfigurationError(f"{mt.where('label')}: expected a string, got {label!r}")
+            labels.append(label)
+
+        sw = top.table("switching", ("lam", "T_min", "eps0"))
+        with warnings.catch_warnings(record=True) as caught:
+            # an initial estimate outside its box is clipped (SPEC §5): said again below, with the file
+            warnings.simplefilter("always")
+            controller = AdaptiveController(
+                par, models, Lambda=Lambda, theta_D_bounds=boxes["theta_D"], theta_bounds=boxes["theta"],
+                theta_C_bounds=boxes["theta_C"], lam=sw.number("lam", 0.5, nonnegative=True),
+                T_min=sw.number("T_min", 0.0, nonnegative=True), eps0=sw.number("eps0", 0.0, nonnegative=True),
+                dt=dt, trajectory=traj,
+            )
+        for w in caught:
+            warnings.warn(f"{self.source}: {w.message}", UserWarning, stacklevel=3)
+        return RunConfig(self.source, name, robot, plant, par, controller, q0, dq0, t_final, dt, method, int(substeps),
+                         truth, boxes["theta_D"], tuple(labels))
+
+    # ---------------------------------------------------------------- sections
+    def arm(self) -> Robot:
+        arm = self.top.table("arm", ("robot", "locked_joints"), required=True)
+        source = arm.string("robot")
+        locked = arm.strings("locked_joints")
+        if source.endswith(".urdf") or "/" in source or "\\" in source:
+            path = Path(source)
+            source = str(path if path.is_absolute() else (self.base_dir / path).resolve())
+        try:
+            return load_robot(source, locked_joints=locked)
+        except MmacError as exc:
+            raise type(exc)(f"{arm.where('robot')}: {exc}") from exc
+
+    def parametrization(self, robot: Robot) -> Parametrization:
+        from . import thesis
+
+        p = self.top.table("parametrization", ("preset", "known", "zero", "inertial", "gravity", "D", "C"))
+        preset = p.string("preset", PRESETS, default="default")
+        if preset == "thesis":
+            extra = [k for k in p.data if k != "preset"]
+            if extra:
+                raise ConfigurationError(f"{p.where(extra[0])}: the thesis preset declares every block itself; "
+                                         "remove it or use preset = \"default\"")
+            return thesis.parametrization(robot)
+        declared = {}
+        for block in ("inertial", "gravity", "D", "C"):
+            if p.has(block):
+                combos = p.get(block)
+                if not isinstance(combos, dict) or not all(isinstance(c, dict) for c in combos.values()):
+                    raise ConfigurationError(f"{p.where(block)}: expected a table of named combinations, "
+                                             "{theta1 = {\"link1.Izz\" = 1.0}, ...}")
+                declared[block] = {name: {k: _number(v, f"{p.where(block)}.{name}.{k}") for k, v in c.items()}
+                                   for name, c in combos.items()}
+        try:
+            return parametrize(robot, known=p.strings("known"), zero=p.strings("zero"), **declared)
+        except ParametrizationError as exc:
+            raise ParametrizationError(f"parametrization: {exc}") from exc
+
+    def trajectory(self, nv: int):
+        """(trajectory, q_d(0)); (None, None) for a minimum-jerk motion that starts at the initial q."""
+        tr = self.top.get("trajectory")
+        if tr is None:
+            self.top.require("trajectory", f"a table with kind = one of {', '.join(TRAJECTORIES)}")
+        if not isinstance(tr, dict):
+            raise ConfigurationError(f"trajectory: expected a table, got {tr!r}")
+        kind = _Table({"kind": tr.get("kind")} if "kind" in tr else {}, "trajectory", ("kind",)).string("kind", TRAJECTORIES)
+        t = _Table(tr, "trajectory", _TRAJECTORY_KEYS[kind], context=f"a {kind} trajectory")
+        if kind == "set-point":
+            traj = SetPoint(_vector(t.require("q_d"), nv, t.where("q_d")))
+        elif kind == "sinusoid":
+            offset = _vector(t.require("offset"), nv, t.where("offset"))
+            amplitude = _vector(t.require("amplitude"), nv, t.where("amplitude"), broadcast=True)
+            omega = _vector(t.require("omega"), nv, t.where("omega"), broadcast=True)
+            phase = _vector(t.get("phase", 0.0), nv, t.where("phase"), broadcast=True)
+            traj = Sinusoid(offset, amplitude, omega, phase)
+        else:
+            t.require("q_goal")
+            if not t.has("q_start"):
+                return None, None  # starts at the initial q
+            traj = self.minimum_jerk(nv, None)
+        return traj, traj(0.0)[0]
+
+    def minimum_jerk(self, nv: int, q_start) -> MinimumJerk:
+        t = _Table(self.top.get("trajectory"), "trajectory", _TRAJECTORY_KEYS["minimum-jerk"])
+        if q_start is None or t.has("q_start"):
+            if not t.has("q_start"):
+                t.require("q_start", "or give initial.q")
+            q_start = _vector(t.get("q_start"), nv, t.where("q_start"))
+        return MinimumJerk(q_start, _vector(t.require("q_goal"), nv, t.where("q_goal")), t.number("duration", positive=True),
+                           t.number("t0", 0.0, nonnegative=True))
+
+    def payloads(self, robot: Robot, value, where: str) -> Robot:
+        """``robot`` with one payload table (or a list of them) added."""
+        items = value if isinstance(value, list) else [value]
+        for k, item in enumerate(items):
+            w = f"{where}[{k}]" if isinstance(value, list) else where
+            p = _Table(item, w, ("mass", "com", "inertia", "link"))
+            mass = p.number("mass", nonnegative=True)
+            com = _vector(p.get("com", [0.0, 0.0, 0.0]), 3, p.where("com"))
+            inertia = None
+            if p.has("inertia"):
+                raw = p.get("inertia")
+                vals = [[_number(x, p.where("inertia")) for x in row] if isinstance(row, list) else _number(row, p.where("inertia"))
+                        for row in raw] if isinstance(raw, list) else _number(raw, p.where("inertia"))
+                inertia = check_matrix(vals, (3, 3), p.where("inertia"))
+            link = p.string("link", robot.link_names, default=robot.link_names[-1])
+            robot = robot.with_payload(mass, com=com, inertia=inertia, link=link)
+        return robot
+
+    def plant(self, robot: Robot) -> Robot:
+        p = self.top.table("plant", ("payload", "scale"))
+        plant = robot
+        if p.has("scale"):
+            scale = p.get("scale")
+            pi = robot.dynamic_parameters()
+            names = robot.parameter_names
+            if isinstance(scale, dict):
+                for key, val in scale.items():
+                    f = _number(val, f"{p.where('scale')}.{key}")
+                    if key in names:
+                        pi[names.index(key)] *= f
+                    elif key in robot.link_names:
+                        k = robot.link_names.index(key)
+                        pi[10 * k:10 * k + 10] *= f
+                    else:
+                        raise ConfigurationError(f"{p.where('scale')}: unknown link or link parameter '{key}'"
+                                                 f"{nearest(key, [*robot.link_names, *names])}; links: {', '.join(robot.link_names)}")
+            else:
+                pi = pi * _number(scale, p.where("scale"))
+            plant = plant.with_parameters(pi)
+        if p.has("payload"):
+            plant = self.payloads(plant, p.get("payload"), p.where("payload"))
+        return plant
+
+    def estimate(self, mt: _Table, key: str, size, true: np.ndarray, box):
+        """An initial estimate: numbers, "true", "true*f", or {random = {...}}; None for "random
+        within a hull box" (an error reported by the caller)."""
+        n, names = size
+        where = mt.where(key)
+        value = mt.get(key, "true")
+        if isinstance(value, str) and _TRUE.match(value):
+            factor = _TRUE.match(value).group(1)
+            return true * (1.0 if factor is None else _number(factor, where))
+        if isinstance(value, dict):
+            r = _Table(value, where, ("random",))
+            spec = _Table(r.require("random"), f"{where}.random", ("seed", "within", "scale"))
+            seed = spec.require("seed")
+            if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+                raise ConfigurationError(f"{spec.where('seed')}: expected a non-negative integer, got {seed!r}")
+            rng = np.random.default_rng(seed)
+            if spec.has("scale"):
+                if spec.has("within"):
+                    raise ConfigurationError(f"{where}.random: give either 'within' or 'scale', not both")
+                a, b = _vector(spec.get("scale"), 2, spec.where("scale"))
+                return true * rng.uniform(a, b, n)
+            spec.string("within", ("bounds",), default="bounds")
+            if box is None:
+                if _is_hull(self.top.get("bounds", {}).get(key)):
+                    return None
+                raise ConfigurationError(f"{where}: random within 'bounds' needs bounds.{key}")
+            lo, hi = box
+            return lo + (hi - lo) * rng.random(n)
+        if isinstance(value, str):
+            raise ConfigurationError(f"{where}: expected numbers, \"true\", \"true*<factor>\" or "
+                                     f"{{random = {{seed = .., within = \"bounds\"}}}}, got {value!r}")
+        return _vector(value, n, where, names=names)
+
+    def box(self, bounds_t: _Table, key: str, size, par: Parametrization, estimates):
+        """(lower, upper) of bounds.<key>, or None; ``estimates``: the models' initial ones (for a hull)."""
+        if not bounds_t.has(key):
+            return None
+        n, names = size
+        b = _Table(bounds_t.get(key), bounds_t.where(key), ("lower", "upper", "center", "relative", "absolute", "hull"))
+        given = [k for k in ("lower", "upper", "center", "hull") if b.has(k)]
+        forms = {"lower": "lower/upper", "upper": "lower/upper", "center": "center", "hull": "hull"}
+        if len({forms[k] for k in given}) != 1:
+            raise ConfigurationError(f"{b.path}: give lower and upper, or center (with relative/absolute), "
+                                     f"or hull = \"models\" (with relative/absolute); got {', '.join(given) or 'none'}")
+        true = dict(zip(ESTIMATES, (par.theta, par.theta_D, par.theta_C)))[key]  # of the URDF
+
+        def values(k):
+            v = b.get(k)
+            if isinstance(v, str) and _TRUE.match(v):
+                f = _TRUE.match(v).group(1)
+                return true * (1.0 if f is None else _number(f, b.where(k)))
+            return _vector(v, n, b.where(k), names=names, broadcast=True)
+
+        if "lower" in given:
+            for k in ("relative", "absolute"):
+                if b.has(k):
+                    raise ConfigurationError(f"{b.where(k)}: only with center or hull")
+            b.require("lower")
+            b.require("upper")
+            lo, hi = values("lower"), values("upper")
+        else:
+            rel = _vector(b.get("relative", 0.0), n, b.where("relative"), broadcast=True)
+            ab = _vector(b.get("absolute", 0.0), n, b.where("absolute"), broadcast=True)
+            if np.any(rel < 0) or np.any(ab < 0):
+                raise ConfigurationError(f"{b.path}: relative and absolute margins must be ≥ 0")
+            if "center" in given:
+                c = values("center")
+                lo, hi = c - rel * np.abs(c) - ab, c + rel * np.abs(c) + ab
+            else:
+                b.string("hull", ("models",))
+                E = np.array(estimates)
+                lo, hi = E.min(axis=0), E.max(axis=0)
+                pad = rel * (hi - lo) + ab
+                lo, hi = lo - pad, hi + pad
+        bad = np.flatnonzero(lo > hi)
+        if bad.size:
+            j = bad[0]
+            raise ConfigurationError(f"{b.path}: lower > upper for {names[j]} (index {j}): {lo[j]:.6g} > {hi[j]:.6g}")
+        return lo, hi
+
+    def gain(self, table: _Table, key: str, n: int, robot: Robot, q0, default):
+        value = table.get(key, default)
+        where = table.where(key)
+        if isinstance(value, str):
+            m = _D_DIAG.match(value)
+            if not m:
+                raise ConfigurationError(f"{where}: expected a number, a list (diagonal), a matrix, or \"<k>*diag(D(q0))\", "
+                                         f"got {value!r}")
+            if n != robot.nv:
+                raise ConfigurationError(f"{where}: \"{value}\" is only for joint-space gains (K0, Lambda1, Lambda)")
+            return _number(m.group(1), where) * np.diag(np.diag(robot.mass_matrix(q0)))
+        if isinstance(value, list):
+            value = [[_number(x, where) for x in row] if isinstance(row, list) else _number(row, where) for row in value]
+        else:
+            value = _number(value, where)
+        return check_matrix(value, (n, n), where)
+
+
+def _is_hull(value) -> bool:
+    return isinstance(value, dict) and "hull" in value
+
