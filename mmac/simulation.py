@@ -229,6 +229,7 @@ def simulate(
     save_path=None,
     progress=None,
     saturate: bool = False,
+    info: dict | None = None,
 ) -> SimulationResult:
     """Run ``controller`` on the plant ``robot`` along ``trajectory``.
 
@@ -252,6 +253,8 @@ def simulate(
             the thesis runs); the predictors are driven by the clipped torque. The
             result's ``info["saturation"]`` records how many ticks it was active and
             when it first was.
+        info: extra entries for the result's ``info`` (e.g. a scenario name), saved
+            with it, also in a partial result.
 
     Raises:
         Diverged: a non-finite or exploding state, a near-singular D̂_(i) or an
@@ -286,10 +289,15 @@ def simulate(
     every = max(1, steps // 100)  # progress reports
     controller.reset(trajectory=trajectory)
     rec = _Recorder(robot, controller)
+    extra = info
+    if extra is not None and not isinstance(extra, dict):
+        raise ConfigurationError(f"info: expected a dict of extra result entries, got {type(extra).__name__}")
     info = {"method": method, "dt": dt, "t_final": steps * dt, "substeps": int(substeps), "plant": robot.name,
             "robot": {"name": robot.name, "urdf": None if robot.urdf_path is None else str(robot.urdf_path),
                       "locked_joints": list(robot.locked_joints)},
             "controller": type(controller).__name__, "N": getattr(controller, "N", 0)}
+    if extra:
+        info.update(dict(extra))
 
     def fail(reason: str, exc: BaseException | None = None, *, signal=None, model=None, t=None):
         partial = rec.result(dict(info, status=f"failed: {reason}"))

@@ -140,10 +140,8 @@ def run(case: str = "I", scheme: str = "multiple", *, t_final: float = 20.0, dt:
         raise ConfigurationError(unknown_name("scheme", scheme, SCHEMES))
     robot = load_robot("thesis_2link")
     ctrl = controller(case, scheme, robot=robot, dt=dt, lam=lam, T_min=T_min, eps0=eps0)
-    result = simulate(plant or robot, ctrl, ctrl.trajectory, Q0, DQ0, t_final=t_final, dt=dt, method=method, save_path=save_path,
-                      progress=progress)
-    result.info.update(case=case, scheme=scheme)
-    return result
+    return simulate(plant or robot, ctrl, ctrl.trajectory, Q0, DQ0, t_final=t_final, dt=dt, method=method, save_path=save_path,
+                    progress=progress, info={"case": case, "scheme": scheme})
 
 
 # ============================================================================ claims
