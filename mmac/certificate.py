@@ -494,6 +494,8 @@ def certify_inertia_box(
             asked for a box with more than ``max_vertices`` vertices, ``samples < 1``,
             ``max_vertices < 1`` or a non-finite ``margin``.
     """
+    if not isinstance(par, Parametrization):
+        raise ConfigurationError(f"par: expected a mmac Parametrization (mmac.parametrize(robot)), got {type(par).__name__}")
     m = par.m_D
     lower = check_vector(lower, m, "lower")
     upper = check_vector(upper, m, "upper")
@@ -508,6 +510,8 @@ def certify_inertia_box(
         raise ConfigurationError(f"method must be one of {', '.join(map(repr, _METHODS))}, got {method!r}")
     if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
         raise ConfigurationError(f"samples must be a positive integer, got {samples!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ConfigurationError(f"seed must be a non-negative integer, got {seed!r}")
     if isinstance(max_vertices, bool) or not isinstance(max_vertices, (int, np.integer)) or max_vertices < 1:
         raise ConfigurationError(f"max_vertices must be a positive integer, got {max_vertices!r}")
     try:

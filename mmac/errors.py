@@ -1,11 +1,29 @@
 """mmac's exception types.
 
 Every error a user can cause is raised as one of these, with a message that
-names what is wrong (file, link, joint, parameter, shape), never as a NaN or a
-traceback from deep inside numpy or Pinocchio.
+names what is wrong (file, link, joint, parameter or key, and the expected and
+actual shape or value), never as a NaN or a traceback from deep inside numpy or
+Pinocchio. The hierarchy:
+
+    MmacError                      anything mmac raises on purpose
+    ├── URDFError                  a bad robot description (alias RobotDescriptionError)
+    ├── UnknownRobotError          a robot name that does not exist (also a KeyError)
+    ├── ParametrizationError       a parameter declaration that does not fit the robot
+    ├── ConfigurationError         a bad controller, trajectory or simulation setting
+    │   └── ShapeError             an array of the wrong shape or with non-finite entries
+    └── SimulationError            a run that could not go on (``partial`` result)
+        └── Diverged               a run whose state left the plausible region
+
+``ConfigurationError`` and ``ShapeError`` are also ``ValueError``; catching
+:class:`MmacError` catches every one of them.
 """
 
 from __future__ import annotations
+
+import difflib
+import math
+
+import numpy as np
 
 
 class MmacError(Exception):
@@ -46,12 +64,12 @@ class ParametrizationError(MmacError):
     parameters that do not exist."""
 
 
-class ShapeError(MmacError, ValueError):
-    """An array argument with the wrong shape or non-finite entries."""
-
-
 class ConfigurationError(MmacError, ValueError):
     """An invalid controller, trajectory or simulation setting."""
+
+
+class ShapeError(ConfigurationError):
+    """An array argument with the wrong shape or non-finite entries."""
 
 
 class SimulationError(MmacError):
@@ -82,39 +100,99 @@ class Diverged(SimulationError):
         self.model = model
 
 
+#: The issue's name for the bad-robot-description class.
+RobotDescriptionError = URDFError
+
+
+def nearest(name, choices) -> str:
+    """`` (did you mean 'x'?)`` for the valid choice closest to ``name``, or ``""``."""
+    text, options = str(name), [str(c) for c in choices]
+    # a case slip ("PANDA") first, then difflib's nearest, then a choice that is a word of
+    # the name ("Case I")
+    close = [c for c in options if c.lower() == text.lower()]
+    close = close or difflib.get_close_matches(text, options, n=1, cutoff=0.5)
+    close = close or [c for c in options if c.lower() in text.lower().replace("_", " ").replace("-", " ").split()]
+    return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+def unknown_name(what: str, name, choices) -> str:
+    """Message for a ``name`` that is not one of ``choices``: the valid ones and the nearest."""
+    return f"unknown {what} {name!r}{nearest(name, choices)}; valid: {', '.join(map(str, choices))}"
+
+
+def _describe(x) -> str:
+    text = repr(x)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _as_float_array(x, name: str, expected: str):
+    if x is None or isinstance(x, (str, bytes)):
+        raise ShapeError(f"{name}: expected {expected}, got {type(x).__name__} {_describe(x)}")
+    try:
+        return np.asarray(x, dtype=float)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise ShapeError(f"{name}: expected {expected}, got {type(x).__name__} {_describe(x)}") from exc
+
+
 def check_vector(x, n: int, name: str):
     """Return ``x`` as a float vector of length ``n``, or raise :class:`ShapeError`."""
-    import numpy as np
-
-    try:
-        a = np.asarray(x, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ShapeError(f"{name}: expected {n} numbers, got {x!r}") from exc
+    a = _as_float_array(x, name, f"{n} numbers (shape ({n},))")
     if a.shape == () and n == 1:
         a = a.reshape(1)
     if a.shape != (n,):
-        raise ShapeError(f"{name}: expected shape ({n},), got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ShapeError(f"{name}: contains non-finite entries {a}")
+        raise ShapeError(f"{name}: expected shape ({n},), got shape {a.shape}")
+    bad = np.flatnonzero(~np.isfinite(a))
+    if bad.size:
+        raise ShapeError(f"{name}: expected finite numbers, got {a[bad[0]]} at index {bad[0]} (of {a})")
     return a
+
+
+def fast_vector(x, n: int, name: str):
+    """:func:`check_vector` with a cheap path for a finite float array of shape (n,)
+    (about 0.4 µs: for public methods that may also be called once per tick)."""
+    if type(x) is np.ndarray and x.shape == (n,) and x.dtype == np.float64 and math.isfinite(x.dot(x)):
+        return x
+    return check_vector(x, n, name)  # a precise error, or a conversion (or entries whose squares overflow)
 
 
 def check_matrix(x, shape: tuple[int, int], name: str):
     """Return ``x`` as a float matrix of the given shape (a scalar or a vector of the
     diagonal are accepted for square shapes), or raise :class:`ShapeError`."""
-    import numpy as np
-
-    try:
-        a = np.asarray(x, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ShapeError(f"{name}: expected a {shape} matrix, got {x!r}") from exc
-    if shape[0] == shape[1]:
+    square = shape[0] == shape[1]
+    a = _as_float_array(x, name, f"a {shape} matrix" + (" (or a scalar / diagonal)" if square else ""))
+    if square:
         if a.ndim == 0:
             a = a * np.eye(shape[0])
         elif a.shape == (shape[0],):
             a = np.diag(a)
     if a.shape != shape:
-        raise ShapeError(f"{name}: expected shape {shape} (or a scalar / diagonal), got {a.shape}")
+        extra = f" (or a scalar, or a diagonal of shape ({shape[0]},))" if square else ""
+        raise ShapeError(f"{name}: expected shape {shape}{extra}, got shape {a.shape}")
     if not np.all(np.isfinite(a)):
-        raise ShapeError(f"{name}: contains non-finite entries")
+        i, j = np.argwhere(~np.isfinite(a))[0]
+        raise ShapeError(f"{name}: expected finite entries, got {a[i, j]} at [{i}, {j}]")
     return a
+
+
+def check_scalar(x, name: str, *, positive: bool = False, nonnegative: bool = False, integer: bool = False):
+    """Return ``x`` as a finite float (an int if ``integer``), or raise :class:`ConfigurationError`
+    naming ``name``, what was expected and what was given."""
+    want = "an integer" if integer else "a number"
+    if positive:
+        want += " > 0"
+    elif nonnegative:
+        want += " ≥ 0"
+    got = f"{type(x).__name__} {_describe(x)}"
+    if x is None or isinstance(x, (bool, np.bool_, str, bytes, complex, np.complexfloating)):
+        raise ConfigurationError(f"{name}: expected {want}, got {got}")
+    try:
+        v = float(x) if np.ndim(x) == 0 else None
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise ConfigurationError(f"{name}: expected {want}, got {got}") from exc
+    if v is None:
+        raise ConfigurationError(f"{name}: expected {want}, got {got}")
+    if not math.isfinite(v):
+        raise ConfigurationError(f"{name}: expected {want}, got the non-finite value {v}")
+    if (positive and not v > 0) or (nonnegative and not v >= 0) or (integer and v != int(v)):
+        raise ConfigurationError(f"{name}: expected {want}, got {_describe(x)}")
+    return int(v) if integer else v

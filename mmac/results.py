@@ -14,6 +14,8 @@ Metric definitions (stated here once):
 from __future__ import annotations
 
 import json
+import os
+import secrets
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -100,15 +102,60 @@ class SimulationResult:
 
     # ------------------------------------------------------------------ files
     def save(self, path, *, tolerances=(0.02, 0.05)) -> tuple[Path, Path]:
-        """Write ``path.npz`` (the arrays, under their names) and ``path.json`` (metrics, info)."""
-        path = Path(path)
-        if path.suffix in (".npz", ".json"):
-            path = path.with_suffix("")
-        path.parent.mkdir(parents=True, exist_ok=True)
+        """Write ``path.npz`` (the arrays, under their names) and ``path.json`` (metrics, info).
+
+        The files are written atomically: to temporary files in the same folder, then
+        renamed over the targets, so an interrupted save leaves the old files (or none),
+        never a truncated one.
+        """
+        path = _stem(path)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise MmacError(f"{path.parent}: cannot create the results folder ({exc})") from exc
         npz, js = path.with_suffix(".npz"), path.with_suffix(".json")
-        np.savez_compressed(npz, **{name: getattr(self, name) for name in ARRAYS})
-        js.write_text(json.dumps({"metrics": self.metrics(tolerances), "info": self.info}, indent=2, default=_json_default))
+        text = json.dumps({"metrics": self.metrics(tolerances), "info": self.info}, indent=2, default=_json_default)
+        _write_atomic({
+            npz: lambda f: np.savez_compressed(f, **{name: getattr(self, name) for name in ARRAYS}),
+            js: lambda f: f.write(text.encode()),
+        })
         return npz, js
+
+
+def _stem(path) -> Path:
+    """``path`` without a ``.npz``/``.json`` suffix."""
+    if not isinstance(path, (str, os.PathLike)):
+        raise MmacError(f"path: expected a file path (str or Path), got {type(path).__name__} {path!r}")
+    path = Path(path)
+    return path.with_suffix("") if path.suffix in (".npz", ".json") else path
+
+
+def _write_atomic(files) -> None:
+    """Write ``{target: write}`` (``write(f)`` fills a binary file) atomically: each into a
+    temporary file next to its target, flushed to disk; once all are written they are
+    renamed over their targets (``os.replace``, atomic on POSIX and Windows)."""
+    done: dict[Path, Path] = {}
+    try:
+        for target, write in files.items():
+            # a fresh name in the same folder (the rename stays on one file system), made
+            # with "x" (exclusive, and the usual umask permissions, unlike mkstemp's 0600)
+            tmp = target.with_name(f".{target.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+            with open(tmp, "xb") as f:
+                done[target] = tmp
+                write(f)
+                f.flush()
+                os.fsync(f.fileno())
+        for target, tmp in done.items():
+            os.replace(tmp, target)
+    except BaseException as exc:
+        for tmp in done.values():
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
+        if isinstance(exc, OSError):
+            raise MmacError(f"{target}: cannot write the result ({exc})") from exc
+        raise
 
 
 def _json_default(obj):
@@ -121,17 +168,24 @@ def _json_default(obj):
 
 def load_result(path) -> SimulationResult:
     """Read a result written by :meth:`SimulationResult.save` (give either file or the stem)."""
-    path = Path(path)
-    if path.suffix in (".npz", ".json"):
-        path = path.with_suffix("")
+    path = _stem(path)
     npz, js = path.with_suffix(".npz"), path.with_suffix(".json")
     for f in (npz, js):
         if not f.is_file():
             raise MmacError(f"{f}: no such result file")
-    with np.load(npz) as data:
-        missing = [n for n in ARRAYS if n not in data.files]
-        if missing:
-            raise MmacError(f"{npz}: not an mmac result (missing arrays {missing})")
-        arrays = {n: data[n] for n in ARRAYS}
-    meta = json.loads(js.read_text())
-    return SimulationResult(**arrays, switches=meta["metrics"]["switches"], info=meta["info"])
+    try:
+        with np.load(npz, allow_pickle=False) as data:
+            missing = [n for n in ARRAYS if n not in data.files]
+            if missing:
+                raise MmacError(f"{npz}: not an mmac result (missing arrays {missing})")
+            arrays = {n: data[n] for n in ARRAYS}
+    except MmacError:
+        raise
+    except Exception as exc:  # zipfile.BadZipFile, ValueError, OSError, EOFError
+        raise MmacError(f"{npz}: not a readable .npz result ({type(exc).__name__}: {exc})") from exc
+    try:
+        meta = json.loads(js.read_text())
+        switches, info = meta["metrics"]["switches"], meta["info"]
+    except (ValueError, KeyError, TypeError, OSError) as exc:
+        raise MmacError(f"{js}: not an mmac result's metadata ({type(exc).__name__}: {exc})") from exc
+    return SimulationResult(**arrays, switches=switches, info=info)

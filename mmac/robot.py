@@ -15,13 +15,25 @@ from __future__ import annotations
 
 import importlib.metadata
 import importlib.resources
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
-from .errors import MmacError, ShapeError, URDFError, UnknownRobotError, check_vector
+from .errors import (
+    ConfigurationError,
+    MmacError,
+    UnknownRobotError,
+    URDFError,
+    check_matrix,
+    check_scalar,
+    check_vector,
+    fast_vector,
+    nearest,
+    unknown_name,
+)
 from .validation import validate_urdf
 
 #: Pinocchio's order of the 10 dynamic parameters of one body (first moments and
@@ -84,9 +96,15 @@ def available_robots() -> list[str]:
 
 def _resolve(source) -> tuple[Path, list[str]]:
     """(URDF path, package dirs for meshes) of a path or a robot name."""
+    if not isinstance(source, (str, os.PathLike)):
+        raise ConfigurationError(
+            f"source: expected a URDF path or a robot name (str), got {type(source).__name__} {source!r}"
+        )
     text = str(source)
-    if isinstance(source, Path) or text.endswith((".urdf", ".xml")) or "/" in text or "\\" in text:
+    if isinstance(source, os.PathLike) or text.endswith((".urdf", ".xml")) or "/" in text or "\\" in text:
         path = Path(source).expanduser()
+        if path.is_dir():
+            raise URDFError("is a directory, not a URDF file", path=path)
         if not path.is_file():
             raise URDFError("no such URDF file", path=path)
         return path, [str(path.parent)]
@@ -96,8 +114,9 @@ def _resolve(source) -> tuple[Path, list[str]]:
     if text in EXAMPLE_ROBOTS:
         root = example_robot_data_dir()
         return root / "robots" / EXAMPLE_ROBOTS[text], [str(root.parent)]
+    names = available_robots()
     raise UnknownRobotError(
-        f"unknown robot '{text}': give a URDF path or one of {', '.join(available_robots())}"
+        f"unknown robot '{text}'{nearest(text, names)}: give a URDF path or one of {', '.join(names)}"
     )
 
 
@@ -127,6 +146,8 @@ class Robot:
     """
 
     def __init__(self, model: pin.Model, *, name: str | None = None, urdf_path=None, package_dirs=(), locked_joints=()):
+        if not isinstance(model, pin.Model):
+            raise ConfigurationError(f"model: expected a pinocchio.Model (or use mmac.load_robot), got {type(model).__name__}")
         self.model = model
         self.locked_joints = tuple(locked_joints)
         self.data = model.createData()
@@ -210,7 +231,7 @@ class Robot:
         return np.concatenate([self.model.inertias[j].toDynamicParameters() for j in range(1, self.model.njoints)])
 
     # ------------------------------------------------------------------ variants
-    def with_parameters(self, pi) -> "Robot":
+    def with_parameters(self, pi) -> Robot:
         """A copy of this robot whose bodies carry the link parameters ``pi`` (10 nv,).
 
         Used for plants that differ from the controller's model (an added payload,
@@ -222,9 +243,11 @@ class Robot:
             p = pi[10 * k : 10 * k + 10]
             _check_body(p, self.link_names[k], self.urdf_path)
             model.inertias[j] = pin.Inertia.FromDynamicParameters(p)
-        return Robot(model, name=self.name, urdf_path=self.urdf_path, package_dirs=self.package_dirs, locked_joints=self.locked_joints)
+        robot = Robot(model, name=self.name, urdf_path=self.urdf_path, package_dirs=self.package_dirs, locked_joints=self.locked_joints)
+        _check_mass_matrix(robot, self.urdf_path)
+        return robot
 
-    def with_payload(self, mass: float, com=(0.0, 0.0, 0.0), inertia=None, *, link: str | None = None) -> "Robot":
+    def with_payload(self, mass: float, com=(0.0, 0.0, 0.0), inertia=None, *, link: str | None = None) -> Robot:
         """A copy with a rigid payload added to a body (default: the last one).
 
         ``com`` is the payload's centre of mass in that body's joint frame, ``inertia`` its
@@ -232,13 +255,16 @@ class Robot:
         """
         link = self.link_names[-1] if link is None else link
         if link not in self.link_names:
-            raise URDFError(f"no moving link '{link}'; links are {self.link_names}", link=link)
-        if not (np.isfinite(mass) and mass >= 0):
-            raise URDFError(f"payload mass must be non-negative and finite, got {mass}", link=link)
+            raise URDFError(unknown_name("moving link", link, self.link_names), link=link)
+        try:
+            mass = check_scalar(mass, "payload mass", nonnegative=True)
+        except ConfigurationError as exc:
+            raise URDFError(str(exc), link=link) from exc
         if mass == 0:
             return self.with_parameters(self.dynamic_parameters())
         com = check_vector(com, 3, "payload com")
-        inertia = np.zeros((3, 3)) if inertia is None else np.asarray(inertia, float).reshape(3, 3)
+        inertia = np.zeros((3, 3)) if inertia is None else check_matrix(inertia, (3, 3), "payload inertia")
+        _check_inertia_tensor(inertia, link, self.urdf_path, definite=False)
         k = self.link_names.index(link)
         pi = self.dynamic_parameters()
         pi[10 * k : 10 * k + 10] += pin.Inertia(float(mass), com, inertia).toDynamicParameters()
@@ -247,9 +273,8 @@ class Robot:
     # ------------------------------------------------------------------ dynamics
     def configuration(self, q) -> np.ndarray:
         """Pinocchio configuration (size nq) of joint coordinates ``q`` (size nv)."""
-        q = np.asarray(q, dtype=float)
-        if q.shape != (self.nv,):  # an nq-sized Pinocchio q would otherwise pass silently
-            raise ShapeError(f"q: expected shape ({self.nv},) (one coordinate per joint), got {q.shape}")
+        # an nq-sized Pinocchio q would otherwise pass silently
+        q = fast_vector(q, self.nv, "q (one coordinate per joint)")
         if self._identity_config:
             return q
         out = np.empty(self.model.nq)
@@ -265,7 +290,8 @@ class Robot:
 
     def coriolis(self, q, dq) -> np.ndarray:
         """C(q, q̇) of (2.3), the Christoffel factorization (2.4)."""
-        return pin.computeCoriolisMatrix(self.model, self.data, self.configuration(q), np.asarray(dq, float)).copy()
+        qp, dq = self.configuration(q), fast_vector(dq, self.nv, "dq")
+        return pin.computeCoriolisMatrix(self.model, self.data, qp, dq).copy()
 
     def gravity(self, q) -> np.ndarray:
         """φ(q) of (2.3)."""
@@ -273,14 +299,16 @@ class Robot:
 
     def inverse_dynamics(self, q, dq, ddq) -> np.ndarray:
         """D q̈ + C q̇ + φ (RNEA)."""
-        return pin.rnea(self.model, self.data, self.configuration(q), np.asarray(dq, float), np.asarray(ddq, float)).copy()
+        qp, dq, ddq = self.configuration(q), fast_vector(dq, self.nv, "dq"), fast_vector(ddq, self.nv, "ddq")
+        return pin.rnea(self.model, self.data, qp, dq, ddq).copy()
 
     def forward_dynamics(self, q, dq, tau) -> np.ndarray:
         """q̈ = D⁻¹ (u − C q̇ − φ) (ABA), for the simulator."""
-        return pin.aba(self.model, self.data, self.configuration(q), np.asarray(dq, float), np.asarray(tau, float)).copy()
+        qp, dq, tau = self.configuration(q), fast_vector(dq, self.nv, "dq"), fast_vector(tau, self.nv, "tau")
+        return pin.aba(self.model, self.data, qp, dq, tau).copy()
 
     def kinetic_energy(self, q, dq) -> float:
-        dq = np.asarray(dq, float)
+        dq = fast_vector(dq, self.nv, "dq")
         return 0.5 * float(dq @ self.mass_matrix(q) @ dq)
 
     def potential_energy(self, q) -> float:
@@ -288,6 +316,8 @@ class Robot:
 
     def random_configuration(self, rng: np.random.Generator) -> np.ndarray:
         """Uniform joint coordinates within the joint ranges."""
+        if not isinstance(rng, np.random.Generator):
+            raise ConfigurationError(f"rng: expected a numpy.random.Generator (np.random.default_rng(seed)), got {type(rng).__name__}")
         return rng.uniform(self.lower, self.upper)
 
     def __repr__(self) -> str:
@@ -329,6 +359,13 @@ def _check_inertia_tensor(I_c: np.ndarray, link: str, path, *, rtol: float = 1e-
         )
 
 
+def _iterable(x, name: str):
+    try:
+        return list(x)
+    except TypeError as exc:
+        raise ConfigurationError(f"{name}: expected a sequence, got {type(x).__name__} {x!r}") from exc
+
+
 def load_robot(source, *, locked_joints=()) -> Robot:
     """Load a fixed-base arm from a URDF path or a robot name, validated.
 
@@ -346,6 +383,10 @@ def load_robot(source, *, locked_joints=()) -> Robot:
         UnknownRobotError: ``source`` is neither a file nor a known name.
     """
     path, package_dirs = _resolve(source)
+    if isinstance(locked_joints, (str, bytes)) or not all(isinstance(j, str) for j in _iterable(locked_joints, "locked_joints")):
+        raise ConfigurationError(
+            f"locked_joints: expected a sequence of joint names, e.g. ('joint7',), got {locked_joints!r}"
+        )
     locked = tuple(locked_joints)
     validate_urdf(path, locked_joints=locked)
     try:
@@ -357,7 +398,11 @@ def load_robot(source, *, locked_joints=()) -> Robot:
         for name in locked:
             if not full.existJointName(name):
                 movable = [full.names[j] for j in range(1, full.njoints)]
-                raise URDFError(f"cannot lock unknown joint '{name}'; moving joints are {movable}", path=path, joint=name)
+                raise URDFError(
+                    f"cannot lock unknown joint '{name}'{nearest(name, movable)}; moving joints are {movable}",
+                    path=path,
+                    joint=name,
+                )
             ids.append(full.getJointId(name))
         model = pin.buildReducedModel(full, ids, pin.neutral(full))
     else:
@@ -368,4 +413,35 @@ def load_robot(source, *, locked_joints=()) -> Robot:
     pi = robot.dynamic_parameters()
     for k, link in enumerate(robot.link_names):
         _check_body(pi[10 * k : 10 * k + 10], link, path)
+    _check_mass_matrix(robot, path)
     return robot
+
+
+def _check_mass_matrix(robot: Robot, path, *, max_condition: float = 1e12) -> None:
+    """D(q) finite and well conditioned, and the forward dynamics finite, at a few
+    configurations: a last guard that the model Pinocchio built is what the checks above
+    validated (parsers disagree on odd files) and that its scales are usable (a 1e-300 kg
+    body on a prismatic joint is "positive" and still gives NaN accelerations)."""
+    rng = np.random.default_rng(0)
+    ones = np.ones(robot.nv)
+    for q in (np.zeros(robot.nv), robot.random_configuration(rng), robot.random_configuration(rng)):
+        D = robot.mass_matrix(q)
+        if not np.all(np.isfinite(D)):
+            raise URDFError(f"the mass matrix D(q) is not finite at q = {q} (masses or lengths too large?)", path=path)
+        lam, vec = np.linalg.eigh(D)
+        if not lam[0] > lam[-1] / max_condition:
+            joint = robot.joint_names[int(np.argmax(np.abs(vec[:, 0])))]
+            raise URDFError(
+                f"the mass matrix D(q) is singular at q = {q} (eigenvalues {lam[0]:.3g} … {lam[-1]:.3g}, expected a "
+                f"condition number below {max_condition:.0e}): the joint moves (almost) no mass compared with the "
+                "others; check its axis and the masses and inertias of the links it carries",
+                path=path,
+                joint=joint,
+            )
+        for dq, tau in ((0 * ones, 0 * ones), (ones, ones)):
+            if not np.all(np.isfinite(robot.forward_dynamics(q, dq, tau))):
+                raise URDFError(
+                    f"the forward dynamics is not finite at q = {q}, dq = {dq}, tau = {tau} (masses or inertias "
+                    "too large or too small?)",
+                    path=path,
+                )

@@ -13,24 +13,135 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import URDFError
+from .errors import URDFError, nearest, unknown_name
 
 _MOVING = {"revolute", "continuous", "prismatic"}
 _SUPPORTED = _MOVING | {"fixed"}
+
+
+#: Joint types of the URDF format (anything else is a typo or not URDF).
+URDF_JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
+_XACRO = "{http://www.ros.org/wiki/xacro}"
+_INERTIA = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+#: Numeric attributes checked before yourdfpy (which reports them without the element):
+#: (element path below <link>/<joint>, attribute, how many numbers).
+_LINK_NUMBERS = (
+    ("inertial/origin", "xyz", 3),
+    ("inertial/origin", "rpy", 3),
+    ("inertial/mass", "value", 1),
+    *(("inertial/inertia", a, 1) for a in _INERTIA),
+    *((f"{part}/origin", a, 3) for part in ("visual", "collision") for a in ("xyz", "rpy")),
+    *((f"{part}/geometry/box", "size", 3) for part in ("visual", "collision")),
+    *((f"{part}/geometry/{shape}", a, 1) for part in ("visual", "collision")
+      for shape, a in (("cylinder", "radius"), ("cylinder", "length"), ("sphere", "radius"))),
+    *((f"{part}/geometry/mesh", "scale", 3) for part in ("visual", "collision")),
+)
+_JOINT_NUMBERS = (
+    ("origin", "xyz", 3),
+    ("origin", "rpy", 3),
+    ("axis", "xyz", 3),
+    *(("limit", a, 1) for a in ("lower", "upper", "effort", "velocity")),
+    *(("dynamics", a, 1) for a in ("damping", "friction")),
+    *(("mimic", a, 1) for a in ("multiplier", "offset")),
+)
+
+
+def _numbers(text: str, count: int, what: str, path: Path, **where) -> list[float]:
+    parts = text.split()
+    try:
+        values = [float(v) for v in parts]
+    except ValueError:
+        values = None
+    if values is None or len(values) != count:
+        expected = "a number" if count == 1 else f"{count} numbers"
+        raise URDFError(f"{what}: expected {expected}, got {text!r}", path=path, **where)
+    return values
+
+
+def _check_elements(root, path: Path) -> None:
+    """Structural checks on the raw XML, each naming the link or joint at fault: names,
+    joint types and parent/child references present, numeric attributes numeric."""
+    for el in root.iter():
+        if isinstance(el.tag, str) and el.tag.startswith(_XACRO):
+            raise URDFError("this is a xacro file, not a URDF: expand it first (xacro file.xacro > file.urdf)", path=path)
+    if not root.get("name"):
+        raise URDFError("<robot> has no name attribute", path=path)
+    seen: dict[str, set] = {"link": set(), "joint": set()}
+    for kind in ("link", "joint"):
+        for el in root.findall(kind):
+            name = el.get("name")
+            if not name:
+                raise URDFError(f"a <{kind}> (line {el.sourceline}) has no name attribute", path=path)
+            if name in seen[kind]:
+                raise URDFError(f"{kind} defined twice", path=path, **{kind: name})
+            seen[kind].add(name)
+    for link in root.findall("link"):
+        name = link.get("name")
+        inertials = link.findall("inertial")
+        if len(inertials) > 1:
+            raise URDFError(f"{len(inertials)} <inertial> elements, expected at most one", path=path, link=name)
+        for inertial in inertials:
+            mass = inertial.find("mass")
+            if mass is None or mass.get("value") is None:
+                raise URDFError("<inertial> has no <mass value=...>", path=path, link=name)
+            inertia = inertial.find("inertia")
+            if inertia is None:
+                raise URDFError("<inertial> has no <inertia> (ixx ixy ixz iyy iyz izz)", path=path, link=name)
+            missing = [a for a in _INERTIA if inertia.get(a) is None]
+            if missing:
+                raise URDFError(f"<inertia> is missing {', '.join(missing)}", path=path, link=name)
+        for sub, attr, count in _LINK_NUMBERS:
+            for el in link.findall(sub):
+                if el.get(attr) is not None:
+                    _numbers(el.get(attr), count, f"<{sub.rsplit('/', 1)[-1]} {attr}> of {sub.split('/')[0]}", path, link=name)
+    for joint in root.findall("joint"):
+        name = joint.get("name")
+        jtype = joint.get("type")
+        if not jtype:
+            raise URDFError(f"joint has no type attribute; URDF types are {', '.join(URDF_JOINT_TYPES)}", path=path, joint=name)
+        if jtype not in URDF_JOINT_TYPES:
+            raise URDFError(unknown_name("joint type", jtype, URDF_JOINT_TYPES), path=path, joint=name)
+        for role in ("parent", "child"):
+            el = joint.find(role)
+            if el is None or not el.get("link"):
+                raise URDFError(f"joint has no <{role} link=...>", path=path, joint=name)
+        for sub, attr, count in _JOINT_NUMBERS:
+            el = joint.find(sub)
+            if el is not None and el.get(attr) is not None:
+                _numbers(el.get(attr), count, f"<{sub} {attr}>", path, joint=name)
+        axis = joint.find("axis")
+        if axis is not None and axis.get("xyz") is None:
+            # yourdfpy would read the default (1, 0, 0), Pinocchio (urdfdom) a zero axis
+            raise URDFError("<axis> has no xyz attribute", path=path, joint=name)
+        if jtype in ("revolute", "prismatic"):
+            limit = joint.find("limit")
+            if limit is None or limit.get("lower") is None or limit.get("upper") is None:
+                raise URDFError(f"a {jtype} joint needs <limit lower=... upper=...>", path=path, joint=name)
+            lo, hi = float(limit.get("lower")), float(limit.get("upper"))
+            if not (np.isfinite(lo) and np.isfinite(hi)):
+                raise URDFError(f"joint limits: expected finite numbers, got lower={lo:g}, upper={hi:g}", path=path, joint=name)
+            if not lo <= hi:
+                raise URDFError(f"joint limits: expected lower ≤ upper, got lower={lo:g} > upper={hi:g}", path=path, joint=name)
 
 
 def _parse(path: Path):
     import yourdfpy
     from lxml import etree
 
+    if path.stat().st_size == 0:
+        raise URDFError("malformed URDF: the file is empty", path=path)
     # yourdfpy silently falls back to a recovering parser on XML syntax errors (a
     # truncated file then loads partly): parse strictly first
     try:
-        root = etree.parse(str(path), etree.XMLParser()).getroot()
+        parser = etree.XMLParser(resolve_entities=False, no_network=True)
+        root = etree.parse(str(path), parser).getroot()
     except etree.XMLSyntaxError as exc:
         raise URDFError(f"malformed URDF (XML syntax error: {exc})", path=path) from exc
+    if root is None:
+        raise URDFError("malformed URDF: no XML element", path=path)
     if root.tag != "robot":
         raise URDFError(f"malformed URDF: the root element is <{root.tag}>, not <robot>", path=path)
+    _check_elements(root, path)
     # yourdfpy logs schema problems and collects them in .errors
     logging.getLogger("yourdfpy").setLevel(logging.CRITICAL)
     try:
@@ -45,12 +156,19 @@ def _parse(path: Path):
 def validate_urdf(path, *, locked_joints=()) -> None:
     """Raise :class:`URDFError` unless the URDF at ``path`` describes a usable fixed-base arm.
 
-    Checks: well-formed XML with a ``<robot>``; yourdfpy's validation; a single tree
-    (no dangling link, no link with two parents, no unknown parent/child); supported
-    joint types; finite, non-zero axes of moving joints; finite, non-negative masses
-    and finite inertias; a positive definite inertia tensor meeting the triangle
-    inequality for every link with mass; and a positive mass on every body that a
-    moving (not locked) joint carries.
+    Checks: a non-empty, well-formed XML file (not xacro) with a named ``<robot>`` root;
+    every link and joint named once; every joint with a URDF type (the nearest one
+    suggested), a ``<parent link>`` and a ``<child link>``; numeric attributes with the
+    right count of numbers (origins, axes, masses, inertias, limits, geometry);
+    ``<inertial>`` with ``<mass>`` and all six ``<inertia>`` entries; revolute and
+    prismatic joints with finite limits, lower ≤ upper; yourdfpy's validation; a single
+    tree (no dangling link, no second root, no cycle, no link with two parents, no
+    unknown parent/child); supported joint types (no floating base); finite, non-zero
+    axes of moving joints; finite, non-negative masses and finite inertias; a positive
+    definite inertia tensor meeting the triangle inequality for every link with mass;
+    and a positive mass on every body that a moving (not locked) joint carries.
+    :func:`mmac.load_robot` then checks the model Pinocchio built (merged bodies, a
+    well-conditioned mass matrix, finite forward dynamics).
     """
     path = Path(path)
     urdf = _parse(path)
@@ -83,8 +201,9 @@ def validate_urdf(path, *, locked_joints=()) -> None:
         parent_of[joint.child] = joint.name
         children[joint.parent].append(joint)
         if joint.type not in _SUPPORTED:
+            why = " (a floating base: mmac handles fixed-base arms)" if joint.type == "floating" else ""
             raise URDFError(
-                f"joint type '{joint.type}' is not supported (revolute, continuous, prismatic, fixed)",
+                f"joint type '{joint.type}' is not supported{why}; supported: revolute, continuous, prismatic, fixed",
                 path=path,
                 joint=joint.name,
             )
@@ -98,16 +217,28 @@ def validate_urdf(path, *, locked_joints=()) -> None:
             raise URDFError("joint origin is not finite", path=path, joint=joint.name)
 
     roots = [name for name in links if name not in parent_of]
+    if not roots:
+        raise URDFError("no root link: every link has a parent joint (the joints form a cycle)", path=path)
     if len(roots) != 1:
-        # one root is the base; every other parentless link is dangling
+        # one root is the base; every other parentless link is dangling or a second tree
         connected = [r for r in roots if children[r]]
         base = connected[0] if connected else roots[0]
-        dangling = [r for r in roots if r != base]
-        raise URDFError(
-            f"link is not connected to the tree (dangling); the base is '{base}'",
-            path=path,
-            link=dangling[0],
-        )
+        others = [r for r in roots if r != base]
+        second = [r for r in others if children[r]]
+        if second:
+            raise URDFError(
+                f"a second root link (the first is '{base}'): a URDF must be a single tree", path=path, link=second[0]
+            )
+        raise URDFError(f"link is not connected to the tree (dangling); the base is '{base}'", path=path, link=others[0])
+    reached, stack = {roots[0]}, [roots[0]]
+    while stack:
+        for j in children[stack.pop()]:
+            if j.child not in reached:
+                reached.add(j.child)
+                stack.append(j.child)
+    cut = [name for name in links if name not in reached]
+    if cut:
+        raise URDFError(f"link is on a cycle of joints, not reachable from the base '{roots[0]}'", path=path, link=cut[0])
 
     for link in robot.links:
         _check_link_inertial(link, path)
@@ -116,7 +247,10 @@ def validate_urdf(path, *, locked_joints=()) -> None:
     joint_names = {j.name for j in robot.joints}
     for name in locked:
         if name not in joint_names:
-            raise URDFError(f"cannot lock unknown joint '{name}'", path=path, joint=name)
+            moving = [j.name for j in robot.joints if j.type in _MOVING]
+            raise URDFError(
+                f"cannot lock unknown joint '{name}'{nearest(name, moving)}; moving joints are {moving}", path=path, joint=name
+            )
 
     # every body carried by a moving joint must have mass: sum over the links rigidly
     # attached to the joint's child (through fixed or locked joints)
@@ -128,14 +262,13 @@ def validate_urdf(path, *, locked_joints=()) -> None:
         return total
 
     for joint in robot.joints:
-        if joint.type in _MOVING and joint.name not in locked:
-            if not rigid_mass(joint.child) > 0:
-                raise URDFError(
-                    f"moving link is massless (moved by joint '{joint.name}'); Pinocchio would give "
-                    "a singular mass matrix",
-                    path=path,
-                    link=joint.child,
-                )
+        if joint.type in _MOVING and joint.name not in locked and not rigid_mass(joint.child) > 0:
+            raise URDFError(
+                f"moving link is massless (moved by joint '{joint.name}'); Pinocchio would give "
+                "a singular mass matrix",
+                path=path,
+                link=joint.child,
+            )
 
 
 def _mass(link) -> float:

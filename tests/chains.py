@@ -65,6 +65,13 @@ def _rot(rpy) -> np.ndarray:
     return Rz @ Ry @ Rx
 
 
+def write_urdf(text: str | bytes, stem: str = "chain") -> Path:
+    """Write ``text`` (or raw bytes) to a fresh file in this module's temporary folder."""
+    path = _TMPDIR / f"{stem}_{next(_COUNTER)}.urdf"
+    path.write_bytes(text if isinstance(text, bytes) else text.encode("utf-8", "surrogatepass"))
+    return path
+
+
 def _f(x: float) -> str:
     return repr(float(x))
 
@@ -173,6 +180,5 @@ def chains(draw, min_joints: int = 1, max_joints: int = 7) -> Chain:
         parent = f"{lname}_fixed" if kind and draw(st.booleans()) else lname
     parts.append("</robot>\n")
     text = "".join(parts)
-    path = _TMPDIR / f"chain_{next(_COUNTER)}.urdf"
-    path.write_text(text)
+    path = write_urdf(text)
     return Chain(path, text, tuple(joint_names), tuple(joint_types), tuple(link_names), tuple(unit_axes), tuple(fixed_children))

@@ -334,3 +334,118 @@ def test_with_payload_unknown_link(tmp_path):
     with pytest.raises(mmac.URDFError) as info:
         robot.with_payload(1.0, link="tool")  # merged into link2, not a moving body of its own
     assert info.value.link == "tool" and "link1" in str(info.value)
+
+
+# ------------------------------------------------------------------ issue 6: every case named
+@pytest.mark.parametrize(
+    ("label", "mutate", "where", "words"),
+    [
+        ("non-numeric mass", lambda t: arm(link1=inertial(mass="abc")), {"link": "link1"}, ("mass", "'abc'")),
+        ("empty mass", lambda t: arm(link2=inertial(mass="")), {"link": "link2"}, ("mass", "expected a number")),
+        ("missing mass", lambda t: arm(link1=GOOD_INERTIAL.replace('<mass value="1.0"/>', "")), {"link": "link1"}, ("<mass",)),
+        ("missing inertia", lambda t: arm(link2=inertial().split("<inertia ")[0] + "</inertial>"), {"link": "link2"}, ("<inertia>",)),
+        ("missing ixy", lambda t: arm(link1=inertial().replace('ixy="0" ', "")), {"link": "link1"}, ("ixy",)),
+        ("non-numeric inertia", lambda t: arm(link2=inertial(izz="big")), {"link": "link2"}, ("izz", "'big'")),
+        ("two inertials", lambda t: arm(link1=GOOD_INERTIAL + GOOD_INERTIAL), {"link": "link1"}, ("<inertial>",)),
+        ("non-numeric axis", lambda t: arm(axis1="x y z"), {"joint": "shoulder"}, ("axis", "3 numbers", "'x y z'")),
+        ("short axis", lambda t: arm(axis2="0 1"), {"joint": "elbow"}, ("axis", "3 numbers", "'0 1'")),
+        # yourdfpy reads the default axis (1, 0, 0), Pinocchio a zero one (found by the fuzzer)
+        ("axis without xyz", lambda t: t.replace('<axis xyz="0 1 0"/>', '<axis x0z="0 1 0"/>'), {"joint": "elbow"}, ("<axis>", "xyz")),
+        ("short origin", lambda t: t.replace('xyz="0.3 0 0"', 'xyz="0.3 0"'), {"joint": "elbow"}, ("origin", "3 numbers")),
+        ("non-numeric limit", lambda t: t.replace('lower="-3"', 'lower="-pi"', 1), {"joint": "shoulder"}, ("limit", "'-pi'")),
+        ("limits lower > upper", lambda t: t.replace('lower="-3" upper="3"', 'lower="3" upper="-3"', 1), {"joint": "shoulder"},
+         ("lower", "upper", "lower=3 > upper=-3")),
+        ("revolute without limit", lambda t: t.replace('<limit lower="-3" upper="3" effort="10" velocity="5"/>', "", 1),
+         {"joint": "shoulder"}, ("limit",)),
+        ("joint without type", lambda t: t.replace('name="elbow" type="revolute"', 'name="elbow"'), {"joint": "elbow"}, ("type",)),
+        ("misspelt joint type", lambda t: arm(type1="revolut"), {"joint": "shoulder"}, ("revolut", "did you mean 'revolute'")),
+        ("spherical joint", lambda t: arm(type2="spherical"), {"joint": "elbow"}, ("spherical", "revolute, continuous")),
+        ("joint without parent", lambda t: t.replace('<parent link="link1"/>', ""), {"joint": "elbow"}, ("<parent",)),
+        ("joint without child", lambda t: t.replace('<child link="tool"/>', ""), {"joint": "tool_joint"}, ("<child",)),
+        ("duplicate joint", lambda t: t.replace('name="tool_joint"', 'name="elbow"'), {"joint": "elbow"}, ("twice",)),
+        ("duplicate link", lambda t: arm(extra=f'\n  <link name="link2">{GOOD_INERTIAL}\n  </link>'), {"link": "link2"}, ("twice",)),
+        ("unnamed link", lambda t: t.replace('<link name="tool"/>', "<link/>"), {}, ("<link>", "no name")),
+        ("two roots", lambda t: arm(extra=SECOND_TREE), {"link": "base2"}, ("second root", "'base'")),
+        ("cycle", lambda t: t.replace('<parent link="base"/>', '<parent link="link2"/>'), {"link": "link1"}, ("cycle",)),
+    ],
+)
+def test_named_urdf_errors(tmp_path, label, mutate, where, words):
+    """Issue 6, case 2: each bad description is a URDFError naming the file, the element and the value."""
+    path = write(tmp_path, mutate(arm()))
+    err = expect_urdf_error(path, **where)
+    message = str(err).replace(str(path), "<path>")
+    for word in words:
+        assert word in message, (label, message)
+
+
+SECOND_TREE = f"""
+  <link name="base2"/>
+  <joint name="other" type="continuous">
+    <parent link="base2"/>
+    <child link="link3"/>
+    <axis xyz="0 0 1"/>
+  </joint>
+  <link name="link3">{GOOD_INERTIAL}
+  </link>"""
+
+
+def test_floating_base(tmp_path):
+    """A floating joint between the world and the arm's base: a floating base, named."""
+    text = arm().replace(
+        '<link name="base"/>',
+        '<link name="world"/>\n  <joint name="float" type="floating"><parent link="world"/><child link="base"/></joint>\n'
+        '  <link name="base"/>',
+    )
+    err = expect_urdf_error(write(tmp_path, text), joint="float")
+    assert "floating" in str(err) and "fixed-base" in str(err)
+
+
+@pytest.mark.parametrize(
+    ("label", "text", "words"),
+    [
+        ("empty file", "", ("empty",)),
+        ("whitespace only", "  \n\n", ("XML",)),
+        ("binary garbage", "\x00\x01\x02garbage", ("XML",)),
+        ("not XML", "robot: {name: arm}\n", ("XML",)),
+        ("an SDF file", '<?xml version="1.0"?><sdf version="1.6"><model name="m"/></sdf>', ("<sdf>", "not <robot>")),
+        ("no robot name", '<?xml version="1.0"?><robot><link name="a"/></robot>', ("name",)),
+        ("no link", '<?xml version="1.0"?><robot name="r"/>', ("no link",)),
+        ("xacro", ('<?xml version="1.0"?><robot name="r" xmlns:xacro="http://www.ros.org/wiki/xacro">'
+                   '<xacro:property name="l" value="1"/><link name="a"/></robot>'), ("xacro",)),
+    ],
+)
+def test_not_a_urdf(tmp_path, label, text, words):
+    path = write(tmp_path, text, name="file.urdf")
+    message = str(expect_urdf_error(path)).replace(str(path), "<path>")
+    for word in words:
+        assert word in message, (label, message)
+
+
+def test_directory_is_not_a_urdf(tmp_path):
+    err = expect_urdf_error(tmp_path)
+    assert "directory" in str(err)
+
+
+@pytest.mark.parametrize("source", [None, 3, 2.5, ["panda"], b"panda"])
+def test_source_of_the_wrong_type(source):
+    with pytest.raises(mmac.ConfigurationError, match="source: expected a URDF path or a robot name"):
+        mmac.load_robot(source)
+
+
+@pytest.mark.parametrize(("typo", "meant"), [("pandaa", "panda"), ("ur_5", "ur5"), ("PANDA", "panda"), ("thesis2link", "thesis_2link")])
+def test_unknown_robot_name_suggests_the_nearest(typo, meant):
+    with pytest.raises(mmac.UnknownRobotError) as info:
+        mmac.load_robot(typo)
+    msg = str(info.value)
+    assert f"did you mean '{meant}'" in msg, msg
+    assert ", ".join(mmac.available_robots()) in msg  # every valid name, listed
+
+
+def test_unknown_locked_joint_suggests_the_nearest(tmp_path):
+    err = expect_urdf_error(write(tmp_path, arm()), joint="elbo", locked_joints=("elbo",))
+    assert "did you mean 'elbow'" in str(err)
+
+
+def test_locked_joints_given_as_one_string(tmp_path):
+    with pytest.raises(mmac.ConfigurationError, match="locked_joints"):
+        mmac.load_robot(write(tmp_path, arm()), locked_joints="elbow")
