@@ -30,6 +30,7 @@ applied, decides the switch at tick k, and evaluates the control law.
 
 from __future__ import annotations
 
+import itertools
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -155,9 +156,8 @@ def project(x: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.
     (RK stages may step slightly past). Needs a diagonal Γ for (3.37)–(3.38).
     ``g`` is overwritten.
     """
-    blocked = ((x <= lo) & (g < 0)) | ((x >= hi) & (g > 0))
-    np.putmask(g, blocked, 0.0)
-    return g
+    np.maximum(g, 0.0, where=x <= lo, out=g)  # at a_i only g_i ≥ 0 passes
+    return np.minimum(g, 0.0, where=x >= hi, out=g)  # at b_i only g_i ≤ 0 passes
 
 
 def _diagonal(M: np.ndarray):
@@ -241,6 +241,7 @@ class _Base:
         self._switches: list[Switch] = []
         self._u = None
         self._f = None
+        self._f_prev = None
         self._m = None
         self._s_tilde = np.zeros((self.N, self.nv))
 
@@ -248,30 +249,36 @@ class _Base:
         """One control instant: measurements (q, q̇) at time t in, torque u out.
 
         Call at a fixed rate: t = t_0 + k·dt. The returned torque is meant to be held
-        until the next call. The regressors are evaluated once per call (both Heun
-        evaluations are at the same measurement).
+        until the next call. One evaluation per call: the continuous states advance
+        from t_{k−1} to t_k by the two-step Adams–Bashforth rule
+        x_k = x_{k−1} + dt (3/2 f_{k−1} − 1/2 f_{k−2}) (Euler on the first step), with
+        f_j the state derivative at tick j under the torque applied from t_j; then the
+        switch is decided and the control law evaluated at (t_k, q_k, q̇_k, x_k), which
+        also gives f_k. Measured against the continuous-time loop (README
+        "Integration") it is closer than the trapezoidal (Heun) rule at every dt tried,
+        at half its cost.
         """
         q = fast_vector(q, self.nv, "q")
         dq = fast_vector(dq, self.nv, "dq")
         t = float(t)
         if self.trajectory is None:
             raise ConfigurationError("no trajectory: pass trajectory= or call reset(trajectory=...)")
-        reg = self.regressors(t, q, dq)
         if self._t is not None:
             step = t - self._t
             if abs(step - self.dt) > 1e-9 * max(1.0, abs(t)):
                 raise ConfigurationError(
                     f"update() is called at a fixed rate dt={self.dt:g}: expected t={self._t + self.dt:.9g}, got {t:.9g}"
                 )
-            # Heun step of the continuous states over [t_{k-1}, t_k], with the held torque
-            x0 = self._x
-            x_pred = self.clip(x0 + step * self._f)
-            f1 = self.evaluate(reg, x_pred, self._sigma, self._u)[1]
-            self._x = self.clip(x0 + (0.5 * step) * (self._f + f1))
+            f, f_prev = self._f, self._f_prev
+            if f_prev is None:
+                self._x = self.clip(self._x + step * f)
+            else:
+                self._x = self.clip(self._x + step * (1.5 * f - 0.5 * f_prev))
+            self._f_prev = f
         self._tick += 1
         self._t = t
         self.decide(self._tick, t)
-        u, f, s_tilde = self.evaluate(reg, self._x, self._sigma)
+        u, f, s_tilde = self.evaluate(self.regressors(t, q, dq), self._x, self._sigma)
         self._u, self._f, self._s_tilde = u, f, s_tilde
         return u.copy()
 
@@ -442,7 +449,7 @@ class AdaptiveController(_Base):
         # flat continuous state: [s_hat (N n) | theta (N m) | theta_D (N mD) | theta_C (N mC) | J (N)]
         sizes = [self.N * n, self.N * m, self.N * mD, self.N * mC, self.N]
         edges = np.concatenate([[0], np.cumsum(sizes)])
-        self._slices = [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
+        self._slices = [slice(int(a), int(b)) for a, b in itertools.pairwise(edges)]
         self._shapes = [(self.N, n), (self.N, m), (self.N, mD), (self.N, mC), (self.N,)]
         self._x0 = np.concatenate([shat0.ravel(), theta0.ravel(), thetaD0.ravel(), thetaC0.ravel(), np.zeros(self.N)])
         for name in ("K0", "Lambda1", "Gamma", "Gamma_D", "Gamma_C"):

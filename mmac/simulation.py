@@ -285,7 +285,7 @@ def simulate(
     dq = check_vector(dq0, robot.nv, "dq0")
     if save_path is not None and not isinstance(save_path, (str, os.PathLike)):
         raise ConfigurationError(f"save_path: expected a file path (str or Path), got {type(save_path).__name__} {save_path!r}")
-    steps = int(round(t_final / dt))
+    steps = round(t_final / dt)
     every = max(1, steps // 100)  # progress reports
     controller.reset(trajectory=trajectory)
     rec = _Recorder(robot, controller)
@@ -448,7 +448,8 @@ def _run_rk4(robot, controller, rec, guard, q, dq, steps, dt, info, limit, *, pr
         sigma = controller._sigma
         k1, u, s_tilde = F(t, y, sigma)
         # the controller is left as update() would leave it, so a real-time loop can go on
-        controller._u, controller._s_tilde, controller._f = u, s_tilde, k1[2 * n :]
+        controller._u, controller._s_tilde = u, s_tilde
+        controller._f_prev, controller._f = controller._f, k1[2 * n :]
         guard.check(t, q, dq, u, x, k1[n : 2 * n])
         rec.record(t, q, dq, u, sigma, x, s_tilde)
         _count_saturation(info, limit, controller, t)

@@ -50,9 +50,11 @@ def test_update_loop_and_simulate_give_the_same_trajectory(robot):
 def test_sampled_converges_to_continuous_rk4(robot):
     """The zero-order-hold loop tends to the continuous-time loop as dt -> 0.
 
-    Measured (Case I, single, 2 s): 0.17, 0.066, 0.013 rad at dt = 2, 1, 0.5 ms. The
-    gap is large because the closed loop has a fast mode (D̂ at its lower bounds makes
-    D̂⁻¹ large), which the held torque perturbs; see README "Integration".
+    Measured (Case I, single, 2 s) with update()'s two-step Adams–Bashforth rule:
+    0.14, 0.023, 0.0071 rad at dt = 2, 1, 0.5 ms (the trapezoidal rule it replaced:
+    0.17, 0.066, 0.013). The gap is large because the closed loop has a fast mode (D̂
+    at its lower bounds makes D̂⁻¹ large), which the held torque perturbs; see README
+    "Integration".
     """
     T = 2.0
     ref = th.run("I", "single", t_final=T, dt=5e-4)
