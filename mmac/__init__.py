@@ -21,6 +21,7 @@ from .errors import (
     ShapeError,
     SimulationError,
     Diverged,
+    RobotDescriptionError,
     UnknownRobotError,
     URDFError,
 )
@@ -47,6 +48,7 @@ __all__ = [
     "ShapeError",
     "SimulationError",
     "Diverged",
+    "RobotDescriptionError",
     "SimulationResult",
     "Sinusoid",
     "StepRegressors",

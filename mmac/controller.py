@@ -31,6 +31,7 @@ applied, decides the switch at tick k, and evaluates the control law.
 from __future__ import annotations
 
 import itertools
+import math
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -260,7 +261,8 @@ class _Base:
         """
         q = fast_vector(q, self.nv, "q")
         dq = fast_vector(dq, self.nv, "dq")
-        t = float(t)
+        if type(t) is not float or not math.isfinite(t):
+            t = check_scalar(t, "t (time of the measurement)")
         if self.trajectory is None:
             raise ConfigurationError("no trajectory: pass trajectory= or call reset(trajectory=...)")
         if self._t is not None:
@@ -314,7 +316,8 @@ class _Base:
 
     def rhs(self, t, q, dq, x, sigma, u_applied=None):
         """(u, ẋ, s̃) at (t, q, q̇, x): :meth:`regressors` then :meth:`evaluate`."""
-        return self.evaluate(self.regressors(t, q, dq), x, sigma, u_applied)
+        q, dq = fast_vector(q, self.nv, "q"), fast_vector(dq, self.nv, "dq")
+        return self.evaluate(self.regressors(float(t), q, dq), x, sigma, u_applied)
 
 
 class NominalController(_Base):

@@ -36,6 +36,7 @@ from .errors import (
     ParametrizationError,
     check_scalar,
     check_vector,
+    fast_vector,
     nearest,
 )
 from .regressors import BLOCKS, LinkBases, LinkRegressor, sample_block
@@ -172,6 +173,8 @@ class Parametrization:
     def step(self, q, dq, v, dv) -> StepRegressors:
         """Every regressor one control step needs, evaluated once for all models
         (independent arrays; also keeps the link-parameter bases for ``.D``, ``.C``)."""
+        n = self.nv
+        q, dq, v, dv = (fast_vector(a, n, name) for a, name in ((q, "q"), (dq, "dq"), (v, "v"), (dv, "dv")))
         st = self.step_fast(q, dq, v, dv)
         n = self.nv
         W, Wg = self._reg._WDC, self._reg._Wg  # the buffers step_fast just filled

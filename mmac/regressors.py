@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from .errors import fast_vector
 from .robot import Robot
 
 
@@ -55,6 +56,11 @@ class LinkRegressor:
         self._zero = np.zeros(self.nv)
         self._eye = np.eye(self.nv)
         self._pm_eye = np.vstack([self._eye, -self._eye])
+        # evaluate()'s reused buffers; q is passed to Pinocchio as it is when nq = nv
+        self._WDC = np.empty((2 * self.nv, self.nv, self.p))
+        self._Wpm = np.empty((2 * self.nv, self.nv, self.p))
+        self._Wg = np.empty((self.nv, self.p))
+        self._identity_config = robot.model.nq == robot.nv
 
     def _Y0(self, qp, w, a) -> np.ndarray:
         # reshape: for nv = 1 Pinocchio returns the 1×p regressor as a 1-D array
@@ -62,6 +68,7 @@ class LinkRegressor:
 
     def evaluate(self, q, dq) -> tuple[np.ndarray, np.ndarray]:
         """The per-step regressor work at (q, q̇), into reused buffers: ``(WDC, W_g)``.
+        (q, q̇: float arrays of shape (nv,), already checked: this is the hot path.)
 
         ``WDC`` (2 nv, nv, p) stacks the inertia basis ``WDC[k] = W_D(q, e_k)`` and the
         Coriolis basis ``WDC[nv + k] = W_C(q, q̇, e_k)`` (polarization, module doc);
@@ -69,12 +76,7 @@ class LinkRegressor:
         The arrays are overwritten by the next call: copy what must outlive it.
         """
         n = self.nv
-        if not hasattr(self, "_WDC"):
-            self._WDC = np.empty((2 * n, n, self.p))
-            self._Wpm = np.empty((2 * n, n, self.p))
-            self._Wg = np.empty((n, self.p))
-        qp = self.robot.configuration(q)
-        dq = np.asarray(dq, dtype=float)
+        qp = q if self._identity_config else self.robot.configuration(q)
         W, P, eye, zero = self._WDC, self._Wpm, self._eye, self._zero
         reg, m0, d0 = pin.computeJointTorqueRegressor, self._model0, self._data0
         pm = dq + self._pm_eye  # rows q̇ + e_k, then q̇ − e_k
@@ -86,6 +88,9 @@ class LinkRegressor:
         np.subtract(P[:n], P[n:], out=W[n:])
         W[n:] *= 0.25
         return W, self._Wg
+
+    def _checked(self, q, dq):
+        return fast_vector(q, self.nv, "q"), fast_vector(dq, self.nv, "dq")
 
     def gravity(self, q) -> np.ndarray:
         """W_g(q), (nv, p)."""
@@ -99,11 +104,11 @@ class LinkRegressor:
 
     def coriolis_basis(self, q, dq) -> np.ndarray:
         """W_C[k] = W_C(q, q̇, e_k) by polarization, (nv, nv, p)."""
-        return self.evaluate(q, dq)[0][self.nv :].copy()
+        return self.evaluate(*self._checked(q, dq))[0][self.nv :].copy()
 
     def bases(self, q, dq) -> LinkBases:
         """All three bases at (q, q̇): the per-step regressor work shared by every model."""
-        W, Wg = self.evaluate(q, dq)
+        W, Wg = self.evaluate(*self._checked(q, dq))
         return LinkBases(W[: self.nv].copy(), W[self.nv :].copy(), Wg.copy())
 
     # π-level regressors of the four blocks, for sampling and tests

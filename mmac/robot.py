@@ -107,7 +107,9 @@ def _resolve(source) -> tuple[Path, list[str]]:
             raise URDFError("is a directory, not a URDF file", path=path)
         if not path.is_file():
             raise URDFError("no such URDF file", path=path)
-        return path, [str(path.parent)]
+        # package://PKG/... meshes: PKG may sit beside the URDF or in any folder above it
+        # (e.g. share/example-robot-data/robots/panda_description/urdf/panda.urdf)
+        return path, list(dict.fromkeys(str(p) for p in [path.parent, *path.resolve().parents[:5]]))
     if text in BUNDLED_ROBOTS:
         path = bundled_robot_path(text)
         return path, [str(path.parent)]
