@@ -114,9 +114,13 @@ class SimulationResult:
         except OSError as exc:
             raise MmacError(f"{path.parent}: cannot create the results folder ({exc})") from exc
         npz, js = path.with_suffix(".npz"), path.with_suffix(".json")
-        text = json.dumps({"metrics": self.metrics(tolerances), "info": self.info}, indent=2, default=_json_default)
+        # the two files are renamed one after the other; a token written into both lets
+        # load_result tell a pair apart from a new .npz beside an old .json (a crash between)
+        token = secrets.token_hex(8)
+        text = json.dumps({"metrics": self.metrics(tolerances), "info": self.info, "pair": token}, indent=2,
+                          default=_json_default)
         _write_atomic({
-            npz: lambda f: np.savez_compressed(f, **{name: getattr(self, name) for name in ARRAYS}),
+            npz: lambda f: np.savez_compressed(f, **{name: getattr(self, name) for name in ARRAYS}, pair=np.array(token)),
             js: lambda f: f.write(text.encode()),
         })
         return npz, js
@@ -179,6 +183,7 @@ def load_result(path) -> SimulationResult:
             if missing:
                 raise MmacError(f"{npz}: not an mmac result (missing arrays {missing})")
             arrays = {n: data[n] for n in ARRAYS}
+            npz_token = str(data["pair"]) if "pair" in data.files else None
     except MmacError:
         raise
     except Exception as exc:  # zipfile.BadZipFile, ValueError, OSError, EOFError
@@ -188,4 +193,7 @@ def load_result(path) -> SimulationResult:
         switches, info = meta["metrics"]["switches"], meta["info"]
     except (ValueError, KeyError, TypeError, OSError) as exc:
         raise MmacError(f"{js}: not an mmac result's metadata ({type(exc).__name__}: {exc})") from exc
+    if meta.get("pair") != npz_token:
+        raise MmacError(f"{npz} and {js} are not one result (written by different saves, e.g. one interrupted "
+                        f"between its two renames): pair tokens {npz_token!r} and {meta.get('pair')!r}")
     return SimulationResult(**arrays, switches=switches, info=info)

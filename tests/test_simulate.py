@@ -264,3 +264,16 @@ def test_controller_left_in_its_final_state_can_go_on(robot):
     np.testing.assert_allclose(st.J, res.J[-1])
     tau = ctrl.update(0.6 + dt, res.q[-1], res.dq[-1])
     assert np.all(np.isfinite(tau)) and ctrl.state.tick == 301
+
+
+def test_a_result_pair_from_two_saves_is_refused(robot, tmp_path):
+    """.npz and .json are renamed one after the other; a .npz of one save beside the
+    .json of another (a crash between the renames) is detected, not mixed."""
+    import shutil
+
+    a = th.run("I", "single", t_final=0.05, save_path=tmp_path / "a")
+    th.run("I", "multiple", t_final=0.05, save_path=tmp_path / "b")
+    assert load_result(tmp_path / "a").t.size == a.t.size
+    shutil.copy(tmp_path / "b.npz", tmp_path / "a.npz")
+    with pytest.raises(mmac.MmacError, match="not one result"):
+        load_result(tmp_path / "a")
