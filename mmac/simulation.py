@@ -251,8 +251,8 @@ def simulate(
             ticks and at the last one (simulated time; e.g. for a progress bar).
         saturate: clip the applied torque to the plant URDF's effort limits (off for
             the thesis runs); the predictors are driven by the clipped torque. The
-            result's ``info["saturation"]`` records how many ticks it was active and
-            when it first was.
+            result's ``info["saturation"]`` records how many ticks it was active, when
+            it first was, and the intervals of consecutive saturated ticks.
         info: extra entries for the result's ``info`` (e.g. a scenario name), saved
             with it, also in a partial result.
 
@@ -317,7 +317,8 @@ def simulate(
         limit = np.asarray(robot.model.effortLimit, dtype=float).copy()
         if not (limit.shape == (robot.nv,) and np.all(np.isfinite(limit)) and np.all(limit > 0)):
             raise ConfigurationError(f"saturate=True needs positive finite effort limits in the URDF of {robot.name!r}, got {limit}")
-        info["saturation"] = {"limits": limit.tolist(), "ticks": 0, "first_t": None}
+        info["saturation"] = {"limits": limit.tolist(), "ticks": 0, "first_t": None, "intervals": []}
+        controller._saturated_tick = None
 
     try:
         if method == "sampled":
@@ -329,7 +330,7 @@ def simulate(
                 u = controller.update(t, q, dq)
                 guard.check(t, q, dq, u, controller._x)
                 rec.record(t, q, dq, u, controller._sigma, controller._x.copy(), controller._s_tilde)
-                _count_saturation(info, limit, controller, t)
+                _count_saturation(info, limit, controller, t, k)
                 if progress is not None and (k % every == 0 or k == steps):
                     progress(t, steps * dt)
                 if k < steps:
@@ -353,12 +354,20 @@ def simulate(
     return result
 
 
-def _count_saturation(info, limit, controller, t):
+def _count_saturation(info, limit, controller, t, k):
+    """Record a tick at which the torque limit clipped u: the count, the first time and
+    the intervals [t_start, t_end] of consecutive saturated ticks."""
     if limit is not None and getattr(controller, "_saturated", False):
         sat = info["saturation"]
         sat["ticks"] += 1
         if sat["first_t"] is None:
             sat["first_t"] = t
+        spans = sat["intervals"]
+        if spans and getattr(controller, "_saturated_tick", None) == k - 1:
+            spans[-1][1] = t
+        else:
+            spans.append([t, t])
+        controller._saturated_tick = k
 
 
 #: Projection events located per RK4 step at most (then the step ends with a clip).
@@ -452,7 +461,7 @@ def _run_rk4(robot, controller, rec, guard, q, dq, steps, dt, info, limit, *, pr
         controller._f_prev, controller._f = controller._f, k1[2 * n :]
         guard.check(t, q, dq, u, x, k1[n : 2 * n])
         rec.record(t, q, dq, u, sigma, x, s_tilde)
-        _count_saturation(info, limit, controller, t)
+        _count_saturation(info, limit, controller, t, k)
         if progress is not None and (k % every == 0 or k == steps):
             progress(t, steps * dt)
         if k == steps:

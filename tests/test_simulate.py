@@ -215,6 +215,10 @@ def test_torque_saturation_is_optional_and_recorded(robot):
     sat = simulate(limited, ctrl, ctrl.trajectory, th.Q0, th.DQ0, t_final=0.5, dt=1e-3, saturate=True)
     info = sat.info["saturation"]
     assert info["limits"] == limits.tolist() and info["ticks"] > 0 and info["first_t"] is not None
+    spans = info["intervals"]
+    assert spans[0][0] == info["first_t"] and all(a <= b for a, b in spans)
+    assert sum(round((b - a) / 1e-3) + 1 for a, b in spans) == info["ticks"]
+    assert "_last_tick" not in info
     assert np.all(np.abs(sat.u) <= limits) and not np.allclose(sat.q, free.q)
     assert ctrl.torque_limit is None  # the controller is left as it was
     no_limits = robot.with_parameters(robot.dynamic_parameters())
