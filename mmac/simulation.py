@@ -321,23 +321,27 @@ def simulate(
         controller._saturated_tick = None
 
     try:
-        if method == "sampled":
-            controller.torque_limit = limit
-            for k in range(steps + 1):
-                t = k * dt
-                if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
-                    fail(f"non-finite plant state q = {q}, dq = {dq}", signal="q", t=t)
-                u = controller.update(t, q, dq)
-                guard.check(t, q, dq, u, controller._x)
-                rec.record(t, q, dq, u, controller._sigma, controller._x.copy(), controller._s_tilde)
-                _count_saturation(info, limit, controller, t, k)
-                if progress is not None and (k % every == 0 or k == steps):
-                    progress(t, steps * dt)
-                if k < steps:
-                    q, dq = _rk4_plant(robot, q, dq, u, dt, int(substeps))
-        else:
-            controller.torque_limit = limit
-            _run_rk4(robot, controller, rec, guard, q, dq, steps, dt, info, limit, progress=progress, every=every)
+        # numpy's floating-point warnings are not shown: a NaN or an overflow is caught by
+        # the guard at the tick and reported as Diverged, naming the signal and the model
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            if method == "sampled":
+                controller.torque_limit = limit
+                for k in range(steps + 1):
+                    t = k * dt
+                    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
+                        fail(f"non-finite plant state q = {q}, dq = {dq}", signal="q", t=t)
+                    u = controller.update(t, q, dq)
+                    ddq = pin.aba(robot.model, robot.data, robot.configuration(q), dq, u)  # unchecked: NaN -> the guard
+                    guard.check(t, q, dq, u, controller._x, ddq)
+                    rec.record(t, q, dq, u, controller._sigma, controller._x.copy(), controller._s_tilde)
+                    _count_saturation(info, limit, controller, t, k)
+                    if progress is not None and (k % every == 0 or k == steps):
+                        progress(t, steps * dt)
+                    if k < steps:
+                        q, dq = _rk4_plant(robot, q, dq, u, dt, int(substeps))
+            else:
+                controller.torque_limit = limit
+                _run_rk4(robot, controller, rec, guard, q, dq, steps, dt, info, limit, progress=progress, every=every)
     except SimulationError:
         raise
     except (np.linalg.LinAlgError, FloatingPointError, ValueError, RuntimeError) as exc:

@@ -281,3 +281,14 @@ def test_a_result_pair_from_two_saves_is_refused(robot, tmp_path):
     shutil.copy(tmp_path / "b.npz", tmp_path / "a.npz")
     with pytest.raises(mmac.MmacError, match="not one result"):
         load_result(tmp_path / "a")
+
+
+def test_sampled_loop_catches_an_implausible_acceleration(robot, monkeypatch):
+    """The real-time loop checks the plant acceleration at every tick too."""
+    import mmac.simulation as sim
+
+    monkeypatch.setitem(sim.LIMITS, "ddq", 1.0)
+    ctrl = th.controller("I", "single", robot=robot, dt=1e-3)
+    with pytest.raises(mmac.Diverged, match="acceleration") as info:
+        simulate(robot, ctrl, ctrl.trajectory, th.Q0, th.DQ0, t_final=0.5, dt=1e-3, method="sampled")
+    assert info.value.signal == "ddq" and info.value.model == 0 and info.value.t == 0.0
