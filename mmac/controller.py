@@ -23,9 +23,10 @@ and a switch happens only if another model's J is strictly smaller.
 
 Real-time use: :meth:`update` is called once per control instant t_k = t_0 + k dt
 with the measured (q, q̇) and returns the torque to hold until the next instant. It
-advances the controller's continuous states from t_{k−1} to t_k by one Heun
-(trapezoidal) step driven by the two measurements and the torque that was actually
-applied, decides the switch at tick k, and evaluates the control law.
+advances the controller's continuous states from t_{k−1} to t_k by one two-step
+Adams–Bashforth step (from the derivatives at the last two instants, each under the
+torque actually applied from then on), decides the switch at tick k, and evaluates
+the control law once: the regressors are evaluated once per instant for all models.
 """
 
 from __future__ import annotations

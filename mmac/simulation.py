@@ -5,17 +5,22 @@ t_k = k·dt (integer ticks):
 
 - ``method="rk4"`` (default): the continuous-time closed loop of the thesis. The
   plant (q, q̇) and every continuous controller state (ŝ_(i), θ_(i), θ_D(i), θ_C(i),
-  J_(i)) are integrated together by classical fixed-step RK4 with step dt, the
-  control law evaluated at every stage. Projection (3.36) acts inside every stage
-  (a component at or past a bound with g pushing outward is frozen) and the
-  estimates are clipped to their boxes after every step. σ is held over a step.
+  J_(i)) are integrated together as one state y = [q, q̇, x] by classical RK4 with
+  step dt, the control law evaluated at every stage. Projection (3.36) acts inside
+  every stage (a component at or past a bound with g pushing outward is frozen); a
+  step that would carry a free estimate past its bound is split at the crossing
+  (:func:`_step_with_events`), and the estimates are clipped to their boxes after
+  every step. σ is held over a step.
 - ``method="sampled"``: the real-time loop, exactly what hardware would run:
   each instant calls ``controller.update(t_k, q_k, q̇_k)``; the torque is held over
   [t_k, t_{k+1}) while the plant is integrated by RK4 with ``substeps`` steps.
 
-Both converge as dt → 0 (RK4: fourth order where smooth, lower at projection
-events and switches; sampled: first order, from the zero-order hold); the tests
-measure it.
+Both converge as dt → 0 (RK4: fourth order where smooth, lower where an estimate
+leaves a bound and at switches; sampled: first order, from the zero-order hold);
+the tests measure it (README "Integration and accuracy" has the figures).
+
+Every tick is checked by :class:`_Guard` (:data:`LIMITS`): a run that diverges
+stops with :class:`~mmac.errors.Diverged`, keeping (and saving) what it computed.
 """
 
 from __future__ import annotations
