@@ -203,8 +203,8 @@ class _Base:
         self.par = par
         self.nv = par.nv
         self.Lambda = check_matrix(Lambda, (self.nv, self.nv), "Lambda")
-        d = np.diag(self.Lambda)
-        self._Lambda_diag = d.copy() if np.array_equal(self.Lambda, np.diag(d)) else None
+        d = _diagonal(self.Lambda[None])
+        self._Lambda_diag = None if d is None else d[0]
         _check_stable(self.Lambda, "Lambda")
         self.dt = check_scalar(dt, "dt (control period)", positive=True)
         #: optional (nv,) torque limits: the applied torque is clipped to ±limit and the
@@ -244,7 +244,6 @@ class _Base:
         self._u = None
         self._f = None
         self._f_prev = None
-        self._m = None
         self._s_tilde = np.zeros((self.N, self.nv))
 
     def update(self, t: float, q, dq) -> np.ndarray:

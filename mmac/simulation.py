@@ -205,19 +205,16 @@ except ImportError:  # pragma: no cover - other numpy versions
 
 
 def _rk4_plant(plant: Robot, q, dq, u, h: float, substeps: int):
-    """RK4 of the plant q̈ = FD(q, q̇, u) with u held, ``substeps`` steps over h."""
-    hs = h / substeps
+    """RK4 (:func:`_rk4`) of the plant q̈ = FD(q, q̇, u) with u held, ``substeps`` steps over h."""
+    n, hs = plant.nv, h / substeps
+
+    def F(t, y, sigma):
+        return (np.concatenate((y[n:], plant.forward_dynamics(y[:n], y[n:], u))),)
+
+    y = np.concatenate((q, dq))
     for _ in range(substeps):
-        a1 = plant.forward_dynamics(q, dq, u)
-        q2, v2 = q + 0.5 * hs * dq, dq + 0.5 * hs * a1
-        a2 = plant.forward_dynamics(q2, v2, u)
-        q3, v3 = q + 0.5 * hs * v2, dq + 0.5 * hs * a2
-        a3 = plant.forward_dynamics(q3, v3, u)
-        q4, v4 = q + hs * v3, dq + hs * a3
-        a4 = plant.forward_dynamics(q4, v4, u)
-        q = q + hs / 6 * (dq + 2 * v2 + 2 * v3 + v4)
-        dq = dq + hs / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
-    return q, dq
+        y = _rk4(F, 0.0, y, None, hs, F(0.0, y, None)[0])
+    return y[:n], y[n:]
 
 
 def simulate(
@@ -323,7 +320,6 @@ def simulate(
         if not (limit.shape == (robot.nv,) and np.all(np.isfinite(limit)) and np.all(limit > 0)):
             raise ConfigurationError(f"saturate=True needs positive finite effort limits in the URDF of {robot.name!r}, got {limit}")
         info["saturation"] = {"limits": limit.tolist(), "ticks": 0, "first_t": None, "intervals": []}
-        controller._saturated_tick = None
 
     try:
         # numpy's floating-point warnings are not shown: a NaN or an overflow is caught by
@@ -339,7 +335,7 @@ def simulate(
                     ddq = pin.aba(robot.model, robot.data, robot.configuration(q), dq, u)  # unchecked: NaN -> the guard
                     guard.check(t, q, dq, u, controller._x, ddq)
                     rec.record(t, q, dq, u, controller._sigma, controller._x.copy(), controller._s_tilde)
-                    _count_saturation(info, limit, controller, t, k)
+                    _count_saturation(info, limit, controller, t, (k - 1) * dt)
                     if progress is not None and (k % every == 0 or k == steps):
                         progress(t, steps * dt)
                     if k < steps:
@@ -363,7 +359,7 @@ def simulate(
     return result
 
 
-def _count_saturation(info, limit, controller, t, k):
+def _count_saturation(info, limit, controller, t, t_prev):
     """Record a tick at which the torque limit clipped u: the count, the first time and
     the intervals [t_start, t_end] of consecutive saturated ticks."""
     if limit is not None and getattr(controller, "_saturated", False):
@@ -372,11 +368,10 @@ def _count_saturation(info, limit, controller, t, k):
         if sat["first_t"] is None:
             sat["first_t"] = t
         spans = sat["intervals"]
-        if spans and getattr(controller, "_saturated_tick", None) == k - 1:
+        if spans and spans[-1][1] == t_prev:  # the last interval ended at the previous tick
             spans[-1][1] = t
         else:
             spans.append([t, t])
-        controller._saturated_tick = k
 
 
 #: Projection events located per RK4 step at most (then the step ends with a clip).
@@ -470,7 +465,7 @@ def _run_rk4(robot, controller, rec, guard, q, dq, steps, dt, info, limit, *, pr
         controller._f_prev, controller._f = controller._f, k1[2 * n :]
         guard.check(t, q, dq, u, x, k1[n : 2 * n])
         rec.record(t, q, dq, u, sigma, x, s_tilde)
-        _count_saturation(info, limit, controller, t, k)
+        _count_saturation(info, limit, controller, t, (k - 1) * dt)
         if progress is not None and (k % every == 0 or k == steps):
             progress(t, steps * dt)
         if k == steps:
