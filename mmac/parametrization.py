@@ -54,6 +54,12 @@ class BlockMap:
     G: (p, m) map from link-parameter regressor columns to θ-regressor columns.
     pi_fixed: (p,) the known part of π (zero if nothing is declared known).
     theta: (m,) true values for the loaded URDF.
+    cols, H: the same regressor from fewer columns, ``W(x) G = W(x)[:, cols] H``
+    (``H = None``: the identity). The block's regressor has rank m, so m link-parameter
+    columns of it carry all of it: for base parameters these are the independent
+    columns themselves and H is the identity (``W G = W[:, idx] A G = W[:, idx]``,
+    since ``W = W[:, idx] A`` and ``A G = I``); the hot path then gathers columns
+    instead of multiplying by G.
     """
 
     names: tuple[str, ...]
@@ -61,6 +67,8 @@ class BlockMap:
     G: np.ndarray
     pi_fixed: np.ndarray
     theta: np.ndarray
+    cols: np.ndarray
+    H: np.ndarray | None = None
 
     @property
     def m(self) -> int:
@@ -145,10 +153,18 @@ class Parametrization:
         zn, znn = np.zeros(n), np.zeros((n, n))
         zn.flags.writeable = znn.flags.writeable = False  # shared by every step without a known part
         p = 10 * n
-        G_Y = np.zeros((2 * p, bi.m + bg.m))  # block-diagonal: [W_in | W_g] G_Y = [W_in G_in | W_g G_g]
-        G_Y[:p, : bi.m], G_Y[p:, bi.m :] = bi.G, bg.G
+
+        def gather(rows, width, offset, *maps):
+            """The hot path's column gather (BlockMap.cols, .H) from a flat row-major buffer
+            of ``rows`` rows of ``width``, starting at ``offset``: (flat indices, H or None)."""
+            cols = np.concatenate([b.cols + k * p for k, b in enumerate(maps)])
+            flat = (offset + width * np.arange(rows)[:, None] + cols[None, :]).ravel()
+            if all(b.H is None for b in maps):
+                return flat, None
+            return flat, scipy.linalg.block_diag(*[np.eye(b.cols.size) if b.H is None else b.H for b in maps])
+
         self._fast = SimpleNamespace(
-            p=p, G_Y=G_Y, G_D=np.ascontiguousarray(bd.G), G_C=np.ascontiguousarray(bc.G),
+            p=p, Y=gather(n, 2 * p, 0, bi, bg), D=gather(n * n, p, 0, bd), C=gather(n * n, p, n * n * p, bc),
             pf_Y=np.concatenate([bi.pi_fixed, bg.pi_fixed]), pf_D=bd.pi_fixed, pf_C=bc.pi_fixed,
             dvv=np.empty(2 * n), Wcat=np.empty((n, 2 * p)), zn=zn, znn=znn,
         )
@@ -185,9 +201,9 @@ class Parametrization:
     def step_fast(self, q, dq, v, dv) -> StepRegressors:
         """:meth:`step` without the link-parameter bases: the controllers' hot path.
 
-        3 nv + 1 Pinocchio calls (:meth:`LinkRegressor.evaluate`), then four matrix
-        products: Y = [W_in | W_g] G_Y with W_in = Σ_k v̇_k W_D[k] + v_k W_C[k] (3.3),
-        YD = W_D G_D (3.13), YC = W_C G_C (3.10).
+        3 nv + 1 Pinocchio calls (:meth:`LinkRegressor.evaluate`), one contraction
+        W_in = Σ_k v̇_k W_D[k] + v_k W_C[k] (3.3), then column gathers (``BlockMap.cols``,
+        no product with G): Y = [W_in | W_g] G_Y (3.3), YD = W_D G_D (3.13), YC = W_C G_C (3.10).
         """
         n = self.nv
         W, Wg = self._reg.evaluate(q, dq)
@@ -195,12 +211,19 @@ class Parametrization:
         dvv, Wcat, p = f.dvv, f.Wcat, f.p
         dvv[:n] = dv
         dvv[n:] = v
-        W_in = (dvv @ W.reshape(2 * n, -1)).reshape(n, p)
-        Wcat[:, :p] = W_in
+        Wcat[:, :p] = (dvv @ W.reshape(2 * n, -1)).reshape(n, p)
         Wcat[:, p:] = Wg
-        Y = Wcat @ f.G_Y
-        YD2 = W[:n].reshape(n * n, p) @ f.G_D
-        YCf = (W[n:] @ f.G_C).reshape(n, -1)
+        Wf = W.reshape(-1)
+        Y = Wcat.reshape(-1).take(f.Y[0]).reshape(n, -1)
+        YD2 = Wf.take(f.D[0]).reshape(n * n, -1)
+        YCf = Wf.take(f.C[0]).reshape(n * n, -1)
+        if f.Y[1] is not None:  # declared combinations: a small square map after the gather
+            Y = Y @ f.Y[1]
+        if f.D[1] is not None:
+            YD2 = YD2 @ f.D[1]
+        if f.C[1] is not None:
+            YCf = YCf @ f.C[1]
+        YCf = YCf.reshape(n, -1)
         if self.has_known:
             y0 = Wcat @ f.pf_Y
             D0 = (W[:n] @ f.pf_D).T
@@ -465,7 +488,7 @@ def parametrize(
         Wn = W @ N
         combos = declared[block]
         if combos is None:
-            A, bnames, _ = _base_combinations(Wn, free_names, rtol)
+            A, bnames, idx = _base_combinations(Wn, free_names, rtol)
         else:
             A, bnames = _declared_combinations(robot, combos, free, block)
             if A.shape[0] and np.linalg.matrix_rank(A, tol=1e-12 * max(1.0, np.abs(A).max())) < A.shape[0]:
@@ -481,9 +504,16 @@ def parametrize(
                     f"{np.linalg.norm(resid) / ref:.3g}; the link parameter '{free_names[worst]}' is "
                     "not covered). Declare it known or zero, or add it to a combination."
                 )
-        G = N @ (np.linalg.pinv(A) if A.shape[0] else np.zeros((len(free), 0)))
+        A_pinv = np.linalg.pinv(A) if A.shape[0] else np.zeros((len(free), 0))
+        G = N @ A_pinv
         beta = A @ N.T
-        blocks[block] = BlockMap(tuple(bnames), beta, G, pi_fixed, beta @ pi)
+        if combos is None:  # W N = W N[:, idx] A and A A⁺ = I: W G = W[:, free[idx]]
+            H = None
+        else:  # W N = W N[:, idx] B over the independent columns idx: W G = W[:, free[idx]] (B A⁺)
+            B, _, idx = _base_combinations(Wn, free_names, rtol)
+            H = B @ A_pinv
+        cols = np.asarray(free, dtype=np.intp)[idx]
+        blocks[block] = BlockMap(tuple(bnames), beta, G, pi_fixed, beta @ pi, cols, H)
 
     par = Parametrization(robot, blocks, tuple(free_names))
     _verify(par, np.random.default_rng(seed + 1))

@@ -328,3 +328,34 @@ def test_known_whole_robot_has_empty_theta(thesis_robot, rng):
     par = mmac.parametrize(thesis_robot, known=tuple(thesis_robot.link_names))
     assert par.m == par.m_D == par.m_C == 0
     check_with_known(par, thesis_robot, rng)
+
+
+# ------------------------------------------------------------------ the hot path's gathers
+@pytest.mark.parametrize("case", ["default", "thesis", "equivalent", "rescaled", "known_link"])
+def test_hot_path_gathers_equal_the_G_products(thesis_robot, ur5, rng, case):
+    """step_fast forms Y, YD, YC by gathering BlockMap.cols (then H for declared blocks)
+    instead of multiplying by G; the regressors are the same matrices (BlockMap doc)."""
+    robot = ur5 if case == "default" else thesis_robot
+    if case == "default":
+        par = mmac.parametrize(ur5)
+    elif case == "known_link":
+        par = mmac.parametrize(thesis_robot, known=("link1",), zero=("link2.my", "link2.mz"),
+                               D={"a": {"link2.Izz": 1.0, "link2.m": 0.26**2}, "b": {"link2.Izz": 1.0}, "c": {"link2.mx": 0.26}})
+    else:
+        decl = thesis_declaration(thesis_robot, drop=("D", "theta_D1", "link2.Izz") if case == "equivalent" else None)
+        if case == "rescaled":
+            decl["inertial"]["theta3"] = {"link2.mx": 2 * 0.26}
+        par = mmac.parametrize(thesis_robot, **decl)
+    if case == "default":
+        assert all(par.blocks[b].H is None for b in BLOCKS)  # base parameters: pure column selections
+    else:
+        assert any(par.blocks[b].H is not None for b in BLOCKS)
+    reg = LinkRegressor(robot)
+    for _ in range(3):
+        q, dq, v, dv, *_ = _state(robot, rng)
+        st = par.step(q, dq, v, dv)
+        bases = reg.bases(q, dq)
+        Y = np.hstack([reg.inertial(q, dq, v, dv) @ par.blocks["inertial"].G, reg.gravity(q) @ par.blocks["gravity"].G])
+        _close(st.Y, Y, 1e-12)
+        _close(st.YD, bases.W_D @ par.blocks["D"].G, 1e-12)
+        _close(st.YC, bases.W_C @ par.blocks["C"].G, 1e-12)
