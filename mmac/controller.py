@@ -38,6 +38,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.linalg
 
 from .errors import (
     ConfigurationError,
@@ -449,34 +450,43 @@ class AdaptiveController(_Base):
                 )
             arr[...] = clipped
 
-        # flat continuous state: [s_hat (N n) | theta (N m) | theta_D (N mD) | theta_C (N mC) | J (N)]
-        sizes = [self.N * n, self.N * m, self.N * mD, self.N * mC, self.N]
-        edges = np.concatenate([[0], np.cumsum(sizes)])
-        self._slices = [slice(int(a), int(b)) for a, b in itertools.pairwise(edges)]
-        self._shapes = [(self.N, n), (self.N, m), (self.N, mD), (self.N, mC), (self.N,)]
-        self._x0 = np.concatenate([shat0.ravel(), theta0.ravel(), thetaD0.ravel(), thetaC0.ravel(), np.zeros(self.N)])
-        for name in ("K0", "Lambda1", "Gamma", "Gamma_D", "Gamma_C"):
+        # flat continuous state, model by model: x.reshape(N, K) has rows
+        # [s_hat (n) | theta (m) | theta_D (mD) | theta_C (mC) | J (1)], K = n + m + mD + mC + 1;
+        # θ_all = [θ | θ_D | θ_C] is the row order of the stacked regressor (StepRegressors)
+        self._K = K = n + m + mD + mC + 1
+        edges = np.cumsum([0, n, m, mD, mC, 1])
+        self._cols = tuple(slice(int(a), int(b)) for a, b in itertools.pairwise(edges))
+        self._J = slice(K - 1, None, K)  # J of every model in the flat state
+        self._x0 = np.hstack([shat0, theta0, thetaD0, thetaC0, np.zeros((self.N, 1))]).ravel()
+        for name in ("K0", "Lambda1"):
             setattr(self, f"_{name}_diag", _diagonal(getattr(self, name)))
-        # −Γ of the adaptive laws (4.9)–(4.11), so the laws need no extra negation
-        for name in ("Gamma", "Gamma_D", "Gamma_C"):
-            d = getattr(self, f"_{name}_diag")
-            setattr(self, f"_neg_{name}", -getattr(self, name))
-            setattr(self, f"_neg_{name}_diag", None if d is None else -d)
+        # −Γ_all = −blockdiag(Γ, Γ_D, Γ_C) per model, so the laws (4.9)–(4.11) need no extra negation
+        self._neg_Gamma_all = -np.stack([scipy.linalg.block_diag(self.Gamma[i], self.Gamma_D[i], self.Gamma_C[i])
+                                         for i in range(self.N)]).reshape(self.N, m + mD + mC, m + mD + mC)
+        self._neg_Gamma_all_diag = _diagonal(self._neg_Gamma_all)
+        # the boxes of θ_all (±inf where a block is free), None without any box
+        boxes = (self.theta_bounds, self.theta_D_bounds, self.theta_C_bounds)
+        self._theta_box = None
+        if any(b is not None for b in boxes):
+            self._theta_box = tuple(
+                np.concatenate([np.full(size, side * np.inf) if b is None else b[k] for b, size in zip(boxes, (m, mD, mC))])
+                for k, side in ((0, -1), (1, 1))
+            )
         # the box of the flat state: projection boxes (3.34), J ≥ 0, everything else free
-        lower, upper = np.full(self._x0.size, -np.inf), np.full(self._x0.size, np.inf)
-        for sl, box in zip(self._slices[1:4], (self.theta_bounds, self.theta_D_bounds, self.theta_C_bounds)):
-            if box is not None:
-                lower[sl], upper[sl] = np.tile(box[0], self.N), np.tile(box[1], self.N)
-        lower[self._slices[4]] = 0.0
-        self.state_lower, self.state_upper = lower, upper
+        row_lo, row_hi = np.full(K, -np.inf), np.full(K, np.inf)
+        if self._theta_box is not None:
+            row_lo[n : K - 1], row_hi[n : K - 1] = self._theta_box
+        row_lo[K - 1] = 0.0
+        self.state_lower, self.state_upper = np.tile(row_lo, self.N), np.tile(row_hi, self.N)
         self.reset()
 
     # ---- state layout ---------------------------------------------------------------
     def unpack(self, x: np.ndarray):
-        """Views (s_hat, theta, theta_D, theta_C, J) into a flat state vector."""
-        a, b, c, d, e = self._slices
-        sa, sb, sc, sd, _ = self._shapes
-        return x[a].reshape(sa), x[b].reshape(sb), x[c].reshape(sc), x[d].reshape(sd), x[e]
+        """Views (s_hat (N, n), theta (N, m), theta_D (N, m_D), theta_C (N, m_C), J (N,))
+        into a flat state vector (also of a (T, N K) stack of them: (T, N, ·) views)."""
+        X = x.reshape(x.shape[:-1] + (self.N, self._K))
+        parts = tuple(X[..., sl] for sl in self._cols)
+        return parts[:4] + (parts[4][..., 0],)
 
     def initial_state(self) -> np.ndarray:
         return self._x0.copy()
@@ -497,37 +507,38 @@ class AdaptiveController(_Base):
         ``reg`` is :meth:`regressors` at the measurement. Returns (u, ẋ, s̃): the applied
         torque u = u_(σ) (4.17) (or ``u_applied`` if given: the predictors (4.1) are
         driven by the torque actually applied), the time derivative of the flat state,
-        and s̃ (N, nv). Every per-model quantity is batched over the leading model axis.
+        and s̃ (N, nv). Every per-model quantity is batched over the leading model axis;
+        Y θ_(i), D̂_(i) and Ĉ_(i) of all models are one product with the stacked regressor.
         """
         s, st = reg
         N, n = self.N, self.nv
-        s_hat, theta, theta_D, theta_C, J = self.unpack(x)
+        X = x.reshape(N, self._K)
+        s_hat, theta_all, J = X[:, :n], X[:, n:-1], X[:, -1]
         s_tilde = s - s_hat
-        # YD2 = YD as (nv², m_D), rows (k, i);  YCf = YC as (nv, nv m_C)
-        D_hat = (theta_D @ st.YD2.T).reshape(N, n, n).transpose(0, 2, 1)  # D̂_(i) (3.14)
-        YCs = (s_hat @ st.YCf).reshape(N, n, -1)  # Y_C(q, q̇, ŝ_(i)) (3.10)
-        C_hat_s = (YCs @ theta_C[:, :, None])[:, :, 0]  # Ĉ_(i) ŝ_(i) (3.16)
-        Y_theta = theta @ st.Y.T
+        P = theta_all @ st.R  # [Y θ_(i) (3.3) | D̂_(i) (3.14), Ĉ_(i) (3.16) row by row]
+        Y_theta, DC = P[:, :n], P[:, n:].reshape(N, n, 2 * n)  # DC[i, j] = [D̂_(i)[j, :] | Ĉ_(i)[j, :]]
         if self.par.has_known:
-            D_hat = D_hat + st.D0
-            C_hat_s += s_hat @ st.C0.T
             Y_theta += st.y0
+            DC += st.DC0
+        D_hat = DC[:, :, :n]
         L1_s_hat = _gain(self.Lambda1, self._Lambda1_diag, s_hat)
-        u_models = self.candidate_controls(Y_theta, s_tilde, D_hat, L1_s_hat, C_hat_s)
+        u_models = self.candidate_controls(Y_theta, s_tilde, DC, L1_s_hat, s_hat)
         u = u_models[sigma] if u_applied is None else u_applied
         if self.torque_limit is not None and u_applied is None:
             u = self.saturate(u)
         self._D_hat = D_hat
         ds_hat = self.predictor(u, u_models, D_hat, L1_s_hat)
-        dtheta, dtheta_D, dtheta_C = self.adaptive_laws(st, s_tilde, ds_hat, YCs, theta, theta_D, theta_C)
+        dtheta_all = self.adaptive_laws(st, s_tilde, ds_hat, s_hat, theta_all)
         dJ = self.cost_rate(J, s_tilde)
-        dx = np.concatenate((ds_hat.ravel(), dtheta.ravel(), dtheta_D.ravel(), dtheta_C.ravel(), dJ))
+        dx = np.concatenate((ds_hat, dtheta_all, dJ[:, None]), axis=1).ravel()
         return u, dx, s_tilde
 
-    def candidate_controls(self, Y_theta, s_tilde, D_hat, L1_s_hat, C_hat_s):
+    def candidate_controls(self, Y_theta, s_tilde, DC, L1_s_hat, s_hat):
         """Control signals (4.13) of all models (erratum: Ĉ is Ĉ_(i)); (3.40) for N = 1:
-        u_(i) = Y θ_(i) − K0(i) s̃_(i) − D̂_(i) Λ1(i) ŝ_(i) + Ĉ_(i) ŝ_(i)."""
-        return Y_theta - _gain(self.K0, self._K0_diag, s_tilde) - (D_hat @ L1_s_hat[:, :, None])[:, :, 0] + C_hat_s
+        u_(i) = Y θ_(i) − K0(i) s̃_(i) − D̂_(i) Λ1(i) ŝ_(i) + Ĉ_(i) ŝ_(i), the last two
+        terms as one product [D̂_(i) | Ĉ_(i)] [−Λ1(i) ŝ_(i); ŝ_(i)]."""
+        w = np.concatenate((-L1_s_hat, s_hat), axis=1)
+        return Y_theta - _gain(self.K0, self._K0_diag, s_tilde) + (DC @ w[:, :, None])[:, :, 0]
 
     def predictor(self, u, u_models, D_hat, L1_s_hat):
         """Adaptive predictors (4.1) (3.7 for N = 1), solved for dŝ_(i)/dt with each model's
@@ -537,25 +548,22 @@ class AdaptiveController(_Base):
         and it is exactly dŝ/dt = −Λ1 ŝ (3.41)–(3.42)."""
         return _solve(D_hat, u - u_models) - L1_s_hat
 
-    def adaptive_laws(self, st: StepRegressors, s_tilde, ds_hat, YCs, theta, theta_D, theta_C):
-        """Adaptive laws (4.9)–(4.11) (3.19–3.21 and 3.34 for N = 1):
-        θ̇_D(i) = −Γ_D(i) Y_D(q, dŝ_(i))ᵀ s̃_(i) + f_D(i),  θ̇_C(i) = −Γ_C(i) Y_C(q, q̇, ŝ_(i))ᵀ s̃_(i),
-        θ̇_(i) = −Γ_(i) Yᵀ s̃_(i).
+    def adaptive_laws(self, st: StepRegressors, s_tilde, ds_hat, s_hat, theta_all):
+        """Adaptive laws (4.9)–(4.11) (3.19–3.21 and 3.34 for N = 1), returned as
+        d[θ_(i) | θ_D(i) | θ_C(i)]/dt:
+        θ̇_(i) = −Γ_(i) Yᵀ s̃_(i),  θ̇_D(i) = −Γ_D(i) Y_D(q, dŝ_(i))ᵀ s̃_(i) + f_D(i),
+        θ̇_C(i) = −Γ_C(i) Y_C(q, q̇, ŝ_(i))ᵀ s̃_(i), with the projection (3.34)–(3.36) on
+        every boxed estimate.
 
-        Y_D(q, a)ᵀ b = Σ_(k,j) a_k b_j YD[k, j] is one product with the outer products
-        dŝ_(i) s̃_(i)ᵀ; ``YCs`` is Y_C(q, q̇, ŝ_(i)) of every model."""
-        N, n = self.N, self.nv
-        outer = (ds_hat[:, :, None] * s_tilde[:, None, :]).reshape(N, n * n)
-        g_D = _gain(self._neg_Gamma_D, self._neg_Gamma_D_diag, outer @ st.YD2)  # (3.35)
-        g_C = _gain(self._neg_Gamma_C, self._neg_Gamma_C_diag, (s_tilde[:, None, :] @ YCs)[:, 0, :])
-        g = _gain(self._neg_Gamma, self._neg_Gamma_diag, s_tilde @ st.Y)
-        if self.theta_D_bounds is not None:
-            g_D = project(theta_D, g_D, *self.theta_D_bounds)
-        if self.theta_C_bounds is not None:
-            g_C = project(theta_C, g_C, *self.theta_C_bounds)
-        if self.theta_bounds is not None:
-            g = project(theta, g, *self.theta_bounds)
-        return g, g_D, g_C
+        The three gradients are one product with the stacked regressor (StepRegressors):
+        [s̃ | s̃ ⊗ [dŝ, ŝ]] Rᵀ = [Yᵀ s̃ | Y_D(q, dŝ)ᵀ s̃ | Y_C(q, q̇, ŝ)ᵀ s̃]."""
+        N = self.N
+        outer = (s_tilde[:, :, None] * np.concatenate((ds_hat, s_hat), axis=1)[:, None, :]).reshape(N, -1)
+        grad = np.concatenate((s_tilde, outer), axis=1) @ st.R.T
+        g = _gain(self._neg_Gamma_all, self._neg_Gamma_all_diag, grad)  # (3.35)
+        if self._theta_box is not None:
+            g = project(theta_all, g, *self._theta_box)
+        return g
 
     def cost_rate(self, J, s_tilde):
         """Cost (4.16) as an ODE: J̇_(i) = −λ J_(i) + s̃_(i)ᵀ s̃_(i), J_(i)(0) = 0."""
@@ -564,7 +572,7 @@ class AdaptiveController(_Base):
     def decide(self, tick: int, t: float) -> None:
         """Switching (4.17) at a control tick: σ = argmin_k J_(k), at least ``dwell_ticks``
         after the last switch (or t = 0), never once every J_(i) ≤ ε0."""
-        J = self._x[self._slices[4]]
+        J = self._x[self._J]
         if self._stopped or self.N == 1:
             return
         if self.eps0 > 0 and np.all(J <= self.eps0):

@@ -78,23 +78,49 @@ class BlockMap:
 class StepRegressors:
     """Regressor work of one control step at (q, q̇, v, v̇), shared by all N models.
 
+    The three regressors are held as one stacked matrix ``R`` (M, nv + 2 nv²), M = m +
+    m_D + m_C, whose rows follow θ_all = [θ | θ_D | θ_C] and whose columns are
+    ``[τ (nv) | for each row j of a matrix: (D[j, k])_k, (C[j, k])_k]``:
+
+        θ_all R = [Y θ | D̂(θ_D)[0, :], Ĉ(θ_C)[0, :], …, D̂[nv−1, :], Ĉ[nv−1, :]]   (3.3), (3.14), (3.16)
+        [s | s ⊗ [a, b]] Rᵀ = [Yᵀ s | Y_D(q, a)ᵀ s | Y_C(q, q̇, b)ᵀ s]          (3.13), (3.10)
+
+    so every model's Y θ, D̂, Ĉ is one product, and so are all three adaptive-law
+    gradients (the controller's two products per evaluation).
+
     Y: (nv, m) regressor of (3.3);  y0: (nv,) known remainder of (3.3).
     YD: (nv, nv, m_D) basis of (3.13): ``Y_D(q, a) = Σ_k a_k YD[k]``;  D0: (nv, nv).
     YC: (nv, nv, m_C) basis of (3.10): ``Y_C(q, q̇, b) = Σ_k b_k YC[k]``;  C0: (nv, nv).
+    DC0: (nv, 2 nv) = [D0 | C0] row by row (the known part of θ_all R's matrix columns).
     D, C: (nv, nv) the model's own D(q) and C(q, q̇) at the URDF parameters (from the
     link-parameter bases, kept only by :meth:`Parametrization.step`; the adaptive hot
     path does not need them).
     """
 
-    __slots__ = ("C0", "D0", "Y", "YC", "YCf", "YD", "YD2", "bases", "pi", "y0")
+    __slots__ = ("C0", "D0", "DC0", "R", "bases", "m", "m_D", "pi", "y0")
 
-    def __init__(self, Y, y0, YD, D0, YC, C0, bases: LinkBases | None = None, pi=None, *, YD2=None, YCf=None):
-        self.Y, self.y0, self.YD, self.D0, self.YC, self.C0 = Y, y0, YD, D0, YC, C0
+    def __init__(self, R, y0, D0, C0, m: int, m_D: int, bases: LinkBases | None = None, pi=None):
+        self.R, self.y0, self.D0, self.C0, self.m, self.m_D = R, y0, D0, C0, m, m_D
+        self.DC0 = np.hstack((D0, C0))
         self.bases, self.pi = bases, pi
-        n = Y.shape[0]
-        # the same arrays, flattened for the batched products of the controller:
-        self.YD2 = YD.reshape(n * n, -1) if YD2 is None else YD2  # YD2[(k, i)] = YD[k, i]: Y_D(q, a)ᵀ b = (a ⊗ b) YD2
-        self.YCf = YC.reshape(n, -1) if YCf is None else YCf  # Y_C(q, q̇, b) = (b YCf).reshape(nv, m_C)
+
+    def _matrix_rows(self, rows: slice, second: bool) -> np.ndarray:
+        """YD (second=False) or YC (True) as (nv, nv, ·): [k, j, c] = R[c, nv + 2 nv j + nv second + k]."""
+        n = self.y0.shape[0]
+        block = self.R[rows, n:].reshape(-1, n, 2 * n)[:, :, n * second : n * (second + 1)]
+        return block.transpose(2, 1, 0)
+
+    @property
+    def Y(self) -> np.ndarray:
+        return self.R[: self.m, : self.y0.shape[0]].T
+
+    @property
+    def YD(self) -> np.ndarray:
+        return self._matrix_rows(slice(self.m, self.m + self.m_D), False)
+
+    @property
+    def YC(self) -> np.ndarray:
+        return self._matrix_rows(slice(self.m + self.m_D, None), True)
 
     @property
     def D(self) -> np.ndarray:
@@ -137,7 +163,6 @@ class Parametrization:
         self.robot = robot
         self.blocks = dict(blocks)
         self.free = free
-        self._reg = LinkRegressor(robot)
         bi, bg = self.blocks["inertial"], self.blocks["gravity"]
         self.inertial = slice(0, bi.m)
         self.gravity = slice(bi.m, bi.m + bg.m)
@@ -153,20 +178,16 @@ class Parametrization:
         zn, znn = np.zeros(n), np.zeros((n, n))
         zn.flags.writeable = znn.flags.writeable = False  # shared by every step without a known part
         p = 10 * n
-
-        def gather(rows, width, offset, *maps):
-            """The hot path's column gather (BlockMap.cols, .H) from a flat row-major buffer
-            of ``rows`` rows of ``width``, starting at ``offset``: (flat indices, H or None)."""
-            cols = np.concatenate([b.cols + k * p for k, b in enumerate(maps)])
-            flat = (offset + width * np.arange(rows)[:, None] + cols[None, :]).ravel()
-            if all(b.H is None for b in maps):
-                return flat, None
-            return flat, scipy.linalg.block_diag(*[np.eye(b.cols.size) if b.H is None else b.H for b in maps])
-
+        # step_fast's buffers, one flat array S: the bases W (2 nv, nv, p) of LinkRegressor,
+        # then [W_in | W_g] (nv, 2 p), then a zero that the structural zeros of R point at
+        S = np.zeros(2 * n * n * p + 2 * n * p + 1)
+        WDC = S[: 2 * n * n * p].reshape(2 * n, n, p)
+        Wcat = S[2 * n * n * p : -1].reshape(n, 2 * p)
+        self._reg = LinkRegressor(robot, WDC=WDC, Wg=Wcat[:, p:])
         self._fast = SimpleNamespace(
-            p=p, Y=gather(n, 2 * p, 0, bi, bg), D=gather(n * n, p, 0, bd), C=gather(n * n, p, n * n * p, bc),
-            pf_Y=np.concatenate([bi.pi_fixed, bg.pi_fixed]), pf_D=bd.pi_fixed, pf_C=bc.pi_fixed,
-            dvv=np.empty(2 * n), Wcat=np.empty((n, 2 * p)), zn=zn, znn=znn,
+            p=p, S=S, Wcat=Wcat, dvv=np.empty(2 * n), R_index=_stacked_index(self.blocks, n, zero=S.size - 1),
+            HT=_stacked_map(self.blocks),
+            pf_Y=np.concatenate([bi.pi_fixed, bg.pi_fixed]), pf_D=bd.pi_fixed, pf_C=bc.pi_fixed, zn=zn, znn=znn,
         )
 
     @property
@@ -202,35 +223,27 @@ class Parametrization:
         """:meth:`step` without the link-parameter bases: the controllers' hot path.
 
         3 nv + 1 Pinocchio calls (:meth:`LinkRegressor.evaluate`), one contraction
-        W_in = Σ_k v̇_k W_D[k] + v_k W_C[k] (3.3), then column gathers (``BlockMap.cols``,
-        no product with G): Y = [W_in | W_g] G_Y (3.3), YD = W_D G_D (3.13), YC = W_C G_C (3.10).
+        W_in = Σ_k v̇_k W_D[k] + v_k W_C[k] (3.3), then one gather of the stacked regressor
+        R (:class:`StepRegressors`) from W_in, W_g, W_D, W_C: the columns ``BlockMap.cols``,
+        no product with G (and Hᵀ R for declared combinations).
         """
         n = self.nv
-        W, Wg = self._reg.evaluate(q, dq)
+        W, _ = self._reg.evaluate(q, dq)  # fills f.S
         f = self._fast
         dvv, Wcat, p = f.dvv, f.Wcat, f.p
         dvv[:n] = dv
         dvv[n:] = v
         Wcat[:, :p] = (dvv @ W.reshape(2 * n, -1)).reshape(n, p)
-        Wcat[:, p:] = Wg
-        Wf = W.reshape(-1)
-        Y = Wcat.reshape(-1).take(f.Y[0]).reshape(n, -1)
-        YD2 = Wf.take(f.D[0]).reshape(n * n, -1)
-        YCf = Wf.take(f.C[0]).reshape(n * n, -1)
-        if f.Y[1] is not None:  # declared combinations: a small square map after the gather
-            Y = Y @ f.Y[1]
-        if f.D[1] is not None:
-            YD2 = YD2 @ f.D[1]
-        if f.C[1] is not None:
-            YCf = YCf @ f.C[1]
-        YCf = YCf.reshape(n, -1)
+        R = f.S.take(f.R_index)
+        if f.HT is not None:
+            R = f.HT @ R
         if self.has_known:
             y0 = Wcat @ f.pf_Y
             D0 = (W[:n] @ f.pf_D).T
             C0 = (W[n:] @ f.pf_C).T
         else:
             y0, D0, C0 = f.zn, f.znn, f.znn
-        return StepRegressors(Y, y0, YD2.reshape(n, n, -1), D0, YCf.reshape(n, n, -1), C0, YD2=YD2, YCf=YCf)
+        return StepRegressors(R, y0, D0, C0, self.m, self.m_D)
 
     @property
     def robot_pi(self) -> np.ndarray:
@@ -324,6 +337,37 @@ class Parametrization:
 
     def __repr__(self) -> str:
         return f"Parametrization({self.robot.name!r}, m={self.m}, m_D={self.m_D}, m_C={self.m_C})"
+
+
+def _stacked_index(blocks: Mapping[str, BlockMap], n: int, zero: int) -> np.ndarray:
+    """Flat indices into step_fast's buffer S (Parametrization.__init__) of the stacked
+    regressor R before Hᵀ (StepRegressors), (r, nv + 2 nv²); ``zero`` where R is
+    structurally zero. Rows: the gathered columns of the inertial, gravity, D, C blocks."""
+    p = 10 * n
+    off_cat = 2 * n * n * p  # [W_in | W_g] after the bases
+    j = np.arange(n)
+    rows = []
+    for k_block, name in enumerate(("inertial", "gravity")):  # R[a, j] = [W_in | W_g][j, col_a]
+        for c in blocks[name].cols:
+            row = np.full(n + 2 * n * n, zero)
+            row[:n] = off_cat + 2 * p * j + k_block * p + c
+            rows.append(row)
+    for second, name in ((0, "D"), (1, "C")):  # R[d, n + 2n j + n second + k] = W[n second + k, j, col_d]
+        for c in blocks[name].cols:
+            row = np.full(n + 2 * n * n, zero)
+            mat = row[n:].reshape(n, 2, n)  # [j, second, k]
+            mat[:, second, :] = ((n * second + j[None, :]) * n + j[:, None]) * p + c
+            rows.append(row)
+    return np.array(rows, dtype=np.intp).reshape(len(rows), n + 2 * n * n) if rows else np.zeros((0, n + 2 * n * n), np.intp)
+
+
+def _stacked_map(blocks: Mapping[str, BlockMap]):
+    """Hᵀ of the stacked regressor (block diagonal over the four blocks), None if every
+    block is a plain column selection (base parameters)."""
+    maps = [blocks[k] for k in BLOCKS]
+    if all(b.H is None for b in maps):
+        return None
+    return scipy.linalg.block_diag(*[np.eye(b.cols.size) if b.H is None else b.H for b in maps]).T
 
 
 # ====================================================================== building

@@ -44,7 +44,8 @@ class LinkBases:
 class LinkRegressor:
     """Evaluates the link-parameter regressors of one robot (scratch data inside)."""
 
-    def __init__(self, robot: Robot):
+    def __init__(self, robot: Robot, *, WDC: np.ndarray | None = None, Wg: np.ndarray | None = None):
+        """``WDC`` (2 nv, nv, p), ``Wg`` (nv, p): optional buffers (views) for :meth:`evaluate`."""
         self.robot = robot
         self.nv = robot.nv
         self.p = 10 * robot.nv
@@ -57,9 +58,9 @@ class LinkRegressor:
         self._eye = np.eye(self.nv)
         self._pm_eye = np.vstack([self._eye, -self._eye])
         # evaluate()'s reused buffers; q is passed to Pinocchio as it is when nq = nv
-        self._WDC = np.empty((2 * self.nv, self.nv, self.p))
+        self._WDC = np.empty((2 * self.nv, self.nv, self.p)) if WDC is None else WDC
         self._Wpm = np.empty((2 * self.nv, self.nv, self.p))
-        self._Wg = np.empty((self.nv, self.p))
+        self._Wg = np.empty((self.nv, self.p)) if Wg is None else Wg
         self._identity_config = robot.model.nq == robot.nv
 
     def _Y0(self, qp, w, a) -> np.ndarray:

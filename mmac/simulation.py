@@ -108,7 +108,7 @@ class _Recorder:
         s_tilde = arr("s_tilde", (N, nv))
         if isinstance(c, AdaptiveController):
             X = np.array(r["x"], dtype=float).reshape(T, c._x0.size)
-            s_hat, theta, theta_D, theta_C, J = (X[:, sl].reshape((T,) + sh) for sl, sh in zip(c._slices, c._shapes))
+            s_hat, theta, theta_D, theta_C, J = c.unpack(X)
             V = self.lyapunov(q, s_tilde, theta, theta_D, theta_C)
         else:
             s_hat = np.zeros((T, 0, nv))
@@ -185,10 +185,8 @@ class _Guard:
         c = self.c
         bad = ~np.isfinite(x) | (np.abs(x) > LIMITS["state"])
         k = int(np.flatnonzero(bad)[0]) if bad.any() else int(np.argmax(np.abs(x)))
-        part = next(i for i, sl in enumerate(c._slices) if sl.start <= k < sl.stop)
-        name = ("s_hat", "theta", "theta_D", "theta_C", "J")[part]
-        width = c._shapes[part][1] if len(c._shapes[part]) > 1 else 1
-        model = (k - c._slices[part].start) // width
+        model, col = divmod(k, c._K)
+        name = ("s_hat", "theta", "theta_D", "theta_C", "J")[next(i for i, sl in enumerate(c._cols) if sl.start <= col < sl.stop)]
         self.fail(f"controller state {name} of model {model + 1} is {x[k]:.3g} (non-finite or beyond {LIMITS['state']:g})",
                   signal=name, model=model, t=t)
 
@@ -436,7 +434,7 @@ def _run_rk4(robot, controller, rec, guard, q, dq, steps, dt, info, limit, *, pr
         lo[2 * n :], hi[2 * n :] = controller.state_lower, controller.state_upper
     clip_lo = lo.copy()
     if adaptive:
-        lo[2 * n + controller._slices[4].start : 2 * n + controller._slices[4].stop] = -np.inf
+        lo[2 * n :][controller._J] = -np.inf
 
     def clip(y):
         np.maximum(y, clip_lo, out=y)

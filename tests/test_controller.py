@@ -100,7 +100,7 @@ def test_dwell_time_counts_integer_ticks_and_first_switch_at_T_min(arm):
     assert c.dwell_ticks == 500
     # force J so that model 3 is best from the start
     c.reset()
-    c._x[c._slices[4]] = [1.0, 2.0, 0.5]
+    c._x[c._J] = [1.0, 2.0, 0.5]
     for k in range(499):
         c.decide(k, k * dt)
         assert c._sigma == 0
@@ -108,7 +108,7 @@ def test_dwell_time_counts_integer_ticks_and_first_switch_at_T_min(arm):
     assert c._sigma == 2
     assert c.state.switches[0].tick == 500 and c.state.switches[0].from_model == 0
     # the next switch waits another 500 ticks
-    c._x[c._slices[4]] = [0.1, 2.0, 0.5]
+    c._x[c._J] = [0.1, 2.0, 0.5]
     c.decide(999, 0.999)
     assert c._sigma == 2
     c.decide(1000, 1.0)
@@ -119,10 +119,10 @@ def test_eps0_stops_switching_for_good(arm):
     robot, par = arm
     c = th.controller("I", "multiple", robot=robot, T_min=0.0, eps0=1e-3)
     c.reset()
-    c._x[c._slices[4]] = [5e-4, 2e-4, 1e-4]
+    c._x[c._J] = [5e-4, 2e-4, 1e-4]
     c.decide(1, 1e-3)
     assert c.switching_stopped and c._sigma == 0
-    c._x[c._slices[4]] = [1.0, 2.0, 0.5]
+    c._x[c._J] = [1.0, 2.0, 0.5]
     c.decide(2, 2e-3)
     assert c._sigma == 0
 
