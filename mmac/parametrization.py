@@ -99,9 +99,9 @@ class StepRegressors:
 
     __slots__ = ("C0", "D0", "DC0", "R", "bases", "m", "m_D", "pi", "y0")
 
-    def __init__(self, R, y0, D0, C0, m: int, m_D: int, bases: LinkBases | None = None, pi=None):
+    def __init__(self, R, y0, D0, C0, m: int, m_D: int, bases: LinkBases | None = None, pi=None, *, DC0=None):
         self.R, self.y0, self.D0, self.C0, self.m, self.m_D = R, y0, D0, C0, m, m_D
-        self.DC0 = np.hstack((D0, C0))
+        self.DC0 = np.hstack((D0, C0)) if DC0 is None else DC0
         self.bases, self.pi = bases, pi
 
     def _matrix_rows(self, rows: slice, second: bool) -> np.ndarray:
@@ -175,8 +175,8 @@ class Parametrization:
         self.has_known = any(np.any(b.pi_fixed != 0) for b in self.blocks.values())
         bd, bc = self.blocks["D"], self.blocks["C"]
         n = robot.nv
-        zn, znn = np.zeros(n), np.zeros((n, n))
-        zn.flags.writeable = znn.flags.writeable = False  # shared by every step without a known part
+        zn, znn, zn2n = np.zeros(n), np.zeros((n, n)), np.zeros((n, 2 * n))
+        zn.flags.writeable = znn.flags.writeable = zn2n.flags.writeable = False  # shared by every step without a known part
         p = 10 * n
         # step_fast's buffers, one flat array S: the bases W (2 nv, nv, p) of LinkRegressor,
         # then [W_in | W_g] (nv, 2 p), then a zero that the structural zeros of R point at
@@ -187,7 +187,7 @@ class Parametrization:
         self._fast = SimpleNamespace(
             p=p, S=S, Wcat=Wcat, dvv=np.empty(2 * n), R_index=_stacked_index(self.blocks, n, zero=S.size - 1),
             HT=_stacked_map(self.blocks),
-            pf_Y=np.concatenate([bi.pi_fixed, bg.pi_fixed]), pf_D=bd.pi_fixed, pf_C=bc.pi_fixed, zn=zn, znn=znn,
+            pf_Y=np.concatenate([bi.pi_fixed, bg.pi_fixed]), pf_D=bd.pi_fixed, pf_C=bc.pi_fixed, zn=zn, znn=znn, zn2n=zn2n,
         )
 
     @property
@@ -241,9 +241,10 @@ class Parametrization:
             y0 = Wcat @ f.pf_Y
             D0 = (W[:n] @ f.pf_D).T
             C0 = (W[n:] @ f.pf_C).T
+            DC0 = None
         else:
-            y0, D0, C0 = f.zn, f.znn, f.znn
-        return StepRegressors(R, y0, D0, C0, self.m, self.m_D)
+            y0, D0, C0, DC0 = f.zn, f.znn, f.znn, f.zn2n
+        return StepRegressors(R, y0, D0, C0, self.m, self.m_D, DC0=DC0)
 
     @property
     def robot_pi(self) -> np.ndarray:

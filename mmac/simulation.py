@@ -442,12 +442,13 @@ def _run_rk4(robot, controller, rec, guard, q, dq, steps, dt, info, limit, *, pr
 
     model, data, configuration = robot.model, robot.data, robot.configuration
     aba, regressors, evaluate, clip_x = pin.aba, controller.regressors, controller.evaluate, controller.clip
+    plain_q = robot.model.nq == n  # Pinocchio's q is q itself (no continuous joints)
 
     def F(t, y, sigma):
         """ẏ at (t, y) with σ held, and the torque and s̃ there."""
-        q, dq, x = y[:n], y[n : 2 * n], y[2 * n :]
-        u, dx, s_tilde = evaluate(regressors(t, q, dq), clip_x(x), sigma)
-        return np.concatenate((dq, aba(model, data, configuration(q), dq, u), dx)), u, s_tilde
+        q, dq = y[:n], y[n : 2 * n]
+        u, dx, s_tilde = evaluate(regressors(t, q, dq), clip_x(y[2 * n :]), sigma)
+        return np.concatenate((dq, aba(model, data, q if plain_q else configuration(q), dq, u), dx)), u, s_tilde
 
     y = np.concatenate((q, dq, x))
     for k in range(steps + 1):
