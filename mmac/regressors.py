@@ -59,7 +59,9 @@ class LinkRegressor:
         self._pm_eye = np.vstack([self._eye, -self._eye])
         # evaluate()'s reused buffers; q is passed to Pinocchio as it is when nq = nv
         self._WDC = np.empty((2 * self.nv, self.nv, self.p)) if WDC is None else WDC
-        self._Wpm = np.empty((2 * self.nv, self.nv, self.p))
+        self._pm = np.empty((2 * self.nv, self.nv))
+        self._pm_rows = list(self._pm)  # views, made once
+        self._eye_rows = list(self._eye)
         self._Wg = np.empty((self.nv, self.p)) if Wg is None else Wg
         self._identity_config = robot.model.nq == robot.nv
 
@@ -78,15 +80,15 @@ class LinkRegressor:
         """
         n = self.nv
         qp = q if self._identity_config else self.robot.configuration(q)
-        W, P, eye, zero = self._WDC, self._Wpm, self._eye, self._zero
+        W, eye, zero, pm, rows = self._WDC, self._eye_rows, self._zero, self._pm, self._pm_rows
         reg, m0, d0 = pin.computeJointTorqueRegressor, self._model0, self._data0
-        pm = dq + self._pm_eye  # rows q̇ + e_k, then q̇ − e_k
+        np.add(dq, self._pm_eye, out=pm)  # rows q̇ + e_k, then q̇ − e_k (row views made once)
         for k in range(n):
             W[k] = reg(m0, d0, qp, zero, eye[k])
-            P[k] = reg(m0, d0, qp, pm[k], zero)
-            P[n + k] = reg(m0, d0, qp, pm[n + k], zero)
+            Wk = W[n + k]
+            Wk[...] = reg(m0, d0, qp, rows[k], zero)
+            Wk -= reg(m0, d0, qp, rows[n + k], zero)
         self._Wg[...] = reg(self._model, self._data, qp, zero, zero)
-        np.subtract(P[:n], P[n:], out=W[n:])
         W[n:] *= 0.25
         return W, self._Wg
 
