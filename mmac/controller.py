@@ -9,10 +9,13 @@ Signals (3.1), with the erratum "u s = q̇ − v" read as s = q̇ − v (SPEC §
 
     e = q − q_d,   v = q̇_d − Λ e,   v̇ = q̈_d − Λ ė,   s = q̇ − v = ė + Λ e
 
-All N models share one :class:`~mmac.parametrization.StepRegressors` per evaluation
-(Y is the same for every model; Y_D and Y_C are contractions of shared bases), and
-the per-model algebra is batched over a leading model axis: there is no per-model
-Python loop in :meth:`AdaptiveController.rhs`.
+All N models share one :class:`~mmac.parametrization.StepRegressors` per evaluation:
+its stacked regressor R gives Y θ_(i), D̂_(i) and Ĉ_(i) of every model in one product
+θ_all R (θ_all = [θ | θ_D | θ_C] per model), and the three adaptive-law gradients in
+one product with Rᵀ. The rest of the per-model algebra is batched over a leading
+model axis: there is no per-model Python loop in :meth:`AdaptiveController.rhs`. The
+flat controller state is laid out model by model, rows [ŝ | θ | θ_D | θ_C | J] of
+``x.reshape(N, K)`` (:meth:`AdaptiveController.unpack`).
 
 Conventions where the thesis is silent (SPEC §5): the applied model starts as
 model 1 (index 0); J_(i)(0) = 0; the first switch is allowed at t = T_min, and
