@@ -461,8 +461,13 @@ class AdaptiveController(_Base):
         self._cols = tuple(slice(int(a), int(b)) for a, b in itertools.pairwise(edges))
         self._J = slice(K - 1, None, K)  # J of every model in the flat state
         self._x0 = np.hstack([shat0, theta0, thetaD0, thetaC0, np.zeros((self.N, 1))]).ravel()
-        for name in ("K0", "Lambda1"):
-            setattr(self, f"_{name}_diag", _diagonal(getattr(self, name)))
+        self._K0_diag = _diagonal(self.K0)
+        # w = [1 | −Λ1(i) ŝ_(i) | ŝ_(i)] = ŝ_(i)ᵀ [0 | −Λ1(i)ᵀ | I] + [1 | 0 | 0] (evaluate)
+        self._w_map = np.concatenate((np.zeros((self.N, n, 1)), -self.Lambda1.transpose(0, 2, 1),
+                                      np.broadcast_to(np.eye(n), (self.N, n, n))), axis=2)
+        self._w_one = np.zeros(2 * n + 1)
+        self._w_one[0] = 1.0
+        self._ones = np.ones((self.N, 1))
         # −Γ_all = −blockdiag(Γ, Γ_D, Γ_C) per model, so the laws (4.9)–(4.11) need no extra negation
         self._neg_Gamma_all = -np.stack([scipy.linalg.block_diag(self.Gamma[i], self.Gamma_D[i], self.Gamma_C[i])
                                          for i in range(self.N)]).reshape(self.N, m + mD + mC, m + mD + mC)
@@ -518,38 +523,36 @@ class AdaptiveController(_Base):
         X = x.reshape(N, self._K)
         s_hat, theta_all, J = X[:, :n], X[:, n:-1], X[:, -1]
         s_tilde = s - s_hat
-        P = theta_all @ st.R  # [Y θ_(i) (3.3) | D̂_(i) (3.14), Ĉ_(i) (3.16) row by row]
-        Y_theta, DC = P[:, :n], P[:, n:].reshape(N, n, 2 * n)  # DC[i, j] = [D̂_(i)[j, :] | Ĉ_(i)[j, :]]
+        # P[i, j] = [(Y θ_(i))_j | D̂_(i)[j, :] (3.14) | Ĉ_(i)[j, :] (3.16)]  (StepRegressors)
+        P = (theta_all @ st.R).reshape(N, n, 2 * n + 1)
         if self.par.has_known:
-            Y_theta += st.y0
-            DC += st.DC0
-        D_hat = DC[:, :, :n]
-        L1_s_hat = _gain(self.Lambda1, self._Lambda1_diag, s_hat)
-        u_models = self.candidate_controls(Y_theta, s_tilde, DC, L1_s_hat, s_hat)
+            P += st.K
+        D_hat = P[:, :, 1 : n + 1]
+        w = (s_hat[:, None, :] @ self._w_map)[:, 0, :] + self._w_one  # [1 | −Λ1(i) ŝ_(i) | ŝ_(i)]
+        u_models = self.candidate_controls(P, w, s_tilde)
         u = u_models[sigma] if u_applied is None else u_applied
         if self.torque_limit is not None and u_applied is None:
             u = self.saturate(u)
         self._D_hat = D_hat
-        ds_hat = self.predictor(u, u_models, D_hat, L1_s_hat)
+        ds_hat = self.predictor(u, u_models, D_hat, w[:, 1 : n + 1])
         dtheta_all = self.adaptive_laws(st, s_tilde, ds_hat, s_hat, theta_all)
         dJ = self.cost_rate(J, s_tilde)
         dx = np.concatenate((ds_hat, dtheta_all, dJ[:, None]), axis=1).ravel()
         return u, dx, s_tilde
 
-    def candidate_controls(self, Y_theta, s_tilde, DC, L1_s_hat, s_hat):
+    def candidate_controls(self, P, w, s_tilde):
         """Control signals (4.13) of all models (erratum: Ĉ is Ĉ_(i)); (3.40) for N = 1:
-        u_(i) = Y θ_(i) − K0(i) s̃_(i) − D̂_(i) Λ1(i) ŝ_(i) + Ĉ_(i) ŝ_(i), the last two
-        terms as one product [D̂_(i) | Ĉ_(i)] [−Λ1(i) ŝ_(i); ŝ_(i)]."""
-        w = np.concatenate((-L1_s_hat, s_hat), axis=1)
-        return Y_theta - _gain(self.K0, self._K0_diag, s_tilde) + (DC @ w[:, :, None])[:, :, 0]
+        u_(i) = Y θ_(i) − K0(i) s̃_(i) − D̂_(i) Λ1(i) ŝ_(i) + Ĉ_(i) ŝ_(i)
+              = P_(i) [1; −Λ1(i) ŝ_(i); ŝ_(i)] − K0(i) s̃_(i), with P_(i) = [Y θ_(i) | D̂_(i) | Ĉ_(i)]."""
+        return (P @ w[:, :, None])[:, :, 0] - _gain(self.K0, self._K0_diag, s_tilde)
 
-    def predictor(self, u, u_models, D_hat, L1_s_hat):
+    def predictor(self, u, u_models, D_hat, neg_L1_s_hat):
         """Adaptive predictors (4.1) (3.7 for N = 1), solved for dŝ_(i)/dt with each model's
         own D̂_(i)⁻¹: D̂_(i) dŝ_(i) + Ĉ_(i) ŝ_(i) = u − Y θ_(i) + K0(i) s̃_(i). With (4.13)
         the right side minus Ĉ_(i) ŝ_(i) is u − u_(i) + D̂_(i) Λ1(i) ŝ_(i), so
         dŝ_(i)/dt = D̂_(i)⁻¹ (u − u_(i)) − Λ1(i) ŝ_(i): for the applied model u = u_(σ)
-        and it is exactly dŝ/dt = −Λ1 ŝ (3.41)–(3.42)."""
-        return _solve(D_hat, u - u_models) - L1_s_hat
+        and it is exactly dŝ/dt = −Λ1 ŝ (3.41)–(3.42). ``neg_L1_s_hat`` = −Λ1(i) ŝ_(i)."""
+        return _solve(D_hat, u - u_models) + neg_L1_s_hat
 
     def adaptive_laws(self, st: StepRegressors, s_tilde, ds_hat, s_hat, theta_all):
         """Adaptive laws (4.9)–(4.11) (3.19–3.21 and 3.34 for N = 1), returned as
@@ -559,10 +562,9 @@ class AdaptiveController(_Base):
         every boxed estimate.
 
         The three gradients are one product with the stacked regressor (StepRegressors):
-        [s̃ | s̃ ⊗ [dŝ, ŝ]] Rᵀ = [Yᵀ s̃ | Y_D(q, dŝ)ᵀ s̃ | Y_C(q, q̇, ŝ)ᵀ s̃]."""
-        N = self.N
-        outer = (s_tilde[:, :, None] * np.concatenate((ds_hat, s_hat), axis=1)[:, None, :]).reshape(N, -1)
-        grad = np.concatenate((s_tilde, outer), axis=1) @ st.R.T
+        (s̃ ⊗ [1, dŝ, ŝ]) Rᵀ = [Yᵀ s̃ | Y_D(q, dŝ)ᵀ s̃ | Y_C(q, q̇, ŝ)ᵀ s̃]."""
+        v = np.concatenate((self._ones, ds_hat, s_hat), axis=1)
+        grad = (s_tilde[:, :, None] * v[:, None, :]).reshape(self.N, -1) @ st.R.T
         g = _gain(self._neg_Gamma_all, self._neg_Gamma_all_diag, grad)  # (3.35)
         if self._theta_box is not None:
             g = project(theta_all, g, *self._theta_box)

@@ -78,49 +78,50 @@ class BlockMap:
 class StepRegressors:
     """Regressor work of one control step at (q, q̇, v, v̇), shared by all N models.
 
-    The three regressors are held as one stacked matrix ``R`` (M, nv + 2 nv²), M = m +
-    m_D + m_C, whose rows follow θ_all = [θ | θ_D | θ_C] and whose columns are
-    ``[τ (nv) | for each row j of a matrix: (D[j, k])_k, (C[j, k])_k]``:
+    The three regressors are held as one stacked matrix ``R`` (M, nv (2 nv + 1)), M =
+    m + m_D + m_C: its rows follow θ_all = [θ | θ_D | θ_C], and its columns, for each
+    row j = 0 … nv−1 of the arm's equations, are ``[τ_j | D[j, 0…nv−1] | C[j, 0…nv−1]]``:
 
-        θ_all R = [Y θ | D̂(θ_D)[0, :], Ĉ(θ_C)[0, :], …, D̂[nv−1, :], Ĉ[nv−1, :]]   (3.3), (3.14), (3.16)
-        [s | s ⊗ [a, b]] Rᵀ = [Yᵀ s | Y_D(q, a)ᵀ s | Y_C(q, q̇, b)ᵀ s]          (3.13), (3.10)
+        (θ_all R)[j] = [(Y θ)_j | D̂(θ_D)[j, :] | Ĉ(θ_C)[j, :]]           (3.3), (3.14), (3.16)
+        (s ⊗ [1, a, b]) Rᵀ = [Yᵀ s | Y_D(q, a)ᵀ s | Y_C(q, q̇, b)ᵀ s]     (3.13), (3.10)
 
-    so every model's Y θ, D̂, Ĉ is one product, and so are all three adaptive-law
-    gradients (the controller's two products per evaluation).
+    with (s ⊗ w)[j] = s_j w. So every model's Y θ, D̂ and Ĉ are one product, and so
+    are all three adaptive-law gradients: the controller's two products per evaluation.
 
     Y: (nv, m) regressor of (3.3);  y0: (nv,) known remainder of (3.3).
     YD: (nv, nv, m_D) basis of (3.13): ``Y_D(q, a) = Σ_k a_k YD[k]``;  D0: (nv, nv).
     YC: (nv, nv, m_C) basis of (3.10): ``Y_C(q, q̇, b) = Σ_k b_k YC[k]``;  C0: (nv, nv).
-    DC0: (nv, 2 nv) = [D0 | C0] row by row (the known part of θ_all R's matrix columns).
+    K: (nv, 2 nv + 1) = [y0 | D0 | C0] row by row, the known part of θ_all R.
     D, C: (nv, nv) the model's own D(q) and C(q, q̇) at the URDF parameters (from the
     link-parameter bases, kept only by :meth:`Parametrization.step`; the adaptive hot
     path does not need them).
     """
 
-    __slots__ = ("C0", "D0", "DC0", "R", "bases", "m", "m_D", "pi", "y0")
+    __slots__ = ("C0", "D0", "K", "R", "bases", "m", "m_D", "pi", "y0")
 
-    def __init__(self, R, y0, D0, C0, m: int, m_D: int, bases: LinkBases | None = None, pi=None, *, DC0=None):
+    def __init__(self, R, y0, D0, C0, m: int, m_D: int, bases: LinkBases | None = None, pi=None, *, K=None):
         self.R, self.y0, self.D0, self.C0, self.m, self.m_D = R, y0, D0, C0, m, m_D
-        self.DC0 = np.hstack((D0, C0)) if DC0 is None else DC0
+        self.K = np.hstack((y0[:, None], D0, C0)) if K is None else K
         self.bases, self.pi = bases, pi
 
-    def _matrix_rows(self, rows: slice, second: bool) -> np.ndarray:
-        """YD (second=False) or YC (True) as (nv, nv, ·): [k, j, c] = R[c, nv + 2 nv j + nv second + k]."""
+    def _columns(self, rows: slice, cols: slice) -> np.ndarray:
+        """R's rows ``rows`` as (·, nv, ·): [c, j, i] = R[c, (2 nv + 1) j + i] for i in ``cols``."""
         n = self.y0.shape[0]
-        block = self.R[rows, n:].reshape(-1, n, 2 * n)[:, :, n * second : n * (second + 1)]
-        return block.transpose(2, 1, 0)
+        return self.R[rows].reshape(-1, n, 2 * n + 1)[:, :, cols]
 
     @property
     def Y(self) -> np.ndarray:
-        return self.R[: self.m, : self.y0.shape[0]].T
+        return self._columns(slice(0, self.m), slice(0, 1))[:, :, 0].T
 
     @property
     def YD(self) -> np.ndarray:
-        return self._matrix_rows(slice(self.m, self.m + self.m_D), False)
+        n = self.y0.shape[0]
+        return self._columns(slice(self.m, self.m + self.m_D), slice(1, n + 1)).transpose(2, 1, 0)
 
     @property
     def YC(self) -> np.ndarray:
-        return self._matrix_rows(slice(self.m + self.m_D, None), True)
+        n = self.y0.shape[0]
+        return self._columns(slice(self.m + self.m_D, None), slice(n + 1, None)).transpose(2, 1, 0)
 
     @property
     def D(self) -> np.ndarray:
@@ -175,8 +176,8 @@ class Parametrization:
         self.has_known = any(np.any(b.pi_fixed != 0) for b in self.blocks.values())
         bd, bc = self.blocks["D"], self.blocks["C"]
         n = robot.nv
-        zn, znn, zn2n = np.zeros(n), np.zeros((n, n)), np.zeros((n, 2 * n))
-        zn.flags.writeable = znn.flags.writeable = zn2n.flags.writeable = False  # shared by every step without a known part
+        zn, znn, zK = np.zeros(n), np.zeros((n, n)), np.zeros((n, 2 * n + 1))
+        zn.flags.writeable = znn.flags.writeable = zK.flags.writeable = False  # shared by every step without a known part
         p = 10 * n
         # step_fast's buffers, one flat array S: the bases W (2 nv, nv, p) of LinkRegressor,
         # then [W_in | W_g] (nv, 2 p), then a zero that the structural zeros of R point at
@@ -187,7 +188,7 @@ class Parametrization:
         self._fast = SimpleNamespace(
             p=p, S=S, Wcat=Wcat, dvv=np.empty(2 * n), R_index=_stacked_index(self.blocks, n, zero=S.size - 1),
             HT=_stacked_map(self.blocks),
-            pf_Y=np.concatenate([bi.pi_fixed, bg.pi_fixed]), pf_D=bd.pi_fixed, pf_C=bc.pi_fixed, zn=zn, znn=znn, zn2n=zn2n,
+            pf_Y=np.concatenate([bi.pi_fixed, bg.pi_fixed]), pf_D=bd.pi_fixed, pf_C=bc.pi_fixed, zn=zn, znn=znn, zK=zK,
         )
 
     @property
@@ -241,10 +242,10 @@ class Parametrization:
             y0 = Wcat @ f.pf_Y
             D0 = (W[:n] @ f.pf_D).T
             C0 = (W[n:] @ f.pf_C).T
-            DC0 = None
+            K = None
         else:
-            y0, D0, C0, DC0 = f.zn, f.znn, f.znn, f.zn2n
-        return StepRegressors(R, y0, D0, C0, self.m, self.m_D, DC0=DC0)
+            y0, D0, C0, K = f.zn, f.znn, f.znn, f.zK
+        return StepRegressors(R, y0, D0, C0, self.m, self.m_D, K=K)
 
     @property
     def robot_pi(self) -> np.ndarray:
@@ -342,24 +343,23 @@ class Parametrization:
 
 def _stacked_index(blocks: Mapping[str, BlockMap], n: int, zero: int) -> np.ndarray:
     """Flat indices into step_fast's buffer S (Parametrization.__init__) of the stacked
-    regressor R before Hᵀ (StepRegressors), (r, nv + 2 nv²); ``zero`` where R is
+    regressor R before Hᵀ (StepRegressors), (r, nv (2 nv + 1)); ``zero`` where R is
     structurally zero. Rows: the gathered columns of the inertial, gravity, D, C blocks."""
     p = 10 * n
     off_cat = 2 * n * n * p  # [W_in | W_g] after the bases
-    j = np.arange(n)
+    j, k = np.arange(n)[:, None], np.arange(n)[None, :]
     rows = []
-    for k_block, name in enumerate(("inertial", "gravity")):  # R[a, j] = [W_in | W_g][j, col_a]
+    for k_block, name in enumerate(("inertial", "gravity")):  # R[a, (2n+1) j] = [W_in | W_g][j, col_a]
         for c in blocks[name].cols:
-            row = np.full(n + 2 * n * n, zero)
-            row[:n] = off_cat + 2 * p * j + k_block * p + c
+            row = np.full((n, 2 * n + 1), zero)
+            row[:, 0] = off_cat + 2 * p * j[:, 0] + k_block * p + c
             rows.append(row)
-    for second, name in ((0, "D"), (1, "C")):  # R[d, n + 2n j + n second + k] = W[n second + k, j, col_d]
+    for second, name in ((0, "D"), (1, "C")):  # R[d, (2n+1) j + 1 + n second + k] = W[n second + k, j, col_d]
         for c in blocks[name].cols:
-            row = np.full(n + 2 * n * n, zero)
-            mat = row[n:].reshape(n, 2, n)  # [j, second, k]
-            mat[:, second, :] = ((n * second + j[None, :]) * n + j[:, None]) * p + c
+            row = np.full((n, 2 * n + 1), zero)
+            row[:, 1 + n * second : 1 + n * (second + 1)] = ((n * second + k) * n + j) * p + c
             rows.append(row)
-    return np.array(rows, dtype=np.intp).reshape(len(rows), n + 2 * n * n) if rows else np.zeros((0, n + 2 * n * n), np.intp)
+    return np.array(rows, dtype=np.intp).reshape(len(rows), n * (2 * n + 1))
 
 
 def _stacked_map(blocks: Mapping[str, BlockMap]):
