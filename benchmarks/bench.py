@@ -6,8 +6,10 @@ Prints a table and optionally writes JSON (``--json FILE``) with
   ticks (after warm-up) along a moving trajectory, for ``thesis_2link`` at N ∈ {1, 3}
   and ``panda`` (fingers locked) at N ∈ {1, 3, 8};
 - ``irreducible_us``: same layout; the median µs, measured in the same run, of just
-  the Pinocchio calls one tick makes (the 3 nv + 1 ``computeJointTorqueRegressor``
-  calls of :meth:`mmac.regressors.LinkRegressor.evaluate`);
+  the Pinocchio calls one tick makes: the 3 nv + 1 ``computeJointTorqueRegressor``
+  calls of :meth:`mmac.regressors.LinkRegressor.evaluate`, or nv + 3 + 2 N when each
+  model's Coriolis regressor is cheaper than the basis (N + 1 < nv: ``evaluate_inertia``
+  and ``coriolis``);
 - ``thesis_mm_case1_wall_s``: wall time of ``mmac.thesis.run("I", "multiple")`` at its
   default settings, and ``thesis_mm_case1_error_rad``: that run's max |Δq| against
   the same run at a quarter of its step (sampled at the coarse run's ticks);
@@ -98,18 +100,25 @@ def tick_figures(name: str, locks, N: int, ticks: int) -> tuple[float, float]:
         samples.append(time.perf_counter() - t0)
     tick = _median_us(samples[200:])
 
-    # the same Pinocchio calls LinkRegressor.evaluate makes, nothing else
+    # the same Pinocchio calls the tick makes, nothing else: LinkRegressor.evaluate (the
+    # Coriolis basis) or evaluate_inertia + coriolis (each model's Coriolis regressor)
     reg = ctrl.par._reg
     m0, d0, m, d = reg._model0, reg._data0, reg._model, reg._data
     eye, zero, n = reg._eye, reg._zero, robot.nv
     call = pin.computeJointTorqueRegressor
+    basis = ctrl._coriolis_basis
+    s_hat = np.full((N, n), 0.05)
     samples = []
     for q, dq in meas:
         qp = robot.configuration(q)
-        plus, minus = dq + eye, dq - eye
+        if basis:
+            plus, minus = dq + eye, dq - eye
+        else:
+            plus, minus = dq + np.vstack([dq, s_hat]), dq - np.vstack([dq, s_hat])  # v (≈ q̇ here), then ŝ_(i)
         t0 = time.perf_counter()
         for k in range(n):
             call(m0, d0, qp, zero, eye[k])
+        for k in range(len(plus)):
             call(m0, d0, qp, plus[k], zero)
             call(m0, d0, qp, minus[k], zero)
         call(m, d, qp, zero, zero)

@@ -200,6 +200,9 @@ class _Base:
 
     par: Parametrization
     N: int
+    #: whether a step evaluates the Coriolis basis (2 nv Pinocchio calls) or each model's
+    #: Coriolis regressor (2 N calls): the adaptive controller picks the cheaper
+    _coriolis_basis = True
 
     def __init__(self, par: Parametrization, *, Lambda, dt: float, trajectory=None):
         if not isinstance(par, Parametrization):
@@ -312,7 +315,7 @@ class _Base:
         """The measurement-dependent work at (t, q, q̇), shared by every model and every
         evaluation at that measurement: ``(s, StepRegressors)``."""
         _, _, v, dv, s = self.signals(t, q, dq)
-        return s, self.par.step_fast(q, dq, v, dv)
+        return s, self.par.step_fast(q, dq, v, dv, coriolis_basis=self._coriolis_basis)
 
     def evaluate(self, reg, x, sigma, u_applied=None):
         """(u, ẋ, s̃) at the controller state x, given :meth:`regressors` at the measurement."""
@@ -462,6 +465,10 @@ class AdaptiveController(_Base):
         self._J = slice(K - 1, None, K)  # J of every model in the flat state
         self._x0 = np.hstack([shat0, theta0, thetaD0, thetaC0, np.zeros((self.N, 1))]).ravel()
         self._K0_diag = _diagonal(self.K0)
+        # each model's Y_C(q, q̇, ŝ_(i)) from Pinocchio (2 N calls) when that is cheaper than
+        # the Coriolis basis (2 nv calls, of which W_in needs 2 anyway): N + 1 < nv
+        self._coriolis_basis = not self.N + 1 < n
+        self._theta_C = slice(n + m + mD, self._K - 1)  # θ_C's columns of x.reshape(N, K)
         # w = [1 | −Λ1(i) ŝ_(i) | ŝ_(i)] = ŝ_(i)ᵀ [0 | −Λ1(i)ᵀ | I] + [1 | 0 | 0] (evaluate)
         self._w_map = np.concatenate((np.zeros((self.N, n, 1)), -self.Lambda1.transpose(0, 2, 1),
                                       np.broadcast_to(np.eye(n), (self.N, n, n))), axis=2)
@@ -529,22 +536,30 @@ class AdaptiveController(_Base):
             P += st.K
         D_hat = P[:, :, 1 : n + 1]
         w = (s_hat[:, None, :] @ self._w_map)[:, 0, :] + self._w_one  # [1 | −Λ1(i) ŝ_(i) | ŝ_(i)]
-        u_models = self.candidate_controls(P, w, s_tilde)
+        YC = C_hat_s = None
+        if st.q is not None:  # no Coriolis basis in R: Y_C(q, q̇, ŝ_(i)) (3.10) of each model, Ĉ_(i) ŝ_(i) (3.16)
+            YC, known = self.par.coriolis_models(st.q, st.dq, s_hat)
+            C_hat_s = (YC @ X[:, self._theta_C, None])[:, :, 0]
+            if known is not None:
+                C_hat_s += known
+        u_models = self.candidate_controls(P, w, s_tilde, C_hat_s)
         u = u_models[sigma] if u_applied is None else u_applied
         if self.torque_limit is not None and u_applied is None:
             u = self.saturate(u)
         self._D_hat = D_hat
         ds_hat = self.predictor(u, u_models, D_hat, w[:, 1 : n + 1])
-        dtheta_all = self.adaptive_laws(st, s_tilde, ds_hat, s_hat, theta_all)
+        dtheta_all = self.adaptive_laws(st, s_tilde, ds_hat, s_hat, theta_all, YC)
         dJ = self.cost_rate(J, s_tilde)
         dx = np.concatenate((ds_hat, dtheta_all, dJ[:, None]), axis=1).ravel()
         return u, dx, s_tilde
 
-    def candidate_controls(self, P, w, s_tilde):
+    def candidate_controls(self, P, w, s_tilde, C_hat_s=None):
         """Control signals (4.13) of all models (erratum: Ĉ is Ĉ_(i)); (3.40) for N = 1:
         u_(i) = Y θ_(i) − K0(i) s̃_(i) − D̂_(i) Λ1(i) ŝ_(i) + Ĉ_(i) ŝ_(i)
-              = P_(i) [1; −Λ1(i) ŝ_(i); ŝ_(i)] − K0(i) s̃_(i), with P_(i) = [Y θ_(i) | D̂_(i) | Ĉ_(i)]."""
-        return (P @ w[:, :, None])[:, :, 0] - _gain(self.K0, self._K0_diag, s_tilde)
+              = P_(i) [1; −Λ1(i) ŝ_(i); ŝ_(i)] − K0(i) s̃_(i), with P_(i) = [Y θ_(i) | D̂_(i) | Ĉ_(i)]
+        (or with Ĉ_(i) ŝ_(i) given as ``C_hat_s`` and P's Ĉ block zero)."""
+        u = (P @ w[:, :, None])[:, :, 0] - _gain(self.K0, self._K0_diag, s_tilde)
+        return u if C_hat_s is None else u + C_hat_s
 
     def predictor(self, u, u_models, D_hat, neg_L1_s_hat):
         """Adaptive predictors (4.1) (3.7 for N = 1), solved for dŝ_(i)/dt with each model's
@@ -554,7 +569,7 @@ class AdaptiveController(_Base):
         and it is exactly dŝ/dt = −Λ1 ŝ (3.41)–(3.42). ``neg_L1_s_hat`` = −Λ1(i) ŝ_(i)."""
         return _solve(D_hat, u - u_models) + neg_L1_s_hat
 
-    def adaptive_laws(self, st: StepRegressors, s_tilde, ds_hat, s_hat, theta_all):
+    def adaptive_laws(self, st: StepRegressors, s_tilde, ds_hat, s_hat, theta_all, YC=None):
         """Adaptive laws (4.9)–(4.11) (3.19–3.21 and 3.34 for N = 1), returned as
         d[θ_(i) | θ_D(i) | θ_C(i)]/dt:
         θ̇_(i) = −Γ_(i) Yᵀ s̃_(i),  θ̇_D(i) = −Γ_D(i) Y_D(q, dŝ_(i))ᵀ s̃_(i) + f_D(i),
@@ -562,9 +577,12 @@ class AdaptiveController(_Base):
         every boxed estimate.
 
         The three gradients are one product with the stacked regressor (StepRegressors):
-        (s̃ ⊗ [1, dŝ, ŝ]) Rᵀ = [Yᵀ s̃ | Y_D(q, dŝ)ᵀ s̃ | Y_C(q, q̇, ŝ)ᵀ s̃]."""
+        (s̃ ⊗ [1, dŝ, ŝ]) Rᵀ = [Yᵀ s̃ | Y_D(q, dŝ)ᵀ s̃ | Y_C(q, q̇, ŝ)ᵀ s̃] (or the last part
+        from each model's ``YC`` = Y_C(q, q̇, ŝ_(i)) when R has no Coriolis basis)."""
         v = np.concatenate((self._ones, ds_hat, s_hat), axis=1)
         grad = (s_tilde[:, :, None] * v[:, None, :]).reshape(self.N, -1) @ st.R.T
+        if YC is not None:
+            grad[:, self._theta_C.start - self.nv :] = (s_tilde[:, None, :] @ YC)[:, 0, :]
         g = _gain(self._neg_Gamma_all, self._neg_Gamma_all_diag, grad)  # (3.35)
         if self._theta_box is not None:
             g = project(theta_all, g, *self._theta_box)

@@ -97,12 +97,15 @@ class StepRegressors:
     path does not need them).
     """
 
-    __slots__ = ("C0", "D0", "K", "R", "bases", "m", "m_D", "pi", "y0")
+    __slots__ = ("C0", "D0", "K", "R", "bases", "dq", "m", "m_D", "pi", "q", "y0")
 
-    def __init__(self, R, y0, D0, C0, m: int, m_D: int, bases: LinkBases | None = None, pi=None, *, K=None):
+    def __init__(self, R, y0, D0, C0, m: int, m_D: int, bases: LinkBases | None = None, pi=None, *, K=None, q=None, dq=None):
         self.R, self.y0, self.D0, self.C0, self.m, self.m_D = R, y0, D0, C0, m, m_D
         self.K = np.hstack((y0[:, None], D0, C0)) if K is None else K
         self.bases, self.pi = bases, pi
+        #: (q, q̇) of a step without the Coriolis basis (R's C columns are zero; each model's
+        #: Y_C comes from :meth:`Parametrization.coriolis_models`), else None
+        self.q, self.dq = q, dq
 
     def _columns(self, rows: slice, cols: slice) -> np.ndarray:
         """R's rows ``rows`` as (·, nv, ·): [c, j, i] = R[c, (2 nv + 1) j + i] for i in ``cols``."""
@@ -120,6 +123,8 @@ class StepRegressors:
 
     @property
     def YC(self) -> np.ndarray:
+        if self.q is not None:
+            raise ParametrizationError("this step has no Coriolis basis (per-model Coriolis regressors): use Parametrization.step")
         n = self.y0.shape[0]
         return self._columns(slice(self.m + self.m_D, None), slice(n + 1, None)).transpose(2, 1, 0)
 
@@ -187,6 +192,8 @@ class Parametrization:
         self._reg = LinkRegressor(robot, WDC=WDC, Wg=Wcat[:, p:])
         self._fast = SimpleNamespace(
             p=p, S=S, Wcat=Wcat, dvv=np.empty(2 * n), R_index=_stacked_index(self.blocks, n, zero=S.size - 1),
+            R_index_noC=_stacked_index(self.blocks, n, zero=S.size - 1, coriolis=False),
+            C_model_index=(p * np.arange(n)[:, None] + bc.cols[None, :]).ravel(), H_C=bc.H, WCm={},
             HT=_stacked_map(self.blocks),
             pf_Y=np.concatenate([bi.pi_fixed, bg.pi_fixed]), pf_D=bd.pi_fixed, pf_C=bc.pi_fixed, zn=zn, znn=znn, zK=zK,
         )
@@ -220,32 +227,58 @@ class Parametrization:
         st.pi = self.robot_pi
         return st
 
-    def step_fast(self, q, dq, v, dv) -> StepRegressors:
+    def step_fast(self, q, dq, v, dv, *, coriolis_basis: bool = True) -> StepRegressors:
         """:meth:`step` without the link-parameter bases: the controllers' hot path.
 
         3 nv + 1 Pinocchio calls (:meth:`LinkRegressor.evaluate`), one contraction
         W_in = Σ_k v̇_k W_D[k] + v_k W_C[k] (3.3), then one gather of the stacked regressor
         R (:class:`StepRegressors`) from W_in, W_g, W_D, W_C: the columns ``BlockMap.cols``,
         no product with G (and Hᵀ R for declared combinations).
+
+        ``coriolis_basis=False``: nv + 3 calls (:meth:`LinkRegressor.evaluate_inertia`),
+        W_in = Σ_k v̇_k W_D[k] + W_C(q, q̇, v), and R without its Coriolis columns; the
+        models' Y_C(q, q̇, ŝ_(i)) then come from :meth:`coriolis_models` (2 calls each).
         """
         n = self.nv
-        W, _ = self._reg.evaluate(q, dq)  # fills f.S
         f = self._fast
-        dvv, Wcat, p = f.dvv, f.Wcat, f.p
-        dvv[:n] = dv
-        dvv[n:] = v
-        Wcat[:, :p] = (dvv @ W.reshape(2 * n, -1)).reshape(n, p)
-        R = f.S.take(f.R_index)
+        Wcat, p = f.Wcat, f.p
+        if coriolis_basis:
+            W, _ = self._reg.evaluate(q, dq)  # fills f.S
+            dvv = f.dvv
+            dvv[:n] = dv
+            dvv[n:] = v
+            Wcat[:, :p] = (dvv @ W.reshape(2 * n, -1)).reshape(n, p)
+            R = f.S.take(f.R_index)
+        else:
+            W, Wv, _ = self._reg.evaluate_inertia(q, dq, v)
+            np.add((dv @ W.reshape(n, -1)).reshape(n, p), Wv, out=Wcat[:, :p])
+            R = f.S.take(f.R_index_noC)
         if f.HT is not None:
             R = f.HT @ R
         if self.has_known:
             y0 = Wcat @ f.pf_Y
             D0 = (W[:n] @ f.pf_D).T
-            C0 = (W[n:] @ f.pf_C).T
+            C0 = (W[n:] @ f.pf_C).T if coriolis_basis else f.znn  # else with each model's Coriolis term
             K = None
         else:
             y0, D0, C0, K = f.zn, f.znn, f.znn, f.zK
-        return StepRegressors(R, y0, D0, C0, self.m, self.m_D, K=K)
+        if coriolis_basis:
+            return StepRegressors(R, y0, D0, C0, self.m, self.m_D, K=K)
+        return StepRegressors(R, y0, D0, C0, self.m, self.m_D, K=K, q=q, dq=dq)
+
+    def coriolis_models(self, q, dq, B: np.ndarray):
+        """Y_C(q, q̇, b_(i)) (3.10) of each row b_(i) of B (N, nv), and the known remainder
+        C0 b_(i): ((N, nv, m_C), (N, nv) or None), from 2 N Pinocchio calls (polarization)."""
+        f = self._fast
+        N, n = B.shape
+        buf = f.WCm.get(N)
+        if buf is None:
+            buf = f.WCm[N] = np.empty((N, n, f.p))
+        W = self._reg.coriolis(q, dq, B, buf)
+        YC = W.reshape(N, -1).take(f.C_model_index, axis=1).reshape(N, n, -1)
+        if f.H_C is not None:
+            YC = YC @ f.H_C
+        return YC, (W @ f.pf_C if self.has_known else None)
 
     @property
     def robot_pi(self) -> np.ndarray:
@@ -341,10 +374,11 @@ class Parametrization:
         return f"Parametrization({self.robot.name!r}, m={self.m}, m_D={self.m_D}, m_C={self.m_C})"
 
 
-def _stacked_index(blocks: Mapping[str, BlockMap], n: int, zero: int) -> np.ndarray:
+def _stacked_index(blocks: Mapping[str, BlockMap], n: int, zero: int, coriolis: bool = True) -> np.ndarray:
     """Flat indices into step_fast's buffer S (Parametrization.__init__) of the stacked
     regressor R before Hᵀ (StepRegressors), (r, nv (2 nv + 1)); ``zero`` where R is
-    structurally zero. Rows: the gathered columns of the inertial, gravity, D, C blocks."""
+    structurally zero (and at the Coriolis columns if not ``coriolis``). Rows: the
+    gathered columns of the inertial, gravity, D, C blocks."""
     p = 10 * n
     off_cat = 2 * n * n * p  # [W_in | W_g] after the bases
     j, k = np.arange(n)[:, None], np.arange(n)[None, :]
@@ -357,7 +391,8 @@ def _stacked_index(blocks: Mapping[str, BlockMap], n: int, zero: int) -> np.ndar
     for second, name in ((0, "D"), (1, "C")):  # R[d, (2n+1) j + 1 + n second + k] = W[n second + k, j, col_d]
         for c in blocks[name].cols:
             row = np.full((n, 2 * n + 1), zero)
-            row[:, 1 + n * second : 1 + n * (second + 1)] = ((n * second + k) * n + j) * p + c
+            if coriolis or not second:
+                row[:, 1 + n * second : 1 + n * (second + 1)] = ((n * second + k) * n + j) * p + c
             rows.append(row)
     return np.array(rows, dtype=np.intp).reshape(len(rows), n * (2 * n + 1))
 

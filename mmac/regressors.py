@@ -62,6 +62,7 @@ class LinkRegressor:
         self._pm = np.empty((2 * self.nv, self.nv))
         self._pm_rows = list(self._pm)  # views, made once
         self._eye_rows = list(self._eye)
+        self._Wv = np.empty((self.nv, self.p))
         self._Wg = np.empty((self.nv, self.p)) if Wg is None else Wg
         self._identity_config = robot.model.nq == robot.nv
 
@@ -91,6 +92,35 @@ class LinkRegressor:
         self._Wg[...] = reg(self._model, self._data, qp, zero, zero)
         W[n:] *= 0.25
         return W, self._Wg
+
+    def evaluate_inertia(self, q, dq, v) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`evaluate` without the Coriolis basis: ``(W_D, W_C(q, q̇, v), W_g)``, into
+        ``WDC[:nv]``, a (nv, p) buffer and ``W_g``. nv + 3 Pinocchio calls: for a step
+        whose models' Coriolis regressors come from :meth:`coriolis` instead (fewer
+        calls when 2 N < 2 nv − 2)."""
+        n = self.nv
+        qp = q if self._identity_config else self.robot.configuration(q)
+        W, eye, zero, Wv = self._WDC, self._eye_rows, self._zero, self._Wv
+        reg, m0, d0 = pin.computeJointTorqueRegressor, self._model0, self._data0
+        for k in range(n):
+            W[k] = reg(m0, d0, qp, zero, eye[k])
+        Wv[...] = reg(m0, d0, qp, dq + v, zero)
+        Wv -= reg(m0, d0, qp, dq - v, zero)
+        Wv *= 0.25
+        self._Wg[...] = reg(self._model, self._data, qp, zero, zero)
+        return W[:n], Wv, self._Wg
+
+    def coriolis(self, q, dq, B: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """``out[i] = W_C(q, q̇, B[i])`` (polarization, module doc) for the rows of B (N, nv),
+        into ``out`` (N, nv, p): 2 N Pinocchio calls."""
+        qp = q if self._identity_config else self.robot.configuration(q)
+        zero, reg, m0, d0 = self._zero, pin.computeJointTorqueRegressor, self._model0, self._data0
+        for i in range(B.shape[0]):
+            o = out[i]
+            o[...] = reg(m0, d0, qp, dq + B[i], zero)
+            o -= reg(m0, d0, qp, dq - B[i], zero)
+        out *= 0.25
+        return out
 
     def _checked(self, q, dq):
         return fast_vector(q, self.nv, "q"), fast_vector(dq, self.nv, "dq")
