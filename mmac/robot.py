@@ -305,9 +305,18 @@ class Robot:
         return pin.rnea(self.model, self.data, qp, dq, ddq).copy()
 
     def forward_dynamics(self, q, dq, tau) -> np.ndarray:
-        """q̈ = D⁻¹ (u − C q̇ − φ) (ABA), for the simulator."""
+        """q̈ = D⁻¹ (u − C q̇ − φ) (ABA). Finite inputs so large that q̈ overflows raise
+        :class:`ConfigurationError` (never a NaN)."""
         qp, dq, tau = self.configuration(q), fast_vector(dq, self.nv, "dq"), fast_vector(tau, self.nv, "tau")
-        return pin.aba(self.model, self.data, qp, dq, tau).copy()
+        with np.errstate(over="ignore", invalid="ignore"):
+            ddq = pin.aba(self.model, self.data, qp, dq, tau).copy()
+            finite = np.isfinite(ddq.dot(ddq))
+        if not finite:
+            raise ConfigurationError(
+                f"forward_dynamics of {self.name!r}: the acceleration is not finite (q̈ = {ddq}) for |q̇| = "
+                f"{np.abs(dq).max():.3g}, |tau| = {np.abs(tau).max():.3g}: the inputs are beyond what double precision holds"
+            )
+        return ddq
 
     def kinetic_energy(self, q, dq) -> float:
         dq = fast_vector(dq, self.nv, "dq")

@@ -206,8 +206,10 @@ def _rk4_plant(plant: Robot, q, dq, u, h: float, substeps: int):
     """RK4 (:func:`_rk4`) of the plant q̈ = FD(q, q̇, u) with u held, ``substeps`` steps over h."""
     n, hs = plant.nv, h / substeps
 
-    def F(t, y, sigma):
-        return (np.concatenate((y[n:], plant.forward_dynamics(y[:n], y[n:], u))),)
+    model, data = plant.model, plant.data
+
+    def F(t, y, sigma):  # unchecked ABA: a NaN is named by the guard at the next tick
+        return (np.concatenate((y[n:], pin.aba(model, data, plant.configuration(y[:n]), y[n:], u))),)
 
     y = np.concatenate((q, dq))
     for _ in range(substeps):

@@ -447,3 +447,10 @@ def test_bit_identical_across_processes():
     env = dict(os.environ, PYTHONHASHSEED="12345")
     out = subprocess.run([sys.executable, "-c", code, os.path.dirname(__file__)], capture_output=True, text=True, env=env, check=True)
     assert out.stdout.strip() == here
+
+
+def test_forward_dynamics_overflow_is_an_error_not_a_nan(thesis_robot):
+    """Finite inputs whose acceleration overflows double precision: a named error."""
+    with pytest.raises(mmac.ConfigurationError, match=r"forward_dynamics of 'thesis_2link'.*not finite.*1e\+200"):
+        thesis_robot.forward_dynamics([0.0, 0.0], [1e200, 1e200], [0.0, 0.0])
+    assert np.all(np.isfinite(thesis_robot.forward_dynamics([0.0, 0.0], [1.0, 1.0], [0.0, 0.0])))
