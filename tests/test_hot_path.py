@@ -94,3 +94,47 @@ def test_step_without_basis_has_no_YC(ur5, rng):
     YC, known = par.coriolis_models(q, dq, np.stack([v, dv]))
     assert known is None
     np.testing.assert_allclose(YC[1], par.Y_C(q, dq, dv), rtol=0, atol=1e-12)
+
+
+def _spd(rng, k):
+    A = rng.standard_normal((k, k))
+    return A @ A.T / k + 0.5 * np.eye(k)
+
+
+@pytest.mark.parametrize("basis", [True, False], ids=["coriolis-basis", "per-model-coriolis"])
+def test_evaluate_is_the_thesis_equations_with_full_gains(ur5, rng, basis):
+    """(4.1), (4.9)–(4.13), (4.16) term by term from the parametrization's own Y, Y_D, Y_C,
+    with full (non-diagonal) K0, Λ1, Γ, Γ_D, Γ_C."""
+    par, n, N = mmac.parametrize(ur5), ur5.nv, 2
+    L1 = np.diag(rng.uniform(1, 2, n)) + 0.1 * (lambda S: S - S.T)(rng.standard_normal((n, n)))  # −Λ1 stable, not symmetric
+    models = [mmac.AdaptiveModel(par.theta * (1 + 0.2 * rng.standard_normal(par.m)), par.theta_D * (1 + 0.2 * rng.standard_normal(par.m_D)),
+                                 par.theta_C * (1 + 0.2 * rng.standard_normal(par.m_C)), s_hat=0.1 * rng.standard_normal(n),
+                                 K0=_spd(rng, n), Lambda1=L1, Gamma=_spd(rng, par.m), Gamma_D=_spd(rng, par.m_D), Gamma_C=_spd(rng, par.m_C))
+              for _ in range(N)]
+    c = mmac.AdaptiveController(par, models, lam=0.7, trajectory=mmac.Sinusoid(np.zeros(n), 0.3, 1.5))
+    c._coriolis_basis = basis
+    x = c.initial_state()
+    x[c._J] = [0.3, 0.1]
+    t, q, dq = 0.4, ur5.random_configuration(rng), rng.standard_normal(n)
+    u, dx, s_tilde = c.rhs(t, q, dq, x, 1)
+    s_hat, theta, theta_D, theta_C, J = c.unpack(x)
+    ds, dth, dthD, dthC, dJ = c.unpack(dx)
+    _, _, v, dv, s = c.signals(t, q, dq)
+    Y = par.Y(q, dq, v, dv)
+
+    def close(a, b):
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-9 * max(1.0, np.abs(b).max()))
+
+    u_models = []
+    for i, mo in enumerate(models):
+        D_hat, C_hat = par.D_hat(q, theta_D[i]), par.Y_C(q, dq, s_hat[i]) @ theta_C[i]
+        close(s_tilde[i], s - s_hat[i])
+        u_models.append(Y @ theta[i] - mo.K0 @ s_tilde[i] - D_hat @ (L1 @ s_hat[i]) + C_hat)  # (4.13)
+        close(dth[i], -mo.Gamma @ Y.T @ s_tilde[i])  # (4.9)
+        close(dthC[i], -mo.Gamma_C @ par.Y_C(q, dq, s_hat[i]).T @ s_tilde[i])  # (4.11)
+    close(u, u_models[1])
+    for i, mo in enumerate(models):
+        D_hat = par.D_hat(q, theta_D[i])
+        close(D_hat @ ds[i] + par.Y_C(q, dq, s_hat[i]) @ theta_C[i], u - Y @ theta[i] + mo.K0 @ s_tilde[i])  # (4.1)
+        close(dthD[i], -mo.Gamma_D @ par.Y_D(q, ds[i]).T @ s_tilde[i])  # (4.10), no box
+    close(dJ, (s_tilde**2).sum(axis=1) - 0.7 * J)  # (4.16)
