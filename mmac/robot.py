@@ -25,6 +25,7 @@ import pinocchio as pin
 from .errors import (
     ConfigurationError,
     MmacError,
+    ShapeError,
     UnknownRobotError,
     URDFError,
     check_matrix,
@@ -289,6 +290,20 @@ class Robot:
         """D(q) of (2.3): CRBA with the lower triangle filled."""
         D = pin.crba(self.model, self.data, self.configuration(q))
         return np.triu(D) + np.triu(D, 1).T
+
+    def mass_matrices(self, Q) -> np.ndarray:
+        """D(q) of (2.3) at every row of Q (T, nv): (T, nv, nv), one CRBA per row and the
+        lower triangles filled at once (for a whole trajectory)."""
+        Q = np.asarray(Q, dtype=float) if not isinstance(Q, np.ndarray) or Q.dtype != np.float64 else Q
+        if Q.ndim != 2 or Q.shape[1] != self.nv:
+            raise ShapeError(f"Q: expected shape (T, {self.nv}) (one configuration per row), got shape {Q.shape}")
+        if not np.all(np.isfinite(Q)):
+            raise ShapeError(f"Q: expected finite joint coordinates, got a non-finite entry in row {int(np.argwhere(~np.isfinite(Q))[0, 0])}")
+        out = np.empty((len(Q), self.nv, self.nv))
+        model, data, plain = self.model, self.data, self.model.nq == self.nv
+        for k, q in enumerate(Q):
+            out[k] = pin.crba(model, data, q if plain else self.configuration(q))
+        return np.triu(out) + np.swapaxes(np.triu(out, 1), 1, 2)
 
     def coriolis(self, q, dq) -> np.ndarray:
         """C(q, q̇) of (2.3), the Christoffel factorization (2.4)."""

@@ -73,7 +73,7 @@ class _Recorder:
         if self.truth is None:
             return np.full(s_tilde.shape[:2], np.nan)
         th, thD, thC = self.truth
-        D = np.array([self.plant.mass_matrix(qk) for qk in q]).reshape(len(q), self.c.nv, self.c.nv)
+        D = self.plant.mass_matrices(q.reshape(len(q), self.c.nv))
         dt_, dD, dC = theta - th, theta_D - thD, theta_C - thC
 
         def quad(M, x):
@@ -156,7 +156,10 @@ class _Guard:
             self._name_state_fault(t, x)
         D_hat = getattr(self.c, "_D_hat", None)
         if D_hat is not None:
-            lam = np.abs(_eigvalsh(D_hat))
+            lam = _eigvalsh(D_hat)  # ascending
+            if lam[:, 0].min() > 0 and (lam[:, -1] / lam[:, 0]).max() <= LIMITS["cond"]:
+                return  # every D̂_(i) positive definite and well conditioned (the usual case)
+            lam = np.abs(lam)
             cond = lam.max(axis=1) / lam.min(axis=1) if np.all(lam > 0) else np.full(len(lam), np.inf)
             if not np.all(cond <= LIMITS["cond"]):
                 worst = int(np.argmax(np.where(np.isfinite(cond), cond, np.inf)))

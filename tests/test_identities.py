@@ -333,3 +333,20 @@ def test_random_chain_basics(chain):
     rng = np.random.default_rng(3)
     check_forward_inverse(robot, rng, count=3)
     check_gravity_is_potential_gradient(robot, rng, count=2)
+
+
+@pytest.mark.parametrize("name", ["thesis_2link", "ur5", "double_pendulum_continuous"])
+def test_mass_matrices_of_a_trajectory(name, named_robots, rng):
+    robot = named_robots.get(name) or mmac.load_robot(name)
+    Q = np.array([robot.random_configuration(rng) for _ in range(6)])
+    M = robot.mass_matrices(Q)
+    assert M.shape == (6, robot.nv, robot.nv)
+    for q, D in zip(Q, M):
+        np.testing.assert_array_equal(D, robot.mass_matrix(q))
+    assert robot.mass_matrices(Q[:0]).shape == (0, robot.nv, robot.nv)
+    with pytest.raises(mmac.ShapeError, match=rf"Q: expected shape \(T, {robot.nv}\)"):
+        robot.mass_matrices(Q[:, :1])
+    bad = Q.copy()
+    bad[3, 0] = np.nan
+    with pytest.raises(mmac.ShapeError, match="non-finite entry in row 3"):
+        robot.mass_matrices(bad)
