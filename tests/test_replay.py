@@ -420,13 +420,14 @@ def test_page_animates_by_itself_in_chromium(chromium, page):
     view = open_page(chromium, page[0])
     now = "viewer.animator.actions.reduce((m, a) => Math.max(m, a.time), 0)"
     rates = []
-    while not rates:  # the rate over 0.3 s of wall clock (again if the loop wrapped meanwhile)
+    while len(rates) < 3:  # the rate over 0.3 s of wall clock, three times (a window where the loop wrapped is dropped)
         t_a, wall_a = view.evaluate(now), time.monotonic()
         time.sleep(0.3)
         t_b, wall_b = view.evaluate(now), time.monotonic()
         if t_b > t_a:
             rates.append((t_b - t_a) / (wall_b - wall_a))
-    assert 0.6 < rates[0] < 1.4, f"plays at {rates[0]:.2f}x real time"
+    rate = float(np.median(rates))  # one slow window (a busy machine stalls the renderer) does not decide
+    assert 0.6 < rate < 1.4, f"plays at {rate:.2f}x real time (windows: {', '.join(f'{r:.2f}' for r in rates)})"
     shots = []
     for lo, hi in ((0.05, 0.3), (0.6, 0.9)):  # early, then late in the same loop
         view.wait_for(f"(t => t > {lo} && t < {hi})({now})", timeout=10, every=0.01)
