@@ -71,15 +71,14 @@ class Sinusoid:
                 raise ShapeError(f"Sinusoid {name}: expected a scalar or shape {off.shape} (as offset), got shape {val.shape}")
             object.__setattr__(self, name, val)
         object.__setattr__(self, "offset", off)
+        # the derivative gains, made once (the call is in the hot path): a ω and −a ω²
+        object.__setattr__(self, "_gains", (self.amplitude * self.omega, -self.amplitude * self.omega**2))
 
     def __call__(self, t: float):
         arg = self.omega * t + self.phase
-        s, c = np.sin(arg), np.cos(arg)
-        return (
-            self.offset + self.amplitude * s,
-            self.amplitude * self.omega * c,
-            -self.amplitude * self.omega**2 * s,
-        )
+        s = np.sin(arg)
+        g1, g2 = self._gains
+        return self.offset + self.amplitude * s, g1 * np.cos(arg), g2 * s
 
 
 @dataclass(frozen=True)
