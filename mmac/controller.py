@@ -467,7 +467,7 @@ class AdaptiveController(_Base):
         self._K0_diag = _diagonal(self.K0)
         # each model's Y_C(q, q̇, ŝ_(i)) from Pinocchio (2 N calls) when that is cheaper than
         # the Coriolis basis (2 nv calls, of which W_in needs 2 anyway): N + 1 < nv
-        self._coriolis_basis = not self.N + 1 < n
+        self._coriolis_basis = self.N + 1 >= n
         self._theta_C = slice(n + m + mD, self._K - 1)  # θ_C's columns of x.reshape(N, K)
         # w = [1 | −Λ1(i) ŝ_(i) | ŝ_(i)] = ŝ_(i)ᵀ [0 | −Λ1(i)ᵀ | I] + [1 | 0 | 0] (evaluate)
         self._w_map = np.concatenate((np.zeros((self.N, n, 1)), -self.Lambda1.transpose(0, 2, 1),

@@ -106,7 +106,8 @@ def test_evaluate_is_the_thesis_equations_with_full_gains(ur5, rng, basis):
     """(4.1), (4.9)–(4.13), (4.16) term by term from the parametrization's own Y, Y_D, Y_C,
     with full (non-diagonal) K0, Λ1, Γ, Γ_D, Γ_C."""
     par, n, N = mmac.parametrize(ur5), ur5.nv, 2
-    L1 = np.diag(rng.uniform(1, 2, n)) + 0.1 * (lambda S: S - S.T)(rng.standard_normal((n, n)))  # −Λ1 stable, not symmetric
+    S = rng.standard_normal((n, n))
+    L1 = np.diag(rng.uniform(1, 2, n)) + 0.1 * (S - S.T)  # −Λ1 stable, not symmetric
     models = [mmac.AdaptiveModel(par.theta * (1 + 0.2 * rng.standard_normal(par.m)), par.theta_D * (1 + 0.2 * rng.standard_normal(par.m_D)),
                                  par.theta_C * (1 + 0.2 * rng.standard_normal(par.m_C)), s_hat=0.1 * rng.standard_normal(n),
                                  K0=_spd(rng, n), Lambda1=L1, Gamma=_spd(rng, par.m), Gamma_D=_spd(rng, par.m_D), Gamma_C=_spd(rng, par.m_C))
