@@ -29,6 +29,7 @@ import platform
 import statistics
 import sys
 import time
+import warnings
 
 import numpy as np
 import pinocchio as pin
@@ -70,8 +71,10 @@ def _controller(name: str, robot, N: int):
         par = th.parametrization(robot)
         base = th.models("I", "multiple")
         models = [base[i % len(base)] for i in range(N)]
-        return mmac.AdaptiveController(par, models, Lambda=th.LAMBDA, theta_D_bounds=th.THETA_D_BOUNDS, lam=th.LAM,
-                                       T_min=th.T_MIN, dt=1e-3)
+        with warnings.catch_warnings():  # θ_D(0) of the thesis's models 1 and 2 is clipped into (3.51), as in mmac.thesis
+            warnings.filterwarnings("ignore", message="model .* outside its projection box")
+            return mmac.AdaptiveController(par, models, Lambda=th.LAMBDA, theta_D_bounds=th.THETA_D_BOUNDS, lam=th.LAM,
+                                           T_min=th.T_MIN, dt=1e-3)
     par = mmac.parametrize(robot)
     rng = np.random.default_rng(N)
     models = [mmac.AdaptiveModel(par.theta * (1 + 0.1 * rng.standard_normal(par.m)), par.theta_D, par.theta_C,
