@@ -364,6 +364,18 @@ def _check_body(p: np.ndarray, link: str, path) -> None:
     _check_inertia_tensor(I_c, link, path)
 
 
+def _check_inertia(inertia: pin.Inertia, link: str, path) -> None:
+    """Physical checks of one loaded body (merged bodies included), from Pinocchio's own
+    mass, centre of mass and inertia about the centre of mass: no cancellation, unlike
+    recovering the latter from the parameters about the joint (:func:`_check_body`)."""
+    m, c, I_c = float(inertia.mass), np.asarray(inertia.lever), np.asarray(inertia.inertia)
+    if not (np.isfinite(m) and np.all(np.isfinite(c)) and np.all(np.isfinite(I_c))):
+        raise URDFError("non-finite inertial parameters", path=path, link=link)
+    if m <= 0:
+        raise URDFError(f"moving body has non-positive mass {m}", path=path, link=link)
+    _check_inertia_tensor(I_c, link, path)
+
+
 def _check_inertia_tensor(I_c: np.ndarray, link: str, path, *, rtol: float = 1e-9, definite: bool = True) -> None:
     """Positive definite (semi-definite if not ``definite``: idealized rods and point
     masses of single URDF links), and principal moments meeting the triangle inequality."""
@@ -436,9 +448,8 @@ def load_robot(source, *, locked_joints=()) -> Robot:
     if model.nv == 0:
         raise URDFError("the arm has no moving joint left", path=path)
     robot = Robot(model, name=model.name, urdf_path=path, package_dirs=package_dirs, locked_joints=locked)
-    pi = robot.dynamic_parameters()
-    for k, link in enumerate(robot.link_names):
-        _check_body(pi[10 * k : 10 * k + 10], link, path)
+    for link, inertia in zip(robot.link_names, list(model.inertias)[1:]):
+        _check_inertia(inertia, link, path)
     _check_mass_matrix(robot, path)
     return robot
 

@@ -167,6 +167,14 @@ def test_non_pd_merged_body(tmp_path):
     assert "positive definite" in str(err)
 
 
+def test_huge_mass_is_named_by_the_mass_matrix_not_the_inertia_tensor(tmp_path):
+    """A 1e160 kg link: its inertia about the centre of mass is checked as given (not
+    recovered from the joint-frame parameters, where m c² would swamp it), so the error
+    is the arm's mass matrix, not a spurious "not positive definite" tensor."""
+    err = expect_urdf_error(write(tmp_path, arm(link1=inertial(mass="1e160", xyz="0.1 0 0"))))
+    assert "mass matrix" in str(err) and "inertia tensor" not in str(err), str(err)
+
+
 def test_point_mass_link(tmp_path):
     """A point mass (zero tensor) alone is not a body Pinocchio can carry on a joint."""
     expect_urdf_error(write(tmp_path, arm(link2=inertial(ixx="0", iyy="0", izz="0"))), link="link2")
