@@ -56,10 +56,10 @@ class BlockMap:
     theta: (m,) true values for the loaded URDF.
     cols, H: the same regressor from fewer columns, ``W(x) G = W(x)[:, cols] H``
     (``H = None``: the identity). The block's regressor has rank m, so m link-parameter
-    columns of it carry all of it: for base parameters these are the independent
-    columns themselves and H is the identity (``W G = W[:, idx] A G = W[:, idx]``,
-    since ``W = W[:, idx] A`` and ``A G = I``); the hot path then gathers columns
-    instead of multiplying by G.
+    columns of it carry all of it. For base parameters (``G = S A⁺``, S selecting the
+    free columns, ``W S = (W S)[:, idx] A`` with ``A[:, idx] = I``) these are the
+    independent columns themselves and H is the identity: ``W G = (W S)[:, idx] A A⁺ =
+    (W S)[:, idx]``. The hot path then gathers columns instead of multiplying by G.
     """
 
     names: tuple[str, ...]
