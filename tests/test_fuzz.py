@@ -17,6 +17,10 @@ non-finite result, never a hang (each example runs under a time limit). What is 
   lists), then a short simulation; thesis case/scheme names; parametrize declarations.
 - arrays to public functions: ``Robot`` dynamics, ``Parametrization`` regressors,
   ``controller.update``, ``simulate`` initial states, and user trajectories.
+- run configurations (``mmac run`` TOML, :func:`mmac.config.parse_config`): the example
+  ``examples/thesis_2link.toml`` with one to three mutations: a key removed, renamed or
+  added, a value replaced by another kind, a list shortened or lengthened; then a
+  10-tick run of what is accepted.
 
 The default run is a CI-sized subset; ``pytest -m slow tests/test_fuzz.py`` runs
 more than 1000 examples in all. Both are derandomized (the same examples every run).
@@ -27,7 +31,9 @@ from __future__ import annotations
 import contextlib
 import signal
 import string
+import sys
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -40,8 +46,14 @@ import mmac
 from mmac import AdaptiveController, AdaptiveModel, thesis
 from mmac.results import ARRAYS
 
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
 #: examples per family: (default run, slow run); the slow total is > 1000
-BUDGET = {"urdf": (60, 1000), "config": (40, 600), "arrays": (40, 500), "trajectory": (15, 200), "names": (15, 200)}
+BUDGET = {"urdf": (60, 1000), "config": (40, 600), "arrays": (40, 500), "trajectory": (15, 200), "names": (15, 200),
+          "run_config": (25, 300)}
 TIME_LIMIT = 30.0  # seconds per example: a hang fails the test instead of blocking CI
 
 
@@ -599,6 +611,92 @@ def test_fuzz_trajectories(case):
 @fuzz("trajectory", slow=True)
 def test_fuzz_trajectories_full(case):
     check_trajectory(case)
+
+
+# ====================================================================== run configurations
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+BASE_CONFIG = tomllib.loads((EXAMPLES / "thesis_2link.toml").read_text())
+
+
+def _paths(node, prefix=()):
+    """Every key path of a parsed TOML (tables, arrays of tables and values)."""
+    items = node.items() if isinstance(node, dict) else enumerate(node) if isinstance(node, list) else ()
+    for k, v in items:
+        yield (*prefix, k)
+        yield from _paths(v, (*prefix, k))
+
+
+TOML_VALUES = st.one_of(
+    st.text(max_size=8), st.booleans(), st.integers(-10**20, 10**20), st.floats(allow_nan=True, allow_infinity=True),
+    st.sampled_from(["pi/2", "2*pi", "1/0", "pi**1000", "__import__('os')", "true*0.8", "set-point", "sinusoid", "", "ur5"]),
+    st.lists(st.one_of(st.floats(-5, 5), st.text(max_size=3)), max_size=4),
+    st.dictionaries(st.text(max_size=6), st.integers(-3, 3), max_size=2),
+)
+
+
+@st.composite
+def run_configs(draw):
+    import copy
+
+    data = copy.deepcopy(BASE_CONFIG)
+    for _ in range(draw(st.integers(1, 3))):
+        paths = list(_paths(data))
+        if not paths:
+            break
+        path = draw(st.sampled_from(paths))
+        parent = data
+        for k in path[:-1]:
+            parent = parent[k]
+        key = path[-1]
+        kind = draw(st.sampled_from(["remove", "rename", "add", "replace", "replace", "resize"]))
+        if isinstance(parent, list):
+            if kind in ("remove", "rename") and len(parent) > 0:
+                del parent[key]
+            else:
+                parent[key] = draw(TOML_VALUES)
+            continue
+        if kind == "remove":
+            del parent[key]
+        elif kind == "rename":
+            parent[draw(st.text(min_size=1, max_size=8))] = parent.pop(key)
+        elif kind == "add":
+            parent[draw(st.text(min_size=1, max_size=8))] = draw(TOML_VALUES)
+        elif kind == "resize" and isinstance(parent[key], list):
+            parent[key] = parent[key][: draw(st.integers(0, 1))] if draw(st.booleans()) else parent[key] + parent[key][:1]
+        else:
+            parent[key] = draw(TOML_VALUES)
+    return data
+
+
+def check_run_config(data):
+    from mmac.config import RunConfig, parse_config
+
+    cfg = outcome(lambda: parse_config(data, base_dir=EXAMPLES, source="<fuzz>", t_final=0.01))
+    if isinstance(cfg, mmac.MmacError):
+        assert str(cfg).startswith("<fuzz>: "), f"the error does not name the config: {cfg}"
+        event(f"refused: {type(cfg).__name__}")
+        return
+    assert isinstance(cfg, RunConfig)
+    res = outcome(cfg.simulate)
+    event(f"accepted, run: {type(res).__name__}")
+    if isinstance(res, mmac.MmacError):
+        assert isinstance(res, mmac.SimulationError), f"{type(res).__name__} from a run of a valid config: {res}"
+        return
+    for name in ARRAYS:
+        assert_finite(getattr(res, name), name)
+
+
+@given(run_configs())
+@fuzz("run_config", slow=False)
+def test_fuzz_run_configs(data):
+    check_run_config(data)
+
+
+@pytest.mark.slow
+@given(run_configs())
+@fuzz("run_config", slow=True)
+def test_fuzz_run_configs_full(data):
+    check_run_config(data)
 
 
 def test_the_full_run_has_at_least_1000_examples():
