@@ -139,3 +139,23 @@ def test_evaluate_is_the_thesis_equations_with_full_gains(ur5, rng, basis):
         close(D_hat @ ds[i] + par.Y_C(q, dq, s_hat[i]) @ theta_C[i], u - Y @ theta[i] + mo.K0 @ s_tilde[i])  # (4.1)
         close(dthD[i], -mo.Gamma_D @ par.Y_D(q, ds[i]).T @ s_tilde[i])  # (4.10), no box
     close(dJ, (s_tilde**2).sum(axis=1) - 0.7 * J)  # (4.16)
+
+
+@pytest.mark.parametrize("scheme", ["single", "multiple"])
+def test_per_model_coriolis_with_declared_combinations(thesis_robot, rng, scheme):
+    """The thesis parametrization is declared (H is not the identity): the per-model
+    Coriolis path, forced on, gives the basis path's controller."""
+    c = mmac.thesis.controller("I", scheme, robot=thesis_robot)
+    assert c.par.blocks["C"].H is not None
+    x = c.initial_state()
+    for _ in range(3):
+        q, dq = thesis_robot.random_configuration(rng), rng.standard_normal(2)
+        u1, dx1, _ = c.rhs(0.3, q, dq, x, 0)
+        c._coriolis_basis = False
+        try:
+            u2, dx2, _ = c.rhs(0.3, q, dq, x, 0)
+        finally:
+            c._coriolis_basis = True
+        np.testing.assert_allclose(u2, u1, rtol=1e-11, atol=1e-12)
+        np.testing.assert_allclose(dx2, dx1, rtol=1e-11, atol=1e-12)
+        x = x + 0.01 * rng.standard_normal(x.size)
