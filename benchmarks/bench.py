@@ -8,7 +8,7 @@ Prints a table and optionally writes JSON (``--json FILE``) with
 - ``irreducible_us``: same layout; the median µs, measured in the same run, of just
   the Pinocchio calls one tick makes: the 3 nv + 1 ``computeJointTorqueRegressor``
   calls of :meth:`mmac.regressors.LinkRegressor.evaluate`, or nv + 3 + 2 N when each
-  model's Coriolis regressor is cheaper than the basis (N + 1 < nv: ``evaluate_inertia``
+  model's Coriolis regressor replaces the basis (N + 3 < nv: ``evaluate_inertia``
   and ``coriolis``);
 - ``thesis_mm_case1_wall_s``: wall time of ``mmac.thesis.run("I", "multiple")`` at its
   default settings, and ``thesis_mm_case1_error_rad``: that run's max |Δq| against
@@ -18,6 +18,10 @@ Prints a table and optionally writes JSON (``--json FILE``) with
 Figures only; nothing is asserted (no timed assertions live in the test suite).
 
     python benchmarks/bench.py [--json FILE] [--ticks 2000] [--skip-run]
+                               [--arm ROBOT ... [--lock JOINT ...] [--models N ...]]
+
+``--arm`` adds your arm (a robot name or a URDF path, default parametrization, N
+models with perturbed estimates) to the table and the JSON.
 """
 
 from __future__ import annotations
@@ -134,12 +138,19 @@ def main(argv=None) -> int:
     ap.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
     ap.add_argument("--ticks", type=int, default=2000, help="timed ticks per configuration (default %(default)s)")
     ap.add_argument("--skip-run", action="store_true", help="skip the thesis simulation figures")
+    ap.add_argument("--arm", action="append", default=[], metavar="ROBOT",
+                    help="also measure this arm (a robot name or a URDF path; repeatable), default parametrization")
+    ap.add_argument("--lock", action="append", default=[], metavar="JOINT", help="joints to lock on every --arm")
+    ap.add_argument("--models", type=int, nargs="+", default=[1, 3, 8], metavar="N", help="N for every --arm (default 1 3 8)")
     args = ap.parse_args(argv)
+    arms = dict(ARMS)
+    for name in args.arm:
+        arms[name] = (tuple(args.lock), tuple(args.models))
     out: dict = {"tick_us": {}, "irreducible_us": {}, "machine": machine()}
     print(f"machine: {out['machine']['cpu']}, {out['machine']['cores']} cores, Python {out['machine']['python']}, "
           f"pin {out['machine']['pin']}, numpy {out['machine']['numpy']}")
     print(f"{'arm':14s} {'N':>3s} {'tick us':>9s} {'pinocchio us':>13s} {'ratio':>6s}")
-    for name, (locks, Ns) in ARMS.items():
+    for name, (locks, Ns) in arms.items():
         out["tick_us"][name], out["irreducible_us"][name] = {}, {}
         for N in Ns:
             tick, irr = tick_figures(name, locks, N, args.ticks)

@@ -465,9 +465,11 @@ class AdaptiveController(_Base):
         self._J = slice(K - 1, None, K)  # J of every model in the flat state
         self._x0 = np.hstack([shat0, theta0, thetaD0, thetaC0, np.zeros((self.N, 1))]).ravel()
         self._K0_diag = _diagonal(self.K0)
-        # each model's Y_C(q, q̇, ŝ_(i)) from Pinocchio (2 N calls) when that is cheaper than
-        # the Coriolis basis (2 nv calls, of which W_in needs 2 anyway): N + 1 < nv
-        self._coriolis_basis = self.N + 1 >= n
+        # each model's Y_C(q, q̇, ŝ_(i)) from Pinocchio (2 N calls) instead of the Coriolis
+        # basis (2 nv calls, of which W_in needs 2 anyway) when that saves at least 6 calls,
+        # N + 3 < nv: below that the per-model bookkeeping (about 2 µs a model) eats the
+        # saving (measured on the Panda and the UR5, README "Performance")
+        self._coriolis_basis = self.N + 3 >= n
         self._theta_C = slice(n + m + mD, self._K - 1)  # θ_C's columns of x.reshape(N, K)
         # w = [1 | −Λ1(i) ŝ_(i) | ŝ_(i)] = ŝ_(i)ᵀ [0 | −Λ1(i)ᵀ | I] + [1 | 0 | 0] (evaluate)
         self._w_map = np.concatenate((np.zeros((self.N, n, 1)), -self.Lambda1.transpose(0, 2, 1),

@@ -97,7 +97,7 @@ class LinkRegressor:
         """:meth:`evaluate` without the Coriolis basis: ``(W_D, W_C(q, q̇, v), W_g)``, into
         ``WDC[:nv]``, a (nv, p) buffer and ``W_g``. nv + 3 Pinocchio calls: for a step
         whose models' Coriolis regressors come from :meth:`coriolis` instead (fewer
-        calls when 2 N < 2 nv − 2)."""
+        calls when 2 N < 2 nv − 2; the controller uses it from 6 calls saved on)."""
         n = self.nv
         qp = q if self._identity_config else self.robot.configuration(q)
         W, eye, zero, Wv = self._WDC, self._eye_rows, self._zero, self._Wv

@@ -1,5 +1,5 @@
 """The controller's hot path: a step either evaluates the Coriolis basis (3 nv + 1
-Pinocchio calls) or, when cheaper (N + 1 < nv), each model's Coriolis regressor
+Pinocchio calls) or, when cheaper (N + 3 < nv), each model's Coriolis regressor
 (nv + 3 + 2 N calls). Both give the same controller, to round-off."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import pytest
 import mmac
 import mmac.thesis
 
-CASES = [("ur5", False, 1), ("ur5", True, 3), ("panda", False, 2), ("panda", True, 1), ("ur5", False, 4)]
+CASES = [("ur5", False, 1), ("ur5", True, 2), ("panda", False, 2), ("panda", True, 1), ("panda", False, 3)]
 
 
 def _controller(robot, known: bool, N: int, rng):
@@ -36,7 +36,7 @@ def case(request, panda, ur5):
 def test_per_model_coriolis_equals_the_basis(case, rng):
     robot, known, N = case
     c = _controller(robot, known, N, rng)
-    assert not c._coriolis_basis  # N + 1 < nv: per-model Coriolis regressors
+    assert not c._coriolis_basis  # N + 3 < nv: per-model Coriolis regressors
     n = robot.nv
     x = c.initial_state()
     for _ in range(3):
@@ -77,8 +77,8 @@ def test_per_model_coriolis_makes_fewer_pinocchio_calls(case, rng, monkeypatch):
 
 
 def test_the_basis_is_used_when_cheaper(panda, thesis_robot, rng):
-    assert _controller(panda, False, 6, rng)._coriolis_basis  # N + 1 = nv
-    assert not _controller(panda, False, 5, rng)._coriolis_basis
+    assert _controller(panda, False, 4, rng)._coriolis_basis  # N + 3 = nv
+    assert not _controller(panda, False, 3, rng)._coriolis_basis
     par = mmac.thesis.parametrization(thesis_robot)
     c = mmac.thesis.controller("I", "single", robot=thesis_robot)
     assert c._coriolis_basis and par.nv == 2  # the 2-link arm always uses the basis
