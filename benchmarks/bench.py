@@ -13,6 +13,8 @@ Prints a table and optionally writes JSON (``--json FILE``) with
 - ``thesis_mm_case1_wall_s``: wall time of ``mmac.thesis.run("I", "multiple")`` at its
   default settings, and ``thesis_mm_case1_error_rad``: that run's max |Δq| against
   the same run at a quarter of its step (sampled at the coarse run's ticks);
+- ``thesis_mm_case1_floor_s``: the same run's Pinocchio calls and RK4 stage arithmetic
+  alone, without the controller's algebra (what a compiled kernel could not remove);
 - ``machine``: CPU, cores, Python, pin and numpy versions.
 
 Figures only; nothing is asserted (no timed assertions live in the test suite).
@@ -133,6 +135,32 @@ def tick_figures(name: str, locks, N: int, ticks: int) -> tuple[float, float]:
     return tick, _median_us(samples[200:])
 
 
+def simulation_floor_s(steps: int, dt: float) -> float:
+    """Wall time of only the Pinocchio calls and the RK4 stage arithmetic of the thesis
+    Case I multiple-model run (``steps`` RK4 steps, 4 evaluations each: the regressor
+    calls and one ABA per evaluation, no controller algebra): what Python and Pinocchio
+    cost before any of the controller's equations."""
+    robot = mmac.load_robot("thesis_2link")
+    ctrl = th.controller("I", "multiple", robot=robot)
+    reg, n = ctrl.par._reg, robot.nv
+    y = np.concatenate((th.Q0, th.DQ0, ctrl.initial_state()))
+    tail, zero = np.zeros(y.size - 2 * n), np.zeros(n)
+
+    def F(y):
+        q, dq = y[:n], y[n : 2 * n]
+        reg.evaluate(q, dq)
+        return np.concatenate((dq, pin.aba(robot.model, robot.data, q, dq, zero), tail))
+
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        k1 = F(y)
+        k2 = F(y + 0.5 * dt * k1)
+        k3 = F(y + 0.5 * dt * k2)
+        k4 = F(y + dt * k3)
+        _ = y + (dt / 6) * (k1 + 2 * (k2 + k3) + k4)  # y itself is kept: the same state every step
+    return time.perf_counter() - t0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
@@ -168,8 +196,11 @@ def main(argv=None) -> int:
         out["thesis_mm_case1_wall_s"] = round(wall, 3)
         out["thesis_mm_case1_error_rad"] = err
         out["thesis_mm_case1_dt_s"] = dt
+        floor = simulation_floor_s(len(res.t) - 1, dt)
+        out["thesis_mm_case1_floor_s"] = round(floor, 3)
         print(f"thesis Case I, multiple models, 20 s simulated at dt = {dt * 1e3:g} ms: {wall:.2f} s wall; "
               f"max |Δq| against dt/4: {err:.2e} rad")
+        print(f"  the same run's Pinocchio calls and RK4 stage arithmetic alone (no controller algebra): {floor:.2f} s")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(out, f, indent=2)
