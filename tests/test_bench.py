@@ -1,0 +1,28 @@
+"""The benchmark script runs and writes the JSON layout the performance issue asks for
+(a smoke test with a few ticks: nothing here is timed or compared with a target)."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
+
+import bench
+
+
+def test_bench_writes_the_issue_layout(tmp_path, capsys):
+    out = tmp_path / "bench.json"
+    assert bench.main(["--skip-run", "--ticks", "20", "--json", str(out), "--arm", "ur5", "--models", "1", "4"]) == 0
+    data = json.loads(out.read_text())
+    layout = {"thesis_2link": {"1", "3"}, "panda": {"1", "3", "8"}, "ur5": {"1", "4"}}
+    for key in ("tick_us", "irreducible_us"):
+        assert {arm: set(v) for arm, v in data[key].items()} == layout
+        assert all(x > 0 for v in data[key].values() for x in v.values())
+    assert set(data["machine"]) >= {"cpu", "cores", "python", "pin", "numpy"}
+    assert "ratio" in capsys.readouterr().out
+
+
+def test_simulation_floor_runs():
+    assert bench.simulation_floor_s(5, 1e-3) > 0
