@@ -426,6 +426,9 @@ def load_robot(source, *, locked_joints=()) -> Robot:
             f"locked_joints: expected a sequence of joint names, e.g. ('joint7',), got {locked_joints!r}"
         )
     locked = tuple(locked_joints)
+    twice = sorted({j for j in locked if locked.count(j) > 1})
+    if twice:
+        raise ConfigurationError(f"locked_joints: joint '{twice[0]}' is listed more than once in {list(locked)}")
     validate_urdf(path, locked_joints=locked)
     try:
         full = pin.buildModelFromUrdf(str(path))

@@ -273,6 +273,12 @@ def test_lock_unknown_joint(tmp_path):
     assert "lock" in str(err)
 
 
+def test_lock_the_same_joint_twice():
+    """Found by the slow fuzz: Pinocchio's reduction raised a bare ValueError."""
+    with pytest.raises(mmac.ConfigurationError, match="joint 'panda_finger_joint1' is listed more than once"):
+        mmac.load_robot("panda", locked_joints=("panda_finger_joint1", "panda_finger_joint2", "panda_finger_joint1"))
+
+
 def test_lock_unknown_joint_named_robot():
     with pytest.raises(mmac.URDFError) as info:
         mmac.load_robot("panda", locked_joints=("panda_finger_joint1", "panda_finger_joint2", "panda_joint8"))
