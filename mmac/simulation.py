@@ -276,21 +276,14 @@ def simulate(
         raise ConfigurationError(f"plant has nv={robot.nv} but the controller was built for nv={controller.nv}")
     if method not in METHODS:
         raise ConfigurationError(unknown_name("method", method, METHODS))
-    t_final = check_scalar(t_final, "t_final", positive=True)
-    dt = check_scalar(dt, "dt", positive=True)
+    t_final, dt, steps = check_horizon(t_final, dt)
     if abs(dt - controller.dt) > 1e-12 * dt:
         raise ConfigurationError(f"dt={dt:g} differs from the controller's control period dt={controller.dt:g}")
     substeps = check_scalar(substeps, "substeps", positive=True, integer=True)
-    if not (t_final / dt < 2**62 and round(t_final / dt) >= 1):
-        raise ConfigurationError(
-            f"t_final: expected between one and 2^62 control periods dt={dt:g}, got t_final={t_final:g} "
-            f"(t_final / dt = {t_final / dt:.3g})"
-        )
     q = check_vector(q0, robot.nv, "q0")
     dq = check_vector(dq0, robot.nv, "dq0")
     if save_path is not None and not isinstance(save_path, (str, os.PathLike)):
         raise ConfigurationError(f"save_path: expected a file path (str or Path), got {type(save_path).__name__} {save_path!r}")
-    steps = round(t_final / dt)
     every = max(1, steps // 100)  # progress reports
     controller.reset(trajectory=trajectory)
     rec = _Recorder(robot, controller)
@@ -360,6 +353,19 @@ def simulate(
     if save_path is not None:
         result.save(save_path)
     return result
+
+
+def check_horizon(t_final, dt) -> tuple[float, float, int]:
+    """(t_final, dt, steps) of a run, checked: both positive and finite, and between one
+    and 2^62 steps of dt (``steps = round(t_final / dt)``)."""
+    t_final = check_scalar(t_final, "t_final", positive=True)
+    dt = check_scalar(dt, "dt", positive=True)
+    if not (t_final / dt < 2**62 and round(t_final / dt) >= 1):
+        raise ConfigurationError(
+            f"t_final: expected between one and 2^62 control periods dt={dt:g}, got t_final={t_final:g} "
+            f"(t_final / dt = {t_final / dt:.3g})"
+        )
+    return t_final, dt, round(t_final / dt)
 
 
 def _count_saturation(info, limit, controller, t, t_prev):

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import ConfigurationError, ParametrizationError, unknown_name
+from .errors import ConfigurationError, ParametrizationError, check_scalar, unknown_name
 from .parametrization import Parametrization, parametrize
 from .robot import Robot, load_robot
 
@@ -343,12 +343,16 @@ def reproduce(*, t_final: float = 20.0, dt: float = 1e-3, method: str = "rk4", s
     """
     from pathlib import Path
 
+    from .simulation import check_horizon
+
+    t_final, dt, steps = check_horizon(t_final, dt)
+    jobs = check_scalar(jobs, "jobs (processes)", positive=True, integer=True)
     keys = runs_of(cases, schemes)
     tasks = []
     for i, (case, scheme) in enumerate(keys):
         path = None if save_dir is None else Path(save_dir) / f"case_{case}_{scheme}"
         tasks.append((i, case, scheme, {"t_final": t_final, "dt": dt, "method": method, "save_path": path}))
-    total = len(tasks) * round(t_final / dt) * dt
+    total = len(tasks) * steps * dt
     if jobs > 1 and len(tasks) > 1:
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor, wait

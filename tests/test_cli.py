@@ -179,6 +179,10 @@ def test_thesis_scheme_filter(tmp_path, capsys):
     (["--case", "i"], ["unknown case 'i' (did you mean 'I'?)"]),
     (["--scheme", "multi"], ["unknown scheme 'multi' (did you mean 'multiple'?)"]),
     (["--case", "I", "--scheme", "single", "multiple", "sngle"], ["did you mean 'single'?"]),
+    # found by the command-line fuzz: these were a ZeroDivisionError and a ValueError
+    (["--case", "I", "--scheme", "single", "--dt", "0"], ["dt: expected a number > 0, got 0.0"]),
+    (["--case", "I", "--scheme", "single", "--dt", "nan"], ["dt: expected a number > 0, got the non-finite value nan"]),
+    (["--case", "I", "--scheme", "single", "--t-final", "1e-9"], ["t_final: expected between one and 2^62 control periods"]),
 ])
 def test_thesis_unknown_names(tmp_path, capsys, argv, needles):
     assert main(["thesis", *argv, "--out", str(tmp_path)]) == 2

@@ -21,6 +21,9 @@ non-finite result, never a hang (each example runs under a time limit). What is 
   ``examples/thesis_2link.toml`` with one to three mutations: a key removed, renamed or
   added, a value replaced by another kind, a list shortened or lengthened; then a
   10-tick run of what is accepted.
+- the command line (``mmac.cli.main``): every subcommand with options drawn valid or
+  not (numbers, names, paths, files of garbage); it must return an exit code or exit
+  through argparse, never raise.
 
 The default run is a CI-sized subset; ``pytest -m slow tests/test_fuzz.py`` runs
 more than 1000 examples in all. Both are derandomized (the same examples every run).
@@ -53,7 +56,7 @@ else:  # pragma: no cover
 
 #: examples per family: (default run, slow run); the slow total is > 1000
 BUDGET = {"urdf": (60, 1000), "config": (40, 600), "arrays": (40, 500), "trajectory": (15, 200), "names": (15, 200),
-          "run_config": (25, 300)}
+          "run_config": (25, 300), "cli": (12, 120)}
 TIME_LIMIT = 30.0  # seconds per example: a hang fails the test instead of blocking CI
 
 
@@ -697,6 +700,110 @@ def test_fuzz_run_configs(data):
 @fuzz("run_config", slow=True)
 def test_fuzz_run_configs_full(data):
     check_run_config(data)
+
+
+# ====================================================================== the command line
+CLI_NUMBERS = st.sampled_from(["0.004", "0.01", "1e-3", "2e-3", "0", "-1", "nan", "inf", "1e308", "x", "", "1/2"])
+
+
+@st.composite
+def cli_argvs(draw):
+    """(argv, files): files are written into the example's folder before the call."""
+    cmd = draw(st.sampled_from(["thesis", "run", "run", "check-bounds", "check-bounds", "replay", "demo", "robots"]))
+    argv, files = [cmd], {}
+
+    def maybe(flag, values, p=0.5):
+        if draw(st.floats(0, 1)) < p:
+            argv.extend([flag, draw(values)])
+
+    path_kind = st.sampled_from(["example", "garbage", "missing", "empty", "dir"])
+
+    def a_file(stem, suffix):
+        kind = draw(path_kind)
+        if kind == "example":
+            return str(EXAMPLES / draw(st.sampled_from(["thesis_2link.toml", "ur5.toml"]))) if suffix == ".toml" else "{saved}"
+        if kind == "garbage":
+            files[stem + suffix] = draw(st.text(max_size=40))
+        elif kind == "empty":
+            files[stem + suffix] = ""
+        elif kind == "dir":
+            return "{dir}"
+        return "{tmp}/" + stem + suffix
+
+    if cmd == "thesis":
+        argv += ["--out", "{tmp}/out", "--no-progress", "--no-replay", "--jobs", draw(st.sampled_from(["1", "1", "0", "-2", "x"]))]
+        argv += ["--case", *draw(st.lists(st.sampled_from(["I", "II", "III", "all", "IV", ""]), min_size=1, max_size=2))]
+        argv += ["--scheme", draw(st.sampled_from(["single", "multiple", "both", "all"]))]
+        argv += ["--t-final", draw(st.sampled_from(["0.004", "0.01", "0", "-1", "nan", "inf", "x"]))]
+        maybe("--dt", st.sampled_from(["1e-3", "2e-3", "0", "-1e-3", "nan", "0.5", "x"]))
+    elif cmd == "run":
+        argv += [a_file("cfg", ".toml"), "--out", "{tmp}/out", "--no-progress", "--no-replay"]
+        argv += ["--t-final", draw(st.sampled_from(["0.004", "0.01", "0", "-1", "nan", "x"]))]
+        maybe("--dt", CLI_NUMBERS)
+    elif cmd == "check-bounds":
+        if draw(st.booleans()):
+            argv.append(a_file("cfg", ".toml"))
+        else:
+            argv += ["--robot", draw(st.sampled_from(["thesis_2link", "ur5", "nope", "{tmp}/x.urdf"]))]
+            if draw(st.booleans()):
+                argv += ["--lo", *draw(st.lists(CLI_NUMBERS, min_size=1, max_size=4))]
+                argv += ["--hi", *draw(st.lists(CLI_NUMBERS, min_size=1, max_size=4))]
+        argv += ["--samples", draw(st.sampled_from(["20", "1", "0", "-5", "x"]))]
+    elif cmd == "replay":
+        argv.append(a_file("res", draw(st.sampled_from([".npz", ".json", ""]))))
+        maybe("--html", st.sampled_from(["{tmp}/page.html", "{dir}", "{tmp}/no/such/dir/page.html"]))
+        maybe("--fps", st.sampled_from(["30", "0", "-1", "1000000", "x"]))
+    elif cmd == "demo":
+        argv += ["--robot", draw(st.sampled_from(["thesis_2link", "ur5", "panda", "nope", ""]))]
+        if draw(st.booleans()):
+            argv += ["--lock", draw(st.sampled_from(["panda_finger_joint1", "shoulder_pan_joint", "nope"]))]
+    return argv, files
+
+
+@pytest.fixture(scope="module")
+def saved_result(tmp_path_factory):
+    path = tmp_path_factory.mktemp("saved") / "run"
+    thesis.run("I", "single", t_final=0.01, save_path=path)
+    return path
+
+
+def check_cli(case, saved, tmp):
+    import io
+    import shutil
+
+    from mmac.cli import main
+
+    argv, files = case
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    (tmp / "adir").mkdir()
+    for name, text in files.items():
+        (tmp / name).write_text(text)
+    argv = [a.replace("{tmp}", str(tmp)).replace("{dir}", str(tmp / "adir")).replace("{saved}", str(saved)) for a in argv]
+    err = io.StringIO()
+    with time_limit(60), warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
+        warnings.simplefilter("ignore")
+        try:
+            code = main(argv)
+        except SystemExit as exc:  # argparse: a usage error
+            code = exc.code
+    event(f"{argv[0]}: exit {code}")
+    assert code in (0, 1, 2), f"exit code {code!r} for {argv}"
+    if code == 2:
+        assert err.getvalue().strip(), f"exit 2 without a message for {argv}"
+
+
+@given(cli_argvs())
+@fuzz("cli", slow=False)
+def test_fuzz_cli(saved_result, tmp_path_factory, case):
+    check_cli(case, saved_result, tmp_path_factory.getbasetemp() / "cli")
+
+
+@pytest.mark.slow
+@given(cli_argvs())
+@fuzz("cli", slow=True)
+def test_fuzz_cli_full(saved_result, tmp_path_factory, case):
+    check_cli(case, saved_result, tmp_path_factory.getbasetemp() / "cli_full")
 
 
 def test_the_full_run_has_at_least_1000_examples():
