@@ -91,7 +91,7 @@ from .errors import (
 )
 from .parametrization import Parametrization, parametrize
 from .robot import Robot, load_robot
-from .simulation import METHODS
+from .simulation import METHODS, check_horizon
 from .trajectories import MinimumJerk, SetPoint, Sinusoid
 
 if sys.version_info >= (3, 11):
@@ -344,6 +344,7 @@ class _Builder:
             raise ConfigurationError(f"name: expected letters, digits, '_' or '-' (it names the output files), got {name!r}")
         t_final = top.number("t_final", positive=True) if t_final is None else float(t_final)
         dt = top.number("dt", 1e-3, positive=True) if dt is None else float(dt)
+        t_final, dt, _ = check_horizon(t_final, dt)  # with the overrides too: at least one step of dt
         method = top.string("method", METHODS, default="rk4")
         substeps = top.number("substeps", 1.0, positive=True)
         if substeps != int(substeps):

@@ -257,6 +257,8 @@ def test_missing_required_keys_are_named(drop, match):
     (lambda d: d["initial"].update(q=["pi/", 1.0]), ConfigurationError, r"initial.q\[0\]: expected a number or an expression"),
     (lambda d: d["switching"].update(T_min=-1.0), ConfigurationError, r"switching.T_min: expected a number ≥ 0"),
     (lambda d: d.update(t_final="soon"), ConfigurationError, r"t_final: expected a number"),
+    # found by the run-config fuzz: accepted, then refused by simulate (without the file's name)
+    (lambda d: d.update(dt=1, t_final=0.5), ConfigurationError, r"^cfg.toml: t_final: expected between one and 2\^62 control periods dt=1"),
     (lambda d: d.update(models=[]), ConfigurationError, r"models: expected one or more \[\[models\]\] tables"),
     (lambda d: d["models"][0].update(gains={"K0": -1.0}), ConfigurationError, r"model 1 K0\b.*positive definite"),
     (lambda d: d["plant"].update(scale={"link3": 1.1}) if "plant" in d else d.update(plant={"scale": {"lnk2": 1.1}}),
