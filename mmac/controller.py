@@ -470,7 +470,6 @@ class AdaptiveController(_Base):
         # N + 3 < nv: below that the per-model bookkeeping (about 2 µs a model) eats the
         # saving (measured on the Panda and the UR5, README "Performance")
         self._coriolis_basis = self.N + 3 >= n
-        self._theta_C = slice(n + m + mD, self._K - 1)  # θ_C's columns of x.reshape(N, K)
         # w = [1 | −Λ1(i) ŝ_(i) | ŝ_(i)] = ŝ_(i)ᵀ [0 | −Λ1(i)ᵀ | I] + [1 | 0 | 0] (evaluate)
         self._w_map = np.concatenate((np.zeros((self.N, n, 1)), -self.Lambda1.transpose(0, 2, 1),
                                       np.broadcast_to(np.eye(n), (self.N, n, n))), axis=2)
@@ -541,7 +540,7 @@ class AdaptiveController(_Base):
         YC = C_hat_s = None
         if st.q is not None:  # no Coriolis basis in R: Y_C(q, q̇, ŝ_(i)) (3.10) of each model, Ĉ_(i) ŝ_(i) (3.16)
             YC, known = self.par.coriolis_models(st.q, st.dq, s_hat)
-            C_hat_s = (YC @ X[:, self._theta_C, None])[:, :, 0]
+            C_hat_s = (YC @ X[:, self._cols[3], None])[:, :, 0]  # θ_C's columns
             if known is not None:
                 C_hat_s += known
         u_models = self.candidate_controls(P, w, s_tilde, C_hat_s)
@@ -584,7 +583,7 @@ class AdaptiveController(_Base):
         v = np.concatenate((self._ones, ds_hat, s_hat), axis=1)
         grad = (s_tilde[:, :, None] * v[:, None, :]).reshape(self.N, -1) @ st.R.T
         if YC is not None:
-            grad[:, self._theta_C.start - self.nv :] = (s_tilde[:, None, :] @ YC)[:, 0, :]
+            grad[:, self._cols[3].start - self.nv :] = (s_tilde[:, None, :] @ YC)[:, 0, :]  # θ_C's part of θ_all
         g = _gain(self._neg_Gamma_all, self._neg_Gamma_all_diag, grad)  # (3.35)
         if self._theta_box is not None:
             g = project(theta_all, g, *self._theta_box)

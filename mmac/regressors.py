@@ -56,11 +56,8 @@ class LinkRegressor:
         self._data0 = self._model0.createData()
         self._zero = np.zeros(self.nv)
         self._eye = np.eye(self.nv)
-        self._pm_eye = np.vstack([self._eye, -self._eye])
         # evaluate()'s reused buffers; q is passed to Pinocchio as it is when nq = nv
         self._WDC = np.empty((2 * self.nv, self.nv, self.p)) if WDC is None else WDC
-        self._pm = np.empty((2 * self.nv, self.nv))
-        self._pm_rows = list(self._pm)  # views, made once
         self._eye_rows = list(self._eye)
         self._Wv = np.empty((self.nv, self.p))
         self._Wg = np.empty((self.nv, self.p)) if Wg is None else Wg
@@ -79,46 +76,43 @@ class LinkRegressor:
         ``W_g`` (nv, p) is the gravity regressor. That is 3 nv + 1 Pinocchio calls.
         The arrays are overwritten by the next call: copy what must outlive it.
         """
-        n = self.nv
-        qp = q if self._identity_config else self.robot.configuration(q)
-        W, eye, zero, pm, rows = self._WDC, self._eye_rows, self._zero, self._pm, self._pm_rows
-        reg, m0, d0 = pin.computeJointTorqueRegressor, self._model0, self._data0
-        np.add(dq, self._pm_eye, out=pm)  # rows q̇ + e_k, then q̇ − e_k (row views made once)
-        for k in range(n):
-            W[k] = reg(m0, d0, qp, zero, eye[k])
-            Wk = W[n + k]
-            Wk[...] = reg(m0, d0, qp, rows[k], zero)
-            Wk -= reg(m0, d0, qp, rows[n + k], zero)
-        self._Wg[...] = reg(self._model, self._data, qp, zero, zero)
-        W[n:] *= 0.25
-        return W, self._Wg
+        qp = self._inertia_and_gravity(q)
+        self._polarize(qp, dq, self._eye, self._WDC[self.nv :])
+        return self._WDC, self._Wg
 
     def evaluate_inertia(self, q, dq, v) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`evaluate` without the Coriolis basis: ``(W_D, W_C(q, q̇, v), W_g)``, into
         ``WDC[:nv]``, a (nv, p) buffer and ``W_g``. nv + 3 Pinocchio calls: for a step
         whose models' Coriolis regressors come from :meth:`coriolis` instead (fewer
         calls when 2 N < 2 nv − 2; the controller uses it from 6 calls saved on)."""
-        n = self.nv
-        qp = q if self._identity_config else self.robot.configuration(q)
-        W, eye, zero, Wv = self._WDC, self._eye_rows, self._zero, self._Wv
-        reg, m0, d0 = pin.computeJointTorqueRegressor, self._model0, self._data0
-        for k in range(n):
-            W[k] = reg(m0, d0, qp, zero, eye[k])
-        Wv[...] = reg(m0, d0, qp, dq + v, zero)
-        Wv -= reg(m0, d0, qp, dq - v, zero)
-        Wv *= 0.25
-        self._Wg[...] = reg(self._model, self._data, qp, zero, zero)
-        return W[:n], Wv, self._Wg
+        qp = self._inertia_and_gravity(q)
+        self._polarize(qp, dq, v[None], self._Wv[None])
+        return self._WDC[: self.nv], self._Wv, self._Wg
 
     def coriolis(self, q, dq, B: np.ndarray, out: np.ndarray) -> np.ndarray:
         """``out[i] = W_C(q, q̇, B[i])`` (polarization, module doc) for the rows of B (N, nv),
         into ``out`` (N, nv, p): 2 N Pinocchio calls."""
+        return self._polarize(q if self._identity_config else self.robot.configuration(q), dq, B, out)
+
+    def _inertia_and_gravity(self, q):
+        """The inertia basis into ``WDC[:nv]`` and W_g into its buffer (nv + 1 calls);
+        returns Pinocchio's q."""
         qp = q if self._identity_config else self.robot.configuration(q)
+        W, eye, zero = self._WDC, self._eye_rows, self._zero
+        reg, m0, d0 = pin.computeJointTorqueRegressor, self._model0, self._data0
+        for k in range(self.nv):
+            W[k] = reg(m0, d0, qp, zero, eye[k])
+        self._Wg[...] = reg(self._model, self._data, qp, zero, zero)
+        return qp
+
+    def _polarize(self, qp, dq, B: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """``out[i] = W_C(q, q̇, B[i]) = ¼ [Y⁰(q, q̇ + B[i], 0) − Y⁰(q, q̇ − B[i], 0)]`` (2 calls a row)."""
         zero, reg, m0, d0 = self._zero, pin.computeJointTorqueRegressor, self._model0, self._data0
+        plus, minus = dq + B, dq - B
         for i in range(B.shape[0]):
             o = out[i]
-            o[...] = reg(m0, d0, qp, dq + B[i], zero)
-            o -= reg(m0, d0, qp, dq - B[i], zero)
+            o[...] = reg(m0, d0, qp, plus[i], zero)
+            o -= reg(m0, d0, qp, minus[i], zero)
         out *= 0.25
         return out
 
