@@ -59,7 +59,8 @@ class BlockMap:
     columns of it carry all of it. For base parameters (``G = S A⁺``, S selecting the
     free columns, ``W S = (W S)[:, idx] A`` with ``A[:, idx] = I``) these are the
     independent columns themselves and H is the identity: ``W G = (W S)[:, idx] A A⁺ =
-    (W S)[:, idx]``. The hot path then gathers columns instead of multiplying by G.
+    (W S)[:, idx]``. Every evaluation (:meth:`regressor`, and the hot path's stacked
+    gather) uses this form; G is kept as the map's definition.
     """
 
     names: tuple[str, ...]
@@ -73,6 +74,12 @@ class BlockMap:
     @property
     def m(self) -> int:
         return len(self.names)
+
+    def regressor(self, W: np.ndarray) -> np.ndarray:
+        """The block's regressor ``W G`` from link-parameter regressors W (..., p), as
+        ``W[..., cols] H``: the one form every evaluation uses (hot path or not)."""
+        Y = W[..., self.cols]
+        return Y if self.H is None else Y @ self.H
 
 
 class StepRegressors:
@@ -294,17 +301,17 @@ class Parametrization:
     def Y(self, q, dq, v, dv) -> np.ndarray:
         """Y(q, q̇, v, v̇) of (3.3), (nv, m): ``Y θ* + y0 = D v̇ + C v + φ``."""
         q, dq, v, dv = self._vectors(q=q, dq=dq, v=v, dv=dv)
-        return np.hstack([self._reg.inertial(q, dq, v, dv) @ self.blocks["inertial"].G, self._reg.gravity(q) @ self.blocks["gravity"].G])
+        return np.hstack([self.blocks["inertial"].regressor(self._reg.inertial(q, dq, v, dv)), self.blocks["gravity"].regressor(self._reg.gravity(q))])
 
     def Y_D(self, q, a) -> np.ndarray:
         """Y_D(q, a) of (3.13), (nv, m_D): ``Y_D θ_D* + D0 a = D(q) a``."""
         q, a = self._vectors(q=q, a=a)
-        return self._reg.D(q, a) @ self.blocks["D"].G
+        return self.blocks["D"].regressor(self._reg.D(q, a))
 
     def Y_C(self, q, dq, b) -> np.ndarray:
         """Y_C(q, q̇, b) of (3.10), (nv, m_C): ``Y_C θ_C* + C0 b = C(q, q̇) b``."""
         q, dq, b = self._vectors(q=q, dq=dq, b=b)
-        return self._reg.C(q, dq, b) @ self.blocks["C"].G
+        return self.blocks["C"].regressor(self._reg.C(q, dq, b))
 
     def known_torque(self, q, dq, v, dv) -> np.ndarray:
         """The known remainder y0 of (3.3) (zero unless parameters are declared known)."""
@@ -317,14 +324,14 @@ class Parametrization:
         (q,) = self._vectors(q=q)
         B = self._reg.inertia_basis(q)
         bd = self.blocks["D"]
-        return ((B @ bd.G) @ theta_D + B @ bd.pi_fixed).T
+        return (bd.regressor(B) @ theta_D + B @ bd.pi_fixed).T
 
     def D_hat_terms(self, q) -> tuple[np.ndarray, np.ndarray]:
         """(D0, [D_1 … D_mD]) with D̂(q, θ_D) = D0 + Σ_j θ_Dj D_j: shapes (nv, nv), (m_D, nv, nv)."""
         (q,) = self._vectors(q=q)
         B = self._reg.inertia_basis(q)
         bd = self.blocks["D"]
-        return (B @ bd.pi_fixed).T, np.transpose(B @ bd.G, (2, 1, 0))
+        return (B @ bd.pi_fixed).T, np.transpose(bd.regressor(B), (2, 1, 0))
 
     # ---------------------------------------------------------- parameter maps
     def thetas_of(self, pi) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
