@@ -288,8 +288,7 @@ class Robot:
 
     def mass_matrix(self, q) -> np.ndarray:
         """D(q) of (2.3): CRBA with the lower triangle filled."""
-        D = pin.crba(self.model, self.data, self.configuration(q))
-        return np.triu(D) + np.triu(D, 1).T
+        return _upper_filled(pin.crba(self.model, self.data, self.configuration(q)))
 
     def mass_matrices(self, Q) -> np.ndarray:
         """D(q) of (2.3) at every row of Q (T, nv): (T, nv, nv), one CRBA per row and the
@@ -303,7 +302,7 @@ class Robot:
         model, data, plain = self.model, self.data, self.model.nq == self.nv
         for k, q in enumerate(Q):
             out[k] = pin.crba(model, data, q if plain else self.configuration(q))
-        return np.triu(out) + np.swapaxes(np.triu(out, 1), 1, 2)
+        return _upper_filled(out)
 
     def coriolis(self, q, dq) -> np.ndarray:
         """C(q, q̇) of (2.3), the Christoffel factorization (2.4)."""
@@ -362,6 +361,11 @@ def _check_body(p: np.ndarray, link: str, path) -> None:
     S = np.array([[0, -c[2], c[1]], [c[2], 0, -c[0]], [-c[1], c[0], 0]])
     I_c = I_o - m * S.T @ S
     _check_inertia_tensor(I_c, link, path)
+
+
+def _upper_filled(A: np.ndarray) -> np.ndarray:
+    """CRBA's upper triangle(s) with the lower filled by symmetry, for (nv, nv) or (T, nv, nv)."""
+    return np.triu(A) + np.swapaxes(np.triu(A, 1), -1, -2)
 
 
 def _check_inertia(inertia: pin.Inertia, link: str, path) -> None:
