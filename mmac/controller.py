@@ -12,8 +12,10 @@ Signals (3.1), with the erratum "u s = q̇ − v" read as s = q̇ − v (SPEC §
 All N models share one :class:`~mmac.parametrization.StepRegressors` per evaluation:
 its stacked regressor R gives Y θ_(i), D̂_(i) and Ĉ_(i) of every model in one product
 θ_all R (θ_all = [θ | θ_D | θ_C] per model), and the three adaptive-law gradients in
-one product with Rᵀ. The rest of the per-model algebra is batched over a leading
-model axis: there is no per-model Python loop in :meth:`AdaptiveController.rhs`. The
+one product with Rᵀ. The per-model equations are module functions compiled with numba
+(:func:`candidate_controls`, :func:`predictor`, :func:`adaptive_laws`, :func:`project`,
+:func:`cost_rate`), each batched over a leading model axis; one compiled call
+evaluates them all (numpy costs about 1 µs an operation on these small arrays). The
 flat controller state is laid out model by model, rows [ŝ | θ | θ_D | θ_C | J] of
 ``x.reshape(N, K)`` (:meth:`AdaptiveController.unpack`).
 
@@ -42,6 +44,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
+from numba import njit
 
 from .errors import (
     ConfigurationError,
@@ -153,6 +156,21 @@ def _bounds(bounds, m: int, name: str):
     return lo, hi
 
 
+def _diagonal(M: np.ndarray):
+    """The diagonals (N, a) of a stack of gain matrices (N, a, a) if every one is
+    diagonal (then a gain is an elementwise product), else None."""
+    d = np.diagonal(M, axis1=1, axis2=2)
+    return d.copy() if np.array_equal(M, d[:, :, None] * np.eye(M.shape[1])) else None
+
+
+# ====================================================================== the equations
+# The per-evaluation algebra of the adaptive models, compiled with numba. This is the
+# one implementation: with NUMBA_DISABLE_JIT=1 the same functions run as plain Python
+# (slowly; for a debugger). Arguments are float64 C-contiguous arrays; an optional
+# input is an empty array. Every function is batched over the leading model axis.
+
+
+@njit(cache=True)
 def project(x: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """Projected adaptive law (3.34)–(3.36), componentwise: returns ẋ = g + f.
 
@@ -162,37 +180,197 @@ def project(x: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.
     (RK stages may step slightly past). Needs a diagonal Γ for (3.37)–(3.38).
     ``g`` is overwritten.
     """
-    np.maximum(g, 0.0, where=x <= lo, out=g)  # at a_i only g_i ≥ 0 passes
-    return np.minimum(g, 0.0, where=x >= hi, out=g)  # at b_i only g_i ≤ 0 passes
+    for k in range(g.shape[0]):
+        if x[k] <= lo[k] and g[k] < 0.0:  # at a_i only g_i ≥ 0 passes
+            g[k] = 0.0
+        if x[k] >= hi[k] and g[k] > 0.0:  # at b_i only g_i ≤ 0 passes
+            g[k] = 0.0
+    return g
 
 
-def _diagonal(M: np.ndarray):
-    """The diagonals (N, a) of a stack of gain matrices (N, a, a) if every one is
-    diagonal (then a gain is an elementwise product), else None."""
-    d = np.diagonal(M, axis1=1, axis2=2)
-    return d.copy() if np.array_equal(M, d[:, :, None] * np.eye(M.shape[1])) else None
-
-
-try:  # numpy's batched solve kernel without np.linalg.solve's Python wrapper (4x faster here)
-    from numpy.linalg._umath_linalg import solve1 as _solve1
-except ImportError:  # pragma: no cover - other numpy versions
-    _solve1 = None
-
-
+@njit(cache=True)
 def _solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Batched solve (N, a, a), (N, a) -> (N, a); a singular A gives non-finite entries
-    (caught by the callers' finiteness checks), not an exception."""
-    if _solve1 is not None:  # (numpy warns if an A is singular)
-        return _solve1(A, b)
-    try:
-        return np.linalg.solve(A, b[:, :, None])[:, :, 0]
-    except np.linalg.LinAlgError:
-        return np.full(b.shape, np.nan)
+    """A⁻¹ b for a small square A: Gaussian elimination with partial pivoting. A singular
+    or non-finite A gives non-finite entries (the callers' checks name them), not an
+    exception."""
+    n = b.shape[0]
+    LU = A.copy()
+    x = b.copy()
+    for k in range(n):
+        p = k
+        for r in range(k + 1, n):
+            if abs(LU[r, k]) > abs(LU[p, k]):
+                p = r
+        if p != k:
+            for c in range(n):
+                LU[k, c], LU[p, c] = LU[p, c], LU[k, c]
+            x[k], x[p] = x[p], x[k]
+        piv = LU[k, k]
+        if piv == 0.0 or not np.isfinite(piv):
+            x[:] = np.nan
+            return x
+        for r in range(k + 1, n):
+            f = LU[r, k] / piv
+            for c in range(k + 1, n):
+                LU[r, c] -= f * LU[k, c]
+            x[r] -= f * x[k]
+    for k in range(n - 1, -1, -1):
+        acc = x[k]
+        for c in range(k + 1, n):
+            acc -= LU[k, c] * x[c]
+        x[k] = acc / LU[k, k]
+    return x
 
 
-def _gain(M: np.ndarray, diag, x: np.ndarray) -> np.ndarray:
-    """Per-model gain times vector, (N, a, b) @ (N, b) -> (N, a): elementwise when diagonal."""
-    return diag * x if diag is not None else (M @ x[:, :, None])[:, :, 0]
+@njit(cache=True)
+def candidate_controls(P, w, s_tilde, K0, C_hat_s):
+    """Control signals (4.13) of all models (erratum: Ĉ is Ĉ_(i)); (3.40) for N = 1:
+    u_(i) = Y θ_(i) − K0(i) s̃_(i) − D̂_(i) Λ1(i) ŝ_(i) + Ĉ_(i) ŝ_(i)
+          = P_(i) [1; −Λ1(i) ŝ_(i); ŝ_(i)] − K0(i) s̃_(i),  P_(i) = [Y θ_(i) | D̂_(i) | Ĉ_(i)]
+    (P (N, nv, 2 nv + 1), w (N, 2 nv + 1)). ``C_hat_s`` (N, nv) is Ĉ_(i) ŝ_(i) when it
+    is not in P (P's Ĉ block zero: each model's own Coriolis regressor), else zero."""
+    N, n, w2 = P.shape
+    u = np.empty((N, n))
+    for i in range(N):
+        for j in range(n):
+            acc = C_hat_s[i, j]
+            for k in range(w2):
+                acc += P[i, j, k] * w[i, k]
+            for k in range(n):
+                acc -= K0[i, j, k] * s_tilde[i, k]
+            u[i, j] = acc
+    return u
+
+
+@njit(cache=True)
+def predictor(u, u_models, D_hat, neg_L1_s_hat):
+    """Adaptive predictors (4.1) (3.7 for N = 1), solved for dŝ_(i)/dt with each model's
+    own D̂_(i)⁻¹: D̂_(i) dŝ_(i) + Ĉ_(i) ŝ_(i) = u − Y θ_(i) + K0(i) s̃_(i). With (4.13)
+    the right side minus Ĉ_(i) ŝ_(i) is u − u_(i) + D̂_(i) Λ1(i) ŝ_(i), so
+    dŝ_(i)/dt = D̂_(i)⁻¹ (u − u_(i)) − Λ1(i) ŝ_(i): for the applied model u = u_(σ)
+    and it is exactly dŝ/dt = −Λ1 ŝ (3.41)–(3.42). ``neg_L1_s_hat`` = −Λ1(i) ŝ_(i)."""
+    N, n = u_models.shape
+    ds = np.empty((N, n))
+    r = np.empty(n)
+    for i in range(N):
+        for j in range(n):
+            r[j] = u[j] - u_models[i, j]
+        d = _solve(D_hat[i], r)
+        for j in range(n):
+            ds[i, j] = d[j] + neg_L1_s_hat[i, j]
+    return ds
+
+
+@njit(cache=True)
+def adaptive_laws(R, s_tilde, ds_hat, s_hat, theta_all, YC, G_diag, G_full, lo, hi):
+    """Adaptive laws (4.9)–(4.11) (3.19–3.21 and 3.34 for N = 1), returned as
+    d[θ_(i) | θ_D(i) | θ_C(i)]/dt (N, M):
+    θ̇_(i) = −Γ_(i) Yᵀ s̃_(i),  θ̇_D(i) = −Γ_D(i) Y_D(q, dŝ_(i))ᵀ s̃_(i) + f_D(i),
+    θ̇_C(i) = −Γ_C(i) Y_C(q, q̇, ŝ_(i))ᵀ s̃_(i), with the projection (3.34)–(3.36) on
+    every boxed estimate (``lo``, ``hi`` over θ_all, ±inf where free; empty: no box).
+
+    The three gradients are one product with the stacked regressor (StepRegressors):
+    (s̃ ⊗ [1, dŝ, ŝ]) Rᵀ = [Yᵀ s̃ | Y_D(q, dŝ)ᵀ s̃ | Y_C(q, q̇, ŝ)ᵀ s̃], or the last part
+    from each model's ``YC`` (N, nv, m_C) = Y_C(q, q̇, ŝ_(i)) when R has no Coriolis
+    basis (empty ``YC``: it has). Γ_all = blockdiag(Γ, Γ_D, Γ_C) per model, as its
+    diagonals ``G_diag`` (N, M) or, if that is empty, in full ``G_full`` (N, M, M)."""
+    N, n = s_tilde.shape
+    M = R.shape[0]
+    V = np.empty((N, n, 2 * n + 1))  # s̃ ⊗ [1, dŝ, ŝ]
+    for i in range(N):
+        for j in range(n):
+            sj = s_tilde[i, j]
+            V[i, j, 0] = sj
+            for k in range(n):
+                V[i, j, 1 + k] = sj * ds_hat[i, k]
+                V[i, j, 1 + n + k] = sj * s_hat[i, k]
+    grad = V.reshape((N, n * (2 * n + 1))) @ R.T
+    mC = YC.shape[2]
+    if YC.shape[0] > 0:  # θ_C's part of θ_all: Y_C(q, q̇, ŝ_(i))ᵀ s̃_(i)
+        for i in range(N):
+            for c in range(mC):
+                acc = 0.0
+                for j in range(n):
+                    acc += s_tilde[i, j] * YC[i, j, c]
+                grad[i, M - mC + c] = acc
+    g = np.empty((N, M))
+    for i in range(N):
+        if G_diag.shape[0] > 0:  # (3.35): −Γ_all times the gradient
+            for c in range(M):
+                g[i, c] = -G_diag[i, c] * grad[i, c]
+        else:
+            for c in range(M):
+                acc = 0.0
+                for d in range(M):
+                    acc -= G_full[i, c, d] * grad[i, d]
+                g[i, c] = acc
+        if lo.shape[0] > 0:
+            project(theta_all[i], g[i], lo, hi)
+    return g
+
+
+@njit(cache=True)
+def cost_rate(J, s_tilde, lam):
+    """Cost (4.16) as an ODE: J̇_(i) = −λ J_(i) + s̃_(i)ᵀ s̃_(i), J_(i)(0) = 0."""
+    return (s_tilde * s_tilde).sum(axis=1) - lam * J
+
+
+@njit(cache=True)
+def _evaluate(x, s, R, Kk, YC, C_known, sigma, u_applied, limit, K0, L1, G_diag, G_full, lo, hi, lam):
+    """Every model's equations at one evaluation (AdaptiveController.evaluate):
+    (u, ẋ, s̃, D̂, saturated) with saturated −1 if no torque limit was applied."""
+    N, n, M = K0.shape[0], s.shape[0], R.shape[0]
+    K = n + M + 1
+    X = x.reshape((N, K))
+    s_hat = np.ascontiguousarray(X[:, :n])
+    theta_all = np.ascontiguousarray(X[:, n : K - 1])
+    s_tilde = s - s_hat
+    # P[i, j] = [(Y θ_(i))_j | D̂_(i)[j, :] (3.14) | Ĉ_(i)[j, :] (3.16)]  (StepRegressors)
+    P = (theta_all @ R).reshape((N, n, 2 * n + 1))
+    D_hat = np.empty((N, n, n))
+    w = np.empty((N, 2 * n + 1))  # [1 | −Λ1(i) ŝ_(i) | ŝ_(i)]
+    neg_L1_s_hat = np.empty((N, n))
+    C_hat_s = np.zeros((N, n))
+    mC = YC.shape[2]
+    for i in range(N):
+        P[i] += Kk
+        D_hat[i] = P[i, :, 1 : n + 1]
+        w[i, 0] = 1.0
+        for j in range(n):
+            acc = 0.0
+            for k in range(n):
+                acc -= L1[i, j, k] * s_hat[i, k]
+            neg_L1_s_hat[i, j] = acc
+            w[i, 1 + j] = acc
+            w[i, 1 + n + j] = s_hat[i, j]
+        if YC.shape[0] > 0:  # Y_C(q, q̇, ŝ_(i)) (3.10) of each model: Ĉ_(i) ŝ_(i) (3.16)
+            for j in range(n):
+                acc = C_known[i, j] if C_known.shape[0] > 0 else 0.0
+                for c in range(mC):
+                    acc += YC[i, j, c] * theta_all[i, M - mC + c]
+                C_hat_s[i, j] = acc
+    u_models = candidate_controls(P, w, s_tilde, K0, C_hat_s)
+    saturated = -1
+    if u_applied.shape[0] > 0:  # the predictors (4.1) are driven by the torque applied
+        u = u_applied.copy()
+    else:
+        u = u_models[sigma].copy()
+        if limit.shape[0] > 0:
+            saturated = 0
+            for j in range(n):
+                if u[j] > limit[j]:
+                    u[j], saturated = limit[j], 1
+                elif u[j] < -limit[j]:
+                    u[j], saturated = -limit[j], 1
+    ds_hat = predictor(u, u_models, D_hat, neg_L1_s_hat)
+    dtheta_all = adaptive_laws(R, s_tilde, ds_hat, s_hat, theta_all, YC, G_diag, G_full, lo, hi)
+    dJ = cost_rate(X[:, K - 1], s_tilde, lam)
+    dx = np.empty(N * K)
+    DX = dx.reshape((N, K))
+    DX[:, :n] = ds_hat
+    DX[:, n : K - 1] = dtheta_all
+    DX[:, K - 1] = dJ
+    return u, dx, s_tilde, D_hat, saturated
 
 
 class _Base:
@@ -464,25 +642,21 @@ class AdaptiveController(_Base):
         self._cols = tuple(slice(int(a), int(b)) for a, b in itertools.pairwise(edges))
         self._J = slice(K - 1, None, K)  # J of every model in the flat state
         self._x0 = np.hstack([shat0, theta0, thetaD0, thetaC0, np.zeros((self.N, 1))]).ravel()
-        self._K0_diag = _diagonal(self.K0)
         # each model's Y_C(q, q̇, ŝ_(i)) from Pinocchio (2 N calls) instead of the Coriolis
         # basis (2 nv calls, of which W_in needs 2 anyway) when that saves at least 6 calls,
         # N + 3 < nv: below that the per-model bookkeeping (about 2 µs a model) eats the
         # saving (measured on the Panda and the UR5, README "Performance")
         self._coriolis_basis = self.N + 3 >= n
-        # w = [1 | −Λ1(i) ŝ_(i) | ŝ_(i)] = ŝ_(i)ᵀ [0 | −Λ1(i)ᵀ | I] + [1 | 0 | 0] (evaluate)
-        self._w_map = np.concatenate((np.zeros((self.N, n, 1)), -self.Lambda1.transpose(0, 2, 1),
-                                      np.broadcast_to(np.eye(n), (self.N, n, n))), axis=2)
-        self._w_one = np.zeros(2 * n + 1)
-        self._w_one[0] = 1.0
-        self._ones = np.ones((self.N, 1))
-        # −Γ_all = −blockdiag(Γ, Γ_D, Γ_C) per model, so the laws (4.9)–(4.11) need no extra negation
-        self._neg_Gamma_all = -np.stack([scipy.linalg.block_diag(self.Gamma[i], self.Gamma_D[i], self.Gamma_C[i])
-                                         for i in range(self.N)]).reshape(self.N, m + mD + mC, m + mD + mC)
-        self._neg_Gamma_all_diag = _diagonal(self._neg_Gamma_all)
-        # the boxes of θ_all (±inf where a block is free), None without any box
+        # Γ_all = blockdiag(Γ, Γ_D, Γ_C) per model, by its diagonals when every one is
+        # diagonal (adaptive_laws): the other is an empty placeholder
+        G_all = np.stack([scipy.linalg.block_diag(self.Gamma[i], self.Gamma_D[i], self.Gamma_C[i])
+                          for i in range(self.N)]).reshape(self.N, m + mD + mC, m + mD + mC)
+        d = _diagonal(G_all)
+        self._G_diag, self._G_full = (d, np.zeros((0, 0, 0))) if d is not None else (np.zeros((0, 0)), G_all)
+        self._empty1, self._empty2, self._empty3 = np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0, 0))
+        # the boxes of θ_all (±inf where a block is free), empty without any box
         boxes = (self.theta_bounds, self.theta_D_bounds, self.theta_C_bounds)
-        self._theta_box = None
+        self._theta_box = (np.zeros(0), np.zeros(0))  # no box: empty
         if any(b is not None for b in boxes):
             self._theta_box = tuple(
                 np.concatenate([np.full(size, side * np.inf) if b is None else b[k] for b, size in zip(boxes, (m, mD, mC))])
@@ -490,7 +664,7 @@ class AdaptiveController(_Base):
             )
         # the box of the flat state: projection boxes (3.34), J ≥ 0, everything else free
         row_lo, row_hi = np.full(K, -np.inf), np.full(K, np.inf)
-        if self._theta_box is not None:
+        if self._theta_box[0].size:
             row_lo[n : K - 1], row_hi[n : K - 1] = self._theta_box
         row_lo[K - 1] = 0.0
         self.state_lower, self.state_upper = np.tile(row_lo, self.N), np.tile(row_hi, self.N)
@@ -523,75 +697,28 @@ class AdaptiveController(_Base):
         ``reg`` is :meth:`regressors` at the measurement. Returns (u, ẋ, s̃): the applied
         torque u = u_(σ) (4.17) (or ``u_applied`` if given: the predictors (4.1) are
         driven by the torque actually applied), the time derivative of the flat state,
-        and s̃ (N, nv). Every per-model quantity is batched over the leading model axis;
-        Y θ_(i), D̂_(i) and Ĉ_(i) of all models are one product with the stacked regressor.
+        and s̃ (N, nv). The equations are the compiled functions :func:`candidate_controls`
+        (4.13), :func:`predictor` (4.1), :func:`adaptive_laws` (4.9)–(4.11) with
+        :func:`project` (3.34)–(3.36) and :func:`cost_rate` (4.16), batched over the
+        models; Y θ_(i), D̂_(i) and Ĉ_(i) of all models are one product with the stacked
+        regressor.
         """
         s, st = reg
-        N, n = self.N, self.nv
-        X = x.reshape(N, self._K)
-        s_hat, theta_all, J = X[:, :n], X[:, n:-1], X[:, -1]
-        s_tilde = s - s_hat
-        # P[i, j] = [(Y θ_(i))_j | D̂_(i)[j, :] (3.14) | Ĉ_(i)[j, :] (3.16)]  (StepRegressors)
-        P = (theta_all @ st.R).reshape(N, n, 2 * n + 1)
-        if self.par.has_known:
-            P += st.K
-        D_hat = P[:, :, 1 : n + 1]
-        w = (s_hat[:, None, :] @ self._w_map)[:, 0, :] + self._w_one  # [1 | −Λ1(i) ŝ_(i) | ŝ_(i)]
-        YC = C_hat_s = None
-        if st.q is not None:  # no Coriolis basis in R: Y_C(q, q̇, ŝ_(i)) (3.10) of each model, Ĉ_(i) ŝ_(i) (3.16)
-            YC, known = self.par.coriolis_models(st.q, st.dq, s_hat)
-            C_hat_s = (YC @ X[:, self._cols[3], None])[:, :, 0]  # θ_C's columns
-            if known is not None:
-                C_hat_s += known
-        u_models = self.candidate_controls(P, w, s_tilde, C_hat_s)
-        u = u_models[sigma] if u_applied is None else u_applied
-        if self.torque_limit is not None and u_applied is None:
-            u = self.saturate(u)
-        self._D_hat = D_hat
-        ds_hat = self.predictor(u, u_models, D_hat, w[:, 1 : n + 1])
-        dtheta_all = self.adaptive_laws(st, s_tilde, ds_hat, s_hat, theta_all, YC)
-        dJ = self.cost_rate(J, s_tilde)
-        dx = np.concatenate((ds_hat, dtheta_all, dJ[:, None]), axis=1).ravel()
+        if x.shape != self._x0.shape or x.dtype != np.float64:
+            x = fast_vector(x, self._x0.size, "x (controller state)")
+        YC = known = None
+        if st.q is not None:  # no Coriolis basis in R: Y_C(q, q̇, ŝ_(i)) (3.10) of each model
+            YC, known = self.par.coriolis_models(st.q, st.dq, x.reshape(self.N, self._K)[:, : self.nv])
+        e1, e2 = self._empty1, self._empty2
+        u, dx, s_tilde, self._D_hat, saturated = _evaluate(
+            x, s, st.R, st.K, self._empty3 if YC is None else YC, e2 if known is None else known, sigma,
+            e1 if u_applied is None else fast_vector(u_applied, self.nv, "u_applied"),
+            e1 if self.torque_limit is None else self.torque_limit,
+            self.K0, self.Lambda1, self._G_diag, self._G_full, *self._theta_box, self.lam,
+        )
+        if saturated >= 0:
+            self._saturated = bool(saturated)
         return u, dx, s_tilde
-
-    def candidate_controls(self, P, w, s_tilde, C_hat_s=None):
-        """Control signals (4.13) of all models (erratum: Ĉ is Ĉ_(i)); (3.40) for N = 1:
-        u_(i) = Y θ_(i) − K0(i) s̃_(i) − D̂_(i) Λ1(i) ŝ_(i) + Ĉ_(i) ŝ_(i)
-              = P_(i) [1; −Λ1(i) ŝ_(i); ŝ_(i)] − K0(i) s̃_(i), with P_(i) = [Y θ_(i) | D̂_(i) | Ĉ_(i)]
-        (or with Ĉ_(i) ŝ_(i) given as ``C_hat_s`` and P's Ĉ block zero)."""
-        u = (P @ w[:, :, None])[:, :, 0] - _gain(self.K0, self._K0_diag, s_tilde)
-        return u if C_hat_s is None else u + C_hat_s
-
-    def predictor(self, u, u_models, D_hat, neg_L1_s_hat):
-        """Adaptive predictors (4.1) (3.7 for N = 1), solved for dŝ_(i)/dt with each model's
-        own D̂_(i)⁻¹: D̂_(i) dŝ_(i) + Ĉ_(i) ŝ_(i) = u − Y θ_(i) + K0(i) s̃_(i). With (4.13)
-        the right side minus Ĉ_(i) ŝ_(i) is u − u_(i) + D̂_(i) Λ1(i) ŝ_(i), so
-        dŝ_(i)/dt = D̂_(i)⁻¹ (u − u_(i)) − Λ1(i) ŝ_(i): for the applied model u = u_(σ)
-        and it is exactly dŝ/dt = −Λ1 ŝ (3.41)–(3.42). ``neg_L1_s_hat`` = −Λ1(i) ŝ_(i)."""
-        return _solve(D_hat, u - u_models) + neg_L1_s_hat
-
-    def adaptive_laws(self, st: StepRegressors, s_tilde, ds_hat, s_hat, theta_all, YC=None):
-        """Adaptive laws (4.9)–(4.11) (3.19–3.21 and 3.34 for N = 1), returned as
-        d[θ_(i) | θ_D(i) | θ_C(i)]/dt:
-        θ̇_(i) = −Γ_(i) Yᵀ s̃_(i),  θ̇_D(i) = −Γ_D(i) Y_D(q, dŝ_(i))ᵀ s̃_(i) + f_D(i),
-        θ̇_C(i) = −Γ_C(i) Y_C(q, q̇, ŝ_(i))ᵀ s̃_(i), with the projection (3.34)–(3.36) on
-        every boxed estimate.
-
-        The three gradients are one product with the stacked regressor (StepRegressors):
-        (s̃ ⊗ [1, dŝ, ŝ]) Rᵀ = [Yᵀ s̃ | Y_D(q, dŝ)ᵀ s̃ | Y_C(q, q̇, ŝ)ᵀ s̃] (or the last part
-        from each model's ``YC`` = Y_C(q, q̇, ŝ_(i)) when R has no Coriolis basis)."""
-        v = np.concatenate((self._ones, ds_hat, s_hat), axis=1)
-        grad = (s_tilde[:, :, None] * v[:, None, :]).reshape(self.N, -1) @ st.R.T
-        if YC is not None:
-            grad[:, self._cols[3].start - self.nv :] = (s_tilde[:, None, :] @ YC)[:, 0, :]  # θ_C's part of θ_all
-        g = _gain(self._neg_Gamma_all, self._neg_Gamma_all_diag, grad)  # (3.35)
-        if self._theta_box is not None:
-            g = project(theta_all, g, *self._theta_box)
-        return g
-
-    def cost_rate(self, J, s_tilde):
-        """Cost (4.16) as an ODE: J̇_(i) = −λ J_(i) + s̃_(i)ᵀ s̃_(i), J_(i)(0) = 0."""
-        return (s_tilde * s_tilde).sum(axis=1) - self.lam * J
 
     def decide(self, tick: int, t: float) -> None:
         """Switching (4.17) at a control tick: σ = argmin_k J_(k), at least ``dwell_ticks``
