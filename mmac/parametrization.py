@@ -30,6 +30,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import scipy.linalg
+from numba import njit
 
 from .errors import (
     ConfigurationError,
@@ -198,10 +199,10 @@ class Parametrization:
         Wcat = S[2 * n * n * p : -1].reshape(n, 2 * p)
         self._reg = LinkRegressor(robot, WDC=WDC, Wg=Wcat[:, p:])
         self._fast = SimpleNamespace(
-            p=p, S=S, Wcat=Wcat, dvv=np.empty(2 * n), R_index=_stacked_index(self.blocks, n, zero=S.size - 1),
+            p=p, S=S, Wcat=Wcat, R_index=_stacked_index(self.blocks, n, zero=S.size - 1),
             R_index_noC=_stacked_index(self.blocks, n, zero=S.size - 1, coriolis=False),
             C_model_index=(p * np.arange(n)[:, None] + bc.cols[None, :]).ravel(), H_C=bc.H, WCm={},
-            HT=_stacked_map(self.blocks),
+            HT=_stacked_map(self.blocks), one=np.ones(1),
             pf_Y=np.concatenate([bi.pi_fixed, bg.pi_fixed]), pf_D=bd.pi_fixed, pf_C=bc.pi_fixed, zn=zn, znn=znn, zK=zK,
         )
 
@@ -248,20 +249,13 @@ class Parametrization:
         """
         n = self.nv
         f = self._fast
-        Wcat, p = f.Wcat, f.p
+        Wcat = f.Wcat
         if coriolis_basis:
             W, _ = self._reg.evaluate(q, dq)  # fills f.S
-            dvv = f.dvv
-            dvv[:n] = dv
-            dvv[n:] = v
-            Wcat[:, :p] = (dvv @ W.reshape(2 * n, -1)).reshape(n, p)
-            R = f.S.take(f.R_index)
+            R = _stacked_regressor(f.S, W, W[n:], dv, v, f.R_index, f.HT)
         else:
             W, Wv, _ = self._reg.evaluate_inertia(q, dq, v)
-            np.add((dv @ W.reshape(n, -1)).reshape(n, p), Wv, out=Wcat[:, :p])
-            R = f.S.take(f.R_index_noC)
-        if f.HT is not None:
-            R = f.HT @ R
+            R = _stacked_regressor(f.S, W, Wv[None], dv, f.one, f.R_index_noC, f.HT)
         if self.has_known:
             y0 = Wcat @ f.pf_Y
             D0 = (W[:n] @ f.pf_D).T
@@ -404,12 +398,35 @@ def _stacked_index(blocks: Mapping[str, BlockMap], n: int, zero: int, coriolis: 
     return np.array(rows, dtype=np.intp).reshape(len(rows), n * (2 * n + 1))
 
 
+@njit(cache=True)
+def _stacked_regressor(S, W_D, W_b, dv, b, index, HT):
+    """The stacked regressor R of one step (StepRegressors) from step_fast's buffer S:
+    W_in = Σ_k v̇_k W_D[k] + Σ_k b_k W_b[k] (3.3) into S's W_in block, with ``W_b`` the
+    Coriolis basis and b = v, or W_b = [W_C(q, q̇, v)] and b = [1]; then R = Hᵀ S[index]
+    (``index`` from :func:`_stacked_index`; ``HT`` empty: no Hᵀ)."""
+    n, p = W_D.shape[1], W_D.shape[2]
+    off = 2 * n * n * p  # [W_in | W_g] (nv, 2 p) after the bases
+    for j in range(n):
+        for c in range(p):
+            acc = 0.0
+            for k in range(n):
+                acc += dv[k] * W_D[k, j, c]
+            for k in range(b.shape[0]):
+                acc += b[k] * W_b[k, j, c]
+            S[off + 2 * p * j + c] = acc
+    R = np.empty(index.shape)
+    for r in range(index.shape[0]):
+        for c in range(index.shape[1]):
+            R[r, c] = S[index[r, c]]
+    return R if HT.shape[0] == 0 else HT @ R
+
+
 def _stacked_map(blocks: Mapping[str, BlockMap]):
-    """Hᵀ of the stacked regressor (block diagonal over the four blocks), None if every
-    block is a plain column selection (base parameters)."""
+    """Hᵀ of the stacked regressor (block diagonal over the four blocks), empty (0, 0)
+    if every block is a plain column selection (base parameters)."""
     maps = [blocks[k] for k in BLOCKS]
     if all(b.H is None for b in maps):
-        return None
+        return np.zeros((0, 0))
     return scipy.linalg.block_diag(*[np.eye(b.cols.size) if b.H is None else b.H for b in maps]).T
 
 
