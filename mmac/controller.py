@@ -53,7 +53,8 @@ from .errors import (
     check_vector,
     fast_vector,
 )
-from .parametrization import Parametrization, StepRegressors
+from .parametrization import Parametrization, StepRegressors, _inertial_regressor
+from .regressors import polarized
 from .trajectories import as_trajectory
 
 
@@ -189,6 +190,49 @@ def project(x: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.
 
 
 @njit(cache=True)
+def signals(q, dq, qd, dqd, ddqd, Lambda):
+    """Signals (3.1), with the erratum "u s = q̇ − v" read as s = q̇ − v (SPEC §6):
+    (e, ė, v, v̇, s) = (q − q_d, q̇ − q̇_d, q̇_d − Λ e, q̈_d − Λ ė, q̇ − v)."""
+    e, de = q - qd, dq - dqd
+    n = q.shape[0]
+    v, dv = np.empty(n), np.empty(n)
+    for j in range(n):
+        a, b = dqd[j], ddqd[j]
+        for k in range(n):
+            a -= Lambda[j, k] * e[k]
+            b -= Lambda[j, k] * de[k]
+        v[j], dv[j] = a, b
+    return e, de, v, dv, dq - v
+
+
+@njit(cache=True)
+def _matmul(A, B):
+    """A @ B: BLAS for large products, plain loops for small ones (where a BLAS call's
+    overhead would dominate, e.g. on the 2-link arm)."""
+    if A.shape[0] * A.shape[1] * B.shape[1] > 4096:
+        return np.ascontiguousarray(A) @ B
+    out = np.zeros((A.shape[0], B.shape[1]))
+    for i in range(A.shape[0]):
+        for k in range(A.shape[1]):
+            a = A[i, k]
+            for j in range(B.shape[1]):
+                out[i, j] += a * B[k, j]
+    return out
+
+
+@njit(cache=True)
+def _matvec(A, x):
+    """A @ x in plain loops (small A: no BLAS call overhead)."""
+    out = np.zeros(A.shape[0])
+    for i in range(A.shape[0]):
+        acc = 0.0
+        for k in range(A.shape[1]):
+            acc += A[i, k] * x[k]
+        out[i] = acc
+    return out
+
+
+@njit(cache=True)
 def _solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     """A⁻¹ b for a small square A: Gaussian elimination with partial pivoting. A singular
     or non-finite A gives non-finite entries (the callers' checks name them), not an
@@ -223,21 +267,17 @@ def _solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def candidate_controls(P, w, s_tilde, K0, C_hat_s):
+def candidate_controls(Y_theta, D_hat, neg_L1_s_hat, C_hat_s, s_tilde, K0):
     """Control signals (4.13) of all models (erratum: Ĉ is Ĉ_(i)); (3.40) for N = 1:
-    u_(i) = Y θ_(i) − K0(i) s̃_(i) − D̂_(i) Λ1(i) ŝ_(i) + Ĉ_(i) ŝ_(i)
-          = P_(i) [1; −Λ1(i) ŝ_(i); ŝ_(i)] − K0(i) s̃_(i),  P_(i) = [Y θ_(i) | D̂_(i) | Ĉ_(i)]
-    (P (N, nv, 2 nv + 1), w (N, 2 nv + 1)). ``C_hat_s`` (N, nv) is Ĉ_(i) ŝ_(i) when it
-    is not in P (P's Ĉ block zero: each model's own Coriolis regressor), else zero."""
-    N, n, w2 = P.shape
+    u_(i) = Y θ_(i) − K0(i) s̃_(i) − D̂_(i) Λ1(i) ŝ_(i) + Ĉ_(i) ŝ_(i), from Y θ_(i) (N, nv)
+    (with the known remainder y0), D̂_(i) (N, nv, nv), −Λ1(i) ŝ_(i) and Ĉ_(i) ŝ_(i)."""
+    N, n = s_tilde.shape
     u = np.empty((N, n))
     for i in range(N):
         for j in range(n):
-            acc = C_hat_s[i, j]
-            for k in range(w2):
-                acc += P[i, j, k] * w[i, k]
+            acc = Y_theta[i, j] + C_hat_s[i, j]
             for k in range(n):
-                acc -= K0[i, j, k] * s_tilde[i, k]
+                acc += D_hat[i, j, k] * neg_L1_s_hat[i, k] - K0[i, j, k] * s_tilde[i, k]
             u[i, j] = acc
     return u
 
@@ -262,51 +302,56 @@ def predictor(u, u_models, D_hat, neg_L1_s_hat):
 
 
 @njit(cache=True)
-def adaptive_laws(R, s_tilde, ds_hat, s_hat, theta_all, YC, G_diag, G_full, lo, hi):
+def adaptive_laws(s_tilde, ds_hat, s_hat, theta_all, Wcat, W_D, W_C, W_Cm, cols, HT, G_diag, G_full, lo, hi):
     """Adaptive laws (4.9)–(4.11) (3.19–3.21 and 3.34 for N = 1), returned as
     d[θ_(i) | θ_D(i) | θ_C(i)]/dt (N, M):
     θ̇_(i) = −Γ_(i) Yᵀ s̃_(i),  θ̇_D(i) = −Γ_D(i) Y_D(q, dŝ_(i))ᵀ s̃_(i) + f_D(i),
     θ̇_C(i) = −Γ_C(i) Y_C(q, q̇, ŝ_(i))ᵀ s̃_(i), with the projection (3.34)–(3.36) on
     every boxed estimate (``lo``, ``hi`` over θ_all, ±inf where free; empty: no box).
 
-    The three gradients are one product with the stacked regressor (StepRegressors):
-    (s̃ ⊗ [1, dŝ, ŝ]) Rᵀ = [Yᵀ s̃ | Y_D(q, dŝ)ᵀ s̃ | Y_C(q, q̇, ŝ)ᵀ s̃], or the last part
-    from each model's ``YC`` (N, nv, m_C) = Y_C(q, q̇, ŝ_(i)) when R has no Coriolis
-    basis (empty ``YC``: it has). Γ_all = blockdiag(Γ, Γ_D, Γ_C) per model, as its
-    diagonals ``G_diag`` (N, M) or, if that is empty, in full ``G_full`` (N, M, M)."""
+    The gradients come from the link-parameter regressors (no regressor in θ is
+    formed): with Y = W[:, cols] H (BlockMap), Yᵀ s̃ = Hᵀ (Wᵀ s̃)[cols], and
+    Wᵀ s̃ is [W_catᵀ s̃ | Σ_k dŝ_k W_D[k]ᵀ s̃ | Σ_k ŝ_k W_C[k]ᵀ s̃] (:func:`_link_parameters`
+    gives the layout), the last from each model's W_C(q, q̇, ŝ_(i)) ``W_Cm`` (N, nv, p)
+    when W_C (the basis) is empty. ``HT`` = Hᵀ of all four blocks (empty: H = I).
+    Γ_all = blockdiag(Γ, Γ_D, Γ_C) per model, as its diagonals ``G_diag`` (N, M) or,
+    if that is empty, in full ``G_full`` (N, M, M)."""
     N, n = s_tilde.shape
-    M = R.shape[0]
-    V = np.empty((N, n, 2 * n + 1))  # s̃ ⊗ [1, dŝ, ŝ]
+    p = W_D.shape[2]
+    M = cols.shape[0]
+    V = np.empty((N, 2, n * n))  # [dŝ_k s̃_j | ŝ_k s̃_j] at k n + j
     for i in range(N):
-        for j in range(n):
-            sj = s_tilde[i, j]
-            V[i, j, 0] = sj
-            for k in range(n):
-                V[i, j, 1 + k] = sj * ds_hat[i, k]
-                V[i, j, 1 + n + k] = sj * s_hat[i, k]
-    grad = V.reshape((N, n * (2 * n + 1))) @ R.T
-    mC = YC.shape[2]
-    if YC.shape[0] > 0:  # θ_C's part of θ_all: Y_C(q, q̇, ŝ_(i))ᵀ s̃_(i)
+        for k in range(n):
+            for j in range(n):
+                V[i, 0, k * n + j] = ds_hat[i, k] * s_tilde[i, j]
+                V[i, 1, k * n + j] = s_hat[i, k] * s_tilde[i, j]
+    g = np.empty((N, 4 * p))  # Wᵀ s̃ in the layout of _link_parameters
+    g[:, : 2 * p] = _matmul(s_tilde, Wcat)
+    g[:, 2 * p : 3 * p] = _matmul(V[:, 0], W_D.reshape((n * n, p)))
+    if W_C.shape[0] > 0:
+        g[:, 3 * p :] = _matmul(V[:, 1], W_C.reshape((n * n, p)))
+    else:
         for i in range(N):
-            for c in range(mC):
-                acc = 0.0
-                for j in range(n):
-                    acc += s_tilde[i, j] * YC[i, j, c]
-                grad[i, M - mC + c] = acc
-    g = np.empty((N, M))
+            g[i, 3 * p :] = _matvec(W_Cm[i].T, s_tilde[i])
+    out = np.empty((N, M))
+    grad = np.empty(M)
     for i in range(N):
+        for r in range(M):
+            grad[r] = g[i, cols[r]]
+        if HT.shape[0] > 0:
+            grad = _matvec(HT, grad)
         if G_diag.shape[0] > 0:  # (3.35): −Γ_all times the gradient
             for c in range(M):
-                g[i, c] = -G_diag[i, c] * grad[i, c]
+                out[i, c] = -G_diag[i, c] * grad[c]
         else:
             for c in range(M):
                 acc = 0.0
                 for d in range(M):
-                    acc -= G_full[i, c, d] * grad[i, d]
-                g[i, c] = acc
+                    acc -= G_full[i, c, d] * grad[d]
+                out[i, c] = acc
         if lo.shape[0] > 0:
-            project(theta_all[i], g[i], lo, hi)
-    return g
+            project(theta_all[i], out[i], lo, hi)
+    return out
 
 
 @njit(cache=True)
@@ -316,40 +361,75 @@ def cost_rate(J, s_tilde, lam):
 
 
 @njit(cache=True)
-def _evaluate(x, s, R, Kk, YC, C_known, sigma, u_applied, limit, K0, L1, G_diag, G_full, lo, hi, lam):
-    """Every model's equations at one evaluation (AdaptiveController.evaluate):
-    (u, ẋ, s̃, D̂, saturated) with saturated −1 if no torque limit was applied."""
-    N, n, M = K0.shape[0], s.shape[0], R.shape[0]
+def _link_parameters(theta_all, cols, HT, pf):
+    """Each model's estimates as link-parameter vectors (N, 4 p), [π_in | π_g | π_D | π_C]:
+    π = S_cols H θ_all + π_fixed, so that W π is the block's regressor times its estimate
+    plus its known remainder (Y = W[:, cols] H, BlockMap): [W_in | W_g] [π_in; π_g] =
+    Y θ + y0 (3.3), Σ_c W_D[k, :, c] π_D[c] = D̂ e_k (3.14), and W_C likewise Ĉ e_k (3.16)."""
+    N, M = theta_all.shape
+    out = np.empty((N, pf.shape[0]))
+    for i in range(N):
+        out[i] = pf
+        h = theta_all[i] if HT.shape[0] == 0 else _matvec(HT.T, theta_all[i])
+        for r in range(M):
+            out[i, cols[r]] += h[r]
+    return out
+
+
+@njit(cache=True)
+def _step(q, dq, qd, dqd, ddqd, Lambda, S, W_v, plus, minus, basis, cols, HT, pf,
+          x, W_Cm, sigma, u_applied, limit, K0, L1, G_diag, G_full, lo, hi, lam):
+    """Every model's equations at one evaluation, once the step's Pinocchio calls have
+    filled S (:meth:`LinkRegressor.fill`, into the layout of :class:`Parametrization`):
+    the signals (3.1), the polarization (W_C, into S's Coriolis basis if ``basis``, else
+    W_C(q, q̇, v) into ``W_v``), W_in (3.3), then (4.13), (4.1), (4.9)–(4.11) and (4.16),
+    all in link-parameter space (:func:`_link_parameters`). ``W_Cm`` (N, nv, p): each
+    model's W_C(q, q̇, ŝ_(i)) when there is no basis (else empty).
+    Returns (u, ẋ, s̃, D̂, saturated), saturated −1 if no torque limit was applied."""
+    n = q.shape[0]
+    p = 10 * n
+    W_D = S[: n * n * p].reshape((n, n, p))
+    W_C = S[n * n * p : 2 * n * n * p].reshape((n, n, p))
+    Wcat = S[2 * n * n * p : 2 * n * n * p + 2 * n * p].reshape((n, 2 * p))
+    _, _, v, dv, s = signals(q, dq, qd, dqd, ddqd, Lambda)
+    if basis:
+        polarized(plus, minus, W_C)
+        _inertial_regressor(S, W_D, W_C, dv, v)
+    else:
+        polarized(plus, minus, W_v)
+        _inertial_regressor(S, W_D, W_v, dv, np.ones(1))
+        W_C = W_C[:0]
+    N = K0.shape[0]
+    M = cols.shape[0]
     K = n + M + 1
     X = x.reshape((N, K))
     s_hat = np.ascontiguousarray(X[:, :n])
     theta_all = np.ascontiguousarray(X[:, n : K - 1])
     s_tilde = s - s_hat
-    # P[i, j] = [(Y θ_(i))_j | D̂_(i)[j, :] (3.14) | Ĉ_(i)[j, :] (3.16)]  (StepRegressors)
-    P = (theta_all @ R).reshape((N, n, 2 * n + 1))
+    Pi = _link_parameters(theta_all, cols, HT, pf)
+    Y_theta = _matmul(Pi[:, : 2 * p], Wcat.T)  # Y θ_(i) + y0
+    PD = _matmul(Pi[:, 2 * p : 3 * p], W_D.reshape((n * n, p)).T)  # D̂_(i) e_k at k n + j
     D_hat = np.empty((N, n, n))
-    w = np.empty((N, 2 * n + 1))  # [1 | −Λ1(i) ŝ_(i) | ŝ_(i)]
     neg_L1_s_hat = np.empty((N, n))
     C_hat_s = np.zeros((N, n))
-    mC = YC.shape[2]
+    if basis:
+        PC = _matmul(Pi[:, 3 * p :], W_C.reshape((n * n, p)).T)
     for i in range(N):
-        P[i] += Kk
-        D_hat[i] = P[i, :, 1 : n + 1]
-        w[i, 0] = 1.0
         for j in range(n):
             acc = 0.0
             for k in range(n):
+                D_hat[i, j, k] = PD[i, k * n + j]
                 acc -= L1[i, j, k] * s_hat[i, k]
             neg_L1_s_hat[i, j] = acc
-            w[i, 1 + j] = acc
-            w[i, 1 + n + j] = s_hat[i, j]
-        if YC.shape[0] > 0:  # Y_C(q, q̇, ŝ_(i)) (3.10) of each model: Ĉ_(i) ŝ_(i) (3.16)
+        if basis:  # Ĉ_(i) ŝ_(i) (3.16) from Ĉ_(i)
             for j in range(n):
-                acc = C_known[i, j] if C_known.shape[0] > 0 else 0.0
-                for c in range(mC):
-                    acc += YC[i, j, c] * theta_all[i, M - mC + c]
+                acc = 0.0
+                for k in range(n):
+                    acc += PC[i, k * n + j] * s_hat[i, k]
                 C_hat_s[i, j] = acc
-    u_models = candidate_controls(P, w, s_tilde, K0, C_hat_s)
+        else:  # from each model's W_C(q, q̇, ŝ_(i))
+            C_hat_s[i] = _matvec(W_Cm[i], Pi[i, 3 * p :])
+    u_models = candidate_controls(Y_theta, D_hat, neg_L1_s_hat, C_hat_s, s_tilde, K0)
     saturated = -1
     if u_applied.shape[0] > 0:  # the predictors (4.1) are driven by the torque applied
         u = u_applied.copy()
@@ -363,7 +443,7 @@ def _evaluate(x, s, R, Kk, YC, C_known, sigma, u_applied, limit, K0, L1, G_diag,
                 elif u[j] < -limit[j]:
                     u[j], saturated = -limit[j], 1
     ds_hat = predictor(u, u_models, D_hat, neg_L1_s_hat)
-    dtheta_all = adaptive_laws(R, s_tilde, ds_hat, s_hat, theta_all, YC, G_diag, G_full, lo, hi)
+    dtheta_all = adaptive_laws(s_tilde, ds_hat, s_hat, theta_all, Wcat, W_D, W_C, W_Cm, cols, HT, G_diag, G_full, lo, hi)
     dJ = cost_rate(X[:, K - 1], s_tilde, lam)
     dx = np.empty(N * K)
     DX = dx.reshape((N, K))
@@ -378,9 +458,6 @@ class _Base:
 
     par: Parametrization
     N: int
-    #: whether a step evaluates the Coriolis basis (2 nv Pinocchio calls) or each model's
-    #: Coriolis regressor (2 N calls): the adaptive controller picks the cheaper
-    _coriolis_basis = True
 
     def __init__(self, par: Parametrization, *, Lambda, dt: float, trajectory=None):
         if not isinstance(par, Parametrization):
@@ -399,20 +476,10 @@ class _Base:
         self.trajectory = None if trajectory is None else as_trajectory(trajectory, self.nv)
 
     def signals(self, t: float, q: np.ndarray, dq: np.ndarray):
-        """(e, ė, v, v̇, s) of (3.1) at time t."""
+        """(e, ė, v, v̇, s) of (3.1) at time t (:func:`signals`)."""
         if self.trajectory is None:
             raise ConfigurationError("no trajectory: pass trajectory= or call reset(trajectory=...)")
-        qd, dqd, ddqd = self.trajectory(t)
-        e = q - qd
-        de = dq - dqd
-        L = self._Lambda_diag
-        if L is not None:  # a diagonal Λ (the usual case): elementwise
-            v = dqd - L * e
-            dv = ddqd - L * de
-        else:
-            v = dqd - self.Lambda @ e
-            dv = ddqd - self.Lambda @ de
-        return e, de, v, dv, dq - v
+        return signals(q, dq, *self.trajectory(t), self.Lambda)
 
     # ---- real-time interface ------------------------------------------------------
     def reset(self, *, trajectory=None) -> None:
@@ -465,7 +532,7 @@ class _Base:
         self._tick += 1
         self._t = t
         self.decide(self._tick, t)
-        u, f, s_tilde = self.evaluate(self.regressors(t, q, dq), self._x, self._sigma)
+        u, f, s_tilde = self._rhs_fast(t, q, dq, self._x, self._sigma)
         self._u, self._f, self._s_tilde = u, f, s_tilde
         return u.copy()
 
@@ -489,20 +556,15 @@ class _Base:
         self._saturated = bool(np.any(clipped != u))
         return clipped
 
-    def regressors(self, t: float, q: np.ndarray, dq: np.ndarray):
-        """The measurement-dependent work at (t, q, q̇), shared by every model and every
-        evaluation at that measurement: ``(s, StepRegressors)``."""
-        _, _, v, dv, s = self.signals(t, q, dq)
-        return s, self.par.step_fast(q, dq, v, dv, coriolis_basis=self._coriolis_basis)
-
-    def evaluate(self, reg, x, sigma, u_applied=None):
-        """(u, ẋ, s̃) at the controller state x, given :meth:`regressors` at the measurement."""
-        raise NotImplementedError
-
     def rhs(self, t, q, dq, x, sigma, u_applied=None):
-        """(u, ẋ, s̃) at (t, q, q̇, x): :meth:`regressors` then :meth:`evaluate`."""
+        """(u, ẋ, s̃) at (t, q, q̇, x) and applied model σ: the torque, the time derivative
+        of the controller state x and s̃ (N, nv)."""
         q, dq = fast_vector(q, self.nv, "q"), fast_vector(dq, self.nv, "dq")
-        return self.evaluate(self.regressors(float(t), q, dq), x, sigma, u_applied)
+        return self._rhs_fast(float(t), q, dq, x, sigma, u_applied)
+
+    def _rhs_fast(self, t, q, dq, x, sigma, u_applied=None):
+        """:meth:`rhs` without its checks (q, q̇: float arrays (nv,)): the hot path."""
+        raise NotImplementedError
 
 
 class NominalController(_Base):
@@ -520,13 +582,10 @@ class NominalController(_Base):
         _check_stable(self.Lambda1, "Lambda1")
         self.reset()
 
-    def regressors(self, t, q, dq):
+    def _rhs_fast(self, t, q, dq, x, sigma, u_applied=None):
+        """Nominal controller (3.5): u = C s + Y θ* − D Λ1 s, with the model's own D, C."""
         _, _, v, dv, s = self.signals(t, q, dq)
-        return s, self.par.step(q, dq, v, dv)  # with the model's own D and C
-
-    def evaluate(self, reg, x, sigma, u_applied=None):
-        """Nominal controller (3.5): u = C s + Y θ* − D Λ1 s."""
-        s, st = reg
+        st = self.par.step(q, dq, v, dv)
         u = st.C @ s + st.Y @ self.par.theta + st.y0 - st.D @ (self.Lambda1 @ s)
         if self.torque_limit is not None and u_applied is None:
             u = self.saturate(u)
@@ -654,6 +713,8 @@ class AdaptiveController(_Base):
         d = _diagonal(G_all)
         self._G_diag, self._G_full = (d, np.zeros((0, 0, 0))) if d is not None else (np.zeros((0, 0)), G_all)
         self._empty1, self._empty2, self._empty3 = np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0, 0))
+        self._hot_basis = par.hot_buffers(True)  # what _step reads (Parametrization.hot_buffers)
+        self._hot_inertia = par.hot_buffers(False)
         # the boxes of θ_all (±inf where a block is free), empty without any box
         boxes = (self.theta_bounds, self.theta_D_bounds, self.theta_C_bounds)
         self._theta_box = (np.zeros(0), np.zeros(0))  # no box: empty
@@ -691,27 +752,28 @@ class AdaptiveController(_Base):
         return np.minimum(x, self.state_upper, out=x)
 
     # ---- the equations ------------------------------------------------------------
-    def evaluate(self, reg, x, sigma, u_applied=None):
-        """Candidate controls, predictors, adaptive laws and costs of all N models.
-
-        ``reg`` is :meth:`regressors` at the measurement. Returns (u, ẋ, s̃): the applied
-        torque u = u_(σ) (4.17) (or ``u_applied`` if given: the predictors (4.1) are
-        driven by the torque actually applied), the time derivative of the flat state,
-        and s̃ (N, nv). The equations are the compiled functions :func:`candidate_controls`
-        (4.13), :func:`predictor` (4.1), :func:`adaptive_laws` (4.9)–(4.11) with
-        :func:`project` (3.34)–(3.36) and :func:`cost_rate` (4.16), batched over the
-        models; Y θ_(i), D̂_(i) and Ĉ_(i) of all models are one product with the stacked
-        regressor.
-        """
-        s, st = reg
-        if x.shape != self._x0.shape or x.dtype != np.float64:
+    def _rhs_fast(self, t, q, dq, x, sigma, u_applied=None):
+        """(u, ẋ, s̃) of all N models at (t, q, q̇, x): the step's Pinocchio calls
+        (:meth:`LinkRegressor.fill`, shared by every model), then one compiled call
+        (:func:`_step`) for the equations (4.13), (4.1), (4.9)–(4.11), (4.16). The hot
+        path of :meth:`update`, :meth:`rhs` and the simulation. ``u`` is the applied
+        torque u_(σ) (4.17), or ``u_applied`` if given (the predictors (4.1) are driven
+        by the torque actually applied)."""
+        if x.shape != self._x0.shape or x.dtype != np.float64 or not x.flags.c_contiguous:
             x = fast_vector(x, self._x0.size, "x (controller state)")
-        YC = known = None
-        if st.q is not None:  # no Coriolis basis in R: Y_C(q, q̇, ŝ_(i)) (3.10) of each model
-            YC, known = self.par.coriolis_models(st.q, st.dq, x.reshape(self.N, self._K)[:, : self.nv])
-        e1, e2 = self._empty1, self._empty2
-        u, dx, s_tilde, self._D_hat, saturated = _evaluate(
-            x, s, st.R, st.K, self._empty3 if YC is None else YC, e2 if known is None else known, sigma,
+        if self.trajectory is None:
+            raise ConfigurationError("no trajectory: pass trajectory= or call reset(trajectory=...)")
+        qd, dqd, ddqd = self.trajectory(t)
+        reg = self.par._reg
+        if self._coriolis_basis:
+            reg.fill(q, dq, reg._eye)
+            buffers, W_Cm = self._hot_basis, self._empty3
+        else:  # v first, for W_C(q, q̇, v); then each model's W_C(q, q̇, ŝ_(i)) (3.10)
+            reg.fill(q, dq, signals(q, dq, qd, dqd, ddqd, self.Lambda)[2][None])
+            buffers, W_Cm = self._hot_inertia, self.par.coriolis_link(q, dq, x.reshape(self.N, self._K)[:, : self.nv])
+        e1 = self._empty1
+        u, dx, s_tilde, self._D_hat, saturated = _step(
+            q, dq, qd, dqd, ddqd, self.Lambda, *buffers, x, W_Cm, sigma,
             e1 if u_applied is None else fast_vector(u_applied, self.nv, "u_applied"),
             e1 if self.torque_limit is None else self.torque_limit,
             self.K0, self.Lambda1, self._G_diag, self._G_full, *self._theta_box, self.lam,

@@ -144,13 +144,13 @@ def check_vector(x, n: int, name: str):
     bad = np.flatnonzero(~np.isfinite(a))
     if bad.size:
         raise ShapeError(f"{name}: expected finite numbers, got {a[bad[0]]} at index {bad[0]} (of {a})")
-    return a
+    return np.ascontiguousarray(a)  # (the compiled hot path takes contiguous arrays)
 
 
 def fast_vector(x, n: int, name: str):
     """:func:`check_vector` with a cheap path for a finite float array of shape (n,)
     (about 0.4 µs: for public methods that may also be called once per tick)."""
-    if type(x) is np.ndarray and x.shape == (n,) and x.dtype == np.float64 and math.isfinite(x.dot(x)):
+    if type(x) is np.ndarray and x.shape == (n,) and x.dtype == np.float64 and x.flags.c_contiguous and math.isfinite(x.dot(x)):
         return x
     return check_vector(x, n, name)  # a precise error, or a conversion (or entries whose squares overflow)
 
@@ -171,7 +171,7 @@ def check_matrix(x, shape: tuple[int, int], name: str):
     if not np.all(np.isfinite(a)):
         i, j = np.argwhere(~np.isfinite(a))[0]
         raise ShapeError(f"{name}: expected finite entries, got {a[i, j]} at [{i}, {j}]")
-    return a
+    return np.ascontiguousarray(a)
 
 
 def check_scalar(x, name: str, *, positive: bool = False, nonnegative: bool = False, integer: bool = False):

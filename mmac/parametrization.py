@@ -202,7 +202,9 @@ class Parametrization:
             p=p, S=S, Wcat=Wcat, R_index=_stacked_index(self.blocks, n, zero=S.size - 1),
             R_index_noC=_stacked_index(self.blocks, n, zero=S.size - 1, coriolis=False),
             C_model_index=(p * np.arange(n)[:, None] + bc.cols[None, :]).ravel(), H_C=bc.H, WCm={},
-            HT=_stacked_map(self.blocks), one=np.ones(1),
+            HT=_stacked_map(self.blocks), one=np.ones(1), no_basis=np.zeros((0, n, p)),
+            cols_all=np.concatenate([self.blocks[k].cols + off for k, off in zip(BLOCKS, (0, p, 2 * p, 3 * p))]).astype(np.intp),
+            pf_all=np.concatenate([bi.pi_fixed, bg.pi_fixed, bd.pi_fixed, bc.pi_fixed]).astype(float),
             pf_Y=np.concatenate([bi.pi_fixed, bg.pi_fixed]), pf_D=bd.pi_fixed, pf_C=bc.pi_fixed, zn=zn, znn=znn, zK=zK,
         )
 
@@ -249,7 +251,6 @@ class Parametrization:
         """
         n = self.nv
         f = self._fast
-        Wcat = f.Wcat
         if coriolis_basis:
             W, _ = self._reg.evaluate(q, dq)  # fills f.S
             R = _stacked_regressor(f.S, W, W[n:], dv, v, f.R_index, f.HT)
@@ -257,25 +258,40 @@ class Parametrization:
             W, Wv, _ = self._reg.evaluate_inertia(q, dq, v)
             R = _stacked_regressor(f.S, W, Wv[None], dv, f.one, f.R_index_noC, f.HT)
         if self.has_known:
-            y0 = Wcat @ f.pf_Y
-            D0 = (W[:n] @ f.pf_D).T
-            C0 = (W[n:] @ f.pf_C).T if coriolis_basis else f.znn  # else with each model's Coriolis term
-            K = None
+            K = _known_part(f.S, W[:n], W[n:] if coriolis_basis else f.no_basis, f.pf_Y, f.pf_D, f.pf_C)
+            y0, D0, C0 = K[:, 0], K[:, 1 : n + 1], K[:, n + 1 :]  # C0 with each model's Coriolis term if no basis
         else:
             y0, D0, C0, K = f.zn, f.znn, f.znn, f.zK
         if coriolis_basis:
             return StepRegressors(R, y0, D0, C0, self.m, self.m_D, K=K)
         return StepRegressors(R, y0, D0, C0, self.m, self.m_D, K=K, q=q, dq=dq)
 
+    def hot_buffers(self, coriolis_basis: bool) -> tuple:
+        """What a controller's compiled step (mmac.controller._step) reads after
+        :meth:`LinkRegressor.fill`: (S, W_v, plus, minus, coriolis_basis, cols, Hᵀ, π_fixed).
+        S holds the bases in the layout above; W_v (1, nv, p) takes W_C(q, q̇, v) when
+        there is no Coriolis basis; plus and minus are fill's raw regressors. ``cols``
+        (M,) are the columns of θ_all in the link-parameter layout [π_in | π_g | π_D |
+        π_C] (4 p), Hᵀ their map (empty: none) and π_fixed (4 p) the known parameters."""
+        f, reg = self._fast, self._reg
+        plus, minus = reg.pairs(self.nv if coriolis_basis else 1)
+        return (f.S, reg._Wv[None], plus, minus, coriolis_basis, f.cols_all, f.HT, f.pf_all)
+
+    def coriolis_link(self, q, dq, B: np.ndarray) -> np.ndarray:
+        """W_C(q, q̇, b_(i)) (N, nv, p) of each row b_(i) of B (N, nv): 2 N Pinocchio calls
+        (polarization); into a reused buffer, overwritten by the next call."""
+        f = self._fast
+        buf = f.WCm.get(B.shape[0])
+        if buf is None:
+            buf = f.WCm[B.shape[0]] = np.empty((B.shape[0], self.nv, f.p))
+        return self._reg.coriolis(q, dq, B, buf)
+
     def coriolis_models(self, q, dq, B: np.ndarray):
         """Y_C(q, q̇, b_(i)) (3.10) of each row b_(i) of B (N, nv), and the known remainder
         C0 b_(i): ((N, nv, m_C), (N, nv) or None), from 2 N Pinocchio calls (polarization)."""
         f = self._fast
         N, n = B.shape
-        buf = f.WCm.get(N)
-        if buf is None:
-            buf = f.WCm[N] = np.empty((N, n, f.p))
-        W = self._reg.coriolis(q, dq, B, buf)
+        W = self.coriolis_link(q, dq, B)
         YC = W.reshape(N, -1).take(f.C_model_index, axis=1).reshape(N, n, -1)
         if f.H_C is not None:
             YC = YC @ f.H_C
@@ -399,11 +415,10 @@ def _stacked_index(blocks: Mapping[str, BlockMap], n: int, zero: int, coriolis: 
 
 
 @njit(cache=True)
-def _stacked_regressor(S, W_D, W_b, dv, b, index, HT):
-    """The stacked regressor R of one step (StepRegressors) from step_fast's buffer S:
-    W_in = Σ_k v̇_k W_D[k] + Σ_k b_k W_b[k] (3.3) into S's W_in block, with ``W_b`` the
-    Coriolis basis and b = v, or W_b = [W_C(q, q̇, v)] and b = [1]; then R = Hᵀ S[index]
-    (``index`` from :func:`_stacked_index`; ``HT`` empty: no Hᵀ)."""
+def _inertial_regressor(S, W_D, W_b, dv, b):
+    """W_in = Σ_k v̇_k W_D[k] + Σ_k b_k W_b[k] (3.3) into S's W_in block (the layout of
+    :class:`Parametrization`), with ``W_b`` the Coriolis basis and b = v, or W_b =
+    [W_C(q, q̇, v)] and b = [1]."""
     n, p = W_D.shape[1], W_D.shape[2]
     off = 2 * n * n * p  # [W_in | W_g] (nv, 2 p) after the bases
     for j in range(n):
@@ -414,11 +429,45 @@ def _stacked_regressor(S, W_D, W_b, dv, b, index, HT):
             for k in range(b.shape[0]):
                 acc += b[k] * W_b[k, j, c]
             S[off + 2 * p * j + c] = acc
+
+
+@njit(cache=True)
+def _stacked_regressor(S, W_D, W_b, dv, b, index, HT):
+    """The stacked regressor R of one step (StepRegressors) from step_fast's buffer S:
+    W_in (:func:`_inertial_regressor`), then R = Hᵀ S[index] (``index`` from
+    :func:`_stacked_index`; ``HT`` empty: no Hᵀ)."""
+    _inertial_regressor(S, W_D, W_b, dv, b)
     R = np.empty(index.shape)
     for r in range(index.shape[0]):
         for c in range(index.shape[1]):
             R[r, c] = S[index[r, c]]
     return R if HT.shape[0] == 0 else HT @ R
+
+
+@njit(cache=True)
+def _known_part(S, W_D, W_C, pf_Y, pf_D, pf_C):
+    """K = [y0 | D0 | C0] (nv, 2 nv + 1) of a step (StepRegressors): the known remainders
+    y0 = [W_in | W_g] π_fixed (3.3), D0 = W_D π_fixed (D0[j, k] = (W_D[k] π_fixed)_j) and
+    C0 likewise from the Coriolis basis W_C (zero if W_C is empty: no basis)."""
+    n, p = W_D.shape[1], W_D.shape[2]
+    off = 2 * n * n * p
+    K = np.zeros((n, 2 * n + 1))
+    for j in range(n):
+        acc = 0.0
+        for c in range(2 * p):
+            acc += S[off + 2 * p * j + c] * pf_Y[c]
+        K[j, 0] = acc
+        for k in range(n):
+            acc = 0.0
+            for c in range(p):
+                acc += W_D[k, j, c] * pf_D[c]
+            K[j, 1 + k] = acc
+            if W_C.shape[0] > 0:
+                acc = 0.0
+                for c in range(p):
+                    acc += W_C[k, j, c] * pf_C[c]
+                K[j, 1 + n + k] = acc
+    return K
 
 
 def _stacked_map(blocks: Mapping[str, BlockMap]):

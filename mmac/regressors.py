@@ -22,9 +22,22 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
+from numba import njit
 
 from .errors import fast_vector
 from .robot import Robot
+
+
+@njit(cache=True)
+def polarized(plus: np.ndarray, minus: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """Polarization (module doc): ``out[i] = W_C(q, q̇, b_i) = ¼ [Y⁰(q, q̇ + b_i, 0) −
+    Y⁰(q, q̇ − b_i, 0)]`` from the two raw regressors ``plus[i]``, ``minus[i]`` (k, nv, p).
+    (Compiled: the controllers' hot path calls it inside its own compiled step.)"""
+    for i in range(out.shape[0]):
+        for j in range(out.shape[1]):
+            for c in range(out.shape[2]):
+                out[i, j, c] = 0.25 * (plus[i, j, c] - minus[i, j, c])
+    return out
 
 
 @dataclass(frozen=True)
@@ -62,6 +75,16 @@ class LinkRegressor:
         self._Wv = np.empty((self.nv, self.p))
         self._Wg = np.empty((self.nv, self.p)) if Wg is None else Wg
         self._identity_config = robot.model.nq == robot.nv
+        self._pairs: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}  # raw (plus, minus) regressors
+
+    def pairs(self, k: int, use: str = "step") -> tuple[np.ndarray, np.ndarray]:
+        """The reused buffers (k, nv, p) of the raw regressors Y⁰(q, q̇ ± b_i, 0) of a
+        polarization of k rows (:func:`polarized`): those of :meth:`fill` (``use="step"``)
+        and of :meth:`coriolis` (``"models"``) are apart, as a step needs both."""
+        buf = self._pairs.get((k, use))
+        if buf is None:
+            buf = self._pairs[k, use] = (np.empty((k, self.nv, self.p)), np.empty((k, self.nv, self.p)))
+        return buf
 
     def _Y0(self, qp, w, a) -> np.ndarray:
         # reshape: for nv = 1 Pinocchio returns the 1×p regressor as a 1-D array
@@ -76,8 +99,8 @@ class LinkRegressor:
         ``W_g`` (nv, p) is the gravity regressor. That is 3 nv + 1 Pinocchio calls.
         The arrays are overwritten by the next call: copy what must outlive it.
         """
-        qp = self._inertia_and_gravity(q)
-        self._polarize(qp, dq, self._eye, self._WDC[self.nv :])
+        plus, minus = self.fill(q, dq, self._eye)
+        polarized(plus, minus, self._WDC[self.nv :])
         return self._WDC, self._Wg
 
     def evaluate_inertia(self, q, dq, v) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -85,36 +108,38 @@ class LinkRegressor:
         ``WDC[:nv]``, a (nv, p) buffer and ``W_g``. nv + 3 Pinocchio calls: for a step
         whose models' Coriolis regressors come from :meth:`coriolis` instead (fewer
         calls when 2 N < 2 nv − 2; the controller uses it from 6 calls saved on)."""
-        qp = self._inertia_and_gravity(q)
-        self._polarize(qp, dq, v[None], self._Wv[None])
+        plus, minus = self.fill(q, dq, v[None])
+        polarized(plus, minus, self._Wv[None])
         return self._WDC[: self.nv], self._Wv, self._Wg
 
-    def coriolis(self, q, dq, B: np.ndarray, out: np.ndarray) -> np.ndarray:
-        """``out[i] = W_C(q, q̇, B[i])`` (polarization, module doc) for the rows of B (N, nv),
-        into ``out`` (N, nv, p): 2 N Pinocchio calls."""
-        return self._polarize(q if self._identity_config else self.robot.configuration(q), dq, B, out)
-
-    def _inertia_and_gravity(self, q):
-        """The inertia basis into ``WDC[:nv]`` and W_g into its buffer (nv + 1 calls);
-        returns Pinocchio's q."""
+    def fill(self, q, dq, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The Pinocchio calls of a step, nothing else: the inertia basis into
+        ``WDC[:nv]``, W_g into its buffer, and the raw regressors of the polarization of
+        the rows of B (N, nv) into :meth:`pairs` (N), returned; :func:`polarized` of them
+        is W_C(q, q̇, B[i]). nv + 1 + 2 N calls."""
         qp = q if self._identity_config else self.robot.configuration(q)
         W, eye, zero = self._WDC, self._eye_rows, self._zero
         reg, m0, d0 = pin.computeJointTorqueRegressor, self._model0, self._data0
         for k in range(self.nv):
             W[k] = reg(m0, d0, qp, zero, eye[k])
         self._Wg[...] = reg(self._model, self._data, qp, zero, zero)
-        return qp
+        return self._raw_pairs(qp, dq, B)
 
-    def _polarize(self, qp, dq, B: np.ndarray, out: np.ndarray) -> np.ndarray:
-        """``out[i] = W_C(q, q̇, B[i]) = ¼ [Y⁰(q, q̇ + B[i], 0) − Y⁰(q, q̇ − B[i], 0)]`` (2 calls a row)."""
+    def coriolis(self, q, dq, B: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """``out[i] = W_C(q, q̇, B[i])`` (polarization, module doc) for the rows of B (N, nv),
+        into ``out`` (N, nv, p): 2 N Pinocchio calls."""
+        plus, minus = self._raw_pairs(q if self._identity_config else self.robot.configuration(q), dq, B, "models")
+        return polarized(plus, minus, out)
+
+    def _raw_pairs(self, qp, dq, B: np.ndarray, use: str = "step") -> tuple[np.ndarray, np.ndarray]:
+        """``Y⁰(q, q̇ + B[i], 0)`` and ``Y⁰(q, q̇ − B[i], 0)`` into :meth:`pairs` (2 calls a row)."""
         zero, reg, m0, d0 = self._zero, pin.computeJointTorqueRegressor, self._model0, self._data0
-        plus, minus = dq + B, dq - B
+        plus, minus = self.pairs(B.shape[0], use)
+        bp, bm = dq + B, dq - B
         for i in range(B.shape[0]):
-            o = out[i]
-            o[...] = reg(m0, d0, qp, plus[i], zero)
-            o -= reg(m0, d0, qp, minus[i], zero)
-        out *= 0.25
-        return out
+            plus[i] = reg(m0, d0, qp, bp[i], zero)
+            minus[i] = reg(m0, d0, qp, bm[i], zero)
+        return plus, minus
 
     def _checked(self, q, dq):
         return fast_vector(q, self.nv, "q"), fast_vector(dq, self.nv, "dq")
@@ -152,7 +177,8 @@ class LinkRegressor:
         """``W_C(q, q̇, b) π = C(q, q̇) b``, (nv, p)."""
         qp = self.robot.configuration(q)
         dq, b = np.asarray(dq, float), np.asarray(b, float)
-        return 0.25 * (self._Y0(qp, dq + b, self._zero) - self._Y0(qp, dq - b, self._zero))
+        plus, minus = self._Y0(qp, dq + b, self._zero)[None], self._Y0(qp, dq - b, self._zero)[None]
+        return polarized(plus, minus, np.empty_like(plus))[0]
 
 
 #: The four regressor blocks of a parametrization, with the arguments of their

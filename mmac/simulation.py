@@ -29,6 +29,7 @@ import os
 
 import numpy as np
 import pinocchio as pin
+from numba import njit
 
 from .controller import AdaptiveController, _Base
 from .errors import (
@@ -141,10 +142,18 @@ class _Guard:
         self.c = controller
         self.fail = fail
         self.adaptive = isinstance(controller, AdaptiveController)
+        self._limits = np.array([LIMITS["dq"] ** 2, LIMITS["ddq"] ** 2, LIMITS["state"] ** 2, LIMITS["cond"]])
+        self._none = np.zeros(0)
+        self._no_D_hat = np.zeros((0, controller.nv, controller.nv))
 
     def check(self, t, q, dq, u, x, ddq=None):
         """Raise :class:`Diverged` (through ``fail``) if a signal is non-finite or beyond
-        :data:`LIMITS`, or a model's D̂ is near singular. Cheap when all is well."""
+        :data:`LIMITS`, or a model's D̂ is near singular. Cheap when all is well
+        (:func:`_all_well`); otherwise the checks below name the fault."""
+        D_hat = getattr(self.c, "_D_hat", None) if self.adaptive else None
+        if _all_well(q, dq, u, self._none if ddq is None else ddq, x if self.adaptive else self._none,
+                     self._no_D_hat if D_hat is None else D_hat, self._limits):
+            return
         sq = float(q.dot(q) + u.dot(u))
         v2 = float(dq.dot(dq))
         a2 = 0.0 if ddq is None else float(ddq.dot(ddq))
@@ -192,6 +201,25 @@ class _Guard:
         name = ("s_hat", "theta", "theta_D", "theta_C", "J")[next(i for i, sl in enumerate(c._cols) if sl.start <= col < sl.stop)]
         self.fail(f"controller state {name} of model {model + 1} is {x[k]:.3g} (non-finite or beyond {LIMITS['state']:g})",
                   signal=name, model=model, t=t)
+
+
+@njit(cache=True)
+def _all_well(q, dq, u, ddq, x, D_hat, limits):
+    """Whether every check of :meth:`_Guard.check` passes: q, u finite, |q̇|², |q̈|², |x|²
+    within ``limits`` [dq², ddq², state², cond] and every D̂_(i) positive definite with a
+    condition number within cond (its checks name the fault when not)."""
+    sq = q @ q + u @ u
+    if not (sq < np.inf and dq @ dq <= limits[0] and (ddq.shape[0] == 0 or ddq @ ddq <= limits[1])):
+        return False
+    if x.shape[0] > 0 and not x @ x <= limits[2]:
+        return False
+    for i in range(D_hat.shape[0]):
+        if not np.all(np.isfinite(D_hat[i])):
+            return False
+        lam = np.linalg.eigvalsh(D_hat[i])  # ascending
+        if not (lam[0] > 0 and lam[-1] <= limits[3] * lam[0]):
+            return False
+    return True
 
 
 try:  # numpy's symmetric eigenvalue kernel without the Python wrapper
@@ -391,10 +419,35 @@ def _rk4(F, t, y, sigma, h, k1):
     """One classical RK4 step of the joint state y = [q, q̇, x] over [t, t + h];
     ``k1`` = F(t, y)."""
     hh = 0.5 * h
-    k2 = F(t + hh, y + hh * k1, sigma)[0]
-    k3 = F(t + hh, y + hh * k2, sigma)[0]
-    k4 = F(t + h, y + h * k3, sigma)[0]
-    return y + (h / 6) * (k1 + 2 * (k2 + k3) + k4)
+    k2 = F(t + hh, _axpy(y, hh, k1), sigma)[0]
+    k3 = F(t + hh, _axpy(y, hh, k2), sigma)[0]
+    k4 = F(t + h, _axpy(y, h, k3), sigma)[0]
+    return _rk4_sum(y, h, k1, k2, k3, k4)
+
+
+@njit(cache=True)
+def _axpy(y, a, k):
+    """y + a k (an RK stage; compiled: the arrays are small and there are 80 000 a run)."""
+    return y + a * k
+
+
+@njit(cache=True)
+def _rk4_sum(y, h, k1, k2, k3, k4):
+    """y + h/6 (k1 + 2 k2 + 2 k3 + k4)."""
+    out = np.empty_like(y)
+    c = h / 6
+    for i in range(y.shape[0]):
+        out[i] = y[i] + c * (k1[i] + 2 * (k2[i] + k3[i]) + k4[i])
+    return out
+
+
+@njit(cache=True)
+def _crosses(y, yn, lo, hi):
+    """Whether a component free at y (strictly inside (lo, hi)) is past a bound at yn."""
+    for i in range(y.shape[0]):
+        if lo[i] < y[i] < hi[i] and (yn[i] < lo[i] or yn[i] > hi[i]):
+            return True
+    return False
 
 
 def _step_with_events(F, t, y, sigma, h, k1, lo, hi, clip):
@@ -409,11 +462,11 @@ def _step_with_events(F, t, y, sigma, h, k1, lo, hi, clip):
     """
     for _ in range(MAX_EVENTS):
         yn = _rk4(F, t, y, sigma, h, k1)
+        if not _crosses(y, yn, lo, hi):
+            break
         free = (y > lo) & (y < hi)
         below, above = free & (yn < lo), free & (yn > hi)
         crossing = below | above
-        if not crossing.any():
-            break
         bound = np.where(below, lo, hi)
         frac = np.where(crossing, (bound - y) / np.where(crossing, yn - y, 1.0), 1.0)
         h1 = h * float(frac.min())
@@ -452,13 +505,13 @@ def _run_rk4(robot, controller, rec, guard, q, dq, steps, dt, info, limit, *, pr
         return np.minimum(y, hi, out=y)
 
     model, data, configuration = robot.model, robot.data, robot.configuration
-    aba, regressors, evaluate, clip_x = pin.aba, controller.regressors, controller.evaluate, controller.clip
+    aba, rhs, clip_x = pin.aba, controller._rhs_fast, controller.clip
     plain_q = robot.model.nq == n  # Pinocchio's q is q itself (no continuous joints)
 
     def F(t, y, sigma):
         """ẏ at (t, y) with σ held, and the torque and s̃ there."""
         q, dq = y[:n], y[n : 2 * n]
-        u, dx, s_tilde = evaluate(regressors(t, q, dq), clip_x(y[2 * n :]), sigma)
+        u, dx, s_tilde = rhs(t, q, dq, clip_x(y[2 * n :]), sigma)
         return np.concatenate((dq, aba(model, data, q if plain_q else configuration(q), dq, u), dx)), u, s_tilde
 
     y = np.concatenate((q, dq, x))
