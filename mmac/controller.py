@@ -378,14 +378,17 @@ def _link_parameters(theta_all, cols, HT, pf):
 
 @njit(cache=True)
 def _step(q, dq, qd, dqd, ddqd, Lambda, S, W_v, plus, minus, basis, cols, HT, pf,
-          x, W_Cm, sigma, u_applied, limit, K0, L1, G_diag, G_full, lo, hi, lam):
+          x, W_Cm, sigma, u_applied, limit, K0, L1, G_diag, G_full, lo, hi, lam, lead, x_lo, x_hi, D_hat):
     """Every model's equations at one evaluation, once the step's Pinocchio calls have
     filled S (:meth:`LinkRegressor.fill`, into the layout of :class:`Parametrization`):
     the signals (3.1), the polarization (W_C, into S's Coriolis basis if ``basis``, else
     W_C(q, q̇, v) into ``W_v``), W_in (3.3), then (4.13), (4.1), (4.9)–(4.11) and (4.16),
     all in link-parameter space (:func:`_link_parameters`). ``W_Cm`` (N, nv, p): each
-    model's W_C(q, q̇, ŝ_(i)) when there is no basis (else empty).
-    Returns (u, ẋ, s̃, D̂, saturated), saturated −1 if no torque limit was applied."""
+    model's W_C(q, q̇, ŝ_(i)) when there is no basis (else empty). x is first clipped
+    in place to [x_lo, x_hi] (empty: not), and ẋ is returned after ``lead`` leading
+    entries, the first nv of them q̇ (the simulation's joint state [q, q̇, x]: it fills
+    q̈). D̂_(i) is written into ``D_hat`` (N, nv, nv).
+    Returns (u, [q̇ | · | ẋ] or ẋ, s̃, saturated), saturated −1 if no torque limit was applied."""
     n = q.shape[0]
     p = 10 * n
     W_D = S[: n * n * p].reshape((n, n, p))
@@ -399,6 +402,9 @@ def _step(q, dq, qd, dqd, ddqd, Lambda, S, W_v, plus, minus, basis, cols, HT, pf
         polarized(plus, minus, W_v)
         _inertial_regressor(S, W_D, W_v, dv, np.ones(1))
         W_C = W_C[:0]
+    if x_lo.shape[0] > 0:  # RK stages may overshoot a bound slightly
+        for r in range(x.shape[0]):
+            x[r] = min(max(x[r], x_lo[r]), x_hi[r])
     N = K0.shape[0]
     M = cols.shape[0]
     K = n + M + 1
@@ -409,7 +415,6 @@ def _step(q, dq, qd, dqd, ddqd, Lambda, S, W_v, plus, minus, basis, cols, HT, pf
     Pi = _link_parameters(theta_all, cols, HT, pf)
     Y_theta = _matmul(Pi[:, : 2 * p], Wcat.T)  # Y θ_(i) + y0
     PD = _matmul(Pi[:, 2 * p : 3 * p], W_D.reshape((n * n, p)).T)  # D̂_(i) e_k at k n + j
-    D_hat = np.empty((N, n, n))
     neg_L1_s_hat = np.empty((N, n))
     C_hat_s = np.zeros((N, n))
     if basis:
@@ -445,12 +450,14 @@ def _step(q, dq, qd, dqd, ddqd, Lambda, S, W_v, plus, minus, basis, cols, HT, pf
     ds_hat = predictor(u, u_models, D_hat, neg_L1_s_hat)
     dtheta_all = adaptive_laws(s_tilde, ds_hat, s_hat, theta_all, Wcat, W_D, W_C, W_Cm, cols, HT, G_diag, G_full, lo, hi)
     dJ = cost_rate(X[:, K - 1], s_tilde, lam)
-    dx = np.empty(N * K)
-    DX = dx.reshape((N, K))
+    dy = np.empty(lead + N * K)
+    if lead > 0:
+        dy[:n] = dq
+    DX = dy[lead:].reshape((N, K))
     DX[:, :n] = ds_hat
     DX[:, n : K - 1] = dtheta_all
     DX[:, K - 1] = dJ
-    return u, dx, s_tilde, D_hat, saturated
+    return u, dy, s_tilde, saturated
 
 
 class _Base:
@@ -565,6 +572,13 @@ class _Base:
     def _rhs_fast(self, t, q, dq, x, sigma, u_applied=None):
         """:meth:`rhs` without its checks (q, q̇: float arrays (nv,)): the hot path."""
         raise NotImplementedError
+
+    def _ydot(self, t, y, sigma):
+        """The simulation's joint derivative ẏ of y = [q, q̇, x] with q̈ left to fill
+        (entries nv … 2 nv), the torque and s̃; x is clipped into its box in place."""
+        n = self.nv
+        u, dx, s_tilde = self._rhs_fast(t, y[:n], y[n : 2 * n], self.clip(y[2 * n :]), sigma)
+        return np.concatenate((y[n : 2 * n], np.zeros(n), dx)), u, s_tilde
 
 
 class NominalController(_Base):
@@ -729,6 +743,8 @@ class AdaptiveController(_Base):
             row_lo[n : K - 1], row_hi[n : K - 1] = self._theta_box
         row_lo[K - 1] = 0.0
         self.state_lower, self.state_upper = np.tile(row_lo, self.N), np.tile(row_hi, self.N)
+        self._state_box, self._no_box = (self.state_lower, self.state_upper), (np.zeros(0), np.zeros(0))
+        self._D_hat = np.zeros((self.N, n, n))  # D̂_(i) of the last evaluation (the simulation's guard reads it)
         self.reset()
 
     # ---- state layout ---------------------------------------------------------------
@@ -752,13 +768,15 @@ class AdaptiveController(_Base):
         return np.minimum(x, self.state_upper, out=x)
 
     # ---- the equations ------------------------------------------------------------
-    def _rhs_fast(self, t, q, dq, x, sigma, u_applied=None):
+    def _rhs_fast(self, t, q, dq, x, sigma, u_applied=None, lead=0, clip=None):
         """(u, ẋ, s̃) of all N models at (t, q, q̇, x): the step's Pinocchio calls
         (:meth:`LinkRegressor.fill`, shared by every model), then one compiled call
         (:func:`_step`) for the equations (4.13), (4.1), (4.9)–(4.11), (4.16). The hot
         path of :meth:`update`, :meth:`rhs` and the simulation. ``u`` is the applied
         torque u_(σ) (4.17), or ``u_applied`` if given (the predictors (4.1) are driven
-        by the torque actually applied)."""
+        by the torque actually applied). ``lead``, ``clip``: see :func:`_step` (the
+        simulation's :meth:`_ydot`)."""
+        clip = self._no_box if clip is None else clip
         if x.shape != self._x0.shape or x.dtype != np.float64 or not x.flags.c_contiguous:
             x = fast_vector(x, self._x0.size, "x (controller state)")
         if self.trajectory is None:
@@ -766,21 +784,28 @@ class AdaptiveController(_Base):
         qd, dqd, ddqd = self.trajectory(t)
         reg = self.par._reg
         if self._coriolis_basis:
-            reg.fill(q, dq, reg._eye)
+            reg.fill(q, dq)
             buffers, W_Cm = self._hot_basis, self._empty3
         else:  # v first, for W_C(q, q̇, v); then each model's W_C(q, q̇, ŝ_(i)) (3.10)
             reg.fill(q, dq, signals(q, dq, qd, dqd, ddqd, self.Lambda)[2][None])
             buffers, W_Cm = self._hot_inertia, self.par.coriolis_link(q, dq, x.reshape(self.N, self._K)[:, : self.nv])
         e1 = self._empty1
-        u, dx, s_tilde, self._D_hat, saturated = _step(
+        u, dx, s_tilde, saturated = _step(
             q, dq, qd, dqd, ddqd, self.Lambda, *buffers, x, W_Cm, sigma,
             e1 if u_applied is None else fast_vector(u_applied, self.nv, "u_applied"),
             e1 if self.torque_limit is None else self.torque_limit,
-            self.K0, self.Lambda1, self._G_diag, self._G_full, *self._theta_box, self.lam,
+            self.K0, self.Lambda1, self._G_diag, self._G_full, *self._theta_box, self.lam, lead, *clip, self._D_hat,
         )
         if saturated >= 0:
             self._saturated = bool(saturated)
         return u, dx, s_tilde
+
+    def _ydot(self, t, y, sigma):
+        """The simulation's joint derivative ẏ of y = [q, q̇, x] (q̈ left to fill), the torque
+        and s̃, with x clipped into its box in place (:meth:`_rhs_fast`)."""
+        n = self.nv
+        u, dy, s_tilde = self._rhs_fast(t, y[:n], y[n : 2 * n], y[2 * n :], sigma, None, 2 * n, self._state_box)
+        return dy, u, s_tilde
 
     def decide(self, tick: int, t: float) -> None:
         """Switching (4.17) at a control tick: σ = argmin_k J_(k), at least ``dwell_ticks``

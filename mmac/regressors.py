@@ -72,6 +72,7 @@ class LinkRegressor:
         # evaluate()'s reused buffers; q is passed to Pinocchio as it is when nq = nv
         self._WDC = np.empty((2 * self.nv, self.nv, self.p)) if WDC is None else WDC
         self._eye_rows = list(self._eye)
+        self._pm_eye = np.vstack((self._eye, -self._eye))  # q̇ ± e_k (fill)
         self._Wv = np.empty((self.nv, self.p))
         self._Wg = np.empty((self.nv, self.p)) if Wg is None else Wg
         self._identity_config = robot.model.nq == robot.nv
@@ -99,7 +100,7 @@ class LinkRegressor:
         ``W_g`` (nv, p) is the gravity regressor. That is 3 nv + 1 Pinocchio calls.
         The arrays are overwritten by the next call: copy what must outlive it.
         """
-        plus, minus = self.fill(q, dq, self._eye)
+        plus, minus = self.fill(q, dq)
         polarized(plus, minus, self._WDC[self.nv :])
         return self._WDC, self._Wg
 
@@ -112,33 +113,37 @@ class LinkRegressor:
         polarized(plus, minus, self._Wv[None])
         return self._WDC[: self.nv], self._Wv, self._Wg
 
-    def fill(self, q, dq, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def fill(self, q, dq, B: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The Pinocchio calls of a step, nothing else: the inertia basis into
         ``WDC[:nv]``, W_g into its buffer, and the raw regressors of the polarization of
-        the rows of B (N, nv) into :meth:`pairs` (N), returned; :func:`polarized` of them
-        is W_C(q, q̇, B[i]). nv + 1 + 2 N calls."""
+        the rows of B (N, nv) (``None``: the unit vectors, i.e. the Coriolis basis) into
+        :meth:`pairs`, returned; :func:`polarized` of them is W_C(q, q̇, B[i]).
+        nv + 1 + 2 N calls."""
         qp = q if self._identity_config else self.robot.configuration(q)
-        W, eye, zero = self._WDC, self._eye_rows, self._zero
-        reg, m0, d0 = pin.computeJointTorqueRegressor, self._model0, self._data0
-        for k in range(self.nv):
-            W[k] = reg(m0, d0, qp, zero, eye[k])
+        reg, m0, d0, zero = pin.computeJointTorqueRegressor, self._model0, self._data0, self._zero
+        for k, e in enumerate(self._eye_rows):
+            self._WDC[k] = reg(m0, d0, qp, zero, e)
         self._Wg[...] = reg(self._model, self._data, qp, zero, zero)
-        return self._raw_pairs(qp, dq, B)
+        if B is None:
+            return self._raw_pairs(qp, dq + self._pm_eye, self.pairs(self.nv))
+        return self._raw_pairs(qp, np.concatenate((dq + B, dq - B)), self.pairs(B.shape[0]))
 
     def coriolis(self, q, dq, B: np.ndarray, out: np.ndarray) -> np.ndarray:
         """``out[i] = W_C(q, q̇, B[i])`` (polarization, module doc) for the rows of B (N, nv),
         into ``out`` (N, nv, p): 2 N Pinocchio calls."""
-        plus, minus = self._raw_pairs(q if self._identity_config else self.robot.configuration(q), dq, B, "models")
+        qp = q if self._identity_config else self.robot.configuration(q)
+        plus, minus = self._raw_pairs(qp, np.concatenate((dq + B, dq - B)), self.pairs(B.shape[0], "models"))
         return polarized(plus, minus, out)
 
-    def _raw_pairs(self, qp, dq, B: np.ndarray, use: str = "step") -> tuple[np.ndarray, np.ndarray]:
-        """``Y⁰(q, q̇ + B[i], 0)`` and ``Y⁰(q, q̇ − B[i], 0)`` into :meth:`pairs` (2 calls a row)."""
-        zero, reg, m0, d0 = self._zero, pin.computeJointTorqueRegressor, self._model0, self._data0
-        plus, minus = self.pairs(B.shape[0], use)
-        bp, bm = dq + B, dq - B
-        for i in range(B.shape[0]):
-            plus[i] = reg(m0, d0, qp, bp[i], zero)
-            minus[i] = reg(m0, d0, qp, bm[i], zero)
+    def _raw_pairs(self, qp, V: np.ndarray, buffers) -> tuple[np.ndarray, np.ndarray]:
+        """``Y⁰(q, V[i], 0)`` into ``plus[i]`` and ``Y⁰(q, V[k + i], 0)`` into ``minus[i]``
+        (V (2 k, nv): the rows q̇ + b_i, then q̇ − b_i; 2 calls a row)."""
+        reg, m0, d0, zero = pin.computeJointTorqueRegressor, self._model0, self._data0, self._zero
+        plus, minus = buffers
+        k = plus.shape[0]
+        for i in range(k):
+            plus[i] = reg(m0, d0, qp, V[i], zero)
+            minus[i] = reg(m0, d0, qp, V[k + i], zero)
         return plus, minus
 
     def _checked(self, q, dq):

@@ -505,14 +505,15 @@ def _run_rk4(robot, controller, rec, guard, q, dq, steps, dt, info, limit, *, pr
         return np.minimum(y, hi, out=y)
 
     model, data, configuration = robot.model, robot.data, robot.configuration
-    aba, rhs, clip_x = pin.aba, controller._rhs_fast, controller.clip
+    aba, ydot = pin.aba, controller._ydot
     plain_q = robot.model.nq == n  # Pinocchio's q is q itself (no continuous joints)
 
     def F(t, y, sigma):
         """ẏ at (t, y) with σ held, and the torque and s̃ there."""
-        q, dq = y[:n], y[n : 2 * n]
-        u, dx, s_tilde = rhs(t, q, dq, clip_x(y[2 * n :]), sigma)
-        return np.concatenate((dq, aba(model, data, q if plain_q else configuration(q), dq, u), dx)), u, s_tilde
+        dy, u, s_tilde = ydot(t, y, sigma)
+        q = y[:n]
+        dy[n : 2 * n] = aba(model, data, q if plain_q else configuration(q), y[n : 2 * n], u)
+        return dy, u, s_tilde
 
     y = np.concatenate((q, dq, x))
     for k in range(steps + 1):
