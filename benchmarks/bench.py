@@ -6,15 +6,15 @@ Prints a table and optionally writes JSON (``--json FILE``) with
   ticks (after warm-up) along a moving trajectory, for ``thesis_2link`` at N ∈ {1, 3}
   and ``panda`` (fingers locked) at N ∈ {1, 3, 8};
 - ``irreducible_us``: same layout; the median µs, measured in the same run, of just
-  the Pinocchio calls one tick makes: the 3 nv + 1 ``computeJointTorqueRegressor``
-  calls of :meth:`mmac.regressors.LinkRegressor.evaluate`, or nv + 3 + 2 N when each
-  model's Coriolis regressor replaces the basis (N + 3 < nv: ``evaluate_inertia``
-  and ``coriolis``);
+  the Pinocchio calls one tick makes (:meth:`mmac.regressors.LinkRegressor.fill`):
+  the 3 nv + 1 ``computeJointTorqueRegressor`` calls with the Coriolis basis (for
+  nv ≤ ``BATCH_MAX_NV`` two: one on the model of 3 nv copies, and gravity), or
+  nv + 3 + 2 N when each model's Coriolis regressor replaces the basis (N + 3 < nv);
 - ``thesis_mm_case1_wall_s``: wall time of ``mmac.thesis.run("I", "multiple")`` at its
   default settings, and ``thesis_mm_case1_error_rad``: that run's max |Δq| against
   the same run at a quarter of its step (sampled at the coarse run's ticks);
-- ``thesis_mm_case1_floor_s``: the same run's Pinocchio calls and RK4 stage arithmetic
-  alone, without the controller's algebra (what a compiled kernel could not remove);
+- ``thesis_mm_case1_floor_s``: the same run's Pinocchio calls (as the run makes them)
+  and its RK4 stage arithmetic alone, without the controller's algebra;
 - ``machine``: CPU, cores, Python, pin and numpy versions.
 
 Figures only; nothing is asserted (no timed assertions live in the test suite).
@@ -109,8 +109,9 @@ def tick_figures(name: str, locks, N: int, ticks: int) -> tuple[float, float]:
         samples.append(time.perf_counter() - t0)
     tick = _median_us(samples[200:])
 
-    # the same Pinocchio calls the tick makes, nothing else: LinkRegressor.evaluate (the
-    # Coriolis basis) or evaluate_inertia + coriolis (each model's Coriolis regressor)
+    # the same Pinocchio calls the tick makes, nothing else: LinkRegressor.fill with the
+    # Coriolis basis (batched into one call on the copies model for nv ≤ BATCH_MAX_NV)
+    # or with each model's Coriolis regressor (N + 3 < nv: v, then ŝ_(i))
     reg = ctrl.par._reg
     m0, d0, m, d = reg._model0, reg._data0, reg._model, reg._data
     eye, zero, n = reg._eye, reg._zero, robot.nv
@@ -120,6 +121,15 @@ def tick_figures(name: str, locks, N: int, ticks: int) -> tuple[float, float]:
     samples = []
     for q, dq in meas:
         qp = robot.configuration(q)
+        if basis and reg._batch is not None:
+            big, bd, Q, V, A, Qc, Vc = reg._batch
+            Qc[...] = qp
+            np.add(dq, reg._pm_eye, out=Vc)
+            t0 = time.perf_counter()
+            call(big, bd, Q, V, A)
+            call(m, d, qp, zero, zero)
+            samples.append(time.perf_counter() - t0)
+            continue
         if basis:
             plus, minus = dq + eye, dq - eye
         else:
@@ -148,7 +158,7 @@ def simulation_floor_s(steps: int, dt: float) -> float:
 
     def F(y):
         q, dq = y[:n], y[n : 2 * n]
-        reg.evaluate(q, dq)
+        reg.fill(q, dq)
         return np.concatenate((dq, pin.aba(robot.model, robot.data, q, dq, zero), tail))
 
     t0 = time.perf_counter()

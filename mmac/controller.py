@@ -171,7 +171,7 @@ def _diagonal(M: np.ndarray):
 # input is an empty array. Every function is batched over the leading model axis.
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def project(x: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """Projected adaptive law (3.34)–(3.36), componentwise: returns ẋ = g + f.
 
@@ -189,7 +189,7 @@ def project(x: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.
     return g
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def signals(q, dq, qd, dqd, ddqd, Lambda):
     """Signals (3.1), with the erratum "u s = q̇ − v" read as s = q̇ − v (SPEC §6):
     (e, ė, v, v̇, s) = (q − q_d, q̇ − q̇_d, q̇_d − Λ e, q̈_d − Λ ė, q̇ − v)."""
@@ -205,13 +205,14 @@ def signals(q, dq, qd, dqd, ddqd, Lambda):
     return e, de, v, dv, dq - v
 
 
-@njit(cache=True)
-def _matmul(A, B):
-    """A @ B: BLAS for large products, plain loops for small ones (where a BLAS call's
-    overhead would dominate, e.g. on the 2-link arm)."""
+@njit(cache=True, error_model="numpy")
+def _matmul(A, B, out):
+    """out = A @ B: BLAS for large products, plain loops for small ones (where a BLAS
+    call's overhead would dominate, e.g. on the 2-link arm)."""
     if A.shape[0] * A.shape[1] * B.shape[1] > 4096:
-        return np.ascontiguousarray(A) @ B
-    out = np.zeros((A.shape[0], B.shape[1]))
+        out[...] = np.ascontiguousarray(A) @ B
+        return out
+    out[...] = 0.0
     for i in range(A.shape[0]):
         for k in range(A.shape[1]):
             a = A[i, k]
@@ -220,10 +221,9 @@ def _matmul(A, B):
     return out
 
 
-@njit(cache=True)
-def _matvec(A, x):
-    """A @ x in plain loops (small A: no BLAS call overhead)."""
-    out = np.zeros(A.shape[0])
+@njit(cache=True, error_model="numpy")
+def _matvec(A, x, out):
+    """out = A @ x in plain loops (small A: no BLAS call overhead)."""
     for i in range(A.shape[0]):
         acc = 0.0
         for k in range(A.shape[1]):
@@ -232,14 +232,14 @@ def _matvec(A, x):
     return out
 
 
-@njit(cache=True)
-def _solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """A⁻¹ b for a small square A: Gaussian elimination with partial pivoting. A singular
-    or non-finite A gives non-finite entries (the callers' checks name them), not an
-    exception."""
+@njit(cache=True, error_model="numpy")
+def _solve(A: np.ndarray, b: np.ndarray, LU: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """x = A⁻¹ b for a small square A: Gaussian elimination with partial pivoting, in the
+    scratch LU (n, n) and x (n,). A singular or non-finite A gives non-finite entries
+    (the callers' checks name them), not an exception."""
     n = b.shape[0]
-    LU = A.copy()
-    x = b.copy()
+    LU[...] = A
+    x[...] = b
     for k in range(n):
         p = k
         for r in range(k + 1, n):
@@ -266,7 +266,7 @@ def _solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     return x
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def candidate_controls(Y_theta, D_hat, neg_L1_s_hat, C_hat_s, s_tilde, K0):
     """Control signals (4.13) of all models (erratum: Ĉ is Ĉ_(i)); (3.40) for N = 1:
     u_(i) = Y θ_(i) − K0(i) s̃_(i) − D̂_(i) Λ1(i) ŝ_(i) + Ĉ_(i) ŝ_(i), from Y θ_(i) (N, nv)
@@ -282,7 +282,7 @@ def candidate_controls(Y_theta, D_hat, neg_L1_s_hat, C_hat_s, s_tilde, K0):
     return u
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def predictor(u, u_models, D_hat, neg_L1_s_hat):
     """Adaptive predictors (4.1) (3.7 for N = 1), solved for dŝ_(i)/dt with each model's
     own D̂_(i)⁻¹: D̂_(i) dŝ_(i) + Ĉ_(i) ŝ_(i) = u − Y θ_(i) + K0(i) s̃_(i). With (4.13)
@@ -291,17 +291,17 @@ def predictor(u, u_models, D_hat, neg_L1_s_hat):
     and it is exactly dŝ/dt = −Λ1 ŝ (3.41)–(3.42). ``neg_L1_s_hat`` = −Λ1(i) ŝ_(i)."""
     N, n = u_models.shape
     ds = np.empty((N, n))
-    r = np.empty(n)
+    r, d, LU = np.empty(n), np.empty(n), np.empty((n, n))
     for i in range(N):
         for j in range(n):
             r[j] = u[j] - u_models[i, j]
-        d = _solve(D_hat[i], r)
+        _solve(D_hat[i], r, LU, d)
         for j in range(n):
             ds[i, j] = d[j] + neg_L1_s_hat[i, j]
     return ds
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def adaptive_laws(s_tilde, ds_hat, s_hat, theta_all, Wcat, W_D, W_C, W_Cm, cols, HT, G_diag, G_full, lo, hi):
     """Adaptive laws (4.9)–(4.11) (3.19–3.21 and 3.34 for N = 1), returned as
     d[θ_(i) | θ_D(i) | θ_C(i)]/dt (N, M):
@@ -326,20 +326,21 @@ def adaptive_laws(s_tilde, ds_hat, s_hat, theta_all, Wcat, W_D, W_C, W_Cm, cols,
                 V[i, 0, k * n + j] = ds_hat[i, k] * s_tilde[i, j]
                 V[i, 1, k * n + j] = s_hat[i, k] * s_tilde[i, j]
     g = np.empty((N, 4 * p))  # Wᵀ s̃ in the layout of _link_parameters
-    g[:, : 2 * p] = _matmul(s_tilde, Wcat)
-    g[:, 2 * p : 3 * p] = _matmul(V[:, 0], W_D.reshape((n * n, p)))
+    _matmul(s_tilde, Wcat, g[:, : 2 * p])
+    _matmul(V[:, 0], W_D.reshape((n * n, p)), g[:, 2 * p : 3 * p])
     if W_C.shape[0] > 0:
-        g[:, 3 * p :] = _matmul(V[:, 1], W_C.reshape((n * n, p)))
+        _matmul(V[:, 1], W_C.reshape((n * n, p)), g[:, 3 * p :])
     else:
         for i in range(N):
-            g[i, 3 * p :] = _matvec(W_Cm[i].T, s_tilde[i])
+            _matvec(W_Cm[i].T, s_tilde[i], g[i, 3 * p :])
     out = np.empty((N, M))
-    grad = np.empty(M)
+    gathered, mapped = np.empty(M), np.empty(M)
     for i in range(N):
         for r in range(M):
-            grad[r] = g[i, cols[r]]
+            gathered[r] = g[i, cols[r]]
+        grad = gathered
         if HT.shape[0] > 0:
-            grad = _matvec(HT, grad)
+            grad = _matvec(HT, gathered, mapped)
         if G_diag.shape[0] > 0:  # (3.35): −Γ_all times the gradient
             for c in range(M):
                 out[i, c] = -G_diag[i, c] * grad[c]
@@ -354,13 +355,20 @@ def adaptive_laws(s_tilde, ds_hat, s_hat, theta_all, Wcat, W_D, W_C, W_Cm, cols,
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def cost_rate(J, s_tilde, lam):
     """Cost (4.16) as an ODE: J̇_(i) = −λ J_(i) + s̃_(i)ᵀ s̃_(i), J_(i)(0) = 0."""
-    return (s_tilde * s_tilde).sum(axis=1) - lam * J
+    N, n = s_tilde.shape
+    dJ = np.empty(N)
+    for i in range(N):
+        acc = 0.0
+        for j in range(n):
+            acc += s_tilde[i, j] * s_tilde[i, j]
+        dJ[i] = acc - lam * J[i]
+    return dJ
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _link_parameters(theta_all, cols, HT, pf):
     """Each model's estimates as link-parameter vectors (N, 4 p), [π_in | π_g | π_D | π_C]:
     π = S_cols H θ_all + π_fixed, so that W π is the block's regressor times its estimate
@@ -368,15 +376,16 @@ def _link_parameters(theta_all, cols, HT, pf):
     Y θ + y0 (3.3), Σ_c W_D[k, :, c] π_D[c] = D̂ e_k (3.14), and W_C likewise Ĉ e_k (3.16)."""
     N, M = theta_all.shape
     out = np.empty((N, pf.shape[0]))
+    Hth = np.empty(M)
     for i in range(N):
         out[i] = pf
-        h = theta_all[i] if HT.shape[0] == 0 else _matvec(HT.T, theta_all[i])
+        h = theta_all[i] if HT.shape[0] == 0 else _matvec(HT.T, theta_all[i], Hth)
         for r in range(M):
             out[i, cols[r]] += h[r]
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _step(q, dq, qd, dqd, ddqd, Lambda, S, W_v, plus, minus, basis, cols, HT, pf,
           x, W_Cm, sigma, u_applied, limit, K0, L1, G_diag, G_full, lo, hi, lam, lead, x_lo, x_hi, D_hat):
     """Every model's equations at one evaluation, once the step's Pinocchio calls have
@@ -413,12 +422,12 @@ def _step(q, dq, qd, dqd, ddqd, Lambda, S, W_v, plus, minus, basis, cols, HT, pf
     theta_all = np.ascontiguousarray(X[:, n : K - 1])
     s_tilde = s - s_hat
     Pi = _link_parameters(theta_all, cols, HT, pf)
-    Y_theta = _matmul(Pi[:, : 2 * p], Wcat.T)  # Y θ_(i) + y0
-    PD = _matmul(Pi[:, 2 * p : 3 * p], W_D.reshape((n * n, p)).T)  # D̂_(i) e_k at k n + j
+    Y_theta = _matmul(Pi[:, : 2 * p], Wcat.T, np.empty((N, n)))  # Y θ_(i) + y0
+    PD = _matmul(Pi[:, 2 * p : 3 * p], W_D.reshape((n * n, p)).T, np.empty((N, n * n)))  # D̂_(i) e_k at k n + j
     neg_L1_s_hat = np.empty((N, n))
     C_hat_s = np.zeros((N, n))
     if basis:
-        PC = _matmul(Pi[:, 3 * p :], W_C.reshape((n * n, p)).T)
+        PC = _matmul(Pi[:, 3 * p :], W_C.reshape((n * n, p)).T, np.empty((N, n * n)))
     for i in range(N):
         for j in range(n):
             acc = 0.0
@@ -433,7 +442,7 @@ def _step(q, dq, qd, dqd, ddqd, Lambda, S, W_v, plus, minus, basis, cols, HT, pf
                     acc += PC[i, k * n + j] * s_hat[i, k]
                 C_hat_s[i, j] = acc
         else:  # from each model's W_C(q, q̇, ŝ_(i))
-            C_hat_s[i] = _matvec(W_Cm[i], Pi[i, 3 * p :])
+            _matvec(W_Cm[i], Pi[i, 3 * p :], C_hat_s[i])
     u_models = candidate_controls(Y_theta, D_hat, neg_L1_s_hat, C_hat_s, s_tilde, K0)
     saturated = -1
     if u_applied.shape[0] > 0:  # the predictors (4.1) are driven by the torque applied

@@ -414,7 +414,7 @@ def _stacked_index(blocks: Mapping[str, BlockMap], n: int, zero: int, coriolis: 
     return np.array(rows, dtype=np.intp).reshape(len(rows), n * (2 * n + 1))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _inertial_regressor(S, W_D, W_b, dv, b):
     """W_in = Σ_k v̇_k W_D[k] + Σ_k b_k W_b[k] (3.3) into S's W_in block (the layout of
     :class:`Parametrization`), with ``W_b`` the Coriolis basis and b = v, or W_b =
@@ -431,7 +431,7 @@ def _inertial_regressor(S, W_D, W_b, dv, b):
             S[off + 2 * p * j + c] = acc
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _stacked_regressor(S, W_D, W_b, dv, b, index, HT):
     """The stacked regressor R of one step (StepRegressors) from step_fast's buffer S:
     W_in (:func:`_inertial_regressor`), then R = Hᵀ S[index] (``index`` from
@@ -444,7 +444,7 @@ def _stacked_regressor(S, W_D, W_b, dv, b, index, HT):
     return R if HT.shape[0] == 0 else HT @ R
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _known_part(S, W_D, W_C, pf_Y, pf_D, pf_C):
     """K = [y0 | D0 | C0] (nv, 2 nv + 1) of a step (StepRegressors): the known remainders
     y0 = [W_in | W_g] π_fixed (3.3), D0 = W_D π_fixed (D0[j, k] = (W_D[k] π_fixed)_j) and

@@ -28,7 +28,7 @@ from .errors import fast_vector
 from .robot import Robot
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def polarized(plus: np.ndarray, minus: np.ndarray, out: np.ndarray) -> np.ndarray:
     """Polarization (module doc): ``out[i] = W_C(q, q̇, b_i) = ¼ [Y⁰(q, q̇ + b_i, 0) −
     Y⁰(q, q̇ − b_i, 0)]`` from the two raw regressors ``plus[i]``, ``minus[i]`` (k, nv, p).
@@ -38,6 +38,39 @@ def polarized(plus: np.ndarray, minus: np.ndarray, out: np.ndarray) -> np.ndarra
             for c in range(out.shape[2]):
                 out[i, j, c] = 0.25 * (plus[i, j, c] - minus[i, j, c])
     return out
+
+
+@njit(cache=True, error_model="numpy")
+def _unbatch(Wb, W_D, plus, minus):
+    """The diagonal blocks of the batched regressor (:func:`copies`: 3 nv copies of the
+    arm, at (0, e_k), (q̇ + e_k, 0), (q̇ − e_k, 0)) into W_D, plus and minus (nv, nv, p)."""
+    n, p = W_D.shape[1], W_D.shape[2]
+    for c in range(3 * n):
+        out = W_D[c] if c < n else (plus[c - n] if c < 2 * n else minus[c - 2 * n])
+        for j in range(n):
+            for k in range(p):
+                out[j, k] = Wb[c * n + j, c * p + k]
+
+
+#: Arms with at most this many joints evaluate a step's 3 nv zero-gravity regressors in
+#: one Pinocchio call on a model of 3 nv independent copies of the arm (:func:`copies`):
+#: for them the per-call overhead exceeds the work. Measured (README "Performance"):
+#: 2 joints 5.5 → 2.5 µs, 3 joints 11 → 8.6 µs, 4 joints 20 → 25 µs.
+BATCH_MAX_NV = 3
+
+
+def copies(model: pin.Model, count: int) -> pin.Model:
+    """A model of ``count`` independent copies of ``model``'s kinematic tree, each on the
+    universe, without gravity. Its joint-torque regressor is block diagonal, block c
+    that of copy c at its own (q, v, a): one call evaluates ``count`` regressors."""
+    big = pin.Model()
+    big.gravity = pin.Motion.Zero()
+    for c in range(count):
+        ids = {0: 0}
+        for j in range(1, model.njoints):
+            ids[j] = big.addJoint(ids[model.parents[j]], model.joints[j], model.jointPlacements[j], f"copy{c}/{model.names[j]}")
+            big.appendBodyToJoint(ids[j], model.inertias[j], pin.SE3.Identity())
+    return big
 
 
 @dataclass(frozen=True)
@@ -77,6 +110,28 @@ class LinkRegressor:
         self._Wg = np.empty((self.nv, self.p)) if Wg is None else Wg
         self._identity_config = robot.model.nq == robot.nv
         self._pairs: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}  # raw (plus, minus) regressors
+        self._batch = self._batched() if self.nv <= BATCH_MAX_NV else None
+
+    def _batched(self):
+        """fill()'s batched form (:data:`BATCH_MAX_NV`): the copies model, its data and the
+        (q, v, a) buffers of its 3 nv copies, with a = e_k preset; None if the copies do
+        not reproduce the separate calls exactly at a sample state."""
+        n, nq = self.nv, self._model.nq
+        try:
+            big = copies(self._model0, 3 * n)
+        except (RuntimeError, ValueError):  # pragma: no cover - a joint type Pinocchio cannot copy this way
+            return None
+        Q, V, A = np.zeros(3 * n * nq), np.zeros(3 * n * n), np.zeros(3 * n * n)
+        A[: n * n] = self._eye.ravel()
+        batch = (big, big.createData(), Q, V, A, Q.reshape(3 * n, nq), V.reshape(3 * n, n)[n:])
+        rng = np.random.default_rng(0)
+        q, dq = self.robot.random_configuration(rng), rng.standard_normal(n)
+        self._batch = None
+        self.fill(q, dq)
+        separate = (self._WDC[:n].copy(),) + tuple(b.copy() for b in self.pairs(n))
+        self._batch = batch
+        self.fill(q, dq)
+        return batch if all(np.array_equal(a, b) for a, b in zip(separate, (self._WDC[:n],) + self.pairs(n))) else None
 
     def pairs(self, k: int, use: str = "step") -> tuple[np.ndarray, np.ndarray]:
         """The reused buffers (k, nv, p) of the raw regressors Y⁰(q, q̇ ± b_i, 0) of a
@@ -121,9 +176,16 @@ class LinkRegressor:
         nv + 1 + 2 N calls."""
         qp = q if self._identity_config else self.robot.configuration(q)
         reg, m0, d0, zero = pin.computeJointTorqueRegressor, self._model0, self._data0, self._zero
+        self._Wg[...] = reg(self._model, self._data, qp, zero, zero)
+        if B is None and self._batch is not None:  # one call for the 3 nv regressors (BATCH_MAX_NV)
+            big, bd, Q, V, A, Qc, Vc = self._batch
+            Qc[...] = qp
+            np.add(dq, self._pm_eye, out=Vc)
+            plus, minus = self.pairs(self.nv)
+            _unbatch(reg(big, bd, Q, V, A), self._WDC, plus, minus)
+            return plus, minus
         for k, e in enumerate(self._eye_rows):
             self._WDC[k] = reg(m0, d0, qp, zero, e)
-        self._Wg[...] = reg(self._model, self._data, qp, zero, zero)
         if B is None:
             return self._raw_pairs(qp, dq + self._pm_eye, self.pairs(self.nv))
         return self._raw_pairs(qp, np.concatenate((dq + B, dq - B)), self.pairs(B.shape[0]))

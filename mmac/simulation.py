@@ -203,7 +203,7 @@ class _Guard:
                   signal=name, model=model, t=t)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _all_well(q, dq, u, ddq, x, D_hat, limits):
     """Whether every check of :meth:`_Guard.check` passes: q, u finite, |q̇|², |q̈|², |x|²
     within ``limits`` [dq², ddq², state², cond] and every D̂_(i) positive definite with a
@@ -425,13 +425,13 @@ def _rk4(F, t, y, sigma, h, k1):
     return _rk4_sum(y, h, k1, k2, k3, k4)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _axpy(y, a, k):
     """y + a k (an RK stage; compiled: the arrays are small and there are 80 000 a run)."""
     return y + a * k
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _rk4_sum(y, h, k1, k2, k3, k4):
     """y + h/6 (k1 + 2 k2 + 2 k3 + k4)."""
     out = np.empty_like(y)
@@ -441,7 +441,7 @@ def _rk4_sum(y, h, k1, k2, k3, k4):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _crosses(y, yn, lo, hi):
     """Whether a component free at y (strictly inside (lo, hi)) is past a bound at yn."""
     for i in range(y.shape[0]):

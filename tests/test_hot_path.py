@@ -159,3 +159,92 @@ def test_per_model_coriolis_with_declared_combinations(thesis_robot, rng, scheme
         np.testing.assert_allclose(u2, u1, rtol=1e-11, atol=1e-12)
         np.testing.assert_allclose(dx2, dx1, rtol=1e-11, atol=1e-12)
         x = x + 0.01 * rng.standard_normal(x.size)
+
+
+# ------------------------------------------------------------- compiled pieces
+def test_batched_fill_is_the_separate_calls_exactly(rng):
+    """Arms with nv ≤ BATCH_MAX_NV evaluate the 3 nv zero-gravity regressors of a step in
+    one call on a model of copies (regressors.copies); the result is the separate calls',
+    bit for bit, on a revolute-prismatic-continuous chain and on the thesis arm."""
+    import sys
+    from pathlib import Path
+
+    from mmac.regressors import BATCH_MAX_NV, LinkRegressor
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from chains import write_urdf
+
+    links = "".join(f'<link name="l{k}"><inertial><mass value="{1 + k}"/><origin xyz="0.1 0.02 {0.05 * k}"/>'
+                    f'<inertia ixx="0.03" iyy="0.025" izz="0.02" ixy="0.001" ixz="0" iyz="0.002"/></inertial></link>'
+                    for k in range(1, 4))
+    joints = "".join(f'<joint name="j{k}" type="{t}"><parent link="l{k - 1}"/><child link="l{k}"/>'
+                     f'<origin xyz="0 0.1 0.3" rpy="0.1 0 0.2"/><axis xyz="{a}"/>'
+                     + ('<limit lower="-1" upper="1" effort="1" velocity="1"/>' if t != "continuous" else "") + "</joint>"
+                     for k, (t, a) in enumerate([("revolute", "0 0 1"), ("prismatic", "0.6 0 0.8"), ("continuous", "1 0 0")], 1))
+    chain = mmac.load_robot(write_urdf(f'<robot name="rpc"><link name="l0"/>{links}{joints}</robot>', "rpc"))
+    for robot in (chain, mmac.load_robot("thesis_2link")):
+        assert robot.nv <= BATCH_MAX_NV
+        batched, separate = LinkRegressor(robot), LinkRegressor(robot)
+        assert batched._batch is not None
+        separate._batch = None
+        for _ in range(3):
+            q, dq = robot.random_configuration(rng), rng.standard_normal(robot.nv)
+            for a, b in zip(batched.evaluate(q, dq), separate.evaluate(q, dq)):
+                np.testing.assert_array_equal(a, b)
+
+
+def test_copies_model_is_block_diagonal(thesis_robot, rng):
+    from mmac.regressors import copies
+
+    m0 = thesis_robot.model.copy()
+    m0.gravity = pin.Motion.Zero()
+    big = copies(m0, 3)
+    n, p = thesis_robot.nv, 10 * thesis_robot.nv
+    q, v, a = (rng.standard_normal(3 * n) for _ in range(3))
+    W = pin.computeJointTorqueRegressor(big, big.createData(), q, v, a)
+    d0 = m0.createData()
+    for c in range(3):
+        block = pin.computeJointTorqueRegressor(m0, d0, q[c * n : (c + 1) * n], v[c * n : (c + 1) * n], a[c * n : (c + 1) * n])
+        np.testing.assert_array_equal(W[c * n : (c + 1) * n, c * p : (c + 1) * p], block)
+        W[c * n : (c + 1) * n, c * p : (c + 1) * p] = 0.0
+    assert not W.any()
+
+
+def test_compiled_solve_and_products(rng):
+    """The kernel's own small solve (Gaussian elimination, NaN on a singular matrix, not an
+    exception) and its product (loops below a size, BLAS above) against numpy."""
+    from mmac.controller import _matmul, _matvec, _solve
+
+    for n in (1, 2, 5, 7):
+        A = rng.standard_normal((n, n)) + n * np.eye(n)
+        b = rng.standard_normal(n)
+        np.testing.assert_allclose(_solve(A, b, np.empty((n, n)), np.empty(n)), np.linalg.solve(A, b), rtol=1e-12)
+    x = _solve(np.array([[1.0, 2.0], [2.0, 4.0]]), np.ones(2), np.empty((2, 2)), np.empty(2))
+    assert np.all(np.isnan(x))
+    x = _solve(np.array([[np.nan, 0.0], [0.0, 1.0]]), np.ones(2), np.empty((2, 2)), np.empty(2))
+    assert not np.all(np.isfinite(x))
+    for shape in ((3, 4, 2), (8, 70, 49)):  # loops, then BLAS
+        A, B = rng.standard_normal(shape[:2]), rng.standard_normal(shape[1:])
+        np.testing.assert_allclose(_matmul(A, B, np.empty((shape[0], shape[2]))), A @ B, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(_matmul(A, B.T.copy().T, np.empty((shape[0], shape[2]))), A @ B, rtol=1e-12, atol=1e-12)
+    A, v = rng.standard_normal((4, 3)), rng.standard_normal(3)
+    np.testing.assert_allclose(_matvec(A, v, np.empty(4)), A @ v, rtol=1e-12)
+
+
+def test_the_kernel_runs_as_plain_python_too(tmp_path):
+    """NUMBA_DISABLE_JIT=1 runs the same functions as Python (for a debugger): same torque
+    and state derivative as the compiled run."""
+    import subprocess
+    import sys
+
+    code = ("import numpy as np, mmac.thesis as th\n"
+            "c = th.controller('I', 'multiple'); x = c.initial_state() + 0.01\n"
+            "u, dx, s = c.rhs(0.3, np.array([0.3, 0.4]), np.array([0.1, -0.2]), x, 1)\n"
+            "np.save(__import__('sys').argv[1], np.concatenate((u, dx, s.ravel())))\n")
+    outs = []
+    for flag in ("0", "1"):
+        out = tmp_path / f"jit{flag}.npy"
+        env = dict(__import__("os").environ, NUMBA_DISABLE_JIT=flag)
+        subprocess.run([sys.executable, "-c", code, str(out)], check=True, env=env, timeout=300)
+        outs.append(np.load(out))
+    np.testing.assert_allclose(outs[1], outs[0], rtol=1e-12, atol=1e-12)
