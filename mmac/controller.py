@@ -169,9 +169,11 @@ def _diagonal(M: np.ndarray):
 # one implementation: with NUMBA_DISABLE_JIT=1 the same functions run as plain Python
 # (slowly; for a debugger). Arguments are float64 C-contiguous arrays; an optional
 # input is an empty array. Every function is batched over the leading model axis.
+# The equations are inlined into _step (inline="always": about 0.7 µs an evaluation
+# on the 2-link arm, from calls between compiled functions).
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def project(x: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """Projected adaptive law (3.34)–(3.36), componentwise: returns ẋ = g + f.
 
@@ -189,7 +191,7 @@ def project(x: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.
     return g
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def signals(q, dq, qd, dqd, ddqd, Lambda):
     """Signals (3.1), with the erratum "u s = q̇ − v" read as s = q̇ − v (SPEC §6):
     (e, ė, v, v̇, s) = (q − q_d, q̇ − q̇_d, q̇_d − Λ e, q̈_d − Λ ė, q̇ − v)."""
@@ -205,7 +207,7 @@ def signals(q, dq, qd, dqd, ddqd, Lambda):
     return e, de, v, dv, dq - v
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _matmul(A, B, out):
     """out = A @ B: BLAS for large products, plain loops for small ones (where a BLAS
     call's overhead would dominate, e.g. on the 2-link arm)."""
@@ -221,7 +223,7 @@ def _matmul(A, B, out):
     return out
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _matvec(A, x, out):
     """out = A @ x in plain loops (small A: no BLAS call overhead)."""
     for i in range(A.shape[0]):
@@ -232,7 +234,7 @@ def _matvec(A, x, out):
     return out
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _solve(A: np.ndarray, b: np.ndarray, LU: np.ndarray, x: np.ndarray) -> np.ndarray:
     """x = A⁻¹ b for a small square A: Gaussian elimination with partial pivoting, in the
     scratch LU (n, n) and x (n,). A singular or non-finite A gives non-finite entries
@@ -266,7 +268,7 @@ def _solve(A: np.ndarray, b: np.ndarray, LU: np.ndarray, x: np.ndarray) -> np.nd
     return x
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def candidate_controls(Y_theta, D_hat, neg_L1_s_hat, C_hat_s, s_tilde, K0):
     """Control signals (4.13) of all models (erratum: Ĉ is Ĉ_(i)); (3.40) for N = 1:
     u_(i) = Y θ_(i) − K0(i) s̃_(i) − D̂_(i) Λ1(i) ŝ_(i) + Ĉ_(i) ŝ_(i), from Y θ_(i) (N, nv)
@@ -282,7 +284,7 @@ def candidate_controls(Y_theta, D_hat, neg_L1_s_hat, C_hat_s, s_tilde, K0):
     return u
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def predictor(u, u_models, D_hat, neg_L1_s_hat):
     """Adaptive predictors (4.1) (3.7 for N = 1), solved for dŝ_(i)/dt with each model's
     own D̂_(i)⁻¹: D̂_(i) dŝ_(i) + Ĉ_(i) ŝ_(i) = u − Y θ_(i) + K0(i) s̃_(i). With (4.13)
@@ -301,7 +303,7 @@ def predictor(u, u_models, D_hat, neg_L1_s_hat):
     return ds
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def adaptive_laws(s_tilde, ds_hat, s_hat, theta_all, Wcat, W_D, W_C, W_Cm, cols, HT, G_diag, G_full, lo, hi):
     """Adaptive laws (4.9)–(4.11) (3.19–3.21 and 3.34 for N = 1), returned as
     d[θ_(i) | θ_D(i) | θ_C(i)]/dt (N, M):
@@ -355,7 +357,7 @@ def adaptive_laws(s_tilde, ds_hat, s_hat, theta_all, Wcat, W_D, W_C, W_Cm, cols,
     return out
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def cost_rate(J, s_tilde, lam):
     """Cost (4.16) as an ODE: J̇_(i) = −λ J_(i) + s̃_(i)ᵀ s̃_(i), J_(i)(0) = 0."""
     N, n = s_tilde.shape
@@ -368,7 +370,7 @@ def cost_rate(J, s_tilde, lam):
     return dJ
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _link_parameters(theta_all, cols, HT, pf):
     """Each model's estimates as link-parameter vectors (N, 4 p), [π_in | π_g | π_D | π_C]:
     π = S_cols H θ_all + π_fixed, so that W π is the block's regressor times its estimate

@@ -205,19 +205,45 @@ class _Guard:
 
 @njit(cache=True, error_model="numpy")
 def _all_well(q, dq, u, ddq, x, D_hat, limits):
-    """Whether every check of :meth:`_Guard.check` passes: q, u finite, |q̇|², |q̈|², |x|²
-    within ``limits`` [dq², ddq², state², cond] and every D̂_(i) positive definite with a
-    condition number within cond (its checks name the fault when not)."""
+    """Whether every check of :meth:`_Guard.check` certainly passes: q, u finite, |q̇|²,
+    |q̈|², |x|² within ``limits`` [dq², ddq², state², cond] and every D̂_(i) positive
+    definite with a condition number within cond (a bound: False sends the tick to the
+    exact checks, which name the fault if there is one)."""
     sq = q @ q + u @ u
     if not (sq < np.inf and dq @ dq <= limits[0] and (ddq.shape[0] == 0 or ddq @ ddq <= limits[1])):
         return False
     if x.shape[0] > 0 and not x @ x <= limits[2]:
         return False
+    n = D_hat.shape[1]
+    L, y = np.empty((n, n)), np.empty(n)
     for i in range(D_hat.shape[0]):
-        if not np.all(np.isfinite(D_hat[i])):
-            return False
-        lam = np.linalg.eigvalsh(D_hat[i])  # ascending
-        if not (lam[0] > 0 and lam[-1] <= limits[3] * lam[0]):
+        # certainly positive definite with cond ≤ limit: the Cholesky factor L of D̂
+        # exists, and λmax / λmin ≤ ‖D̂‖_F ‖D̂⁻¹‖_F ≤ ‖D̂‖_F ‖L⁻¹‖_F² (else the exact
+        # test with eigenvalues decides); a non-finite D̂ fails here too
+        A = D_hat[i]
+        fro = 0.0
+        for j in range(n):
+            for k in range(j + 1):
+                acc = A[j, k]
+                for m in range(k):
+                    acc -= L[j, m] * L[k, m]
+                if j == k:
+                    if not acc > 0.0:
+                        return False
+                    L[j, j] = np.sqrt(acc)
+                else:
+                    L[j, k] = acc / L[k, k]
+            for k in range(n):
+                fro += A[j, k] * A[j, k]
+        inv = 0.0
+        for k in range(n):  # column k of L⁻¹: L y = e_k
+            for j in range(n):
+                acc = 1.0 if j == k else 0.0
+                for m in range(j):
+                    acc -= L[j, m] * y[m]
+                y[j] = acc / L[j, j]
+                inv += y[j] * y[j]
+        if not np.sqrt(fro) * inv <= limits[3]:
             return False
     return True
 
