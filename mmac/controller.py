@@ -388,6 +388,19 @@ def _link_parameters(theta_all, cols, HT, pf):
 
 
 @njit(cache=True, error_model="numpy")
+def _adams_bashforth(x, h, f, f_prev, lo, hi):
+    """The real-time loop's state update (:meth:`_Base.update`), clipped to [lo, hi]
+    (empty: not): x + h (3/2 f − 1/2 f_prev), or x + h f (Euler) if f_prev is empty."""
+    out = np.empty_like(x)
+    for r in range(x.shape[0]):
+        v = x[r] + h * f[r] if f_prev.shape[0] == 0 else x[r] + h * (1.5 * f[r] - 0.5 * f_prev[r])
+        if lo.shape[0] > 0:
+            v = min(max(v, lo[r]), hi[r])
+        out[r] = v
+    return out
+
+
+@njit(cache=True, error_model="numpy")
 def _step(q, dq, qd, dqd, ddqd, Lambda, S, W_v, plus, minus, basis, cols, HT, pf,
           x, W_Cm, sigma, u_applied, limit, K0, L1, G_diag, G_full, lo, hi, lam, lead, x_lo, x_hi, D_hat):
     """Every model's equations at one evaluation, once the step's Pinocchio calls have
@@ -482,6 +495,8 @@ class _Base:
             raise ConfigurationError(f"par must be a mmac Parametrization, got {type(par).__name__}")
         self.par = par
         self.nv = par.nv
+        self._state_box = self._no_box = (np.zeros(0), np.zeros(0))  # the state's clip box (none)
+        self._f_none = np.zeros(0)
         self.Lambda = check_matrix(Lambda, (self.nv, self.nv), "Lambda")
         d = _diagonal(self.Lambda[None])
         self._Lambda_diag = None if d is None else d[0]
@@ -542,10 +557,7 @@ class _Base:
                     f"update() is called at a fixed rate dt={self.dt:g}: expected t={self._t + self.dt:.9g}, got {t:.9g}"
                 )
             f, f_prev = self._f, self._f_prev
-            if f_prev is None:
-                self._x = self.clip(self._x + step * f)
-            else:
-                self._x = self.clip(self._x + step * (1.5 * f - 0.5 * f_prev))
+            self._x = _adams_bashforth(self._x, step, f, self._f_none if f_prev is None else f_prev, *self._state_box)
             self._f_prev = f
         self._tick += 1
         self._t = t
@@ -754,7 +766,7 @@ class AdaptiveController(_Base):
             row_lo[n : K - 1], row_hi[n : K - 1] = self._theta_box
         row_lo[K - 1] = 0.0
         self.state_lower, self.state_upper = np.tile(row_lo, self.N), np.tile(row_hi, self.N)
-        self._state_box, self._no_box = (self.state_lower, self.state_upper), (np.zeros(0), np.zeros(0))
+        self._state_box = (self.state_lower, self.state_upper)
         self._D_hat = np.zeros((self.N, n, n))  # D̂_(i) of the last evaluation (the simulation's guard reads it)
         self.reset()
 
