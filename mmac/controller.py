@@ -9,15 +9,19 @@ Signals (3.1), with the erratum "u s = q̇ − v" read as s = q̇ − v (SPEC §
 
     e = q − q_d,   v = q̇_d − Λ e,   v̇ = q̈_d − Λ ė,   s = q̇ − v = ė + Λ e
 
-All N models share one :class:`~mmac.parametrization.StepRegressors` per evaluation:
-its stacked regressor R gives Y θ_(i), D̂_(i) and Ĉ_(i) of every model in one product
-θ_all R (θ_all = [θ | θ_D | θ_C] per model), and the three adaptive-law gradients in
-one product with Rᵀ. The per-model equations are module functions compiled with numba
-(:func:`candidate_controls`, :func:`predictor`, :func:`adaptive_laws`, :func:`project`,
-:func:`cost_rate`), each batched over a leading model axis; one compiled call
-evaluates them all (numpy costs about 1 µs an operation on these small arrays). The
-flat controller state is laid out model by model, rows [ŝ | θ | θ_D | θ_C | J] of
-``x.reshape(N, K)`` (:meth:`AdaptiveController.unpack`).
+All N models share one evaluation's Pinocchio calls (:meth:`LinkRegressor.fill`):
+the inertia basis, gravity and the Coriolis basis (or each model's Coriolis
+regressor, when that is fewer calls). Everything else is one compiled call,
+:func:`_step`, which works in link-parameter space: each model's estimates θ_all =
+[θ | θ_D | θ_C] become link-parameter vectors (:func:`_link_parameters`), so Y θ_(i),
+D̂_(i) and Ĉ_(i) are products with Pinocchio's regressor blocks and the adaptive-law
+gradients are Hᵀ (Wᵀ s̃)[cols] (:class:`~mmac.parametrization.BlockMap`: Y = W[:, cols] H).
+The per-model equations are module functions compiled with numba
+(:func:`signals`, :func:`candidate_controls`, :func:`predictor`, :func:`adaptive_laws`,
+:func:`project`, :func:`cost_rate`), each batched over a leading model axis (numpy
+costs about 1 µs an operation on these small arrays). The flat controller state is
+laid out model by model, rows [ŝ | θ | θ_D | θ_C | J] of ``x.reshape(N, K)``
+(:meth:`AdaptiveController.unpack`).
 
 Conventions where the thesis is silent (SPEC §5): the applied model starts as
 model 1 (index 0); J_(i)(0) = 0; the first switch is allowed at t = T_min, and
@@ -53,7 +57,7 @@ from .errors import (
     check_vector,
     fast_vector,
 )
-from .parametrization import Parametrization, StepRegressors, _inertial_regressor
+from .parametrization import Parametrization, _inertial_regressor
 from .regressors import polarized
 from .trajectories import as_trajectory
 

@@ -60,8 +60,9 @@ class BlockMap:
     columns of it carry all of it. For base parameters (``G = S A⁺``, S selecting the
     free columns, ``W S = (W S)[:, idx] A`` with ``A[:, idx] = I``) these are the
     independent columns themselves and H is the identity: ``W G = (W S)[:, idx] A A⁺ =
-    (W S)[:, idx]``. Every evaluation (:meth:`regressor`, and the hot path's stacked
-    gather) uses this form; G is kept as the map's definition.
+    (W S)[:, idx]``. Every evaluation (:meth:`regressor`, the stacked gather, and the
+    controllers' link-parameter form π = S_cols H θ) uses this form; G is kept as the
+    map's definition.
     """
 
     names: tuple[str, ...]
@@ -94,7 +95,8 @@ class StepRegressors:
         (s ⊗ [1, a, b]) Rᵀ = [Yᵀ s | Y_D(q, a)ᵀ s | Y_C(q, q̇, b)ᵀ s]     (3.13), (3.10)
 
     with (s ⊗ w)[j] = s_j w. So every model's Y θ, D̂ and Ĉ are one product, and so
-    are all three adaptive-law gradients: the controller's two products per evaluation.
+    are all three adaptive-law gradients. (The controllers' compiled step forms the same
+    products in link-parameter space, without gathering R: mmac.controller._step.)
 
     Y: (nv, m) regressor of (3.3);  y0: (nv,) known remainder of (3.3).
     YD: (nv, nv, m_D) basis of (3.13): ``Y_D(q, a) = Σ_k a_k YD[k]``;  D0: (nv, nv).
@@ -238,7 +240,7 @@ class Parametrization:
         return st
 
     def step_fast(self, q, dq, v, dv, *, coriolis_basis: bool = True) -> StepRegressors:
-        """:meth:`step` without the link-parameter bases: the controllers' hot path.
+        """:meth:`step` without the link-parameter bases (and without checks).
 
         3 nv + 1 Pinocchio calls (:meth:`LinkRegressor.evaluate`), one contraction
         W_in = Σ_k v̇_k W_D[k] + v_k W_C[k] (3.3), then one gather of the stacked regressor
