@@ -59,7 +59,7 @@ from .errors import (
 )
 from .parametrization import Parametrization, _inertial_regressor
 from .regressors import polarized
-from .trajectories import as_trajectory
+from .trajectories import SetPoint, as_trajectory
 
 
 @dataclass(frozen=True)
@@ -488,11 +488,38 @@ def _step(q, dq, qd, dqd, ddqd, Lambda, S, W_v, plus, minus, basis, cols, HT, pf
     return u, dy, s_tilde, saturated
 
 
+def _writable(trajectory):
+    """``trajectory`` as the compiled step takes it: values in writable arrays (numba
+    compiles a second version of the step, about 10 s, for read-only ones). A
+    SetPoint's constant values are copied once."""
+    if isinstance(trajectory, SetPoint):
+        out = tuple(a.copy() for a in trajectory(0.0))
+        return lambda t: out
+
+    def call(t):
+        qd, dqd, ddqd = trajectory(t)
+        if qd.flags.writeable and dqd.flags.writeable and ddqd.flags.writeable:
+            return qd, dqd, ddqd
+        return qd.copy(), dqd.copy(), ddqd.copy()
+
+    return call
+
+
 class _Base:
     """What every controller shares: trajectory binding, the signals (3.1), the real-time loop."""
 
     par: Parametrization
     N: int
+
+    @property
+    def trajectory(self):
+        """The desired trajectory ``t -> (q_d, q̇_d, q̈_d)`` (None until bound)."""
+        return self._trajectory
+
+    @trajectory.setter
+    def trajectory(self, value):
+        self._trajectory = None if value is None else as_trajectory(value, self.nv)
+        self._desired = None if value is None else _writable(self._trajectory)
 
     def __init__(self, par: Parametrization, *, Lambda, dt: float, trajectory=None):
         if not isinstance(par, Parametrization):
@@ -510,19 +537,19 @@ class _Base:
         #: predictors are driven by the clipped torque (set by ``simulate(saturate=True)``)
         self.torque_limit = None
         self._saturated = False
-        self.trajectory = None if trajectory is None else as_trajectory(trajectory, self.nv)
+        self.trajectory = trajectory
 
     def signals(self, t: float, q: np.ndarray, dq: np.ndarray):
         """(e, ė, v, v̇, s) of (3.1) at time t (:func:`signals`)."""
         if self.trajectory is None:
             raise ConfigurationError("no trajectory: pass trajectory= or call reset(trajectory=...)")
-        return signals(q, dq, *self.trajectory(t), self.Lambda)
+        return signals(q, dq, *self._desired(t), self.Lambda)
 
     # ---- real-time interface ------------------------------------------------------
     def reset(self, *, trajectory=None) -> None:
         """Back to the initial state (and optionally bind a new trajectory)."""
         if trajectory is not None:
-            self.trajectory = as_trajectory(trajectory, self.nv)
+            self.trajectory = trajectory
         self._x = self.initial_state()
         self._t = None
         self._tick = -1
@@ -808,7 +835,7 @@ class AdaptiveController(_Base):
             x = fast_vector(x, self._x0.size, "x (controller state)")
         if self.trajectory is None:
             raise ConfigurationError("no trajectory: pass trajectory= or call reset(trajectory=...)")
-        qd, dqd, ddqd = self.trajectory(t)
+        qd, dqd, ddqd = self._desired(t)
         reg = self.par._reg
         if self._coriolis_basis:
             reg.fill(q, dq)

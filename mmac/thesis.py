@@ -357,6 +357,10 @@ def reproduce(*, t_final: float = 20.0, dt: float = 1e-3, method: str = "rk4", s
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor, wait
 
+        # compile the equations here first (numba, about 13 s on a fresh install; no-op
+        # once cached), so that the workers load them instead of each compiling them
+        run(keys[0][0], keys[0][1], t_final=2 * dt, dt=dt, method=method)
+
         shared = multiprocessing.RawArray("d", len(tasks)) if progress is not None else None
         with ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), initializer=_init_worker, initargs=(shared,)) as pool:
             futures = [pool.submit(_run_one, t) for t in tasks]

@@ -248,3 +248,27 @@ def test_the_kernel_runs_as_plain_python_too(tmp_path):
         subprocess.run([sys.executable, "-c", code, str(out)], check=True, env=env, timeout=300)
         outs.append(np.load(out))
     np.testing.assert_allclose(outs[1], outs[0], rtol=1e-12, atol=1e-12)
+
+
+def test_read_only_trajectory_values_give_the_same_step(thesis_robot):
+    """A trajectory returning read-only arrays (as SetPoint's are) is evaluated through
+    writable copies (the compiled step is compiled once, for writable arrays), with
+    the same result."""
+    def ro(t):
+        out = (np.array([1.0 + t, 0.5]), np.array([1.0, 0.0]), np.zeros(2))
+        for a in out:
+            a.flags.writeable = False
+        return out
+
+    def rw(t):
+        return np.array([1.0 + t, 0.5]), np.array([1.0, 0.0]), np.zeros(2)
+
+    c = mmac.thesis.controller("I", "multiple", robot=thesis_robot)
+    x, q, dq = c.initial_state(), np.array([0.3, 0.4]), np.array([0.1, -0.2])
+    c.reset(trajectory=ro)
+    a = c.rhs(0.2, q, dq, x, 1)
+    c.reset(trajectory=rw)
+    b = c.rhs(0.2, q, dq, x, 1)
+    for u, v in zip(a, b):
+        np.testing.assert_array_equal(u, v)
+    assert not mmac.SetPoint([1.0, 2.0])(0.0)[0].flags.writeable  # SetPoint's own values stay read-only
