@@ -10,16 +10,17 @@ Prints a table and optionally writes JSON (``--json FILE``) with
   the 3 nv + 1 ``computeJointTorqueRegressor`` calls with the Coriolis basis (for
   nv ≤ ``BATCH_MAX_NV`` two: one on the model of 3 nv copies, and gravity), or
   nv + 3 + 2 N when each model's Coriolis regressor replaces the basis (N + 3 < nv);
-- ``thesis_mm_case1_wall_s``: wall time of ``mmac.thesis.run("I", "multiple")`` at its
-  default settings, and ``thesis_mm_case1_error_rad``: that run's max |Δq| against
+- ``thesis_mm_case1_wall_s``: the median wall time of ``--runs`` (3) runs of
+  ``mmac.thesis.run("I", "multiple")`` at its default settings (each in
+  ``thesis_mm_case1_wall_runs_s``), and ``thesis_mm_case1_error_rad``: that run's max |Δq| against
   the same run at a quarter of its step (sampled at the coarse run's ticks);
 - ``thesis_mm_case1_floor_s``: the same run's Pinocchio calls (as the run makes them)
   and its RK4 stage arithmetic alone, without the controller's algebra;
-- ``machine``: CPU, cores, Python, pin and numpy versions.
+- ``machine``: CPU, cores, Python, pin, numpy and numba versions.
 
 Figures only; nothing is asserted (no timed assertions live in the test suite).
 
-    python benchmarks/bench.py [--json FILE] [--ticks 2000] [--skip-run]
+    python benchmarks/bench.py [--json FILE] [--ticks 2000] [--skip-run] [--runs 3]
                                [--arm ROBOT ... [--lock JOINT ...] [--models N ...]]
 
 ``--arm`` adds your arm (a robot name or a URDF path, default parametrization, N
@@ -37,6 +38,7 @@ import sys
 import time
 import warnings
 
+import numba
 import numpy as np
 import pinocchio as pin
 
@@ -64,6 +66,7 @@ def machine() -> dict:
         "python": platform.python_version(),
         "pin": pin.__version__,
         "numpy": np.__version__,
+        "numba": numba.__version__,
         "platform": platform.platform(),
     }
 
@@ -176,6 +179,7 @@ def main(argv=None) -> int:
     ap.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
     ap.add_argument("--ticks", type=int, default=2000, help="timed ticks per configuration (default %(default)s)")
     ap.add_argument("--skip-run", action="store_true", help="skip the thesis simulation figures")
+    ap.add_argument("--runs", type=int, default=3, help="timed thesis runs, the median is reported (default %(default)s)")
     ap.add_argument("--arm", action="append", default=[], metavar="ROBOT",
                     help="also measure this arm (a robot name or a URDF path; repeatable), default parametrization")
     ap.add_argument("--lock", action="append", default=[], metavar="JOINT", help="joints to lock on every --arm")
@@ -197,9 +201,13 @@ def main(argv=None) -> int:
             print(f"{name:14s} {N:3d} {tick:9.1f} {irr:13.1f} {tick / irr:6.2f}", flush=True)
     if not args.skip_run:
         th.run("I", "multiple", t_final=0.5)  # warm-up (imports, first-call costs)
-        t0 = time.perf_counter()
-        res = th.run("I", "multiple")
-        wall = time.perf_counter() - t0
+        walls = []
+        for _ in range(args.runs):  # the median of a few runs: this machine's timing noise is about ±5%
+            t0 = time.perf_counter()
+            res = th.run("I", "multiple")
+            walls.append(time.perf_counter() - t0)
+        wall = statistics.median(walls)
+        out["thesis_mm_case1_wall_runs_s"] = [round(w, 3) for w in walls]
         dt = res.info["dt"]
         fine = th.run("I", "multiple", dt=dt / 4)
         err = float(np.abs(res.q - fine.q[::4]).max())
@@ -208,7 +216,8 @@ def main(argv=None) -> int:
         out["thesis_mm_case1_dt_s"] = dt
         floor = simulation_floor_s(len(res.t) - 1, dt)
         out["thesis_mm_case1_floor_s"] = round(floor, 3)
-        print(f"thesis Case I, multiple models, 20 s simulated at dt = {dt * 1e3:g} ms: {wall:.2f} s wall; "
+        print(f"thesis Case I, multiple models, 20 s simulated at dt = {dt * 1e3:g} ms: {wall:.2f} s wall "
+              f"(median of {', '.join(f'{w:.2f}' for w in walls)}); "
               f"max |Δq| against dt/4: {err:.2e} rad")
         print(f"  the same run's Pinocchio calls and RK4 stage arithmetic alone (no controller algebra): {floor:.2f} s")
     if args.json:
