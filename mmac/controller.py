@@ -172,8 +172,8 @@ def _diagonal(M: np.ndarray):
 # The per-evaluation algebra of the adaptive models, compiled with numba. This is the
 # one implementation: with NUMBA_DISABLE_JIT=1 the same functions run as plain Python
 # (slowly; for a debugger). Arguments are float64 C-contiguous arrays; an optional
-# input is an empty array. Every function is batched over the leading model axis.
-# The equations are inlined into _step (inline="always": about 0.7 µs an evaluation
+# input is an empty array. The equations of the models are batched over a leading
+# model axis. They are inlined into _step (inline="always": about 0.7 µs an evaluation
 # on the 2-link arm, from calls between compiled functions).
 
 
