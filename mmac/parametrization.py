@@ -107,15 +107,12 @@ class StepRegressors:
     path does not need them).
     """
 
-    __slots__ = ("C0", "D0", "K", "R", "bases", "dq", "m", "m_D", "pi", "q", "y0")
+    __slots__ = ("C0", "D0", "K", "R", "bases", "m", "m_D", "pi", "y0")
 
-    def __init__(self, R, y0, D0, C0, m: int, m_D: int, bases: LinkBases | None = None, pi=None, *, K=None, q=None, dq=None):
+    def __init__(self, R, y0, D0, C0, m: int, m_D: int, bases: LinkBases | None = None, pi=None, *, K=None):
         self.R, self.y0, self.D0, self.C0, self.m, self.m_D = R, y0, D0, C0, m, m_D
         self.K = np.hstack((y0[:, None], D0, C0)) if K is None else K
         self.bases, self.pi = bases, pi
-        #: (q, q̇) of a step without the Coriolis basis (R's C columns are zero; each model's
-        #: Y_C comes from :meth:`Parametrization.coriolis_models`), else None
-        self.q, self.dq = q, dq
 
     def _columns(self, rows: slice, cols: slice) -> np.ndarray:
         """R's rows ``rows`` as (·, nv, ·): [c, j, i] = R[c, (2 nv + 1) j + i] for i in ``cols``."""
@@ -133,8 +130,6 @@ class StepRegressors:
 
     @property
     def YC(self) -> np.ndarray:
-        if self.q is not None:
-            raise ParametrizationError("this step has no Coriolis basis (per-model Coriolis regressors): use Parametrization.step")
         n = self.y0.shape[0]
         return self._columns(slice(self.m + self.m_D, None), slice(n + 1, None)).transpose(2, 1, 0)
 
@@ -202,9 +197,7 @@ class Parametrization:
         self._reg = LinkRegressor(robot, WDC=WDC, Wg=Wcat[:, p:])
         self._fast = SimpleNamespace(
             p=p, S=S, Wcat=Wcat, R_index=_stacked_index(self.blocks, n, zero=S.size - 1),
-            R_index_noC=_stacked_index(self.blocks, n, zero=S.size - 1, coriolis=False),
-            C_model_index=(p * np.arange(n)[:, None] + bc.cols[None, :]).ravel(), H_C=bc.H, WCm={},
-            HT=_stacked_map(self.blocks), one=np.ones(1), no_basis=np.zeros((0, n, p)),
+            WCm={}, HT=_stacked_map(self.blocks),
             cols_all=np.concatenate([self.blocks[k].cols + off for k, off in zip(BLOCKS, (0, p, 2 * p, 3 * p))]).astype(np.intp),
             pf_all=np.concatenate([bi.pi_fixed, bg.pi_fixed, bd.pi_fixed, bc.pi_fixed]).astype(float),
             pf_Y=np.concatenate([bi.pi_fixed, bg.pi_fixed]), pf_D=bd.pi_fixed, pf_C=bc.pi_fixed, zn=zn, znn=znn, zK=zK,
@@ -239,34 +232,24 @@ class Parametrization:
         st.pi = self.robot_pi
         return st
 
-    def step_fast(self, q, dq, v, dv, *, coriolis_basis: bool = True) -> StepRegressors:
+    def step_fast(self, q, dq, v, dv) -> StepRegressors:
         """:meth:`step` without the link-parameter bases (and without checks).
 
         3 nv + 1 Pinocchio calls (:meth:`LinkRegressor.evaluate`), one contraction
         W_in = Σ_k v̇_k W_D[k] + v_k W_C[k] (3.3), then one gather of the stacked regressor
         R (:class:`StepRegressors`) from W_in, W_g, W_D, W_C: the columns ``BlockMap.cols``,
         no product with G (and Hᵀ R for declared combinations).
-
-        ``coriolis_basis=False``: nv + 3 calls (:meth:`LinkRegressor.evaluate_inertia`),
-        W_in = Σ_k v̇_k W_D[k] + W_C(q, q̇, v), and R without its Coriolis columns; the
-        models' Y_C(q, q̇, ŝ_(i)) then come from :meth:`coriolis_models` (2 calls each).
         """
         n = self.nv
         f = self._fast
-        if coriolis_basis:
-            W, _ = self._reg.evaluate(q, dq)  # fills f.S
-            R = _stacked_regressor(f.S, W, W[n:], dv, v, f.R_index, f.HT)
-        else:
-            W, Wv, _ = self._reg.evaluate_inertia(q, dq, v)
-            R = _stacked_regressor(f.S, W, Wv[None], dv, f.one, f.R_index_noC, f.HT)
+        W, _ = self._reg.evaluate(q, dq)  # fills f.S
+        R = _stacked_regressor(f.S, W, W[n:], dv, v, f.R_index, f.HT)
         if self.has_known:
-            K = _known_part(f.S, W[:n], W[n:] if coriolis_basis else f.no_basis, f.pf_Y, f.pf_D, f.pf_C)
-            y0, D0, C0 = K[:, 0], K[:, 1 : n + 1], K[:, n + 1 :]  # C0 with each model's Coriolis term if no basis
+            K = _known_part(f.S, W[:n], W[n:], f.pf_Y, f.pf_D, f.pf_C)
+            y0, D0, C0 = K[:, 0], K[:, 1 : n + 1], K[:, n + 1 :]
         else:
             y0, D0, C0, K = f.zn, f.znn, f.znn, f.zK
-        if coriolis_basis:
-            return StepRegressors(R, y0, D0, C0, self.m, self.m_D, K=K)
-        return StepRegressors(R, y0, D0, C0, self.m, self.m_D, K=K, q=q, dq=dq)
+        return StepRegressors(R, y0, D0, C0, self.m, self.m_D, K=K)
 
     def hot_buffers(self, coriolis_basis: bool) -> tuple:
         """What a controller's compiled step (mmac.controller._step) reads after
@@ -287,17 +270,6 @@ class Parametrization:
         if buf is None:
             buf = f.WCm[B.shape[0]] = np.empty((B.shape[0], self.nv, f.p))
         return self._reg.coriolis(q, dq, B, buf)
-
-    def coriolis_models(self, q, dq, B: np.ndarray):
-        """Y_C(q, q̇, b_(i)) (3.10) of each row b_(i) of B (N, nv), and the known remainder
-        C0 b_(i): ((N, nv, m_C), (N, nv) or None), from 2 N Pinocchio calls (polarization)."""
-        f = self._fast
-        N, n = B.shape
-        W = self.coriolis_link(q, dq, B)
-        YC = W.reshape(N, -1).take(f.C_model_index, axis=1).reshape(N, n, -1)
-        if f.H_C is not None:
-            YC = YC @ f.H_C
-        return YC, (W @ f.pf_C if self.has_known else None)
 
     @property
     def robot_pi(self) -> np.ndarray:
@@ -393,10 +365,10 @@ class Parametrization:
         return f"Parametrization({self.robot.name!r}, m={self.m}, m_D={self.m_D}, m_C={self.m_C})"
 
 
-def _stacked_index(blocks: Mapping[str, BlockMap], n: int, zero: int, coriolis: bool = True) -> np.ndarray:
+def _stacked_index(blocks: Mapping[str, BlockMap], n: int, zero: int) -> np.ndarray:
     """Flat indices into step_fast's buffer S (Parametrization.__init__) of the stacked
     regressor R before Hᵀ (StepRegressors), (r, nv (2 nv + 1)); ``zero`` where R is
-    structurally zero (and at the Coriolis columns if not ``coriolis``). Rows: the
+    structurally zero. Rows: the
     gathered columns of the inertial, gravity, D, C blocks."""
     p = 10 * n
     off_cat = 2 * n * n * p  # [W_in | W_g] after the bases
@@ -410,8 +382,7 @@ def _stacked_index(blocks: Mapping[str, BlockMap], n: int, zero: int, coriolis: 
     for second, name in ((0, "D"), (1, "C")):  # R[d, (2n+1) j + 1 + n second + k] = W[n second + k, j, col_d]
         for c in blocks[name].cols:
             row = np.full((n, 2 * n + 1), zero)
-            if coriolis or not second:
-                row[:, 1 + n * second : 1 + n * (second + 1)] = ((n * second + k) * n + j) * p + c
+            row[:, 1 + n * second : 1 + n * (second + 1)] = ((n * second + k) * n + j) * p + c
             rows.append(row)
     return np.array(rows, dtype=np.intp).reshape(len(rows), n * (2 * n + 1))
 
@@ -450,7 +421,7 @@ def _stacked_regressor(S, W_D, W_b, dv, b, index, HT):
 def _known_part(S, W_D, W_C, pf_Y, pf_D, pf_C):
     """K = [y0 | D0 | C0] (nv, 2 nv + 1) of a step (StepRegressors): the known remainders
     y0 = [W_in | W_g] π_fixed (3.3), D0 = W_D π_fixed (D0[j, k] = (W_D[k] π_fixed)_j) and
-    C0 likewise from the Coriolis basis W_C (zero if W_C is empty: no basis)."""
+    C0 likewise from the Coriolis basis W_C."""
     n, p = W_D.shape[1], W_D.shape[2]
     off = 2 * n * n * p
     K = np.zeros((n, 2 * n + 1))
@@ -464,11 +435,10 @@ def _known_part(S, W_D, W_C, pf_Y, pf_D, pf_C):
             for c in range(p):
                 acc += W_D[k, j, c] * pf_D[c]
             K[j, 1 + k] = acc
-            if W_C.shape[0] > 0:
-                acc = 0.0
-                for c in range(p):
-                    acc += W_C[k, j, c] * pf_C[c]
-                K[j, 1 + n + k] = acc
+            acc = 0.0
+            for c in range(p):
+                acc += W_C[k, j, c] * pf_C[c]
+            K[j, 1 + n + k] = acc
     return K
 
 

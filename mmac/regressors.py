@@ -159,15 +159,6 @@ class LinkRegressor:
         polarized(plus, minus, self._WDC[self.nv :])
         return self._WDC, self._Wg
 
-    def evaluate_inertia(self, q, dq, v) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """:meth:`evaluate` without the Coriolis basis: ``(W_D, W_C(q, q̇, v), W_g)``, into
-        ``WDC[:nv]``, a (nv, p) buffer and ``W_g``. nv + 3 Pinocchio calls: for a step
-        whose models' Coriolis regressors come from :meth:`coriolis` instead (fewer
-        calls when 2 N < 2 nv − 2; the controller uses it from 6 calls saved on)."""
-        plus, minus = self.fill(q, dq, v[None])
-        polarized(plus, minus, self._Wv[None])
-        return self._WDC[: self.nv], self._Wv, self._Wg
-
     def fill(self, q, dq, B: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The Pinocchio calls of a step, nothing else: the inertia basis into
         ``WDC[:nv]``, W_g into its buffer, and the raw regressors of the polarization of

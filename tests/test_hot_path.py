@@ -84,18 +84,6 @@ def test_the_basis_is_used_when_cheaper(panda, thesis_robot, rng):
     assert c._coriolis_basis and par.nv == 2  # the 2-link arm always uses the basis
 
 
-def test_step_without_basis_has_no_YC(ur5, rng):
-    par = mmac.parametrize(ur5)
-    q, dq, v, dv = ur5.random_configuration(rng), *(rng.standard_normal(6) for _ in range(3))
-    st = par.step_fast(q, dq, v, dv, coriolis_basis=False)
-    np.testing.assert_allclose(st.Y, par.step(q, dq, v, dv).Y, rtol=0, atol=1e-12)
-    with pytest.raises(mmac.ParametrizationError, match="no Coriolis basis"):
-        _ = st.YC
-    YC, known = par.coriolis_models(q, dq, np.stack([v, dv]))
-    assert known is None
-    np.testing.assert_allclose(YC[1], par.Y_C(q, dq, dv), rtol=0, atol=1e-12)
-
-
 def _spd(rng, k):
     A = rng.standard_normal((k, k))
     return A @ A.T / k + 0.5 * np.eye(k)
