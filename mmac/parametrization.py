@@ -235,7 +235,7 @@ class Parametrization:
     def step_fast(self, q, dq, v, dv) -> StepRegressors:
         """:meth:`step` without the link-parameter bases (and without checks).
 
-        3 nv + 1 Pinocchio calls (:meth:`LinkRegressor.evaluate`), one contraction
+        The step's Pinocchio calls (:meth:`LinkRegressor.evaluate`), one contraction
         W_in = Σ_k v̇_k W_D[k] + v_k W_C[k] (3.3), then one gather of the stacked regressor
         R (:class:`StepRegressors`) from W_in, W_g, W_D, W_C: the columns ``BlockMap.cols``,
         no product with G (and Hᵀ R for declared combinations).

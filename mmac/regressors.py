@@ -152,7 +152,8 @@ class LinkRegressor:
 
         ``WDC`` (2 nv, nv, p) stacks the inertia basis ``WDC[k] = W_D(q, e_k)`` and the
         Coriolis basis ``WDC[nv + k] = W_C(q, q̇, e_k)`` (polarization, module doc);
-        ``W_g`` (nv, p) is the gravity regressor. That is 3 nv + 1 Pinocchio calls.
+        ``W_g`` (nv, p) is the gravity regressor. That is 3 nv + 1 Pinocchio calls (2 for
+        nv ≤ :data:`BATCH_MAX_NV`, :meth:`fill`).
         The arrays are overwritten by the next call: copy what must outlive it.
         """
         plus, minus = self.fill(q, dq)
