@@ -175,6 +175,10 @@ def _diagonal(M: np.ndarray):
 # input is an empty array. The equations of the models are batched over a leading
 # model axis. They are inlined into _step (inline="always": about 0.7 µs an evaluation
 # on the 2-link arm, from calls between compiled functions).
+# Editing: numba's disk cache is keyed to the file of the function it compiled, so an
+# edit to a compiled helper _step inlines from another module (regressors.polarized,
+# parametrization._inertial_regressor) leaves _step's cached code stale (numba issue
+# #1833): delete mmac/__pycache__/*.nbi and *.nbc after such an edit.
 
 
 @njit(cache=True, error_model="numpy", inline="always")

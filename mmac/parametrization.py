@@ -394,14 +394,17 @@ def _inertial_regressor(S, W_D, W_b, dv, b):
     [W_C(q, q̇, v)] and b = [1]."""
     n, p = W_D.shape[1], W_D.shape[2]
     off = 2 * n * n * p  # [W_in | W_g] (nv, 2 p) after the bases
-    for j in range(n):
-        for c in range(p):
-            acc = 0.0
-            for k in range(n):
-                acc += dv[k] * W_D[k, j, c]
-            for k in range(b.shape[0]):
-                acc += b[k] * W_b[k, j, c]
-            S[off + 2 * p * j + c] = acc
+    for j in range(n):  # the sums in k order, each over a contiguous row (vectorized)
+        row = S[off + 2 * p * j : off + 2 * p * j + p]
+        row[:] = 0.0
+        for k in range(n):
+            a = dv[k]
+            for c in range(p):
+                row[c] += a * W_D[k, j, c]
+        for k in range(b.shape[0]):
+            a = b[k]
+            for c in range(p):
+                row[c] += a * W_b[k, j, c]
 
 
 @njit(cache=True, error_model="numpy")
