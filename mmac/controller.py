@@ -217,10 +217,10 @@ def signals(q, dq, qd, dqd, ddqd, Lambda):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _matmul(A, B, out):
-    """out = A @ B: BLAS for large products, plain loops for small ones (where a BLAS
-    call's overhead would dominate, e.g. on the 2-link arm)."""
+    """out = A @ B: BLAS for large products (into ``out``, no temporary), plain loops
+    for small ones (where a BLAS call's overhead would dominate, e.g. on the 2-link arm)."""
     if A.shape[0] * A.shape[1] * B.shape[1] > 4096:
-        out[...] = np.ascontiguousarray(A) @ B
+        np.dot(A, B, out)
         return out
     out[...] = 0.0
     for i in range(A.shape[0]):
@@ -248,8 +248,10 @@ def _solve(A: np.ndarray, b: np.ndarray, LU: np.ndarray, x: np.ndarray) -> np.nd
     scratch LU (n, n) and x (n,). A singular or non-finite A gives non-finite entries
     (the callers' checks name them), not an exception."""
     n = b.shape[0]
-    LU[...] = A
-    x[...] = b
+    for r in range(n):  # element loops: a slice assignment costs about 70 ns here
+        x[r] = b[r]
+        for c in range(n):
+            LU[r, c] = A[r, c]
     for k in range(n):
         p = k
         for r in range(k + 1, n):
@@ -329,25 +331,27 @@ def adaptive_laws(s_tilde, ds_hat, s_hat, theta_all, Wcat, W_D, W_C, W_Cm, cols,
     N, n = s_tilde.shape
     p = W_D.shape[2]
     M = cols.shape[0]
-    V = np.empty((N, 2, n * n))  # [dŝ_k s̃_j | ŝ_k s̃_j] at k n + j
+    V_D, V_C = np.empty((N, n * n)), np.empty((N, n * n))  # dŝ_k s̃_j and ŝ_k s̃_j at k n + j
     for i in range(N):
         for k in range(n):
             for j in range(n):
-                V[i, 0, k * n + j] = ds_hat[i, k] * s_tilde[i, j]
-                V[i, 1, k * n + j] = s_hat[i, k] * s_tilde[i, j]
-    g = np.empty((N, 4 * p))  # Wᵀ s̃ in the layout of _link_parameters
-    _matmul(s_tilde, Wcat, g[:, : 2 * p])
-    _matmul(V[:, 0], W_D.reshape((n * n, p)), g[:, 2 * p : 3 * p])
+                V_D[i, k * n + j] = ds_hat[i, k] * s_tilde[i, j]
+                V_C[i, k * n + j] = s_hat[i, k] * s_tilde[i, j]
+    # Wᵀ s̃ by blocks of the layout of _link_parameters: [in | g] (2 p), D (p), C (p)
+    g_W = _matmul(s_tilde, Wcat, np.empty((N, 2 * p)))
+    g_D = _matmul(V_D, W_D.reshape((n * n, p)), np.empty((N, p)))
+    g_C = np.empty((N, p))
     if W_C.shape[0] > 0:
-        _matmul(V[:, 1], W_C.reshape((n * n, p)), g[:, 3 * p :])
+        _matmul(V_C, W_C.reshape((n * n, p)), g_C)
     else:
         for i in range(N):
-            _matvec(W_Cm[i].T, s_tilde[i], g[i, 3 * p :])
+            _matvec(W_Cm[i].T, s_tilde[i], g_C[i])
     out = np.empty((N, M))
     gathered, mapped = np.empty(M), np.empty(M)
     for i in range(N):
         for r in range(M):
-            gathered[r] = g[i, cols[r]]
+            c = cols[r]
+            gathered[r] = g_W[i, c] if c < 2 * p else (g_D[i, c - 2 * p] if c < 3 * p else g_C[i, c - 3 * p])
         grad = gathered
         if HT.shape[0] > 0:
             grad = _matvec(HT, gathered, mapped)
@@ -388,7 +392,8 @@ def _link_parameters(theta_all, cols, HT, pf):
     out = np.empty((N, pf.shape[0]))
     Hth = np.empty(M)
     for i in range(N):
-        out[i] = pf
+        for c in range(pf.shape[0]):
+            out[i, c] = pf[c]
         h = theta_all[i] if HT.shape[0] == 0 else _matvec(HT.T, theta_all[i], Hth)
         for r in range(M):
             out[i, cols[r]] += h[r]
@@ -485,10 +490,13 @@ def _step(q, dq, qd, dqd, ddqd, Lambda, S, W_v, plus, minus, basis, cols, HT, pf
     dy = np.empty(lead + N * K)
     if lead > 0:
         dy[:n] = dq
-    DX = dy[lead:].reshape((N, K))
-    DX[:, :n] = ds_hat
-    DX[:, n : K - 1] = dtheta_all
-    DX[:, K - 1] = dJ
+    for i in range(N):  # [ŝ | θ_all | J] of each model (element loops: see _solve)
+        r = lead + i * K
+        for j in range(n):
+            dy[r + j] = ds_hat[i, j]
+        for c in range(M):
+            dy[r + n + c] = dtheta_all[i, c]
+        dy[r + K - 1] = dJ[i]
     return u, dy, s_tilde, saturated
 
 
