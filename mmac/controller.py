@@ -59,7 +59,7 @@ from .errors import (
 )
 from .parametrization import Parametrization, _inertial_regressor
 from .regressors import polarized
-from .trajectories import SetPoint, as_trajectory
+from .trajectories import MinimumJerk, SetPoint, Sinusoid, as_trajectory
 
 
 @dataclass(frozen=True)
@@ -220,7 +220,7 @@ def _matmul(A, B, out):
     """out = A @ B: BLAS for large products (into ``out``, no temporary), plain loops
     for small ones (where a BLAS call's overhead would dominate, e.g. on the 2-link arm)."""
     if A.shape[0] * A.shape[1] * B.shape[1] > 4096:
-        np.dot(A, B, out)
+        np.dot(np.ascontiguousarray(A), B, out)
         return out
     out[...] = 0.0
     for i in range(A.shape[0]):
@@ -503,7 +503,10 @@ def _step(q, dq, qd, dqd, ddqd, Lambda, S, W_v, plus, minus, basis, cols, HT, pf
 def _writable(trajectory):
     """``trajectory`` as the compiled step takes it: values in writable arrays (numba
     compiles a second version of the step, about 10 s, for read-only ones). A
-    SetPoint's constant values are copied once."""
+    SetPoint's constant values are copied once; Sinusoid and MinimumJerk return new
+    arrays at every call, as they are."""
+    if isinstance(trajectory, (Sinusoid, MinimumJerk)):
+        return trajectory
     if isinstance(trajectory, SetPoint):
         out = tuple(a.copy() for a in trajectory(0.0))
         return lambda t: out
@@ -884,7 +887,7 @@ class AdaptiveController(_Base):
             return
         if tick - self._last_switch < self.dwell_ticks:
             return
-        best = int(np.argmin(J))
+        best = int(J.argmin())  # the method: a third of np.argmin's call cost
         if best != self._sigma and J[best] < J[self._sigma]:
             self._switches.append(Switch(t, tick, self._sigma, best, tuple(float(j) for j in J)))
             self._sigma = best

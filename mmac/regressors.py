@@ -104,12 +104,12 @@ class LinkRegressor:
         self._eye = np.eye(self.nv)
         # evaluate()'s reused buffers; q is passed to Pinocchio as it is when nq = nv
         self._WDC = np.empty((2 * self.nv, self.nv, self.p)) if WDC is None else WDC
-        self._eye_rows = list(self._eye)
         self._pm_eye = np.vstack((self._eye, -self._eye))  # q̇ ± e_k (fill)
         self._Wv = np.empty((self.nv, self.p))
         self._Wg = np.empty((self.nv, self.p)) if Wg is None else Wg
         self._identity_config = robot.model.nq == robot.nv
         self._pairs: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}  # raw (plus, minus) regressors
+        self._tables: dict[tuple, tuple[np.ndarray, list]] = {}  # the call tables of fill() and coriolis()
         self._batch = self._batched() if self.nv <= BATCH_MAX_NV else None
 
     def _batched(self):
@@ -142,6 +142,26 @@ class LinkRegressor:
             buf = self._pairs[k, use] = (np.empty((k, self.nv, self.p)), np.empty((k, self.nv, self.p)))
         return buf
 
+    def _table(self, k: int, use: str) -> tuple[np.ndarray, list]:
+        """The Pinocchio calls of :meth:`fill` (``use="step"``) or :meth:`coriolis`
+        (``"models"``) for a polarization of k rows, made once: (V, calls), each call
+        ``(out, model, data, v, a)`` for ``out[...] = Y(q, v, a)``; the v of the
+        polarization are the rows of V (2 k, nv), q̇ + b_i then q̇ − b_i, filled in place.
+        (A table of views: indexing the buffers at every call cost about 4 µs a step on
+        the Panda.)"""
+        table = self._tables.get((k, use))
+        if table is None:
+            m0, d0, zero = self._model0, self._data0, self._zero
+            plus, minus = self.pairs(k, use)
+            V = np.empty((2 * k, self.nv))
+            calls = [(plus[i], m0, d0, V[i], zero) for i in range(k)] + [(minus[i], m0, d0, V[k + i], zero) for i in range(k)]
+            if use == "step":  # gravity and the inertia basis first
+                calls = [(self._Wg, self._model, self._data, zero, zero)] + [
+                    (self._WDC[j], m0, d0, zero, self._eye[j]) for j in range(self.nv)
+                ] + calls
+            table = self._tables[k, use] = (V, calls)
+        return table
+
     def _Y0(self, qp, w, a) -> np.ndarray:
         # reshape: for nv = 1 Pinocchio returns the 1×p regressor as a 1-D array
         return pin.computeJointTorqueRegressor(self._model0, self._data0, qp, w, a).copy().reshape(self.nv, self.p)
@@ -167,38 +187,37 @@ class LinkRegressor:
         :meth:`pairs`, returned; :func:`polarized` of them is W_C(q, q̇, B[i]).
         nv + 1 + 2 N calls."""
         qp = q if self._identity_config else self.robot.configuration(q)
-        reg, m0, d0, zero = pin.computeJointTorqueRegressor, self._model0, self._data0, self._zero
-        self._Wg[...] = reg(self._model, self._data, qp, zero, zero)
+        reg = pin.computeJointTorqueRegressor
         if B is None and self._batch is not None:  # one call for the 3 nv regressors (BATCH_MAX_NV)
+            self._Wg[...] = reg(self._model, self._data, qp, self._zero, self._zero)
             big, bd, Q, V, A, Qc, Vc = self._batch
             Qc[...] = qp
             np.add(dq, self._pm_eye, out=Vc)
             plus, minus = self.pairs(self.nv)
             _unbatch(reg(big, bd, Q, V, A), self._WDC, plus, minus)
             return plus, minus
-        for k, e in enumerate(self._eye_rows):
-            self._WDC[k] = reg(m0, d0, qp, zero, e)
-        if B is None:
-            return self._raw_pairs(qp, dq + self._pm_eye, self.pairs(self.nv))
-        return self._raw_pairs(qp, np.concatenate((dq + B, dq - B)), self.pairs(B.shape[0]))
+        return self._run(qp, dq, B, "step")
 
     def coriolis(self, q, dq, B: np.ndarray, out: np.ndarray) -> np.ndarray:
         """``out[i] = W_C(q, q̇, B[i])`` (polarization, module doc) for the rows of B (N, nv),
         into ``out`` (N, nv, p): 2 N Pinocchio calls."""
         qp = q if self._identity_config else self.robot.configuration(q)
-        plus, minus = self._raw_pairs(qp, np.concatenate((dq + B, dq - B)), self.pairs(B.shape[0], "models"))
-        return polarized(plus, minus, out)
+        return polarized(*self._run(qp, dq, B, "models"), out)
 
-    def _raw_pairs(self, qp, V: np.ndarray, buffers) -> tuple[np.ndarray, np.ndarray]:
-        """``Y⁰(q, V[i], 0)`` into ``plus[i]`` and ``Y⁰(q, V[k + i], 0)`` into ``minus[i]``
-        (V (2 k, nv): the rows q̇ + b_i, then q̇ − b_i; 2 calls a row)."""
-        reg, m0, d0, zero = pin.computeJointTorqueRegressor, self._model0, self._data0, self._zero
-        plus, minus = buffers
-        k = plus.shape[0]
-        for i in range(k):
-            plus[i] = reg(m0, d0, qp, V[i], zero)
-            minus[i] = reg(m0, d0, qp, V[k + i], zero)
-        return plus, minus
+    def _run(self, qp, dq, B, use: str) -> tuple[np.ndarray, np.ndarray]:
+        """The calls of :meth:`_table` at (q, q̇) for the rows of B (None: the unit
+        vectors); returns the raw polarization pair."""
+        k = self.nv if B is None else B.shape[0]
+        V, calls = self._table(k, use)
+        if B is None:
+            np.add(dq, self._pm_eye, out=V)
+        else:
+            np.add(dq, B, out=V[:k])
+            np.subtract(dq, B, out=V[k:])
+        reg = pin.computeJointTorqueRegressor
+        for out, model, data, v, a in calls:
+            out[...] = reg(model, data, qp, v, a)
+        return self.pairs(k, use)
 
     def _checked(self, q, dq):
         return fast_vector(q, self.nv, "q"), fast_vector(dq, self.nv, "dq")

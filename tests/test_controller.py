@@ -211,6 +211,20 @@ def test_trajectories():
             np.testing.assert_allclose((dq2 - dq1) / (2 * h), traj(t)[2], atol=1e-5)
     user = as_trajectory(lambda t: (np.ones(2) * t, np.ones(2), np.zeros(2)), 2)
     np.testing.assert_allclose(user(2.0)[0], [2.0, 2.0])
+
+
+def test_compiled_sinusoid_is_its_numpy_formula_bit_for_bit(rng):
+    a, w, phi, off = rng.uniform(0.1, 2, 5), rng.uniform(0.1, 3, 5), rng.uniform(-3, 3, 5), rng.uniform(-1, 1, 5)
+    traj = mmac.Sinusoid(off, a, w, phi)
+    for t in (0.0, 0.37, 12.5, 1e4, 3):  # an int t too
+        arg = w * t + phi
+        want = (off + a * np.sin(arg), (a * w) * np.cos(arg), (-a * w**2) * np.sin(arg))
+        got = traj(t)
+        for g, e in zip(got, want):
+            assert g.shape == (5,) and g.flags.writeable and np.array_equal(g, e)
+    first = traj(0.5)
+    first[0][:] = 99.0  # fresh arrays at every call: a caller's edit changes nothing
+    assert np.array_equal(traj(0.5)[0], off + a * np.sin(w * 0.5 + phi))
     with pytest.raises(mmac.ShapeError, match="q_d"):
         as_trajectory(lambda t: (np.ones(3), np.ones(2), np.zeros(2)), 2)
     with pytest.raises(mmac.ConfigurationError):
