@@ -552,6 +552,7 @@ class _Base:
         #: predictors are driven by the clipped torque (set by ``simulate(saturate=True)``)
         self.torque_limit = None
         self._saturated = False
+        self._state_size = 0  # of the continuous controller state x
         self.trajectory = trajectory
 
     def signals(self, t: float, q: np.ndarray, dq: np.ndarray):
@@ -594,7 +595,7 @@ class _Base:
         dq = fast_vector(dq, self.nv, "dq")
         if type(t) is not float or not math.isfinite(t):
             t = check_scalar(t, "t (time of the measurement)")
-        if self.trajectory is None:
+        if self._trajectory is None:
             raise ConfigurationError("no trajectory: pass trajectory= or call reset(trajectory=...)")
         if self._t is not None:
             step = t - self._t
@@ -636,10 +637,14 @@ class _Base:
         """(u, ẋ, s̃) at (t, q, q̇, x) and applied model σ: the torque, the time derivative
         of the controller state x and s̃ (N, nv)."""
         q, dq = fast_vector(q, self.nv, "q"), fast_vector(dq, self.nv, "dq")
+        x = fast_vector(x, self._state_size, "x (controller state)")
+        if self._trajectory is None:
+            raise ConfigurationError("no trajectory: pass trajectory= or call reset(trajectory=...)")
         return self._rhs_fast(float(t), q, dq, x, sigma, u_applied)
 
     def _rhs_fast(self, t, q, dq, x, sigma, u_applied=None):
-        """:meth:`rhs` without its checks (q, q̇: float arrays (nv,)): the hot path."""
+        """:meth:`rhs` without its checks (q, q̇, x: float arrays of their sizes, a bound
+        trajectory): the hot path."""
         raise NotImplementedError
 
     def _ydot(self, t, y, sigma):
@@ -784,6 +789,7 @@ class AdaptiveController(_Base):
         self._cols = tuple(slice(int(a), int(b)) for a, b in itertools.pairwise(edges))
         self._J = slice(K - 1, None, K)  # J of every model in the flat state
         self._x0 = np.hstack([shat0, theta0, thetaD0, thetaC0, np.zeros((self.N, 1))]).ravel()
+        self._state_size = self._x0.size
         # each model's Y_C(q, q̇, ŝ_(i)) from Pinocchio (2 N calls) instead of the Coriolis
         # basis (2 nv calls, of which W_in needs 2 anyway) when that saves at least 6 calls,
         # N + 3 < nv: below that the per-model bookkeeping (about 2 µs a model) eats the
@@ -846,10 +852,6 @@ class AdaptiveController(_Base):
         by the torque actually applied). ``lead``, ``clip``: see :func:`_step` (the
         simulation's :meth:`_ydot`)."""
         clip = self._no_box if clip is None else clip
-        if x.shape != self._x0.shape or x.dtype != np.float64 or not x.flags.c_contiguous:
-            x = fast_vector(x, self._x0.size, "x (controller state)")
-        if self.trajectory is None:
-            raise ConfigurationError("no trajectory: pass trajectory= or call reset(trajectory=...)")
         qd, dqd, ddqd = self._desired(t)
         reg = self.par._reg
         if self._coriolis_basis:

@@ -340,6 +340,8 @@ def simulate(
         raise ConfigurationError(f"save_path: expected a file path (str or Path), got {type(save_path).__name__} {save_path!r}")
     every = max(1, steps // 100)  # progress reports
     controller.reset(trajectory=trajectory)
+    if controller.trajectory is None:
+        raise ConfigurationError("trajectory: expected a callable t -> (q_d, dq_d, ddq_d), got None (and the controller has none bound)")
     rec = _Recorder(robot, controller)
     extra = info
     if extra is not None and not isinstance(extra, dict):

@@ -329,12 +329,27 @@ def test_simulate_arguments(par):
     expect(mmac.ConfigurationError, ("dt", "> 0", "'fast'"), lambda: sim(dt="fast"))
     expect(mmac.ConfigurationError, ("substeps", "integer", "0.5"), lambda: sim(method="sampled", substeps=0.5))
     expect(mmac.ConfigurationError, ("save_path", "path", "int"), lambda: sim(save_path=3))
+    unbound = controller(par)
+    unbound.trajectory = None
+    expect(mmac.ConfigurationError, ("trajectory", "None"),
+           lambda: mmac.simulate(par.robot, unbound, None, thesis.Q0, thesis.DQ0, t_final=0.01, dt=1e-3))
 
 
 def test_update_arguments(par):
     c = controller(par)
     expect(mmac.ShapeError, ("q", "(2,)", "(3,)"), lambda: c.update(0.0, np.zeros(3), np.zeros(2)))
     expect(mmac.ShapeError, ("dq", "finite", "inf"), lambda: c.update(0.0, np.zeros(2), [np.inf, 0.0]))
+
+
+def test_rhs_arguments(par):
+    c = controller(par)
+    x = c.initial_state()
+    expect(mmac.ShapeError, ("x (controller state)", f"({x.size},)", "(3,)"), lambda: c.rhs(0.0, thesis.Q0, thesis.DQ0, np.zeros(3), 0))
+    expect(mmac.ShapeError, ("x (controller state)", "nan"), lambda: c.rhs(0.0, thesis.Q0, thesis.DQ0, np.full(x.size, np.nan), 0))
+    c.trajectory = None
+    expect(mmac.ConfigurationError, ("no trajectory",), lambda: c.rhs(0.0, thesis.Q0, thesis.DQ0, x, 0))
+    nominal = mmac.NominalController(par, trajectory=thesis.trajectory("I"))
+    expect(mmac.ShapeError, ("x (controller state)", "(0,)", "(2,)"), lambda: nominal.rhs(0.0, thesis.Q0, thesis.DQ0, np.zeros(2), -1))
 
 
 # ====================================================================== atomic result files
