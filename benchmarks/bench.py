@@ -112,38 +112,35 @@ def tick_figures(name: str, locks, N: int, ticks: int) -> tuple[float, float]:
         samples.append(time.perf_counter() - t0)
     tick = _median_us(samples[200:])
 
-    # the same Pinocchio calls the tick makes, nothing else: LinkRegressor.fill with the
-    # Coriolis basis (batched into one call on the copies model for nv ≤ BATCH_MAX_NV)
-    # or with each model's Coriolis regressor (N + 3 < nv: v, then ŝ_(i))
+    # the same Pinocchio calls the tick makes, nothing else: LinkRegressor.fill's call
+    # table (its arguments made once, as the tick uses them) with the Coriolis basis,
+    # batched into one call on the copies model for nv ≤ BATCH_MAX_NV, or with each
+    # model's Coriolis regressor (N + 3 < nv: the table for v, then that of the N ŝ_(i))
     reg = ctrl.par._reg
-    m0, d0, m, d = reg._model0, reg._data0, reg._model, reg._data
-    eye, zero, n = reg._eye, reg._zero, robot.nv
     call = pin.computeJointTorqueRegressor
     basis = ctrl._coriolis_basis
-    s_hat = np.full((N, n), 0.05)
+    if basis and reg._batch is not None:
+        big, bd, Q, V, A, Qc, Vc = reg._batch
+    else:
+        tables = [reg._table(robot.nv, "step")] if basis else [reg._table(1, "step"), reg._table(N, "models")]
+        calls = [c for _, table in tables for c in table]
+    s_hat = np.full((N, robot.nv), 0.05)
     samples = []
     for q, dq in meas:
         qp = robot.configuration(q)
         if basis and reg._batch is not None:
-            big, bd, Q, V, A, Qc, Vc = reg._batch
             Qc[...] = qp
             np.add(dq, reg._pm_eye, out=Vc)
             t0 = time.perf_counter()
             call(big, bd, Q, V, A)
-            call(m, d, qp, zero, zero)
+            call(reg._model, reg._data, qp, reg._zero, reg._zero)
             samples.append(time.perf_counter() - t0)
             continue
-        if basis:
-            plus, minus = dq + eye, dq - eye
-        else:
-            plus, minus = dq + np.vstack([dq, s_hat]), dq - np.vstack([dq, s_hat])  # v (≈ q̇ here), then ŝ_(i)
+        for (V, _), B in zip(tables, [None] if basis else [dq[None], s_hat]):  # the polarization's velocities, as fill() sets them
+            np.add(dq, reg._pm_eye if B is None else np.vstack((B, -B)), out=V)
         t0 = time.perf_counter()
-        for k in range(n):
-            call(m0, d0, qp, zero, eye[k])
-        for k in range(len(plus)):
-            call(m0, d0, qp, plus[k], zero)
-            call(m0, d0, qp, minus[k], zero)
-        call(m, d, qp, zero, zero)
+        for _, model, data, v, a in calls:
+            call(model, data, qp, v, a)
         samples.append(time.perf_counter() - t0)
     return tick, _median_us(samples[200:])
 
