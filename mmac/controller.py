@@ -331,17 +331,21 @@ def adaptive_laws(s_tilde, ds_hat, s_hat, theta_all, Wcat, W_D, W_C, W_Cm, cols,
     N, n = s_tilde.shape
     p = W_D.shape[2]
     M = cols.shape[0]
-    V_D, V_C = np.empty((N, n * n)), np.empty((N, n * n))  # dŝ_k s̃_j and ŝ_k s̃_j at k n + j
+    V_D = np.empty((N, n * n))  # dŝ_k s̃_j at k n + j
     for i in range(N):
         for k in range(n):
             for j in range(n):
                 V_D[i, k * n + j] = ds_hat[i, k] * s_tilde[i, j]
-                V_C[i, k * n + j] = s_hat[i, k] * s_tilde[i, j]
     # Wᵀ s̃ by blocks of the layout of _link_parameters: [in | g] (2 p), D (p), C (p)
     g_W = _matmul(s_tilde, Wcat, np.empty((N, 2 * p)))
     g_D = _matmul(V_D, W_D.reshape((n * n, p)), np.empty((N, p)))
     g_C = np.empty((N, p))
     if W_C.shape[0] > 0:
+        V_C = np.empty((N, n * n))  # ŝ_k s̃_j at k n + j
+        for i in range(N):
+            for k in range(n):
+                for j in range(n):
+                    V_C[i, k * n + j] = s_hat[i, k] * s_tilde[i, j]
         _matmul(V_C, W_C.reshape((n * n, p)), g_C)
     else:
         for i in range(N):
@@ -552,13 +556,20 @@ class _Base:
         #: predictors are driven by the clipped torque (set by ``simulate(saturate=True)``)
         self.torque_limit = None
         self._saturated = False
-        self._state_size = 0  # of the continuous controller state x
         self.trajectory = trajectory
+
+    @property
+    def _state_size(self) -> int:
+        """Size of the continuous controller state x (none for a fixed controller)."""
+        return 0
+
+    def _require_trajectory(self) -> None:
+        if self._trajectory is None:
+            raise ConfigurationError("no trajectory: pass trajectory= or call reset(trajectory=...)")
 
     def signals(self, t: float, q: np.ndarray, dq: np.ndarray):
         """(e, ė, v, v̇, s) of (3.1) at time t (:func:`signals`)."""
-        if self.trajectory is None:
-            raise ConfigurationError("no trajectory: pass trajectory= or call reset(trajectory=...)")
+        self._require_trajectory()
         return signals(q, dq, *self._desired(t), self.Lambda)
 
     # ---- real-time interface ------------------------------------------------------
@@ -595,8 +606,7 @@ class _Base:
         dq = fast_vector(dq, self.nv, "dq")
         if type(t) is not float or not math.isfinite(t):
             t = check_scalar(t, "t (time of the measurement)")
-        if self._trajectory is None:
-            raise ConfigurationError("no trajectory: pass trajectory= or call reset(trajectory=...)")
+        self._require_trajectory()
         if self._t is not None:
             step = t - self._t
             if abs(step - self.dt) > 1e-9 * max(1.0, abs(t)):
@@ -638,8 +648,7 @@ class _Base:
         of the controller state x and s̃ (N, nv)."""
         q, dq = fast_vector(q, self.nv, "q"), fast_vector(dq, self.nv, "dq")
         x = fast_vector(x, self._state_size, "x (controller state)")
-        if self._trajectory is None:
-            raise ConfigurationError("no trajectory: pass trajectory= or call reset(trajectory=...)")
+        self._require_trajectory()
         return self._rhs_fast(float(t), q, dq, x, sigma, u_applied)
 
     def _rhs_fast(self, t, q, dq, x, sigma, u_applied=None):
@@ -789,7 +798,6 @@ class AdaptiveController(_Base):
         self._cols = tuple(slice(int(a), int(b)) for a, b in itertools.pairwise(edges))
         self._J = slice(K - 1, None, K)  # J of every model in the flat state
         self._x0 = np.hstack([shat0, theta0, thetaD0, thetaC0, np.zeros((self.N, 1))]).ravel()
-        self._state_size = self._x0.size
         # each model's Y_C(q, q̇, ŝ_(i)) from Pinocchio (2 N calls) instead of the Coriolis
         # basis (2 nv calls, of which W_in needs 2 anyway) when that saves at least 6 calls,
         # N + 3 < nv: below that the per-model bookkeeping (about 2 µs a model) eats the
@@ -832,6 +840,10 @@ class AdaptiveController(_Base):
 
     def initial_state(self) -> np.ndarray:
         return self._x0.copy()
+
+    @property
+    def _state_size(self) -> int:
+        return self._x0.size
 
     def initial_sigma(self) -> int:
         return 0
