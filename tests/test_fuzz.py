@@ -421,14 +421,22 @@ def check_config(case):
     if isinstance(c, mmac.MmacError):
         event(f"refused: {type(c).__name__}: {str(c).split(':')[0][:30]}")
         return
-    res = outcome(lambda: mmac.simulate(ROBOT, c, c.trajectory, thesis.Q0, thesis.DQ0, t_final=5 * c.dt, dt=c.dt, method=method))
+    res = check_run(outcome(lambda: mmac.simulate(ROBOT, c, c.trajectory, thesis.Q0, thesis.DQ0, t_final=5 * c.dt, dt=c.dt, method=method)),
+                    "controller")
+    if res is not None:
+        assert res.complete
+
+
+def check_run(res, of: str):
+    """The outcome of a run of something accepted: a SimulationError, or a result whose
+    arrays are finite (returned; None for the error)."""
     event(f"accepted, run: {type(res).__name__}")
     if isinstance(res, mmac.MmacError):
-        assert isinstance(res, mmac.SimulationError), f"{type(res).__name__} from a run of a valid controller: {res}"
-        return
-    assert res.complete
+        assert isinstance(res, mmac.SimulationError), f"{type(res).__name__} from a run of a valid {of}: {res}"
+        return None
     for name in ARRAYS:
         assert_finite(getattr(res, name), name)
+    return res
 
 
 @given(configs())
@@ -680,13 +688,7 @@ def check_run_config(data):
         event(f"refused: {type(cfg).__name__}")
         return
     assert isinstance(cfg, RunConfig)
-    res = outcome(cfg.simulate)
-    event(f"accepted, run: {type(res).__name__}")
-    if isinstance(res, mmac.MmacError):
-        assert isinstance(res, mmac.SimulationError), f"{type(res).__name__} from a run of a valid config: {res}"
-        return
-    for name in ARRAYS:
-        assert_finite(getattr(res, name), name)
+    check_run(outcome(cfg.simulate), "config")
 
 
 @given(run_configs())
