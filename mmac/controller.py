@@ -352,10 +352,19 @@ def adaptive_laws(s_tilde, ds_hat, s_hat, theta_all, Wcat, W_D, W_C, W_Cm, cols,
             _matvec(W_Cm[i].T, s_tilde[i], g_C[i])
     out = np.empty((N, M))
     gathered, mapped = np.empty(M), np.empty(M)
+    r1 = 0  # cols is partitioned by block in layout order (Parametrization.hot_buffers):
+    while r1 < M and cols[r1] < 2 * p:  # [in | g] below r1, D below r2, C from r2
+        r1 += 1
+    r2 = r1
+    while r2 < M and cols[r2] < 3 * p:
+        r2 += 1
     for i in range(N):
-        for r in range(M):
-            c = cols[r]
-            gathered[r] = g_W[i, c] if c < 2 * p else (g_D[i, c - 2 * p] if c < 3 * p else g_C[i, c - 3 * p])
+        for r in range(r1):
+            gathered[r] = g_W[i, cols[r]]
+        for r in range(r1, r2):
+            gathered[r] = g_D[i, cols[r] - 2 * p]
+        for r in range(r2, M):
+            gathered[r] = g_C[i, cols[r] - 3 * p]
         grad = gathered
         if HT.shape[0] > 0:
             grad = _matvec(HT, gathered, mapped)
