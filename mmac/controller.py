@@ -415,20 +415,20 @@ def _link_parameters(theta_all, cols, HT, pf):
 
 @njit(cache=True, error_model="numpy")
 def _adams_bashforth(x, h, f, f_prev, lo, hi):
-    """The real-time loop's state update (:meth:`_Base.update`), clipped to [lo, hi]
-    (empty: not): x + h (3/2 f − 1/2 f_prev), or x + h f (Euler) if f_prev is empty."""
-    out = np.empty_like(x)
+    """The real-time loop's state update (:meth:`_Base.update`) in place, clipped to
+    [lo, hi] (empty: not): x ← x + h (3/2 f − 1/2 f_prev), or x + h f (Euler) if f_prev
+    is empty. (In place: a compiled function's returned array costs about 0.3 µs.)"""
     for r in range(x.shape[0]):
         v = x[r] + h * f[r] if f_prev.shape[0] == 0 else x[r] + h * (1.5 * f[r] - 0.5 * f_prev[r])
         if lo.shape[0] > 0:
             v = min(max(v, lo[r]), hi[r])
-        out[r] = v
-    return out
+        x[r] = v
 
 
 @njit(cache=True, error_model="numpy")
 def _step(q, dq, qd, dqd, ddqd, Lambda, S, W_v, plus, minus, basis, cols, HT, pf,
-          x, W_Cm, sigma, u_applied, limit, K0, L1, G_diag, G_full, lo, hi, lam, lead, x_lo, x_hi, D_hat):
+          x, W_Cm, sigma, u_applied, limit, K0, L1, G_diag, G_full, lo, hi, lam, lead, x_lo, x_hi, D_hat,
+          u, dy, s_tilde):
     """Every model's equations at one evaluation, once the step's Pinocchio calls have
     filled S (:meth:`LinkRegressor.fill`, into the layout of :class:`Parametrization`):
     the signals (3.1), the polarization (W_C, into S's Coriolis basis if ``basis``, else
@@ -438,7 +438,9 @@ def _step(q, dq, qd, dqd, ddqd, Lambda, S, W_v, plus, minus, basis, cols, HT, pf
     in place to [x_lo, x_hi] (empty: not), and ẋ is returned after ``lead`` leading
     entries, the first nv of them q̇ (the simulation's joint state [q, q̇, x]: it fills
     q̈). D̂_(i) is written into ``D_hat`` (N, nv, nv).
-    Returns (u, [q̇ | · | ẋ] or ẋ, s̃, saturated), saturated −1 if no torque limit was applied."""
+    The outputs are written into ``u`` (nv,), ``dy`` ([q̇ | · | ẋ] or ẋ) and ``s_tilde``
+    (N, nv) (a returned array would cost about 0.3 µs each); returns ``saturated``, −1 if
+    no torque limit was applied."""
     n = q.shape[0]
     p = 10 * n
     W_D = S[: n * n * p].reshape((n, n, p))
@@ -461,7 +463,9 @@ def _step(q, dq, qd, dqd, ddqd, Lambda, S, W_v, plus, minus, basis, cols, HT, pf
     X = x.reshape((N, K))
     s_hat = np.ascontiguousarray(X[:, :n])
     theta_all = np.ascontiguousarray(X[:, n : K - 1])
-    s_tilde = s - s_hat
+    for i in range(N):
+        for j in range(n):
+            s_tilde[i, j] = s[j] - s_hat[i, j]
     Pi = _link_parameters(theta_all, cols, HT, pf)
     Y_theta = _matmul(Pi[:, : 2 * p], Wcat.T, np.empty((N, n)))  # Y θ_(i) + y0
     PD = _matmul(Pi[:, 2 * p : 3 * p], W_D.reshape((n * n, p)).T, np.empty((N, n * n)))  # D̂_(i) e_k at k n + j
@@ -487,9 +491,11 @@ def _step(q, dq, qd, dqd, ddqd, Lambda, S, W_v, plus, minus, basis, cols, HT, pf
     u_models = candidate_controls(Y_theta, D_hat, neg_L1_s_hat, C_hat_s, s_tilde, K0)
     saturated = -1
     if u_applied.shape[0] > 0:  # the predictors (4.1) are driven by the torque applied
-        u = u_applied.copy()
+        for j in range(n):
+            u[j] = u_applied[j]
     else:
-        u = u_models[sigma].copy()
+        for j in range(n):
+            u[j] = u_models[sigma, j]
         if limit.shape[0] > 0:
             saturated = 0
             for j in range(n):
@@ -500,9 +506,9 @@ def _step(q, dq, qd, dqd, ddqd, Lambda, S, W_v, plus, minus, basis, cols, HT, pf
     ds_hat = predictor(u, u_models, D_hat, neg_L1_s_hat)
     dtheta_all = adaptive_laws(s_tilde, ds_hat, s_hat, theta_all, Wcat, W_D, W_C, W_Cm, cols, HT, G_diag, G_full, lo, hi)
     dJ = cost_rate(X[:, K - 1], s_tilde, lam)
-    dy = np.empty(lead + N * K)
     if lead > 0:
-        dy[:n] = dq
+        for j in range(n):
+            dy[j] = dq[j]
     for i in range(N):  # [ŝ | θ_all | J] of each model (element loops: see _solve)
         r = lead + i * K
         for j in range(n):
@@ -510,7 +516,7 @@ def _step(q, dq, qd, dqd, ddqd, Lambda, S, W_v, plus, minus, basis, cols, HT, pf
         for c in range(M):
             dy[r + n + c] = dtheta_all[i, c]
         dy[r + K - 1] = dJ[i]
-    return u, dy, s_tilde, saturated
+    return saturated
 
 
 def _writable(trajectory):
@@ -623,12 +629,12 @@ class _Base:
                     f"update() is called at a fixed rate dt={self.dt:g}: expected t={self._t + self.dt:.9g}, got {t:.9g}"
                 )
             f, f_prev = self._f, self._f_prev
-            self._x = _adams_bashforth(self._x, step, f, self._f_none if f_prev is None else f_prev, *self._state_box)
+            _adams_bashforth(self._x, step, f, self._f_none if f_prev is None else f_prev, *self._state_box)
             self._f_prev = f
         self._tick += 1
         self._t = t
         self.decide(self._tick, t)
-        u, f, s_tilde = self._rhs_fast(t, q, dq, self._x, self._sigma)
+        u, f, s_tilde = self._rhs_fast(t, q, dq, self._x, self._sigma, out=self._tick_outputs(self._tick))
         self._u, self._f, self._s_tilde = u, f, s_tilde
         return u.copy()
 
@@ -652,6 +658,10 @@ class _Base:
         self._saturated = bool(np.any(clipped != u))
         return clipped
 
+    def _tick_outputs(self, tick: int):
+        """Buffers (u, ẋ, s̃) for :meth:`update` at ``tick`` to write into, or None."""
+        return None
+
     def rhs(self, t, q, dq, x, sigma, u_applied=None):
         """(u, ẋ, s̃) at (t, q, q̇, x) and applied model σ: the torque, the time derivative
         of the controller state x and s̃ (N, nv)."""
@@ -660,9 +670,9 @@ class _Base:
         self._require_trajectory()
         return self._rhs_fast(float(t), q, dq, x, sigma, u_applied)
 
-    def _rhs_fast(self, t, q, dq, x, sigma, u_applied=None):
+    def _rhs_fast(self, t, q, dq, x, sigma, u_applied=None, out=None):
         """:meth:`rhs` without its checks (q, q̇, x: float arrays of their sizes, a bound
-        trajectory): the hot path."""
+        trajectory): the hot path. ``out``: :meth:`_tick_outputs` (None: new arrays)."""
         raise NotImplementedError
 
     def _ydot(self, t, y, sigma):
@@ -688,7 +698,7 @@ class NominalController(_Base):
         _check_stable(self.Lambda1, "Lambda1")
         self.reset()
 
-    def _rhs_fast(self, t, q, dq, x, sigma, u_applied=None):
+    def _rhs_fast(self, t, q, dq, x, sigma, u_applied=None, out=None):
         """Nominal controller (3.5): u = C s + Y θ* − D Λ1 s, with the model's own D, C."""
         _, _, v, dv, s = self.signals(t, q, dq)
         st = self.par.step(q, dq, v, dv)
@@ -837,6 +847,9 @@ class AdaptiveController(_Base):
         self.state_lower, self.state_upper = np.tile(row_lo, self.N), np.tile(row_hi, self.N)
         self._state_box = (self.state_lower, self.state_upper)
         self._D_hat = np.zeros((self.N, n, n))  # D̂_(i) of the last evaluation (the simulation's guard reads it)
+        # update()'s outputs (u, ẋ, s̃), reused: ẋ alternates between two, as the next
+        # tick's Adams–Bashforth update reads the last two (_tick_outputs)
+        self._outputs = (np.empty(n), (np.empty(self._x0.size), np.empty(self._x0.size)), np.empty((self.N, n)))
         self.reset()
 
     # ---- state layout ---------------------------------------------------------------
@@ -857,6 +870,11 @@ class AdaptiveController(_Base):
     def initial_sigma(self) -> int:
         return 0
 
+    def _tick_outputs(self, tick: int):
+        # ẋ of tick k goes where that of k − 2 was: update() has used it by then
+        u, f, s_tilde = self._outputs
+        return u, f[tick & 1], s_tilde
+
     def clip(self, x: np.ndarray) -> np.ndarray:
         """Keep projected estimates inside their boxes and J ≥ 0, in place (RK stages
         may overshoot slightly)."""
@@ -864,14 +882,15 @@ class AdaptiveController(_Base):
         return np.minimum(x, self.state_upper, out=x)
 
     # ---- the equations ------------------------------------------------------------
-    def _rhs_fast(self, t, q, dq, x, sigma, u_applied=None, lead=0, clip=None):
+    def _rhs_fast(self, t, q, dq, x, sigma, u_applied=None, lead=0, clip=None, out=None):
         """(u, ẋ, s̃) of all N models at (t, q, q̇, x): the step's Pinocchio calls
         (:meth:`LinkRegressor.fill`, shared by every model), then one compiled call
         (:func:`_step`) for the equations (4.13), (4.1), (4.9)–(4.11), (4.16). The hot
         path of :meth:`update`, :meth:`rhs` and the simulation. ``u`` is the applied
         torque u_(σ) (4.17), or ``u_applied`` if given (the predictors (4.1) are driven
         by the torque actually applied). ``lead``, ``clip``: see :func:`_step` (the
-        simulation's :meth:`_ydot`)."""
+        simulation's :meth:`_ydot`). ``out``: (u, ẋ, s̃) to write into (:meth:`_tick_outputs`),
+        or None for new arrays."""
         clip = self._no_box if clip is None else clip
         qd, dqd, ddqd = self._desired(t)
         reg = self.par._reg
@@ -882,11 +901,13 @@ class AdaptiveController(_Base):
             reg.fill(q, dq, signals(q, dq, qd, dqd, ddqd, self.Lambda)[2][None])
             buffers, W_Cm = self._hot_inertia, self.par.coriolis_link(q, dq, x.reshape(self.N, self._K)[:, : self.nv])
         e1 = self._empty1
-        u, dx, s_tilde, saturated = _step(
+        u, dx, s_tilde = (np.empty(self.nv), np.empty(lead + x.size), np.empty((self.N, self.nv))) if out is None else out
+        saturated = _step(
             q, dq, qd, dqd, ddqd, self.Lambda, *buffers, x, W_Cm, sigma,
             e1 if u_applied is None else fast_vector(u_applied, self.nv, "u_applied"),
             e1 if self.torque_limit is None else self.torque_limit,
             self.K0, self.Lambda1, self._G_diag, self._G_full, *self._theta_box, self.lam, lead, *clip, self._D_hat,
+            u, dx, s_tilde,
         )
         if saturated >= 0:
             self._saturated = bool(saturated)

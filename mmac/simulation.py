@@ -386,7 +386,7 @@ def simulate(
                     u = controller.update(t, q, dq)
                     ddq = pin.aba(robot.model, robot.data, robot.configuration(q), dq, u)  # unchecked: NaN -> the guard
                     guard.check(t, q, dq, u, controller._x, ddq)
-                    rec.record(t, q, dq, u, controller._sigma, controller._x.copy(), controller._s_tilde)
+                    rec.record(t, q, dq, u, controller._sigma, controller._x.copy(), controller._s_tilde.copy())
                     _count_saturation(info, limit, controller, t, (k - 1) * dt)
                     if progress is not None and (k % every == 0 or k == steps):
                         progress(t, steps * dt)

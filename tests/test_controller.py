@@ -146,6 +146,28 @@ def test_update_checks_rate_shapes_and_reset(arm):
     np.testing.assert_allclose(st.J, 0.0)
 
 
+def test_update_outputs_are_never_overwritten_by_later_ticks(arm):
+    """update() writes into reused buffers: what it hands out (the torque, a state
+    snapshot, a sampled run's history) must still be a copy that later ticks leave alone."""
+    robot, _ = arm
+    c = th.controller("I", "multiple", robot=robot)
+    q, dq = np.array(th.Q0, float), np.array(th.DQ0, float)
+    kept = []
+    for k in range(6):
+        u = c.update(k * 1e-3, q + 0.01 * k, dq)
+        st = c.state
+        kept.append((u, u.copy(), st, st.s_tilde.copy(), st.theta_D.copy()))
+    assert len({id(u) for u, *_ in kept}) == len(kept)
+    for u, u0, st, s0, tD0 in kept:
+        np.testing.assert_array_equal(u, u0)
+        np.testing.assert_array_equal(st.s_tilde, s0)
+        np.testing.assert_array_equal(st.theta_D, tD0)
+    assert not np.array_equal(kept[0][3], kept[-1][3])  # s̃ moved: the check above is not vacuous
+    res = mmac.simulate(robot, th.controller("I", "multiple", robot=robot), th.trajectory("I"), th.Q0, th.DQ0,
+                        t_final=0.01, dt=1e-3, method="sampled")
+    assert np.all(np.abs(np.diff(res.s_tilde, axis=0)).max(axis=(1, 2)) > 0)  # one s̃ per tick, not one buffer
+
+
 def test_configuration_errors(arm):
     robot, par = arm
     good = th.models("I", "single")[0]
