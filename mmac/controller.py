@@ -215,6 +215,16 @@ def signals(q, dq, qd, dqd, ddqd, Lambda):
     return e, de, v, dv, dq - v
 
 
+@njit(cache=True, error_model="numpy")
+def _reference_velocity(q, dq, qd, dqd, ddqd, Lambda, out):
+    """v of the signals (3.1) into ``out`` (1, nv), for the Python side of the hot path:
+    W_C(q, q̇, v) is evaluated there when there is no Coriolis basis. (Into a buffer:
+    :func:`signals` called from Python would box its five arrays, about 1.5 µs.)"""
+    v = signals(q, dq, qd, dqd, ddqd, Lambda)[2]
+    for j in range(v.shape[0]):
+        out[0, j] = v[j]
+
+
 @njit(cache=True, error_model="numpy", inline="always")
 def _matmul(A, B, out):
     """out = A @ B: BLAS for large products (into ``out``, no temporary), plain loops
@@ -850,6 +860,7 @@ class AdaptiveController(_Base):
         # update()'s outputs (u, ẋ, s̃), reused: ẋ alternates between two, as the next
         # tick's Adams–Bashforth update reads the last two (_tick_outputs)
         self._outputs = (np.empty(n), (np.empty(self._x0.size), np.empty(self._x0.size)), np.empty((self.N, n)))
+        self._v_row = np.empty((1, n))  # v of (3.1) for W_C(q, q̇, v) without the Coriolis basis
         self.reset()
 
     # ---- state layout ---------------------------------------------------------------
@@ -898,7 +909,8 @@ class AdaptiveController(_Base):
             reg.fill(q, dq)
             buffers, W_Cm = self._hot_basis, self._empty3
         else:  # v first, for W_C(q, q̇, v); then each model's W_C(q, q̇, ŝ_(i)) (3.10)
-            reg.fill(q, dq, signals(q, dq, qd, dqd, ddqd, self.Lambda)[2][None])
+            _reference_velocity(q, dq, qd, dqd, ddqd, self.Lambda, self._v_row)
+            reg.fill(q, dq, self._v_row)
             buffers, W_Cm = self._hot_inertia, self.par.coriolis_link(q, dq, x.reshape(self.N, self._K)[:, : self.nv])
         e1 = self._empty1
         u, dx, s_tilde = (np.empty(self.nv), np.empty(lead + x.size), np.empty((self.N, self.nv))) if out is None else out

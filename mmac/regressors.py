@@ -29,15 +29,15 @@ from .robot import Robot
 
 
 @njit(cache=True, error_model="numpy")
-def polarized(plus: np.ndarray, minus: np.ndarray, out: np.ndarray) -> np.ndarray:
+def polarized(plus: np.ndarray, minus: np.ndarray, out: np.ndarray) -> None:
     """Polarization (module doc): ``out[i] = W_C(q, q̇, b_i) = ¼ [Y⁰(q, q̇ + b_i, 0) −
     Y⁰(q, q̇ − b_i, 0)]`` from the two raw regressors ``plus[i]``, ``minus[i]`` (k, nv, p).
-    (Compiled: the controllers' hot path calls it inside its own compiled step.)"""
+    (Compiled: the controllers' hot path calls it inside its own compiled step. It
+    returns nothing: a returned array costs about 0.3 µs when called from Python.)"""
     for i in range(out.shape[0]):
         for j in range(out.shape[1]):
             for c in range(out.shape[2]):
                 out[i, j, c] = 0.25 * (plus[i, j, c] - minus[i, j, c])
-    return out
 
 
 @njit(cache=True, error_model="numpy")
@@ -202,7 +202,8 @@ class LinkRegressor:
         """``out[i] = W_C(q, q̇, B[i])`` (polarization, module doc) for the rows of B (N, nv),
         into ``out`` (N, nv, p): 2 N Pinocchio calls."""
         qp = q if self._identity_config else self.robot.configuration(q)
-        return polarized(*self._run(qp, dq, B, "models"), out)
+        polarized(*self._run(qp, dq, B, "models"), out)
+        return out
 
     def _run(self, qp, dq, B, use: str) -> tuple[np.ndarray, np.ndarray]:
         """The calls of :meth:`_table` at (q, q̇) for the rows of B (None: the unit
@@ -256,7 +257,9 @@ class LinkRegressor:
         qp = self.robot.configuration(q)
         dq, b = np.asarray(dq, float), np.asarray(b, float)
         plus, minus = self._Y0(qp, dq + b, self._zero)[None], self._Y0(qp, dq - b, self._zero)[None]
-        return polarized(plus, minus, np.empty_like(plus))[0]
+        out = np.empty_like(plus)
+        polarized(plus, minus, out)
+        return out[0]
 
 
 #: The four regressor blocks of a parametrization, with the arguments of their
