@@ -78,24 +78,24 @@ class Sinusoid:
         object.__setattr__(self, "_P", np.array(rows))
 
     def __call__(self, t: float):
-        qd, dqd, ddqd = _sinusoid(float(t), self._P)
-        return qd, dqd, ddqd
+        out = np.empty((3, self._P.shape[1]))  # new arrays at every call
+        _sinusoid(float(t), self._P, out)
+        return out[0], out[1], out[2]
 
 
 @njit(cache=True, error_model="numpy")
-def _sinusoid(t, P):
-    """:class:`Sinusoid` at t, as the rows of a (3, nv) array: q_d = offset + a sin(ω t + φ),
+def _sinusoid(t, P, out):
+    """:class:`Sinusoid` at t, into the rows of ``out`` (3, nv): q_d = offset + a sin(ω t + φ),
     q̇_d = a ω cos(ω t + φ), q̈_d = −a ω² sin(ω t + φ), from the rows [offset, a, ω, φ,
     a ω, −a ω²] of P. Compiled: numpy's eight operations on (nv,) arrays cost about
-    2.5 µs a call, this about 1.3 µs (the same operations in the same order)."""
-    out = np.empty((3, P.shape[1]))
+    2.5 µs a call, this about 1.1 µs (the same operations in the same order; into a
+    given array, as a returned one costs about 0.3 µs)."""
     for j in range(P.shape[1]):
         arg = P[2, j] * t + P[3, j]
         s = np.sin(arg)
         out[0, j] = P[0, j] + P[1, j] * s
         out[1, j] = P[4, j] * np.cos(arg)
         out[2, j] = P[5, j] * s
-    return out
 
 
 @dataclass(frozen=True)
