@@ -45,10 +45,13 @@ import math
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 
 import numpy as np
 import scipy.linalg
-from numba import njit
+import numba
+from numba import njit, types
+from numba.experimental import structref
 
 from .errors import (
     ConfigurationError,
@@ -435,10 +438,45 @@ def _adams_bashforth(x, h, f, f_prev, lo, hi):
         x[r] = v
 
 
+@structref.register
+class _StepConstantsType(types.StructRef):
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+class _StepConstants(structref.StructRefProxy):
+    """What :func:`_step` reads besides the values of one evaluation, bound once per
+    controller and path (:func:`_step_constants`): one argument instead of 17, each of
+    which cost about 50 ns to pass. Its arrays are the controller's own (shared memory)."""
+
+
+structref.define_boxing(_StepConstantsType, _StepConstants)
+_F1, _F2, _F3 = types.float64[::1], types.float64[:, ::1], types.float64[:, :, ::1]
+_STEP_CONSTANTS = _StepConstantsType([
+    ("Lambda", _F2), ("S", _F1), ("W_v", _F3), ("plus", _F3), ("minus", _F3), ("basis", types.boolean),
+    ("cols", types.intp[::1]), ("HT", _F2), ("pf", _F1), ("K0", _F3), ("L1", _F3), ("G_diag", _F2),
+    ("G_full", _F3), ("lo", _F1), ("hi", _F1), ("lam", types.float64), ("D_hat", _F3),
+])
+
+
+@njit(cache=True)
+def _step_constants(Lambda, S, W_v, plus, minus, basis, cols, HT, pf, K0, L1, G_diag, G_full, lo, hi, lam, D_hat):
+    """The :class:`_StepConstants` of these arrays (C-contiguous float64, cols intp)."""
+    c = structref.new(_STEP_CONSTANTS)
+    c.Lambda, c.S, c.W_v, c.plus, c.minus, c.basis, c.cols, c.HT, c.pf = Lambda, S, W_v, plus, minus, basis, cols, HT, pf
+    c.K0, c.L1, c.G_diag, c.G_full, c.lo, c.hi, c.lam, c.D_hat = K0, L1, G_diag, G_full, lo, hi, lam, D_hat
+    return c
+
+
+if numba.config.DISABLE_JIT:  # plain Python (a debugger): the same fields on a namespace
+
+    def _step_constants(Lambda, S, W_v, plus, minus, basis, cols, HT, pf, K0, L1, G_diag, G_full, lo, hi, lam, D_hat):  # noqa: F811
+        return SimpleNamespace(Lambda=Lambda, S=S, W_v=W_v, plus=plus, minus=minus, basis=basis, cols=cols, HT=HT, pf=pf,
+                               K0=K0, L1=L1, G_diag=G_diag, G_full=G_full, lo=lo, hi=hi, lam=lam, D_hat=D_hat)
+
+
 @njit(cache=True, error_model="numpy")
-def _step(q, dq, qd, dqd, ddqd, Lambda, S, W_v, plus, minus, basis, cols, HT, pf,
-          x, W_Cm, sigma, u_applied, limit, K0, L1, G_diag, G_full, lo, hi, lam, lead, x_lo, x_hi, D_hat,
-          u, dy, s_tilde):
+def _step(q, dq, qd, dqd, ddqd, consts, x, W_Cm, sigma, u_applied, limit, lead, x_lo, x_hi, u, dy, s_tilde):
     """Every model's equations at one evaluation, once the step's Pinocchio calls have
     filled S (:meth:`LinkRegressor.fill`, into the layout of :class:`Parametrization`):
     the signals (3.1), the polarization (W_C, into S's Coriolis basis if ``basis``, else
@@ -450,7 +488,10 @@ def _step(q, dq, qd, dqd, ddqd, Lambda, S, W_v, plus, minus, basis, cols, HT, pf
     q̈). D̂_(i) is written into ``D_hat`` (N, nv, nv).
     The outputs are written into ``u`` (nv,), ``dy`` ([q̇ | · | ẋ] or ẋ) and ``s_tilde``
     (N, nv) (a returned array would cost about 0.3 µs each); returns ``saturated``, −1 if
-    no torque limit was applied."""
+    no torque limit was applied. ``consts``: the controller's constants (:class:`_StepConstants`)."""
+    c = consts
+    Lambda, S, W_v, plus, minus, basis, cols, HT, pf = c.Lambda, c.S, c.W_v, c.plus, c.minus, c.basis, c.cols, c.HT, c.pf
+    K0, L1, G_diag, G_full, lo, hi, lam, D_hat = c.K0, c.L1, c.G_diag, c.G_full, c.lo, c.hi, c.lam, c.D_hat
     n = q.shape[0]
     p = 10 * n
     W_D = S[: n * n * p].reshape((n, n, p))
@@ -739,6 +780,9 @@ class AdaptiveController(_Base):
         eps0: switching stops for good once every J_(i) ≤ eps0.
         dt: control period (one tick).
         trajectory: the desired trajectory (may also be bound by :meth:`reset`).
+
+    The gains, boxes and λ are fixed at construction (the compiled step binds them
+    once, :class:`_StepConstants`): build a new controller to change them.
     """
 
     def __init__(
@@ -861,6 +905,13 @@ class AdaptiveController(_Base):
         # tick's Adams–Bashforth update reads the last two (_tick_outputs)
         self._outputs = (np.empty(n), (np.empty(self._x0.size), np.empty(self._x0.size)), np.empty((self.N, n)))
         self._v_row = np.empty((1, n))  # v of (3.1) for W_C(q, q̇, v) without the Coriolis basis
+        # _step's constants, with and without the Coriolis basis (the gains, boxes and D̂ are
+        # bound here once: they are fixed at construction)
+        self._step_consts = {
+            basis: _step_constants(self.Lambda, S, W_v, plus, minus, basis, cols, np.ascontiguousarray(HT), pf,
+                                   self.K0, self.Lambda1, self._G_diag, self._G_full, *self._theta_box, self.lam, self._D_hat)
+            for basis, (S, W_v, plus, minus, _, cols, HT, pf) in ((True, self._hot_basis), (False, self._hot_inertia))
+        }
         self.reset()
 
     # ---- state layout ---------------------------------------------------------------
@@ -905,21 +956,21 @@ class AdaptiveController(_Base):
         clip = self._no_box if clip is None else clip
         qd, dqd, ddqd = self._desired(t)
         reg = self.par._reg
-        if self._coriolis_basis:
+        basis = self._coriolis_basis
+        if basis:
             reg.fill(q, dq)
-            buffers, W_Cm = self._hot_basis, self._empty3
+            W_Cm = self._empty3
         else:  # v first, for W_C(q, q̇, v); then each model's W_C(q, q̇, ŝ_(i)) (3.10)
             _reference_velocity(q, dq, qd, dqd, ddqd, self.Lambda, self._v_row)
             reg.fill(q, dq, self._v_row)
-            buffers, W_Cm = self._hot_inertia, self.par.coriolis_link(q, dq, x.reshape(self.N, self._K)[:, : self.nv])
+            W_Cm = self.par.coriolis_link(q, dq, x.reshape(self.N, self._K)[:, : self.nv])
         e1 = self._empty1
         u, dx, s_tilde = (np.empty(self.nv), np.empty(lead + x.size), np.empty((self.N, self.nv))) if out is None else out
+        x_lo, x_hi = clip
         saturated = _step(
-            q, dq, qd, dqd, ddqd, self.Lambda, *buffers, x, W_Cm, sigma,
+            q, dq, qd, dqd, ddqd, self._step_consts[basis], x, W_Cm, sigma,
             e1 if u_applied is None else fast_vector(u_applied, self.nv, "u_applied"),
-            e1 if self.torque_limit is None else self.torque_limit,
-            self.K0, self.Lambda1, self._G_diag, self._G_full, *self._theta_box, self.lam, lead, *clip, self._D_hat,
-            u, dx, s_tilde,
+            e1 if self.torque_limit is None else self.torque_limit, lead, x_lo, x_hi, u, dx, s_tilde,
         )
         if saturated >= 0:
             self._saturated = bool(saturated)
