@@ -47,9 +47,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from types import SimpleNamespace
 
+import numba
 import numpy as np
 import scipy.linalg
-import numba
 from numba import njit, types
 from numba.experimental import structref
 
@@ -470,7 +470,7 @@ def _step_constants(Lambda, S, W_v, plus, minus, basis, cols, HT, pf, K0, L1, G_
 
 if numba.config.DISABLE_JIT:  # plain Python (a debugger): the same fields on a namespace
 
-    def _step_constants(Lambda, S, W_v, plus, minus, basis, cols, HT, pf, K0, L1, G_diag, G_full, lo, hi, lam, D_hat):  # noqa: F811
+    def _step_constants(Lambda, S, W_v, plus, minus, basis, cols, HT, pf, K0, L1, G_diag, G_full, lo, hi, lam, D_hat):
         return SimpleNamespace(Lambda=Lambda, S=S, W_v=W_v, plus=plus, minus=minus, basis=basis, cols=cols, HT=HT, pf=pf,
                                K0=K0, L1=L1, G_diag=G_diag, G_full=G_full, lo=lo, hi=hi, lam=lam, D_hat=D_hat)
 
@@ -711,7 +711,7 @@ class _Base:
 
     def _tick_outputs(self, tick: int):
         """Buffers (u, ẋ, s̃) for :meth:`update` at ``tick`` to write into, or None."""
-        return None
+        return
 
     def rhs(self, t, q, dq, x, sigma, u_applied=None):
         """(u, ẋ, s̃) at (t, q, q̇, x) and applied model σ: the torque, the time derivative
