@@ -123,7 +123,7 @@ def tick_figures(name: str, locks, N: int, ticks: int) -> tuple[float, float]:
         big, bd, Q, V, A, Qc, Vc = reg._batch
     else:
         tables = [reg._table(robot.nv, "step")] if basis else [reg._table(1, "step"), reg._table(N, "models")]
-        calls = [c for _, table in tables for c in table]
+        calls = [c for table in tables for c in table[1]]
     s_hat = np.full((N, robot.nv), 0.05)
     samples = []
     for q, dq in meas:
@@ -136,7 +136,7 @@ def tick_figures(name: str, locks, N: int, ticks: int) -> tuple[float, float]:
             call(reg._model, reg._data, qp, reg._zero, reg._zero)
             samples.append(time.perf_counter() - t0)
             continue
-        for (V, _), B in zip(tables, [None] if basis else [dq[None], s_hat]):  # the polarization's velocities, as fill() sets them
+        for (V, *_), B in zip(tables, [None] if basis else [dq[None], s_hat]):  # the polarization's velocities, as fill() sets them
             np.add(dq, reg._pm_eye if B is None else np.vstack((B, -B)), out=V)
         t0 = time.perf_counter()
         for _, model, data, v, a in calls:

@@ -41,6 +41,16 @@ def polarized(plus: np.ndarray, minus: np.ndarray, out: np.ndarray) -> None:
 
 
 @njit(cache=True, error_model="numpy")
+def _velocities(dq, D, V):
+    """The polarization's velocities into V (r, nv): ``V[i] = q̇ + D[i]`` for the rows of
+    D, then ``q̇ − D[i]`` for the rest (compiled: numpy's broadcast add cost 0.7 µs)."""
+    k = D.shape[0]
+    for r in range(V.shape[0]):
+        for j in range(dq.shape[0]):
+            V[r, j] = dq[j] + D[r, j] if r < k else dq[j] - D[r - k, j]
+
+
+@njit(cache=True, error_model="numpy")
 def _unbatch(Wb, W_D, plus, minus):
     """The diagonal blocks of the batched regressor (:func:`copies`: 3 nv copies of the
     arm, at (0, e_k), (q̇ + e_k, 0), (q̇ − e_k, 0)) into W_D, plus and minus (nv, nv, p)."""
@@ -109,7 +119,8 @@ class LinkRegressor:
         self._Wg = np.empty((self.nv, self.p)) if Wg is None else Wg
         self._identity_config = robot.model.nq == robot.nv
         self._pairs: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}  # raw (plus, minus) regressors
-        self._tables: dict[tuple, tuple[np.ndarray, list]] = {}  # the call tables of fill() and coriolis()
+        self._tables: dict[tuple, tuple] = {}  # the call tables of fill() and coriolis()
+        self._basis_table = None  # that of fill() with the Coriolis basis
         self._batch = self._batched() if self.nv <= BATCH_MAX_NV else None
 
     def _batched(self):
@@ -142,11 +153,12 @@ class LinkRegressor:
             buf = self._pairs[k, use] = (np.empty((k, self.nv, self.p)), np.empty((k, self.nv, self.p)))
         return buf
 
-    def _table(self, k: int, use: str) -> tuple[np.ndarray, list]:
+    def _table(self, k: int, use: str) -> tuple[np.ndarray, list, tuple]:
         """The Pinocchio calls of :meth:`fill` (``use="step"``) or :meth:`coriolis`
-        (``"models"``) for a polarization of k rows, made once: (V, calls), each call
-        ``(out, model, data, v, a)`` for ``out[...] = Y(q, v, a)``; the v of the
-        polarization are the rows of V (2 k, nv), q̇ + b_i then q̇ − b_i, filled in place.
+        (``"models"``) for a polarization of k rows, made once: (V, calls, pairs), each
+        call ``(out, model, data, v, a)`` for ``out[...] = Y(q, v, a)``; the v of the
+        polarization are the rows of V (2 k, nv), q̇ + b_i then q̇ − b_i, filled in place;
+        pairs: the raw regressors the calls fill (:meth:`pairs`).
         (A table of views: indexing the buffers at every call cost about 4 µs a step on
         the Panda.)"""
         table = self._tables.get((k, use))
@@ -159,7 +171,7 @@ class LinkRegressor:
                 calls = [(self._Wg, self._model, self._data, zero, zero)] + [
                     (self._WDC[j], m0, d0, zero, self._eye[j]) for j in range(self.nv)
                 ] + calls
-            table = self._tables[k, use] = (V, calls)
+            table = self._tables[k, use] = (V, calls, (plus, minus))
         return table
 
     def _Y0(self, qp, w, a) -> np.ndarray:
@@ -192,10 +204,16 @@ class LinkRegressor:
             self._Wg[...] = reg(self._model, self._data, qp, self._zero, self._zero)
             big, bd, Q, V, A, Qc, Vc = self._batch
             Qc[...] = qp
-            np.add(dq, self._pm_eye, out=Vc)
+            _velocities(dq, self._pm_eye, Vc)
             plus, minus = self.pairs(self.nv)
             _unbatch(reg(big, bd, Q, V, A), self._WDC, plus, minus)
             return plus, minus
+        if B is None:  # the Coriolis basis (its table kept at hand: the lookups cost 0.3 µs)
+            table = self._basis_table
+            if table is None:
+                table = self._basis_table = self._table(self.nv, "step")
+            _velocities(dq, self._pm_eye, table[0])
+            return self._calls(qp, table)
         return self._run(qp, dq, B, "step")
 
     def coriolis(self, q, dq, B: np.ndarray, out: np.ndarray) -> np.ndarray:
@@ -206,19 +224,19 @@ class LinkRegressor:
         return out
 
     def _run(self, qp, dq, B, use: str) -> tuple[np.ndarray, np.ndarray]:
-        """The calls of :meth:`_table` at (q, q̇) for the rows of B (None: the unit
-        vectors); returns the raw polarization pair."""
-        k = self.nv if B is None else B.shape[0]
-        V, calls = self._table(k, use)
-        if B is None:
-            np.add(dq, self._pm_eye, out=V)
-        else:
-            np.add(dq, B, out=V[:k])
-            np.subtract(dq, B, out=V[k:])
+        """The calls of :meth:`_table` at (q, q̇) for the rows of B; returns the raw
+        polarization pair."""
+        table = self._table(B.shape[0], use)
+        _velocities(dq, B, table[0])
+        return self._calls(qp, table)
+
+    @staticmethod
+    def _calls(qp, table) -> tuple[np.ndarray, np.ndarray]:
+        """The Pinocchio calls of a :meth:`_table` at q (its velocities set); its pairs."""
         reg = pin.computeJointTorqueRegressor
-        for out, model, data, v, a in calls:
+        for out, model, data, v, a in table[1]:
             out[...] = reg(model, data, qp, v, a)
-        return self.pairs(k, use)
+        return table[2]
 
     def _checked(self, q, dq):
         return fast_vector(q, self.nv, "q"), fast_vector(dq, self.nv, "dq")
