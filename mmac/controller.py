@@ -40,6 +40,7 @@ the control law once: the regressors are evaluated once per instant for all mode
 
 from __future__ import annotations
 
+import copy
 import itertools
 import math
 import warnings
@@ -629,6 +630,24 @@ class _Base:
         """Size of the continuous controller state x (none for a fixed controller)."""
         return 0
 
+    def __deepcopy__(self, memo):
+        """A controller with copies of its state, gains and trajectory, on the same
+        parametrization (shared as its robot is: its buffers are the scratch of one
+        evaluation, and a deep copy of them would cut apart the views that link them)."""
+        new = object.__new__(type(self))
+        memo[id(self)] = new
+        memo[id(self.par)] = self.par
+        state = {k: v for k, v in self.__dict__.items() if k not in self._rebound}
+        new.__dict__.update(copy.deepcopy(state, memo))
+        new._bind()
+        return new
+
+    #: attributes :meth:`_bind` makes (not copied by :meth:`__deepcopy__`)
+    _rebound: tuple[str, ...] = ()
+
+    def _bind(self) -> None:
+        """What the compiled step needs bound to this controller's own arrays."""
+
     def _require_trajectory(self) -> None:
         if self._trajectory is None:
             raise ConfigurationError("no trajectory: pass trajectory= or call reset(trajectory=...)")
@@ -883,8 +902,6 @@ class AdaptiveController(_Base):
         d = _diagonal(G_all)
         self._G_diag, self._G_full = (d, np.zeros((0, 0, 0))) if d is not None else (np.zeros((0, 0)), G_all)
         self._empty1, self._empty2, self._empty3 = np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0, 0))
-        self._hot_basis = par.hot_buffers(True)  # what _step reads (Parametrization.hot_buffers)
-        self._hot_inertia = par.hot_buffers(False)
         # the boxes of θ_all (±inf where a block is free), empty without any box
         boxes = (self.theta_bounds, self.theta_D_bounds, self.theta_C_bounds)
         self._theta_box = (np.zeros(0), np.zeros(0))  # no box: empty
@@ -905,14 +922,21 @@ class AdaptiveController(_Base):
         # tick's Adams–Bashforth update reads the last two (_tick_outputs)
         self._outputs = (np.empty(n), (np.empty(self._x0.size), np.empty(self._x0.size)), np.empty((self.N, n)))
         self._v_row = np.empty((1, n))  # v of (3.1) for W_C(q, q̇, v) without the Coriolis basis
+        self._bind()
+        self.reset()
+
+    _rebound = ("_step_consts", "_hot_basis", "_hot_inertia")
+
+    def _bind(self) -> None:
         # _step's constants, with and without the Coriolis basis (the gains, boxes and D̂ are
         # bound here once: they are fixed at construction)
+        self._hot_basis = self.par.hot_buffers(True)  # what _step reads (Parametrization.hot_buffers)
+        self._hot_inertia = self.par.hot_buffers(False)
         self._step_consts = {
             basis: _step_constants(self.Lambda, S, W_v, plus, minus, basis, cols, np.ascontiguousarray(HT), pf,
                                    self.K0, self.Lambda1, self._G_diag, self._G_full, *self._theta_box, self.lam, self._D_hat)
             for basis, (S, W_v, plus, minus, _, cols, HT, pf) in ((True, self._hot_basis), (False, self._hot_inertia))
         }
-        self.reset()
 
     # ---- state layout ---------------------------------------------------------------
     def unpack(self, x: np.ndarray):

@@ -24,6 +24,7 @@ are validated: a declaration under which the identity fails is an error.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Mapping
 from dataclasses import dataclass
 from types import SimpleNamespace
@@ -250,6 +251,14 @@ class Parametrization:
         else:
             y0, D0, C0, K = f.zn, f.znn, f.znn, f.zK
         return StepRegressors(R, y0, D0, C0, self.m, self.m_D, K=K)
+
+    def __deepcopy__(self, memo):
+        """A parametrization of a copy of the robot, built anew: its buffers are views of
+        one another (the regressor fills the hot path's S in place), which an
+        element-wise deep copy would cut apart."""
+        new = Parametrization(copy.deepcopy(self.robot, memo), copy.deepcopy(self.blocks, memo), self.free)
+        memo[id(self)] = new
+        return new
 
     def hot_buffers(self, coriolis_basis: bool) -> tuple:
         """What a controller's compiled step (mmac.controller._step) reads after

@@ -168,6 +168,36 @@ def test_update_outputs_are_never_overwritten_by_later_ticks(arm):
     assert np.all(np.abs(np.diff(res.s_tilde, axis=0)).max(axis=(1, 2)) > 0)  # one s̃ per tick, not one buffer
 
 
+def test_deepcopy_continues_the_run_exactly_and_independently(arm, panda):
+    """copy.deepcopy of a controller mid-run (or of a parametrization) gives a working
+    one: the copy continues exactly as the original would, and neither disturbs the
+    other (their buffers are views of one another, which an element-wise copy breaks)."""
+    import copy
+
+    def ticks(c, k0, k1, robot):
+        q0 = 0.5 * (robot.lower + robot.upper) if np.all(np.isfinite(robot.lower)) else np.zeros(robot.nv)
+        return np.array([c.update(k * 1e-3, q0 + 0.1 * np.sin(k * 0.3), np.full(robot.nv, 0.2 * np.cos(k * 0.2)))
+                         for k in range(k0, k1)])
+
+    robot, _ = arm
+    for make, rob in ((lambda: th.controller("I", "multiple", robot=robot), robot),
+                      (lambda: AdaptiveController(mmac.parametrize(panda), [AdaptiveModel(mmac.parametrize(panda).theta * 1.1,
+                                                  mmac.parametrize(panda).theta_D, mmac.parametrize(panda).theta_C)] * 2,
+                                                  trajectory=mmac.Sinusoid(np.zeros(panda.nv), 0.2, 1.0)), panda)):
+        reference = make()
+        expected = ticks(reference, 0, 8, rob)
+        c = make()
+        ticks(c, 0, 4, rob)
+        twin = copy.deepcopy(c)
+        np.testing.assert_array_equal(ticks(twin, 4, 8, rob), expected[4:])
+        np.testing.assert_array_equal(ticks(c, 4, 8, rob), expected[4:])  # the original, after its twin ran
+    par = th.parametrization(robot)
+    twin = copy.deepcopy(par)
+    q, dq, v, dv = np.array([0.3, -0.2]), np.array([0.5, 0.1]), np.array([0.2, 0.4]), np.array([-1.0, 0.3])
+    np.testing.assert_array_equal(twin.Y(q, dq, v, dv), par.Y(q, dq, v, dv))
+    np.testing.assert_array_equal(twin.step(q, dq, v, dv).R, par.step(q, dq, v, dv).R)
+
+
 def test_configuration_errors(arm):
     robot, par = arm
     good = th.models("I", "single")[0]
