@@ -691,7 +691,8 @@ class _Base:
         dq = fast_vector(dq, self.nv, "dq")
         if type(t) is not float or not math.isfinite(t):
             t = check_scalar(t, "t (time of the measurement)")
-        self._require_trajectory()
+        if self._trajectory is None:
+            self._require_trajectory()
         if self._t is not None:
             step = t - self._t
             if abs(step - self.dt) > 1e-9 * max(1.0, abs(t)):
@@ -1010,9 +1011,9 @@ class AdaptiveController(_Base):
     def decide(self, tick: int, t: float) -> None:
         """Switching (4.17) at a control tick: σ = argmin_k J_(k), at least ``dwell_ticks``
         after the last switch (or t = 0), never once every J_(i) ≤ ε0."""
-        J = self._x[self._J]
         if self._stopped or self.N == 1:
             return
+        J = self._x[self._J]
         if self.eps0 > 0 and np.all(J <= self.eps0):
             self._stopped = True
             return

@@ -24,6 +24,7 @@ import difflib
 import math
 
 import numpy as np
+from numba import njit
 
 
 class MmacError(Exception):
@@ -147,12 +148,23 @@ def check_vector(x, n: int, name: str):
     return np.ascontiguousarray(a)  # (the compiled hot path takes contiguous arrays)
 
 
+@njit(cache=True)
+def _all_finite(x) -> bool:
+    for v in x:
+        if not math.isfinite(v):
+            return False
+    return True
+
+
+_FLOAT64 = np.dtype(np.float64)
+
+
 def fast_vector(x, n: int, name: str):
     """:func:`check_vector` with a cheap path for a finite float array of shape (n,)
-    (about 0.4 µs: for public methods that may also be called once per tick)."""
-    if type(x) is np.ndarray and x.shape == (n,) and x.dtype == np.float64 and x.flags.c_contiguous and math.isfinite(x.dot(x)):
+    (about 0.35 µs: for public methods that may also be called once per tick)."""
+    if type(x) is np.ndarray and x.shape == (n,) and x.dtype is _FLOAT64 and x.flags.c_contiguous and _all_finite(x):
         return x
-    return check_vector(x, n, name)  # a precise error, or a conversion (or entries whose squares overflow)
+    return check_vector(x, n, name)  # a precise error, or a conversion
 
 
 def check_matrix(x, shape: tuple[int, int], name: str):
