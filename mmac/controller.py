@@ -428,6 +428,22 @@ def _link_parameters(theta_all, cols, HT, pf):
 
 
 @njit(cache=True, error_model="numpy")
+def _least_cost(x, K, sigma):
+    """The switching choice of (4.17) from the flat state x (the cost J_(i) is the last of
+    each model's K entries): the model of least J (the first of equal ones) if its J is
+    strictly below J_(σ), else σ; σ if any J is NaN. (Compiled: the numpy form, a strided
+    view, argmin and two scalar reads, cost about 0.6 µs a tick.)"""
+    best, J_best = 0, x[K - 1]
+    for i in range(x.shape[0] // K):
+        J = x[i * K + K - 1]
+        if J != J:
+            return sigma
+        if J < J_best:
+            best, J_best = i, J
+    return best if J_best < x[sigma * K + K - 1] else sigma
+
+
+@njit(cache=True, error_model="numpy")
 def _adams_bashforth(x, h, f, f_prev, lo, hi):
     """The real-time loop's state update (:meth:`_Base.update`) in place, clipped to
     [lo, hi] (empty: not): x ← x + h (3/2 f − 1/2 f_prev), or x + h f (Euler) if f_prev
@@ -1013,15 +1029,14 @@ class AdaptiveController(_Base):
         after the last switch (or t = 0), never once every J_(i) ≤ ε0."""
         if self._stopped or self.N == 1:
             return
-        J = self._x[self._J]
-        if self.eps0 > 0 and np.all(J <= self.eps0):
+        if self.eps0 > 0 and np.all(self._x[self._J] <= self.eps0):
             self._stopped = True
             return
         if tick - self._last_switch < self.dwell_ticks:
             return
-        best = int(J.argmin())  # the method: a third of np.argmin's call cost
-        if best != self._sigma and J[best] < J[self._sigma]:
-            self._switches.append(Switch(t, tick, self._sigma, best, tuple(float(j) for j in J)))
+        best = _least_cost(self._x, self._K, self._sigma)
+        if best != self._sigma:
+            self._switches.append(Switch(t, tick, self._sigma, best, tuple(float(j) for j in self._x[self._J])))
             self._sigma = best
             self._last_switch = tick
 

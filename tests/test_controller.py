@@ -115,6 +115,21 @@ def test_dwell_time_counts_integer_ticks_and_first_switch_at_T_min(arm):
     assert c._sigma == 0
 
 
+def test_least_cost_is_the_numpy_switching_rule(rng):
+    """_least_cost (4.17) is argmin with strict improvement, on costs with ties and NaNs."""
+    from mmac.controller import _least_cost
+
+    for _ in range(300):
+        N, K = int(rng.integers(1, 6)), int(rng.integers(1, 4))
+        x = rng.standard_normal(N * K)
+        J = rng.choice([0.0, 1.0, 2.0, np.nan], size=N, p=[0.3, 0.3, 0.3, 0.1]) if rng.random() < 0.5 else rng.random(N)
+        x[K - 1 :: K] = J
+        sigma = int(rng.integers(N))
+        best = int(J.argmin())
+        expected = best if best != sigma and J[best] < J[sigma] else sigma
+        assert _least_cost(x, K, sigma) == expected, (J, sigma)
+
+
 def test_eps0_stops_switching_for_good(arm):
     robot, par = arm
     c = th.controller("I", "multiple", robot=robot, T_min=0.0, eps0=1e-3)
