@@ -436,7 +436,7 @@ def _least_cost(x, K, sigma):
     best, J_best = 0, x[K - 1]
     for i in range(x.shape[0] // K):
         J = x[i * K + K - 1]
-        if J != J:
+        if math.isnan(J):
             return sigma
         if J < J_best:
             best, J_best = i, J
