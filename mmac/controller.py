@@ -328,6 +328,20 @@ def predictor(u, u_models, D_hat, neg_L1_s_hat):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _block_ranges(cols, p):
+    """(r1, r2): ``cols`` is partitioned by block in layout order (Parametrization.hot_buffers),
+    its entries below r1 in [π_in | π_g] (< 2 p), below r2 in π_D (< 3 p), the rest in π_C."""
+    M = cols.shape[0]
+    r1 = 0
+    while r1 < M and cols[r1] < 2 * p:
+        r1 += 1
+    r2 = r1
+    while r2 < M and cols[r2] < 3 * p:
+        r2 += 1
+    return r1, r2
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def adaptive_laws(s_tilde, ds_hat, s_hat, theta_all, Wcat, W_D, W_C, W_Cm, cols, HT, G_diag, G_full, lo, hi):
     """Adaptive laws (4.9)–(4.11) (3.19–3.21 and 3.34 for N = 1), returned as
     d[θ_(i) | θ_D(i) | θ_C(i)]/dt (N, M):
@@ -366,12 +380,7 @@ def adaptive_laws(s_tilde, ds_hat, s_hat, theta_all, Wcat, W_D, W_C, W_Cm, cols,
             _matvec(W_Cm[i].T, s_tilde[i], g_C[i])
     out = np.empty((N, M))
     gathered, mapped = np.empty(M), np.empty(M)
-    r1 = 0  # cols is partitioned by block in layout order (Parametrization.hot_buffers):
-    while r1 < M and cols[r1] < 2 * p:  # [in | g] below r1, D below r2, C from r2
-        r1 += 1
-    r2 = r1
-    while r2 < M and cols[r2] < 3 * p:
-        r2 += 1
+    r1, r2 = _block_ranges(cols, p)
     for i in range(N):
         for r in range(r1):
             gathered[r] = g_W[i, cols[r]]
@@ -411,20 +420,30 @@ def cost_rate(J, s_tilde, lam):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _link_parameters(theta_all, cols, HT, pf):
-    """Each model's estimates as link-parameter vectors (N, 4 p), [π_in | π_g | π_D | π_C]:
+    """Each model's estimates as link-parameter vectors, by block: [π_in | π_g] (N, 2 p),
+    π_D (N, p) and π_C (N, p), each contiguous (the products take them as they are):
     π = S_cols H θ_all + π_fixed, so that W π is the block's regressor times its estimate
     plus its known remainder (Y = W[:, cols] H, BlockMap): [W_in | W_g] [π_in; π_g] =
     Y θ + y0 (3.3), Σ_c W_D[k, :, c] π_D[c] = D̂ e_k (3.14), and W_C likewise Ĉ e_k (3.16)."""
     N, M = theta_all.shape
-    out = np.empty((N, pf.shape[0]))
+    p = pf.shape[0] // 4
+    P_cat, P_D, P_C = np.empty((N, 2 * p)), np.empty((N, p)), np.empty((N, p))
+    r1, r2 = _block_ranges(cols, p)
     Hth = np.empty(M)
     for i in range(N):
-        for c in range(pf.shape[0]):
-            out[i, c] = pf[c]
+        for c in range(2 * p):
+            P_cat[i, c] = pf[c]
+        for c in range(p):
+            P_D[i, c] = pf[2 * p + c]
+            P_C[i, c] = pf[3 * p + c]
         h = theta_all[i] if HT.shape[0] == 0 else _matvec(HT.T, theta_all[i], Hth)
-        for r in range(M):
-            out[i, cols[r]] += h[r]
-    return out
+        for r in range(r1):
+            P_cat[i, cols[r]] += h[r]
+        for r in range(r1, r2):
+            P_D[i, cols[r] - 2 * p] += h[r]
+        for r in range(r2, M):
+            P_C[i, cols[r] - 3 * p] += h[r]
+    return P_cat, P_D, P_C
 
 
 @njit(cache=True, error_model="numpy")
@@ -534,13 +553,13 @@ def _step(q, dq, qd, dqd, ddqd, consts, x, W_Cm, sigma, u_applied, limit, lead, 
     for i in range(N):
         for j in range(n):
             s_tilde[i, j] = s[j] - s_hat[i, j]
-    Pi = _link_parameters(theta_all, cols, HT, pf)
-    Y_theta = _matmul(Pi[:, : 2 * p], Wcat.T, np.empty((N, n)))  # Y θ_(i) + y0
-    PD = _matmul(Pi[:, 2 * p : 3 * p], W_D.reshape((n * n, p)).T, np.empty((N, n * n)))  # D̂_(i) e_k at k n + j
+    P_cat, P_D, P_C = _link_parameters(theta_all, cols, HT, pf)
+    Y_theta = _matmul(P_cat, Wcat.T, np.empty((N, n)))  # Y θ_(i) + y0
+    PD = _matmul(P_D, W_D.reshape((n * n, p)).T, np.empty((N, n * n)))  # D̂_(i) e_k at k n + j
     neg_L1_s_hat = np.empty((N, n))
     C_hat_s = np.zeros((N, n))
     if basis:
-        PC = _matmul(Pi[:, 3 * p :], W_C.reshape((n * n, p)).T, np.empty((N, n * n)))
+        PC = _matmul(P_C, W_C.reshape((n * n, p)).T, np.empty((N, n * n)))
     for i in range(N):
         for j in range(n):
             acc = 0.0
@@ -555,7 +574,7 @@ def _step(q, dq, qd, dqd, ddqd, consts, x, W_Cm, sigma, u_applied, limit, lead, 
                     acc += PC[i, k * n + j] * s_hat[i, k]
                 C_hat_s[i, j] = acc
         else:  # from each model's W_C(q, q̇, ŝ_(i))
-            _matvec(W_Cm[i], Pi[i, 3 * p :], C_hat_s[i])
+            _matvec(W_Cm[i], P_C[i], C_hat_s[i])
     u_models = candidate_controls(Y_theta, D_hat, neg_L1_s_hat, C_hat_s, s_tilde, K0)
     saturated = -1
     if u_applied.shape[0] > 0:  # the predictors (4.1) are driven by the torque applied
