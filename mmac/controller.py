@@ -548,8 +548,8 @@ def _step(q, dq, qd, dqd, ddqd, consts, x, W_Cm, sigma, u_applied, limit, lead, 
     M = cols.shape[0]
     K = n + M + 1
     X = x.reshape((N, K))
-    s_hat = np.ascontiguousarray(X[:, :n])
-    theta_all = np.ascontiguousarray(X[:, n : K - 1])
+    s_hat = X[:, :n]  # views: every use is a loop
+    theta_all = X[:, n : K - 1]
     for i in range(N):
         for j in range(n):
             s_tilde[i, j] = s[j] - s_hat[i, j]
