@@ -231,17 +231,92 @@ def _reference_velocity(q, dq, qd, dqd, ddqd, Lambda, out):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _matmul(A, B, out):
-    """out = A @ B: BLAS for large products (into ``out``, no temporary), plain loops
-    for small ones (where a BLAS call's overhead would dominate, e.g. on the 2-link arm)."""
+    """out = A B: BLAS for large products (into ``out``, no temporary), :func:`_axpy_rows`
+    for small ones (where a BLAS call's overhead would dominate, e.g. on the 2-link arm).
+    (Loops for the large ones too measured 4 µs slower a Panda N = 8 tick, although
+    BLAS's AVX-512 kernels slow down the Pinocchio calls after them, README "Performance".)"""
     if A.shape[0] * A.shape[1] * B.shape[1] > 4096:
-        np.dot(np.ascontiguousarray(A), B, out)
+        np.dot(A, B, out)
         return out
-    out[...] = 0.0
-    for i in range(A.shape[0]):
-        for k in range(A.shape[1]):
-            a = A[i, k]
-            for j in range(B.shape[1]):
-                out[i, j] += a * B[k, j]
+    return _axpy_rows(A, B, out)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _matmul_t(A, W, out):
+    """out = A Wᵀ: BLAS for large products, :func:`_dot_rows` for small ones (as :func:`_matmul`)."""
+    if A.shape[0] * A.shape[1] * W.shape[0] > 4096:
+        np.dot(A, W.T, out)
+        return out
+    return _dot_rows(A, W, out)
+
+
+# the small products' loops may reassociate their sums (and fuse multiply-adds), so
+# that LLVM vectorizes them: round-off-level changes against the plain loops
+_REASSOC = {"reassoc", "nsz", "contract"}
+
+
+@njit(cache=True, error_model="numpy", fastmath=_REASSOC)
+def _dot_rows(A, W, out):
+    """out = A Wᵀ (rows of A against rows of W), two rows of A and four of W at a time."""
+    N, C = A.shape
+    R = W.shape[0]
+    for i in range(0, N, 2):
+        two = i + 1 < N
+        a = A[i]
+        b = A[i + 1] if two else A[i]
+        r = 0
+        while r + 3 < R:
+            w0, w1, w2, w3 = W[r], W[r + 1], W[r + 2], W[r + 3]
+            s0 = s1 = s2 = s3 = t0 = t1 = t2 = t3 = 0.0
+            for c in range(C):
+                x, y = a[c], b[c]
+                u0, u1, u2, u3 = w0[c], w1[c], w2[c], w3[c]
+                s0 += x * u0
+                s1 += x * u1
+                s2 += x * u2
+                s3 += x * u3
+                t0 += y * u0
+                t1 += y * u1
+                t2 += y * u2
+                t3 += y * u3
+            out[i, r], out[i, r + 1], out[i, r + 2], out[i, r + 3] = s0, s1, s2, s3
+            if two:
+                out[i + 1, r], out[i + 1, r + 1], out[i + 1, r + 2], out[i + 1, r + 3] = t0, t1, t2, t3
+            r += 4
+        while r < R:
+            w = W[r]
+            s0 = t0 = 0.0
+            for c in range(C):
+                s0 += a[c] * w[c]
+                t0 += b[c] * w[c]
+            out[i, r] = s0
+            if two:
+                out[i + 1, r] = t0
+            r += 1
+    return out
+
+
+@njit(cache=True, error_model="numpy", fastmath=_REASSOC)
+def _axpy_rows(A, B, out):
+    """out = A B, as sums of rows of B, eight rows at a time."""
+    N, K = A.shape
+    J = B.shape[1]
+    for i in range(N):
+        o = out[i]
+        for j in range(J):
+            o[j] = 0.0
+        k = 0
+        while k + 7 < K:
+            a0, a1, a2, a3, a4, a5, a6, a7 = A[i, k], A[i, k + 1], A[i, k + 2], A[i, k + 3], A[i, k + 4], A[i, k + 5], A[i, k + 6], A[i, k + 7]
+            b0, b1, b2, b3, b4, b5, b6, b7 = B[k], B[k + 1], B[k + 2], B[k + 3], B[k + 4], B[k + 5], B[k + 6], B[k + 7]
+            for j in range(J):
+                o[j] += (a0 * b0[j] + a1 * b1[j] + a2 * b2[j] + a3 * b3[j]) + (a4 * b4[j] + a5 * b5[j] + a6 * b6[j] + a7 * b7[j])
+            k += 8
+        while k < K:
+            a, b = A[i, k], B[k]
+            for j in range(J):
+                o[j] += a * b[j]
+            k += 1
     return out
 
 
@@ -554,12 +629,12 @@ def _step(q, dq, qd, dqd, ddqd, consts, x, W_Cm, sigma, u_applied, limit, lead, 
         for j in range(n):
             s_tilde[i, j] = s[j] - s_hat[i, j]
     P_cat, P_D, P_C = _link_parameters(theta_all, cols, HT, pf)
-    Y_theta = _matmul(P_cat, Wcat.T, np.empty((N, n)))  # Y θ_(i) + y0
-    PD = _matmul(P_D, W_D.reshape((n * n, p)).T, np.empty((N, n * n)))  # D̂_(i) e_k at k n + j
+    Y_theta = _matmul_t(P_cat, Wcat, np.empty((N, n)))  # Y θ_(i) + y0
+    PD = _matmul_t(P_D, W_D.reshape((n * n, p)), np.empty((N, n * n)))  # D̂_(i) e_k at k n + j
     neg_L1_s_hat = np.empty((N, n))
     C_hat_s = np.zeros((N, n))
     if basis:
-        PC = _matmul(P_C, W_C.reshape((n * n, p)).T, np.empty((N, n * n)))
+        PC = _matmul_t(P_C, W_C.reshape((n * n, p)), np.empty((N, n * n)))
     for i in range(N):
         for j in range(n):
             acc = 0.0

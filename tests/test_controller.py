@@ -280,6 +280,23 @@ def test_trajectories():
     np.testing.assert_allclose(user(2.0)[0], [2.0, 2.0])
 
 
+def test_small_product_kernels_are_the_matrix_products(rng):
+    """_dot_rows (A Wᵀ) and _axpy_rows (A B), the loops of the small products, equal
+    numpy's products to round-off on every shape class their blocking splits (odd row
+    counts, remainders of 4 and 8), and _matmul / _matmul_t on both sides of the BLAS
+    threshold."""
+    from mmac.controller import _axpy_rows, _dot_rows, _matmul, _matmul_t
+
+    for N in (1, 2, 3, 8):
+        for C in (1, 5, 8, 13, 70):
+            for R in (1, 3, 4, 7, 49):
+                A, W, B = rng.standard_normal((N, C)), rng.standard_normal((R, C)), rng.standard_normal((C, R))
+                scale = np.abs(A).sum(axis=1).max() * max(np.abs(W).max(), np.abs(B).max())
+                for got, want in ((_dot_rows(A, W, np.empty((N, R))), A @ W.T), (_axpy_rows(A, B, np.empty((N, R))), A @ B),
+                                  (_matmul_t(A, W, np.empty((N, R))), A @ W.T), (_matmul(A, B, np.empty((N, R))), A @ B)):
+                    np.testing.assert_allclose(got, want, rtol=0, atol=1e-14 * scale)
+
+
 def test_compiled_sinusoid_is_its_numpy_formula_bit_for_bit(rng):
     a, w, phi, off = rng.uniform(0.1, 2, 5), rng.uniform(0.1, 3, 5), rng.uniform(-3, 3, 5), rng.uniform(-1, 1, 5)
     traj = mmac.Sinusoid(off, a, w, phi)
