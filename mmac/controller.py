@@ -894,6 +894,26 @@ class NominalController(_Base):
         return ControllerState(self._t, self._tick, -1, z, z, z, np.zeros((0, self.nv)), np.zeros((0, self.nv)), np.zeros(0), self._u, [])
 
 
+class _Fixed:
+    """A setting of :class:`AdaptiveController` that its compiled step holds from the
+    construction on (:class:`_StepConstants`, or what the constructor derives from it):
+    read freely; assigning it later raises instead of being silently ignored."""
+
+    def __set_name__(self, owner, name):
+        self.name, self.slot = name, "_fixed_" + name
+
+    def __get__(self, obj, objtype=None):
+        return self if obj is None else obj.__dict__[self.slot]
+
+    def __set__(self, obj, value):
+        if "_step_consts" in obj.__dict__:
+            raise ConfigurationError(
+                f"{self.name} is fixed once the controller is built (its compiled step holds it): "
+                f"build a new {type(obj).__name__} with the new {self.name}"
+            )
+        obj.__dict__[self.slot] = value
+
+
 class AdaptiveController(_Base):
     """N dynamic-prediction-error adaptive models with switching (Ch. 4); N = 1 is Ch. 3.
 
@@ -911,9 +931,13 @@ class AdaptiveController(_Base):
         dt: control period (one tick).
         trajectory: the desired trajectory (may also be bound by :meth:`reset`).
 
-    The gains, boxes and λ are fixed at construction (the compiled step binds them
-    once, :class:`_StepConstants`): build a new controller to change them.
+    The gains, boxes, Λ, λ, T_min and ε0 are fixed at construction (the compiled step
+    binds them once, :class:`_StepConstants`): assigning one later raises
+    :class:`ConfigurationError`; build a new controller to change them.
     """
+
+    Lambda, K0, Lambda1, Gamma, Gamma_D, Gamma_C = (_Fixed() for _ in range(6))
+    theta_D_bounds, theta_bounds, theta_C_bounds, lam, T_min, eps0 = (_Fixed() for _ in range(6))
 
     def __init__(
         self,

@@ -213,6 +213,21 @@ def test_deepcopy_continues_the_run_exactly_and_independently(arm, panda):
     np.testing.assert_array_equal(twin.step(q, dq, v, dv).R, par.step(q, dq, v, dv).R)
 
 
+def test_settings_held_by_the_compiled_step_refuse_assignment(arm):
+    """The gains, boxes, Λ, λ, T_min and ε0 are bound into the compiled step at
+    construction: assigning one later is refused by name, not silently ignored."""
+    robot, _ = arm
+    c = th.controller("I", "multiple", robot=robot)
+    u0 = c.update(0.0, th.Q0, th.DQ0)
+    for name in ("Lambda", "K0", "Lambda1", "Gamma", "Gamma_D", "Gamma_C", "theta_D_bounds", "theta_bounds",
+                 "theta_C_bounds", "lam", "T_min", "eps0"):
+        before = getattr(c, name)
+        with pytest.raises(mmac.ConfigurationError, match=f"{name} is fixed once the controller is built"):
+            setattr(c, name, before)
+    c.reset()
+    np.testing.assert_array_equal(c.update(0.0, th.Q0, th.DQ0), u0)
+
+
 def test_configuration_errors(arm):
     robot, par = arm
     good = th.models("I", "single")[0]
