@@ -417,7 +417,24 @@ def _block_ranges(cols, p):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def adaptive_laws(s_tilde, ds_hat, s_hat, theta_all, Wcat, W_D, W_C, W_Cm, cols, HT, G_diag, G_full, lo, hi):
+def _upper_rows(W_D):
+    """The rows j ≥ k of the inertia basis, k by k: (nv (nv + 1) / 2, p). D(q) is
+    symmetric for any link parameters (each body's spatial inertia is), so W_D[k, j] =
+    W_D[j, k] (to round-off) and these rows give D̂ (exactly symmetric) and the θ_D
+    gradient with 43% fewer products on the Panda."""
+    n, p = W_D.shape[1], W_D.shape[2]
+    out = np.empty((n * (n + 1) // 2, p))
+    t = 0
+    for k in range(n):
+        for j in range(k, n):
+            for c in range(p):
+                out[t, c] = W_D[k, j, c]
+            t += 1
+    return out
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def adaptive_laws(s_tilde, ds_hat, s_hat, theta_all, Wcat, W_Dt, W_C, W_Cm, cols, HT, G_diag, G_full, lo, hi):
     """Adaptive laws (4.9)–(4.11) (3.19–3.21 and 3.34 for N = 1), returned as
     d[θ_(i) | θ_D(i) | θ_C(i)]/dt (N, M):
     θ̇_(i) = −Γ_(i) Yᵀ s̃_(i),  θ̇_D(i) = −Γ_D(i) Y_D(q, dŝ_(i))ᵀ s̃_(i) + f_D(i),
@@ -427,21 +444,26 @@ def adaptive_laws(s_tilde, ds_hat, s_hat, theta_all, Wcat, W_D, W_C, W_Cm, cols,
     The gradients come from the link-parameter regressors (no regressor in θ is
     formed): with Y = W[:, cols] H (BlockMap), Yᵀ s̃ = Hᵀ (Wᵀ s̃)[cols], and
     Wᵀ s̃ is [W_catᵀ s̃ | Σ_k dŝ_k W_D[k]ᵀ s̃ | Σ_k ŝ_k W_C[k]ᵀ s̃] (:func:`_link_parameters`
+    gives the layout; the D block from the rows j ≥ k of W_D ``W_Dt`` (:func:`_upper_rows`),
+    as Σ_{j≥k} (dŝ_k s̃_j + dŝ_j s̃_k [j ≠ k]) W_D[k, j]
     gives the layout), the last from each model's W_C(q, q̇, ŝ_(i)) ``W_Cm`` (N, nv, p)
     when W_C (the basis) is empty. ``HT`` = Hᵀ of all four blocks (empty: H = I).
     Γ_all = blockdiag(Γ, Γ_D, Γ_C) per model, as its diagonals ``G_diag`` (N, M) or,
     if that is empty, in full ``G_full`` (N, M, M)."""
     N, n = s_tilde.shape
-    p = W_D.shape[2]
+    p = W_Dt.shape[1]
     M = cols.shape[0]
-    V_D = np.empty((N, n * n))  # dŝ_k s̃_j at k n + j
+    V_D = np.empty((N, W_Dt.shape[0]))  # dŝ_k s̃_j + dŝ_j s̃_k (j > k), dŝ_k s̃_k, rows of W_Dt
     for i in range(N):
+        t = 0
         for k in range(n):
-            for j in range(n):
-                V_D[i, k * n + j] = ds_hat[i, k] * s_tilde[i, j]
+            V_D[i, t] = ds_hat[i, k] * s_tilde[i, k]
+            for j in range(k + 1, n):
+                V_D[i, t + j - k] = ds_hat[i, k] * s_tilde[i, j] + ds_hat[i, j] * s_tilde[i, k]
+            t += n - k
     # Wᵀ s̃ by blocks of the layout of _link_parameters: [in | g] (2 p), D (p), C (p)
     g_W = _matmul(s_tilde, Wcat, np.empty((N, 2 * p)))
-    g_D = _matmul(V_D, W_D.reshape((n * n, p)), np.empty((N, p)))
+    g_D = _matmul(V_D, W_Dt, np.empty((N, p)))
     g_C = np.empty((N, p))
     if W_C.shape[0] > 0:
         V_C = np.empty((N, n * n))  # ŝ_k s̃_j at k n + j
@@ -630,16 +652,21 @@ def _step(q, dq, qd, dqd, ddqd, consts, x, W_Cm, sigma, u_applied, limit, lead, 
             s_tilde[i, j] = s[j] - s_hat[i, j]
     P_cat, P_D, P_C = _link_parameters(theta_all, cols, HT, pf)
     Y_theta = _matmul_t(P_cat, Wcat, np.empty((N, n)))  # Y θ_(i) + y0
-    PD = _matmul_t(P_D, W_D.reshape((n * n, p)), np.empty((N, n * n)))  # D̂_(i) e_k at k n + j
+    W_Dt = _upper_rows(W_D)
+    PD = _matmul_t(P_D, W_Dt, np.empty((N, W_Dt.shape[0])))  # D̂_(i)[j, k], j ≥ k, as the rows of W_Dt
     neg_L1_s_hat = np.empty((N, n))
     C_hat_s = np.zeros((N, n))
     if basis:
         PC = _matmul_t(P_C, W_C.reshape((n * n, p)), np.empty((N, n * n)))
     for i in range(N):
+        t = 0
+        for k in range(n):
+            for j in range(k, n):
+                D_hat[i, j, k] = D_hat[i, k, j] = PD[i, t]
+                t += 1
         for j in range(n):
             acc = 0.0
             for k in range(n):
-                D_hat[i, j, k] = PD[i, k * n + j]
                 acc -= L1[i, j, k] * s_hat[i, k]
             neg_L1_s_hat[i, j] = acc
         if basis:  # Ĉ_(i) ŝ_(i) (3.16) from Ĉ_(i)
@@ -666,7 +693,7 @@ def _step(q, dq, qd, dqd, ddqd, consts, x, W_Cm, sigma, u_applied, limit, lead, 
                 elif u[j] < -limit[j]:
                     u[j], saturated = -limit[j], 1
     ds_hat = predictor(u, u_models, D_hat, neg_L1_s_hat)
-    dtheta_all = adaptive_laws(s_tilde, ds_hat, s_hat, theta_all, Wcat, W_D, W_C, W_Cm, cols, HT, G_diag, G_full, lo, hi)
+    dtheta_all = adaptive_laws(s_tilde, ds_hat, s_hat, theta_all, Wcat, W_Dt, W_C, W_Cm, cols, HT, G_diag, G_full, lo, hi)
     dJ = cost_rate(X[:, K - 1], s_tilde, lam)
     if lead > 0:
         for j in range(n):

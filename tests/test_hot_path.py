@@ -127,6 +127,10 @@ def test_evaluate_is_the_thesis_equations_with_full_gains(ur5, rng, basis):
         close(D_hat @ ds[i] + par.Y_C(q, dq, s_hat[i]) @ theta_C[i], u - Y @ theta[i] + mo.K0 @ s_tilde[i])  # (4.1)
         close(dthD[i], -mo.Gamma_D @ par.Y_D(q, ds[i]).T @ s_tilde[i])  # (4.10), no box
     close(dJ, (s_tilde**2).sum(axis=1) - 0.7 * J)  # (4.16)
+    # D̂ from the rows j ≥ k of the inertia basis (D is symmetric): exactly symmetric
+    np.testing.assert_array_equal(c._D_hat, c._D_hat.transpose(0, 2, 1))
+    for i in range(N):
+        close(c._D_hat[i], par.D_hat(q, theta_D[i]))
 
 
 @pytest.mark.parametrize("scheme", ["single", "multiple"])
