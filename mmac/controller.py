@@ -368,12 +368,11 @@ def _solve(A: np.ndarray, b: np.ndarray, LU: np.ndarray, x: np.ndarray) -> np.nd
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def candidate_controls(Y_theta, D_hat, neg_L1_s_hat, C_hat_s, s_tilde, K0):
+def candidate_controls(Y_theta, D_hat, neg_L1_s_hat, C_hat_s, s_tilde, K0, u):
     """Control signals (4.13) of all models (erratum: Ĉ is Ĉ_(i)); (3.40) for N = 1:
     u_(i) = Y θ_(i) − K0(i) s̃_(i) − D̂_(i) Λ1(i) ŝ_(i) + Ĉ_(i) ŝ_(i), from Y θ_(i) (N, nv)
-    (with the known remainder y0), D̂_(i) (N, nv, nv), −Λ1(i) ŝ_(i) and Ĉ_(i) ŝ_(i)."""
+    (with the known remainder y0), D̂_(i) (N, nv, nv), −Λ1(i) ŝ_(i) and Ĉ_(i) ŝ_(i); into u (N, nv)."""
     N, n = s_tilde.shape
-    u = np.empty((N, n))
     for i in range(N):
         for j in range(n):
             acc = Y_theta[i, j] + C_hat_s[i, j]
@@ -384,15 +383,14 @@ def candidate_controls(Y_theta, D_hat, neg_L1_s_hat, C_hat_s, s_tilde, K0):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def predictor(u, u_models, D_hat, neg_L1_s_hat):
+def predictor(u, u_models, D_hat, neg_L1_s_hat, ds, r, d, LU):
     """Adaptive predictors (4.1) (3.7 for N = 1), solved for dŝ_(i)/dt with each model's
     own D̂_(i)⁻¹: D̂_(i) dŝ_(i) + Ĉ_(i) ŝ_(i) = u − Y θ_(i) + K0(i) s̃_(i). With (4.13)
     the right side minus Ĉ_(i) ŝ_(i) is u − u_(i) + D̂_(i) Λ1(i) ŝ_(i), so
     dŝ_(i)/dt = D̂_(i)⁻¹ (u − u_(i)) − Λ1(i) ŝ_(i): for the applied model u = u_(σ)
-    and it is exactly dŝ/dt = −Λ1 ŝ (3.41)–(3.42). ``neg_L1_s_hat`` = −Λ1(i) ŝ_(i)."""
+    and it is exactly dŝ/dt = −Λ1 ŝ (3.41)–(3.42). ``neg_L1_s_hat`` = −Λ1(i) ŝ_(i).
+    Into ds (N, nv), with the scratch r, d (nv,) and LU (nv, nv)."""
     N, n = u_models.shape
-    ds = np.empty((N, n))
-    r, d, LU = np.empty(n), np.empty(n), np.empty((n, n))
     for i in range(N):
         for j in range(n):
             r[j] = u[j] - u_models[i, j]
@@ -417,13 +415,12 @@ def _block_ranges(cols, p):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _upper_rows(W_D):
+def _upper_rows(W_D, out):
     """The rows j ≥ k of the inertia basis, k by k: (nv (nv + 1) / 2, p). D(q) is
     symmetric for any link parameters (each body's spatial inertia is), so W_D[k, j] =
     W_D[j, k] (to round-off) and these rows give D̂ (exactly symmetric) and the θ_D
-    gradient with 43% fewer products on the Panda."""
+    gradient with 43% fewer products on the Panda. Into out (nv (nv + 1) / 2, p)."""
     n, p = W_D.shape[1], W_D.shape[2]
-    out = np.empty((n * (n + 1) // 2, p))
     t = 0
     for k in range(n):
         for j in range(k, n):
@@ -434,7 +431,7 @@ def _upper_rows(W_D):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def adaptive_laws(s_tilde, ds_hat, s_hat, theta_all, Wcat, W_Dt, W_C, W_Cm, cols, HT, G_diag, G_full, lo, hi):
+def adaptive_laws(s_tilde, ds_hat, s_hat, theta_all, Wcat, W_Dt, W_C, W_Cm, cols, HT, G_diag, G_full, lo, hi, w):
     """Adaptive laws (4.9)–(4.11) (3.19–3.21 and 3.34 for N = 1), returned as
     d[θ_(i) | θ_D(i) | θ_C(i)]/dt (N, M):
     θ̇_(i) = −Γ_(i) Yᵀ s̃_(i),  θ̇_D(i) = −Γ_D(i) Y_D(q, dŝ_(i))ᵀ s̃_(i) + f_D(i),
@@ -449,11 +446,12 @@ def adaptive_laws(s_tilde, ds_hat, s_hat, theta_all, Wcat, W_Dt, W_C, W_Cm, cols
     gives the layout), the last from each model's W_C(q, q̇, ŝ_(i)) ``W_Cm`` (N, nv, p)
     when W_C (the basis) is empty. ``HT`` = Hᵀ of all four blocks (empty: H = I).
     Γ_all = blockdiag(Γ, Γ_D, Γ_C) per model, as its diagonals ``G_diag`` (N, M) or,
-    if that is empty, in full ``G_full`` (N, M, M)."""
+    if that is empty, in full ``G_full`` (N, M, M). ``w``: the step's scratch arrays
+    (:class:`_StepConstants`); returns its ``dtheta``."""
     N, n = s_tilde.shape
     p = W_Dt.shape[1]
     M = cols.shape[0]
-    V_D = np.empty((N, W_Dt.shape[0]))  # dŝ_k s̃_j + dŝ_j s̃_k (j > k), dŝ_k s̃_k, rows of W_Dt
+    V_D = w.V_D  # dŝ_k s̃_j + dŝ_j s̃_k (j > k), dŝ_k s̃_k, rows of W_Dt
     for i in range(N):
         t = 0
         for k in range(n):
@@ -462,11 +460,11 @@ def adaptive_laws(s_tilde, ds_hat, s_hat, theta_all, Wcat, W_Dt, W_C, W_Cm, cols
                 V_D[i, t + j - k] = ds_hat[i, k] * s_tilde[i, j] + ds_hat[i, j] * s_tilde[i, k]
             t += n - k
     # Wᵀ s̃ by blocks of the layout of _link_parameters: [in | g] (2 p), D (p), C (p)
-    g_W = _matmul(s_tilde, Wcat, np.empty((N, 2 * p)))
-    g_D = _matmul(V_D, W_Dt, np.empty((N, p)))
-    g_C = np.empty((N, p))
+    g_W = _matmul(s_tilde, Wcat, w.g_W)
+    g_D = _matmul(V_D, W_Dt, w.g_D)
+    g_C = w.g_C
     if W_C.shape[0] > 0:
-        V_C = np.empty((N, n * n))  # ŝ_k s̃_j at k n + j
+        V_C = w.V_C  # ŝ_k s̃_j at k n + j
         for i in range(N):
             for k in range(n):
                 for j in range(n):
@@ -475,8 +473,7 @@ def adaptive_laws(s_tilde, ds_hat, s_hat, theta_all, Wcat, W_Dt, W_C, W_Cm, cols
     else:
         for i in range(N):
             _matvec(W_Cm[i].T, s_tilde[i], g_C[i])
-    out = np.empty((N, M))
-    gathered, mapped = np.empty(M), np.empty(M)
+    out, gathered, mapped = w.dtheta, w.gathered, w.mapped
     r1, r2 = _block_ranges(cols, p)
     for i in range(N):
         for r in range(r1):
@@ -503,10 +500,9 @@ def adaptive_laws(s_tilde, ds_hat, s_hat, theta_all, Wcat, W_Dt, W_C, W_Cm, cols
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def cost_rate(J, s_tilde, lam):
-    """Cost (4.16) as an ODE: J̇_(i) = −λ J_(i) + s̃_(i)ᵀ s̃_(i), J_(i)(0) = 0."""
+def cost_rate(J, s_tilde, lam, dJ):
+    """Cost (4.16) as an ODE: J̇_(i) = −λ J_(i) + s̃_(i)ᵀ s̃_(i), J_(i)(0) = 0; into dJ (N,)."""
     N, n = s_tilde.shape
-    dJ = np.empty(N)
     for i in range(N):
         acc = 0.0
         for j in range(n):
@@ -516,17 +512,16 @@ def cost_rate(J, s_tilde, lam):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _link_parameters(theta_all, cols, HT, pf):
+def _link_parameters(theta_all, cols, HT, pf, P_cat, P_D, P_C, Hth):
     """Each model's estimates as link-parameter vectors, by block: [π_in | π_g] (N, 2 p),
     π_D (N, p) and π_C (N, p), each contiguous (the products take them as they are):
     π = S_cols H θ_all + π_fixed, so that W π is the block's regressor times its estimate
     plus its known remainder (Y = W[:, cols] H, BlockMap): [W_in | W_g] [π_in; π_g] =
-    Y θ + y0 (3.3), Σ_c W_D[k, :, c] π_D[c] = D̂ e_k (3.14), and W_C likewise Ĉ e_k (3.16)."""
+    Y θ + y0 (3.3), Σ_c W_D[k, :, c] π_D[c] = D̂ e_k (3.14), and W_C likewise Ĉ e_k (3.16).
+    Into P_cat, P_D, P_C, with the scratch Hth (M,)."""
     N, M = theta_all.shape
     p = pf.shape[0] // 4
-    P_cat, P_D, P_C = np.empty((N, 2 * p)), np.empty((N, p)), np.empty((N, p))
     r1, r2 = _block_ranges(cols, p)
-    Hth = np.empty(M)
     for i in range(N):
         for c in range(2 * p):
             P_cat[i, c] = pf[c]
@@ -589,6 +584,11 @@ _STEP_CONSTANTS = _StepConstantsType([
     ("Lambda", _F2), ("S", _F1), ("W_v", _F3), ("plus", _F3), ("minus", _F3), ("basis", types.boolean),
     ("cols", types.intp[::1]), ("HT", _F2), ("pf", _F1), ("K0", _F3), ("L1", _F3), ("G_diag", _F2),
     ("G_full", _F3), ("lo", _F1), ("hi", _F1), ("lam", types.float64), ("D_hat", _F3),
+    # the step's scratch (_scratch): no allocation on the hot path
+    ("W_Dt", _F2), ("P_cat", _F2), ("P_D", _F2), ("P_C", _F2), ("Hth", _F1), ("Y_theta", _F2), ("PD", _F2),
+    ("PC", _F2), ("neg_L1_s_hat", _F2), ("C_hat_s", _F2), ("u_models", _F2), ("ds", _F2), ("r", _F1),
+    ("d", _F1), ("LU", _F2), ("V_D", _F2), ("V_C", _F2), ("g_W", _F2), ("g_D", _F2), ("g_C", _F2),
+    ("dtheta", _F2), ("gathered", _F1), ("mapped", _F1), ("dJ", _F1),
 ])
 
 
@@ -598,14 +598,32 @@ def _step_constants(Lambda, S, W_v, plus, minus, basis, cols, HT, pf, K0, L1, G_
     c = structref.new(_STEP_CONSTANTS)
     c.Lambda, c.S, c.W_v, c.plus, c.minus, c.basis, c.cols, c.HT, c.pf = Lambda, S, W_v, plus, minus, basis, cols, HT, pf
     c.K0, c.L1, c.G_diag, c.G_full, c.lo, c.hi, c.lam, c.D_hat = K0, L1, G_diag, G_full, lo, hi, lam, D_hat
+    _scratch(c)
     return c
+
+
+@njit(cache=True)
+def _scratch(c):
+    """The step's scratch arrays into c, sized by its N models, nv joints and M
+    estimates: what the step would otherwise allocate at every evaluation (about 30
+    arrays). Each evaluation overwrites them."""
+    N, n, M = c.K0.shape[0], c.Lambda.shape[0], c.cols.shape[0]
+    p, T = 10 * n, n * (n + 1) // 2
+    c.W_Dt, c.P_cat, c.P_D, c.P_C, c.Hth = np.empty((T, p)), np.empty((N, 2 * p)), np.empty((N, p)), np.empty((N, p)), np.empty(M)
+    c.Y_theta, c.PD, c.PC = np.empty((N, n)), np.empty((N, T)), np.empty((N, n * n))
+    c.neg_L1_s_hat, c.C_hat_s, c.u_models, c.ds = np.empty((N, n)), np.empty((N, n)), np.empty((N, n)), np.empty((N, n))
+    c.r, c.d, c.LU = np.empty(n), np.empty(n), np.empty((n, n))
+    c.V_D, c.V_C, c.g_W, c.g_D, c.g_C = np.empty((N, T)), np.empty((N, n * n)), np.empty((N, 2 * p)), np.empty((N, p)), np.empty((N, p))
+    c.dtheta, c.gathered, c.mapped, c.dJ = np.empty((N, M)), np.empty(M), np.empty(M), np.empty(N)
 
 
 if numba.config.DISABLE_JIT:  # plain Python (a debugger): the same fields on a namespace
 
     def _step_constants(Lambda, S, W_v, plus, minus, basis, cols, HT, pf, K0, L1, G_diag, G_full, lo, hi, lam, D_hat):
-        return SimpleNamespace(Lambda=Lambda, S=S, W_v=W_v, plus=plus, minus=minus, basis=basis, cols=cols, HT=HT, pf=pf,
-                               K0=K0, L1=L1, G_diag=G_diag, G_full=G_full, lo=lo, hi=hi, lam=lam, D_hat=D_hat)
+        c = SimpleNamespace(Lambda=Lambda, S=S, W_v=W_v, plus=plus, minus=minus, basis=basis, cols=cols, HT=HT, pf=pf,
+                            K0=K0, L1=L1, G_diag=G_diag, G_full=G_full, lo=lo, hi=hi, lam=lam, D_hat=D_hat)
+        _scratch(c)
+        return c
 
 
 @njit(cache=True, error_model="numpy")
@@ -650,14 +668,13 @@ def _step(q, dq, qd, dqd, ddqd, consts, x, W_Cm, sigma, u_applied, limit, lead, 
     for i in range(N):
         for j in range(n):
             s_tilde[i, j] = s[j] - s_hat[i, j]
-    P_cat, P_D, P_C = _link_parameters(theta_all, cols, HT, pf)
-    Y_theta = _matmul_t(P_cat, Wcat, np.empty((N, n)))  # Y θ_(i) + y0
-    W_Dt = _upper_rows(W_D)
-    PD = _matmul_t(P_D, W_Dt, np.empty((N, W_Dt.shape[0])))  # D̂_(i)[j, k], j ≥ k, as the rows of W_Dt
-    neg_L1_s_hat = np.empty((N, n))
-    C_hat_s = np.zeros((N, n))
+    P_cat, P_D, P_C = _link_parameters(theta_all, cols, HT, pf, c.P_cat, c.P_D, c.P_C, c.Hth)
+    Y_theta = _matmul_t(P_cat, Wcat, c.Y_theta)  # Y θ_(i) + y0
+    W_Dt = _upper_rows(W_D, c.W_Dt)
+    PD = _matmul_t(P_D, W_Dt, c.PD)  # D̂_(i)[j, k], j ≥ k, as the rows of W_Dt
+    neg_L1_s_hat, C_hat_s = c.neg_L1_s_hat, c.C_hat_s  # each entry is written below
     if basis:
-        PC = _matmul_t(P_C, W_C.reshape((n * n, p)), np.empty((N, n * n)))
+        PC = _matmul_t(P_C, W_C.reshape((n * n, p)), c.PC)
     for i in range(N):
         t = 0
         for k in range(n):
@@ -677,7 +694,7 @@ def _step(q, dq, qd, dqd, ddqd, consts, x, W_Cm, sigma, u_applied, limit, lead, 
                 C_hat_s[i, j] = acc
         else:  # from each model's W_C(q, q̇, ŝ_(i))
             _matvec(W_Cm[i], P_C[i], C_hat_s[i])
-    u_models = candidate_controls(Y_theta, D_hat, neg_L1_s_hat, C_hat_s, s_tilde, K0)
+    u_models = candidate_controls(Y_theta, D_hat, neg_L1_s_hat, C_hat_s, s_tilde, K0, c.u_models)
     saturated = -1
     if u_applied.shape[0] > 0:  # the predictors (4.1) are driven by the torque applied
         for j in range(n):
@@ -692,9 +709,9 @@ def _step(q, dq, qd, dqd, ddqd, consts, x, W_Cm, sigma, u_applied, limit, lead, 
                     u[j], saturated = limit[j], 1
                 elif u[j] < -limit[j]:
                     u[j], saturated = -limit[j], 1
-    ds_hat = predictor(u, u_models, D_hat, neg_L1_s_hat)
-    dtheta_all = adaptive_laws(s_tilde, ds_hat, s_hat, theta_all, Wcat, W_Dt, W_C, W_Cm, cols, HT, G_diag, G_full, lo, hi)
-    dJ = cost_rate(X[:, K - 1], s_tilde, lam)
+    ds_hat = predictor(u, u_models, D_hat, neg_L1_s_hat, c.ds, c.r, c.d, c.LU)
+    dtheta_all = adaptive_laws(s_tilde, ds_hat, s_hat, theta_all, Wcat, W_Dt, W_C, W_Cm, cols, HT, G_diag, G_full, lo, hi, c)
+    dJ = cost_rate(X[:, K - 1], s_tilde, lam, c.dJ)
     if lead > 0:
         for j in range(n):
             dy[j] = dq[j]
