@@ -206,17 +206,26 @@ def project(x: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.
 @njit(cache=True, error_model="numpy", inline="always")
 def signals(q, dq, qd, dqd, ddqd, Lambda):
     """Signals (3.1), with the erratum "u s = q̇ − v" read as s = q̇ − v (SPEC §6):
-    (e, ė, v, v̇, s) = (q − q_d, q̇ − q̇_d, q̇_d − Λ e, q̈_d − Λ ė, q̇ − v)."""
-    e, de = q - qd, dq - dqd
+    (e, ė, v, v̇, s) = (q − q_d, q̇ − q̇_d, q̇_d − Λ e, q̈_d − Λ ė, q̇ − v), new arrays."""
     n = q.shape[0]
-    v, dv = np.empty(n), np.empty(n)
+    out = np.empty((5, n))
+    return _signals_into(q, dq, qd, dqd, ddqd, Lambda, out[0], out[1], out[2], out[3], out[4])
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _signals_into(q, dq, qd, dqd, ddqd, Lambda, e, de, v, dv, s):
+    """:func:`signals` into the given arrays (nv,) (the compiled step's scratch)."""
+    n = q.shape[0]
+    for j in range(n):
+        e[j], de[j] = q[j] - qd[j], dq[j] - dqd[j]
     for j in range(n):
         a, b = dqd[j], ddqd[j]
         for k in range(n):
             a -= Lambda[j, k] * e[k]
             b -= Lambda[j, k] * de[k]
         v[j], dv[j] = a, b
-    return e, de, v, dv, dq - v
+        s[j] = dq[j] - a
+    return e, de, v, dv, s
 
 
 @njit(cache=True, error_model="numpy")
@@ -588,7 +597,7 @@ _STEP_CONSTANTS = _StepConstantsType([
     ("W_Dt", _F2), ("P_cat", _F2), ("P_D", _F2), ("P_C", _F2), ("Hth", _F1), ("Y_theta", _F2), ("PD", _F2),
     ("PC", _F2), ("neg_L1_s_hat", _F2), ("C_hat_s", _F2), ("u_models", _F2), ("ds", _F2), ("r", _F1),
     ("d", _F1), ("LU", _F2), ("V_D", _F2), ("V_C", _F2), ("g_W", _F2), ("g_D", _F2), ("g_C", _F2),
-    ("dtheta", _F2), ("gathered", _F1), ("mapped", _F1), ("dJ", _F1),
+    ("dtheta", _F2), ("gathered", _F1), ("mapped", _F1), ("dJ", _F1), ("signals", _F2),
 ])
 
 
@@ -614,7 +623,7 @@ def _scratch(c):
     c.neg_L1_s_hat, c.C_hat_s, c.u_models, c.ds = np.empty((N, n)), np.empty((N, n)), np.empty((N, n)), np.empty((N, n))
     c.r, c.d, c.LU = np.empty(n), np.empty(n), np.empty((n, n))
     c.V_D, c.V_C, c.g_W, c.g_D, c.g_C = np.empty((N, T)), np.empty((N, n * n)), np.empty((N, 2 * p)), np.empty((N, p)), np.empty((N, p))
-    c.dtheta, c.gathered, c.mapped, c.dJ = np.empty((N, M)), np.empty(M), np.empty(M), np.empty(N)
+    c.dtheta, c.gathered, c.mapped, c.dJ, c.signals = np.empty((N, M)), np.empty(M), np.empty(M), np.empty(N), np.empty((5, n))
 
 
 if numba.config.DISABLE_JIT:  # plain Python (a debugger): the same fields on a namespace
@@ -648,7 +657,8 @@ def _step(q, dq, qd, dqd, ddqd, consts, x, W_Cm, sigma, u_applied, limit, lead, 
     W_D = S[: n * n * p].reshape((n, n, p))
     W_C = S[n * n * p : 2 * n * n * p].reshape((n, n, p))
     Wcat = S[2 * n * n * p : 2 * n * n * p + 2 * n * p].reshape((n, 2 * p))
-    _, _, v, dv, s = signals(q, dq, qd, dqd, ddqd, Lambda)
+    sig = c.signals
+    _, _, v, dv, s = _signals_into(q, dq, qd, dqd, ddqd, Lambda, sig[0], sig[1], sig[2], sig[3], sig[4])
     if basis:
         polarized(plus, minus, W_C)
         _inertial_regressor(S, W_D, W_C, dv, v)
