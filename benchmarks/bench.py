@@ -130,14 +130,14 @@ def tick_figures(name: str, locks, N: int, ticks: int) -> tuple[float, float]:
         qp = robot.configuration(q)
         if basis and reg._batch is not None:
             Qc[...] = qp
-            np.add(dq, reg._pm_eye, out=Vc)
+            np.add(dq, np.vstack((reg._eye, -reg._eye)), out=Vc)
             t0 = time.perf_counter()
             call(big, bd, Q, V, A)
             call(reg._model, reg._data, qp, reg._zero, reg._zero)
             samples.append(time.perf_counter() - t0)
             continue
-        for (V, *_), B in zip(tables, [None] if basis else [dq[None], s_hat]):  # the polarization's velocities, as fill() sets them
-            np.add(dq, reg._pm_eye if B is None else np.vstack((B, -B)), out=V)
+        for (V, *_), B in zip(tables, [reg._eye] if basis else [dq[None], s_hat]):  # the polarization's velocities, as fill() sets them
+            np.add(dq, np.vstack((B, -B)), out=V)
         t0 = time.perf_counter()
         for _, model, data, v, a in calls:
             call(model, data, qp, v, a)

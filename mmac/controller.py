@@ -450,10 +450,10 @@ def adaptive_laws(s_tilde, ds_hat, s_hat, theta_all, Wcat, W_Dt, W_C, W_Cm, cols
     The gradients come from the link-parameter regressors (no regressor in θ is
     formed): with Y = W[:, cols] H (BlockMap), Yᵀ s̃ = Hᵀ (Wᵀ s̃)[cols], and
     Wᵀ s̃ is [W_catᵀ s̃ | Σ_k dŝ_k W_D[k]ᵀ s̃ | Σ_k ŝ_k W_C[k]ᵀ s̃] (:func:`_link_parameters`
-    gives the layout; the D block from the rows j ≥ k of W_D ``W_Dt`` (:func:`_upper_rows`),
-    as Σ_{j≥k} (dŝ_k s̃_j + dŝ_j s̃_k [j ≠ k]) W_D[k, j]
-    gives the layout), the last from each model's W_C(q, q̇, ŝ_(i)) ``W_Cm`` (N, nv, p)
-    when W_C (the basis) is empty. ``HT`` = Hᵀ of all four blocks (empty: H = I).
+    gives the layout). The D block comes from the rows j ≥ k of W_D, ``W_Dt``
+    (:func:`_upper_rows`), as Σ_{j≥k} (dŝ_k s̃_j + dŝ_j s̃_k [j ≠ k]) W_D[k, j]; the C
+    block from each model's W_C(q, q̇, ŝ_(i)) ``W_Cm`` (N, nv, p) when W_C (the basis)
+    is empty. ``HT`` = Hᵀ of all four blocks (empty: H = I).
     Γ_all = blockdiag(Γ, Γ_D, Γ_C) per model, as its diagonals ``G_diag`` (N, M) or,
     if that is empty, in full ``G_full`` (N, M, M). ``w``: the step's scratch arrays
     (:class:`_StepConstants`); returns its ``dtheta``."""
@@ -584,7 +584,8 @@ class _StepConstantsType(types.StructRef):
 class _StepConstants(structref.StructRefProxy):
     """What :func:`_step` reads besides the values of one evaluation, bound once per
     controller and path (:func:`_step_constants`): one argument instead of 17, each of
-    which cost about 50 ns to pass. Its arrays are the controller's own (shared memory)."""
+    which cost about 50 ns to pass, plus the step's scratch arrays (:func:`_scratch`).
+    Its arrays are the controller's own (shared memory)."""
 
 
 structref.define_boxing(_StepConstantsType, _StepConstants)
@@ -597,7 +598,7 @@ _STEP_CONSTANTS = _StepConstantsType([
     ("W_Dt", _F2), ("P_cat", _F2), ("P_D", _F2), ("P_C", _F2), ("Hth", _F1), ("Y_theta", _F2), ("PD", _F2),
     ("PC", _F2), ("neg_L1_s_hat", _F2), ("C_hat_s", _F2), ("u_models", _F2), ("ds", _F2), ("r", _F1),
     ("d", _F1), ("LU", _F2), ("V_D", _F2), ("V_C", _F2), ("g_W", _F2), ("g_D", _F2), ("g_C", _F2),
-    ("dtheta", _F2), ("gathered", _F1), ("mapped", _F1), ("dJ", _F1), ("signals", _F2),
+    ("dtheta", _F2), ("gathered", _F1), ("mapped", _F1), ("dJ", _F1), ("signals", _F2), ("one", _F1),
 ])
 
 
@@ -614,8 +615,8 @@ def _step_constants(Lambda, S, W_v, plus, minus, basis, cols, HT, pf, K0, L1, G_
 @njit(cache=True)
 def _scratch(c):
     """The step's scratch arrays into c, sized by its N models, nv joints and M
-    estimates: what the step would otherwise allocate at every evaluation (about 30
-    arrays). Each evaluation overwrites them."""
+    estimates: what the step would otherwise allocate at every evaluation. Each
+    evaluation overwrites them."""
     N, n, M = c.K0.shape[0], c.Lambda.shape[0], c.cols.shape[0]
     p, T = 10 * n, n * (n + 1) // 2
     c.W_Dt, c.P_cat, c.P_D, c.P_C, c.Hth = np.empty((T, p)), np.empty((N, 2 * p)), np.empty((N, p)), np.empty((N, p)), np.empty(M)
@@ -624,6 +625,7 @@ def _scratch(c):
     c.r, c.d, c.LU = np.empty(n), np.empty(n), np.empty((n, n))
     c.V_D, c.V_C, c.g_W, c.g_D, c.g_C = np.empty((N, T)), np.empty((N, n * n)), np.empty((N, 2 * p)), np.empty((N, p)), np.empty((N, p))
     c.dtheta, c.gathered, c.mapped, c.dJ, c.signals = np.empty((N, M)), np.empty(M), np.empty(M), np.empty(N), np.empty((5, n))
+    c.one = np.ones(1)  # the weight of W_C(q, q̇, v) in W_in without the basis
 
 
 if numba.config.DISABLE_JIT:  # plain Python (a debugger): the same fields on a namespace
@@ -664,7 +666,7 @@ def _step(q, dq, qd, dqd, ddqd, consts, x, W_Cm, sigma, u_applied, limit, lead, 
         _inertial_regressor(S, W_D, W_C, dv, v)
     else:
         polarized(plus, minus, W_v)
-        _inertial_regressor(S, W_D, W_v, dv, np.ones(1))
+        _inertial_regressor(S, W_D, W_v, dv, c.one)
         W_C = W_C[:0]
     if x_lo.shape[0] > 0:  # RK stages may overshoot a bound slightly
         for r in range(x.shape[0]):

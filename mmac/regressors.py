@@ -114,7 +114,6 @@ class LinkRegressor:
         self._eye = np.eye(self.nv)
         # evaluate()'s reused buffers; q is passed to Pinocchio as it is when nq = nv
         self._WDC = np.empty((2 * self.nv, self.nv, self.p)) if WDC is None else WDC
-        self._pm_eye = np.vstack((self._eye, -self._eye))  # q̇ ± e_k (fill)
         self._Wv = np.empty((self.nv, self.p))
         self._Wg = np.empty((self.nv, self.p)) if Wg is None else Wg
         self._identity_config = robot.model.nq == robot.nv
@@ -204,7 +203,7 @@ class LinkRegressor:
             self._Wg[...] = reg(self._model, self._data, qp, self._zero, self._zero)
             big, bd, Q, V, A, Qc, Vc = self._batch
             Qc[...] = qp
-            _velocities(dq, self._pm_eye, Vc)
+            _velocities(dq, self._eye, Vc)
             plus, minus = self.pairs(self.nv)
             _unbatch(reg(big, bd, Q, V, A), self._WDC, plus, minus)
             return plus, minus
@@ -212,7 +211,7 @@ class LinkRegressor:
             table = self._basis_table
             if table is None:
                 table = self._basis_table = self._table(self.nv, "step")
-            _velocities(dq, self._pm_eye, table[0])
+            _velocities(dq, self._eye, table[0])
             return self._calls(qp, table)
         return self._run(qp, dq, B, "step")
 
@@ -271,13 +270,9 @@ class LinkRegressor:
         return self._Y0(qp, self._zero, np.asarray(a, float))
 
     def C(self, q, dq, b) -> np.ndarray:
-        """``W_C(q, q̇, b) π = C(q, q̇) b``, (nv, p)."""
-        qp = self.robot.configuration(q)
+        """``W_C(q, q̇, b) π = C(q, q̇) b``, (nv, p) (:meth:`coriolis` of the one row b)."""
         dq, b = np.asarray(dq, float), np.asarray(b, float)
-        plus, minus = self._Y0(qp, dq + b, self._zero)[None], self._Y0(qp, dq - b, self._zero)[None]
-        out = np.empty_like(plus)
-        polarized(plus, minus, out)
-        return out[0]
+        return self.coriolis(np.asarray(q, float), dq, b[None], np.empty((1, self.nv, self.p)))[0]
 
 
 #: The four regressor blocks of a parametrization, with the arguments of their
