@@ -779,7 +779,7 @@ class _Base:
         self.par = par
         self.nv = par.nv
         self._state_box = self._no_box = (np.zeros(0), np.zeros(0))  # the state's clip box (none)
-        self._f_none = np.zeros(0)
+        self._empty1 = np.zeros(0)  # an absent optional input of the compiled calls
         self.Lambda = check_matrix(Lambda, (self.nv, self.nv), "Lambda")
         d = _diagonal(self.Lambda[None])
         self._Lambda_diag = None if d is None else d[0]
@@ -866,7 +866,7 @@ class _Base:
                     f"update() is called at a fixed rate dt={self.dt:g}: expected t={self._t + self.dt:.9g}, got {t:.9g}"
                 )
             f, f_prev = self._f, self._f_prev
-            _adams_bashforth(self._x, step, f, self._f_none if f_prev is None else f_prev, *self._state_box)
+            _adams_bashforth(self._x, step, f, self._empty1 if f_prev is None else f_prev, *self._state_box)
             self._f_prev = f
         self._tick += 1
         self._t = t
@@ -1092,7 +1092,7 @@ class AdaptiveController(_Base):
                           for i in range(self.N)]).reshape(self.N, m + mD + mC, m + mD + mC)
         d = _diagonal(G_all)
         self._G_diag, self._G_full = (d, np.zeros((0, 0, 0))) if d is not None else (np.zeros((0, 0)), G_all)
-        self._empty1, self._empty2, self._empty3 = np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0, 0))
+        self._empty3 = np.zeros((0, 0, 0))
         # the boxes of θ_all (±inf where a block is free), empty without any box
         boxes = (self.theta_bounds, self.theta_D_bounds, self.theta_C_bounds)
         self._theta_box = (np.zeros(0), np.zeros(0))  # no box: empty
