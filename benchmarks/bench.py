@@ -116,7 +116,7 @@ def tick_figures(name: str, locks, N: int, ticks: int) -> tuple[float, float]:
     # table (its arguments made once, as the tick uses them) with the Coriolis basis,
     # batched into one call on the copies model for nv ≤ BATCH_MAX_NV, or with each
     # model's Coriolis regressor (N + 3 < nv: the table for v, then that of the N ŝ_(i))
-    reg = ctrl.par._reg
+    reg = ctrl.workspace.regressor
     call = pin.computeJointTorqueRegressor
     basis = ctrl._coriolis_basis
     if basis and reg._batch is not None:
@@ -152,7 +152,7 @@ def simulation_floor_s(steps: int, dt: float) -> float:
     cost before any of the controller's equations."""
     robot = mmac.load_robot("thesis_2link")
     ctrl = th.controller("I", "multiple", robot=robot)
-    reg, n = ctrl.par._reg, robot.nv
+    reg, n = ctrl.workspace.regressor, robot.nv
     y = np.concatenate((th.Q0, th.DQ0, ctrl.initial_state()))
     tail, zero = np.zeros(y.size - 2 * n), np.zeros(n)
 

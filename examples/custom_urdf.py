@@ -198,7 +198,9 @@ def real_time_loop(ctrl: AdaptiveController, plant: mmac.Robot, q0, dq0, *, t_fi
             if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
                 raise mmac.SimulationError(f"the plant state became non-finite at t = {t:g}")
     arrays = {k: np.array(v, dtype=int if k == "sigma" else float) for k, v in rec.items()}
-    result = SimulationResult(**arrays, V=np.full((steps + 1, ctrl.N), np.nan), switches=[],
+    core = {k: arrays.pop(k) for k in ("t", "q", "dq", "e", "u", "sigma")}
+    signals = dict(arrays, V=np.full((steps + 1, ctrl.N), np.nan))
+    result = SimulationResult(**core, signals=signals, specs={s.name: s.as_dict() for s in ctrl.signal_specs}, switches=[],
                               info={"method": "real-time loop (update() + RK4 plant, torque held)", "dt": dt,
                                     "t_final": steps * dt, "plant": plant.name, "controller": "AdaptiveController",
                                     "N": ctrl.N, "status": "complete", "V_note": "V not evaluated in this loop"})

@@ -125,7 +125,7 @@ def write_run(result: SimulationResult, out_dir, name: str, *, truth=None, robot
     """
     from .plots import run_figures
 
-    N = result.J.shape[1]
+    N = result.n_models
     paths = run_paths(out_dir, name, N, figures=figures, replay=replay)
     refuse_overwrite(paths if save else paths[2:], force=force)
     npz, js = _result_paths(out_dir, name)

@@ -80,7 +80,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .controller import AdaptiveController, AdaptiveModel
+from .control import AdaptiveController, AdaptiveModel
 from .errors import (
     ConfigurationError,
     MmacError,

@@ -24,7 +24,6 @@ are validated: a declaration under which the identity fails is an error.
 
 from __future__ import annotations
 
-import copy
 from collections.abc import Mapping
 from dataclasses import dataclass
 from types import SimpleNamespace
@@ -43,6 +42,7 @@ from .errors import (
 )
 from .regressors import BLOCKS, LinkBases, LinkRegressor, sample_block
 from .robot import PARAMETER_SUFFIXES, Robot
+from .workspace import Workspace, inertial_regressor
 
 Combinations = Mapping[str, Mapping[str, float]]
 
@@ -190,19 +190,27 @@ class Parametrization:
         zn, znn, zK = np.zeros(n), np.zeros((n, n)), np.zeros((n, 2 * n + 1))
         zn.flags.writeable = znn.flags.writeable = zK.flags.writeable = False  # shared by every step without a known part
         p = 10 * n
-        # step_fast's buffers, one flat array S: the bases W (2 nv, nv, p) of LinkRegressor,
-        # then [W_in | W_g] (nv, 2 p), then a zero that the structural zeros of R point at
-        S = np.zeros(2 * n * n * p + 2 * n * p + 1)
-        WDC = S[: 2 * n * n * p].reshape(2 * n, n, p)
-        Wcat = S[2 * n * n * p : -1].reshape(n, 2 * p)
-        self._reg = LinkRegressor(robot, WDC=WDC, Wg=Wcat[:, p:])
+        S_size = 2 * n * n * p + 2 * n * p + 1  # the workspace's flat buffer (mmac.workspace)
+        #: the columns of θ_all = [θ | θ_D | θ_C] in the link-parameter layout [π_in | π_g | π_D | π_C]
+        #: (4 p), their map Hᵀ (empty: none) and the known link parameters π_fixed (4 p): what a
+        #: controller's compiled step needs of the parametrization (mmac.control.step)
+        self.layout = SimpleNamespace(
+            cols=np.concatenate([self.blocks[k].cols + off for k, off in zip(BLOCKS, (0, p, 2 * p, 3 * p))]).astype(np.intp),
+            HT=np.ascontiguousarray(_stacked_map(self.blocks)),
+            pi_fixed=np.concatenate([bi.pi_fixed, bg.pi_fixed, bd.pi_fixed, bc.pi_fixed]).astype(float),
+        )
         self._fast = SimpleNamespace(
-            p=p, S=S, Wcat=Wcat, R_index=_stacked_index(self.blocks, n, zero=S.size - 1),
-            WCm={}, HT=_stacked_map(self.blocks),
-            cols_all=np.concatenate([self.blocks[k].cols + off for k, off in zip(BLOCKS, (0, p, 2 * p, 3 * p))]).astype(np.intp),
-            pf_all=np.concatenate([bi.pi_fixed, bg.pi_fixed, bd.pi_fixed, bc.pi_fixed]).astype(float),
+            R_index=_stacked_index(self.blocks, n, zero=S_size - 1), HT=_stacked_map(self.blocks),
             pf_Y=np.concatenate([bi.pi_fixed, bg.pi_fixed]), pf_D=bd.pi_fixed, pf_C=bc.pi_fixed, zn=zn, znn=znn, zK=zK,
         )
+        #: the workspace of this parametrization's own evaluations (step, Y, ...); each
+        #: controller makes its own with :meth:`create_workspace`
+        self.workspace = self.create_workspace()
+
+    def create_workspace(self) -> Workspace:
+        """A new :class:`~mmac.workspace.Workspace` for this robot: the scratch of one
+        evaluation, as Pinocchio's ``model.createData()``."""
+        return Workspace(self.robot)
 
     @property
     def m(self) -> int:
@@ -228,8 +236,8 @@ class Parametrization:
         q, dq, v, dv = (fast_vector(a, n, name) for a, name in ((q, "q"), (dq, "dq"), (v, "v"), (dv, "dv")))
         st = self.step_fast(q, dq, v, dv)
         n = self.nv
-        W, Wg = self._reg._WDC, self._reg._Wg  # the buffers step_fast just filled
-        st.bases = LinkBases(W[:n].copy(), W[n:].copy(), Wg.copy())
+        ws = self.workspace  # the buffers step_fast just filled
+        st.bases = LinkBases(ws.W_D.copy(), ws.W_C.copy(), ws.Wcat[:, 10 * n :].copy())
         st.pi = self.robot_pi
         return st
 
@@ -242,43 +250,15 @@ class Parametrization:
         no product with G (and Hᵀ R for declared combinations).
         """
         n = self.nv
-        f = self._fast
-        W, _ = self._reg.evaluate(q, dq)  # fills f.S
-        R = _stacked_regressor(f.S, W, W[n:], dv, v, f.R_index, f.HT)
+        f, ws = self._fast, self.workspace
+        W, _ = ws.evaluate(q, dq)  # fills ws.S
+        R = _stacked_regressor(ws.S, W, W[n:], dv, v, f.R_index, f.HT)
         if self.has_known:
-            K = _known_part(f.S, W[:n], W[n:], f.pf_Y, f.pf_D, f.pf_C)
+            K = _known_part(ws.S, W[:n], W[n:], f.pf_Y, f.pf_D, f.pf_C)
             y0, D0, C0 = K[:, 0], K[:, 1 : n + 1], K[:, n + 1 :]
         else:
             y0, D0, C0, K = f.zn, f.znn, f.znn, f.zK
         return StepRegressors(R, y0, D0, C0, self.m, self.m_D, K=K)
-
-    def __deepcopy__(self, memo):
-        """A parametrization of a copy of the robot, built anew: its buffers are views of
-        one another (the regressor fills the hot path's S in place), which an
-        element-wise deep copy would cut apart."""
-        new = Parametrization(copy.deepcopy(self.robot, memo), copy.deepcopy(self.blocks, memo), self.free)
-        memo[id(self)] = new
-        return new
-
-    def hot_buffers(self, coriolis_basis: bool) -> tuple:
-        """What a controller's compiled step (mmac.controller._step) reads after
-        :meth:`LinkRegressor.fill`: (S, W_v, plus, minus, coriolis_basis, cols, Hᵀ, π_fixed).
-        S holds the bases in the layout above; W_v (1, nv, p) takes W_C(q, q̇, v) when
-        there is no Coriolis basis; plus and minus are fill's raw regressors. ``cols``
-        (M,) are the columns of θ_all in the link-parameter layout [π_in | π_g | π_D |
-        π_C] (4 p), Hᵀ their map (empty: none) and π_fixed (4 p) the known parameters."""
-        f, reg = self._fast, self._reg
-        plus, minus = reg.pairs(self.nv if coriolis_basis else 1)
-        return (f.S, reg._Wv[None], plus, minus, coriolis_basis, f.cols_all, f.HT, f.pf_all)
-
-    def coriolis_link(self, q, dq, B: np.ndarray) -> np.ndarray:
-        """W_C(q, q̇, b_(i)) (N, nv, p) of each row b_(i) of B (N, nv): 2 N Pinocchio calls
-        (polarization); into a reused buffer, overwritten by the next call."""
-        f = self._fast
-        buf = f.WCm.get(B.shape[0])
-        if buf is None:
-            buf = f.WCm[B.shape[0]] = np.empty((B.shape[0], self.nv, f.p))
-        return self._reg.coriolis(q, dq, B, buf)
 
     @property
     def robot_pi(self) -> np.ndarray:
@@ -294,35 +274,35 @@ class Parametrization:
     def Y(self, q, dq, v, dv) -> np.ndarray:
         """Y(q, q̇, v, v̇) of (3.3), (nv, m): ``Y θ* + y0 = D v̇ + C v + φ``."""
         q, dq, v, dv = self._vectors(q=q, dq=dq, v=v, dv=dv)
-        return np.hstack([self.blocks["inertial"].regressor(self._reg.inertial(q, dq, v, dv)), self.blocks["gravity"].regressor(self._reg.gravity(q))])
+        return np.hstack([self.blocks["inertial"].regressor(self.workspace.regressor.inertial(q, dq, v, dv)), self.blocks["gravity"].regressor(self.workspace.regressor.gravity(q))])
 
     def Y_D(self, q, a) -> np.ndarray:
         """Y_D(q, a) of (3.13), (nv, m_D): ``Y_D θ_D* + D0 a = D(q) a``."""
         q, a = self._vectors(q=q, a=a)
-        return self.blocks["D"].regressor(self._reg.D(q, a))
+        return self.blocks["D"].regressor(self.workspace.regressor.D(q, a))
 
     def Y_C(self, q, dq, b) -> np.ndarray:
         """Y_C(q, q̇, b) of (3.10), (nv, m_C): ``Y_C θ_C* + C0 b = C(q, q̇) b``."""
         q, dq, b = self._vectors(q=q, dq=dq, b=b)
-        return self.blocks["C"].regressor(self._reg.C(q, dq, b))
+        return self.blocks["C"].regressor(self.workspace.regressor.C(q, dq, b))
 
     def known_torque(self, q, dq, v, dv) -> np.ndarray:
         """The known remainder y0 of (3.3) (zero unless parameters are declared known)."""
         q, dq, v, dv = self._vectors(q=q, dq=dq, v=v, dv=dv)
-        return self._reg.inertial(q, dq, v, dv) @ self.blocks["inertial"].pi_fixed + self._reg.gravity(q) @ self.blocks["gravity"].pi_fixed
+        return self.workspace.regressor.inertial(q, dq, v, dv) @ self.blocks["inertial"].pi_fixed + self.workspace.regressor.gravity(q) @ self.blocks["gravity"].pi_fixed
 
     def D_hat(self, q, theta_D) -> np.ndarray:
         """D̂(q, θ_D) of (3.14): the inertia matrix the estimate θ_D describes."""
         theta_D = check_vector(theta_D, self.m_D, "theta_D")
         (q,) = self._vectors(q=q)
-        B = self._reg.inertia_basis(q)
+        B = self.workspace.regressor.inertia_basis(q)
         bd = self.blocks["D"]
         return (bd.regressor(B) @ theta_D + B @ bd.pi_fixed).T
 
     def D_hat_terms(self, q) -> tuple[np.ndarray, np.ndarray]:
         """(D0, [D_1 … D_mD]) with D̂(q, θ_D) = D0 + Σ_j θ_Dj D_j: shapes (nv, nv), (m_D, nv, nv)."""
         (q,) = self._vectors(q=q)
-        B = self._reg.inertia_basis(q)
+        B = self.workspace.regressor.inertia_basis(q)
         bd = self.blocks["D"]
         return (B @ bd.pi_fixed).T, np.transpose(bd.regressor(B), (2, 1, 0))
 
@@ -355,7 +335,7 @@ class Parametrization:
         """π-level regressors of all blocks at a few random states (for membership checks)."""
         if not hasattr(self, "_W_check"):
             rng = np.random.default_rng(1)
-            self._W_check = np.vstack([sample_block(self._reg, b, rng, 6) for b in BLOCKS])
+            self._W_check = np.vstack([sample_block(self.workspace.regressor, b, rng, 6) for b in BLOCKS])
         return self._W_check
 
     def describe(self) -> str:
@@ -375,7 +355,7 @@ class Parametrization:
 
 
 def _stacked_index(blocks: Mapping[str, BlockMap], n: int, zero: int) -> np.ndarray:
-    """Flat indices into step_fast's buffer S (Parametrization.__init__) of the stacked
+    """Flat indices into the workspace's buffer S (mmac.workspace) of the stacked
     regressor R before Hᵀ (StepRegressors), (r, nv (2 nv + 1)); ``zero`` where R is
     structurally zero. Rows: the
     gathered columns of the inertial, gravity, D, C blocks."""
@@ -397,31 +377,11 @@ def _stacked_index(blocks: Mapping[str, BlockMap], n: int, zero: int) -> np.ndar
 
 
 @njit(cache=True, error_model="numpy")
-def _inertial_regressor(S, W_D, W_b, dv, b):
-    """W_in = Σ_k v̇_k W_D[k] + Σ_k b_k W_b[k] (3.3) into S's W_in block (the layout of
-    :class:`Parametrization`), with ``W_b`` the Coriolis basis and b = v, or W_b =
-    [W_C(q, q̇, v)] and b = [1]."""
-    n, p = W_D.shape[1], W_D.shape[2]
-    off = 2 * n * n * p  # [W_in | W_g] (nv, 2 p) after the bases
-    for j in range(n):  # the sums in k order, each over a contiguous row (vectorized)
-        row = S[off + 2 * p * j : off + 2 * p * j + p]
-        row[:] = 0.0
-        for k in range(n):
-            a = dv[k]
-            for c in range(p):
-                row[c] += a * W_D[k, j, c]
-        for k in range(b.shape[0]):
-            a = b[k]
-            for c in range(p):
-                row[c] += a * W_b[k, j, c]
-
-
-@njit(cache=True, error_model="numpy")
 def _stacked_regressor(S, W_D, W_b, dv, b, index, HT):
-    """The stacked regressor R of one step (StepRegressors) from step_fast's buffer S:
+    """The stacked regressor R of one step (StepRegressors) from the workspace's buffer S:
     W_in (:func:`_inertial_regressor`), then R = Hᵀ S[index] (``index`` from
     :func:`_stacked_index`; ``HT`` empty: no Hᵀ)."""
-    _inertial_regressor(S, W_D, W_b, dv, b)
+    inertial_regressor(S, W_D, W_b, dv, b)
     R = np.empty(index.shape)
     for r in range(index.shape[0]):
         for c in range(index.shape[1]):

@@ -95,7 +95,7 @@ def _legend(ax) -> bool:
 
 
 def _models(result: SimulationResult, models) -> list[int]:
-    N = result.J.shape[1]
+    N = result.n_models
     return list(range(N)) if models is None else [int(i) for i in models]
 
 
@@ -103,7 +103,7 @@ def _panel_title(result: SimulationResult, i: int) -> str:
     labels = result.info.get("models")
     name = f"model {i + 1}" if not labels or i >= len(labels) or labels[i] == f"model {i + 1}" else f"model {i + 1} ({labels[i]})"
     applied = np.flatnonzero(result.sigma == i)
-    if result.J.shape[1] > 1:
+    if result.n_models > 1:
         share = 100.0 * applied.size / max(1, result.sigma.size)
         name += f", applied {share:.0f}% of the time"
     return name
@@ -178,7 +178,7 @@ def switching(result: SimulationResult, *, title: str | None = None, log: bool =
     (b) the costs J_i(t) of (4.16), one line per model (``log``: logarithmic J axis)."""
     fig, axes = _figure(2, title=title)
     ax, bx = axes[:, 0]
-    N = result.J.shape[1]
+    N = result.n_models
     ax.step(result.t, result.sigma + 1, where="post", lw=1.4, label=r"$\sigma$")
     ax.set_ylabel("i (applied model)")
     ax.set_yticks(range(1, max(N, 1) + 1))
@@ -344,7 +344,7 @@ def run_figures(result: SimulationResult, out_dir, name: str, truth=None, *, dpi
     ``truth`` = (θ*, θ_D*, θ_C*) of the plant, or the estimates when None), and
     ``switching`` (σ(t) and J_i(t), when there are several models).
     """
-    N = result.J.shape[1]
+    N = result.n_models
     what = {"tracking": "tracking errors $e(t) = q(t) - q_d(t)$",
             "theta": r"parameter errors $\theta_{(i)} - \theta^*$" if truth is not None else r"estimates $\theta_{(i)}$",
             "theta_D_C": (r"parameter errors $\theta_{D(i)} - \theta_D^*$, $\theta_{C(i)} - \theta_C^*$" if truth is not None

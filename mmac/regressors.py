@@ -114,7 +114,6 @@ class LinkRegressor:
         self._eye = np.eye(self.nv)
         # evaluate()'s reused buffers; q is passed to Pinocchio as it is when nq = nv
         self._WDC = np.empty((2 * self.nv, self.nv, self.p)) if WDC is None else WDC
-        self._Wv = np.empty((self.nv, self.p))
         self._Wg = np.empty((self.nv, self.p)) if Wg is None else Wg
         self._identity_config = robot.model.nq == robot.nv
         self._pairs: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}  # raw (plus, minus) regressors

@@ -437,7 +437,7 @@ def build_scene(viewer: meshcat.Visualizer | None, result, robot: Robot | None =
     result = _as_result(result)
     robot = robot_of(result, robot)
     t, q, q_d, sigma = _frames(result, fps)
-    N = result.J.shape[1] if result.J.ndim == 2 else 0
+    N = result.n_models
     N = max(int(result.info.get("N") or N), int(sigma.max()) + 1)
     if viewer is None:
         viewer = meshcat.Visualizer(window=_OfflineWindow(title=f"mmac replay: {robot.name}"))

@@ -31,12 +31,10 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from .controller import AdaptiveController, _Base
+from .control.base import Controller
 from .errors import (
     ConfigurationError,
     Diverged,
-    MmacError,
-    ParametrizationError,
     SimulationError,
     check_scalar,
     check_vector,
@@ -49,40 +47,16 @@ METHODS = ("rk4", "sampled")
 
 
 class _Recorder:
-    """Collects the raw per-tick signals; the derived ones (e, the controller's state
-    parts, the Lyapunov functions with the plant's truth) are computed at the end,
-    batched over the ticks."""
+    """Collects the raw values of every control instant; the named signals (the
+    controller's state parts, its Lyapunov functions with the plant's truth) are
+    computed at the end, batched over the instants (:meth:`Controller.signal_values`)."""
 
-    def __init__(self, plant: Robot, controller: _Base):
+    def __init__(self, plant: Robot, controller: Controller):
         self.plant = plant
         self.c = controller
-        self.rows: dict[str, list] = {k: [] for k in ("t", "q", "dq", "u", "sigma", "x", "s_tilde")}
-        self.truth = None
-        self.truth_note = None
-        if isinstance(controller, AdaptiveController):
-            try:
-                self.truth = controller.par.thetas_of(plant.dynamic_parameters())
-            except (ParametrizationError, MmacError) as exc:
-                self.truth_note = f"V not evaluated: {exc}"
-            self.Gi = np.linalg.inv(controller.Gamma) if controller.par.m else controller.Gamma
-            self.GDi = np.linalg.inv(controller.Gamma_D) if controller.par.m_D else controller.Gamma_D
-            self.GCi = np.linalg.inv(controller.Gamma_C) if controller.par.m_C else controller.Gamma_C
+        self.rows: dict[str, list] = {k: [] for k in ("t", "q", "dq", "u", "sigma", "x", "extra")}
 
-    def lyapunov(self, q, s_tilde, theta, theta_D, theta_C) -> np.ndarray:
-        """V_(i) of (3.22)/(4.18) at every tick, (T, N): ½(s̃ᵀ D s̃ + θ̃_Dᵀ Γ_D⁻¹ θ̃_D +
-        θ̃_Cᵀ Γ_C⁻¹ θ̃_C + θ̃ᵀ Γ⁻¹ θ̃), with the plant's D(q) and true parameters."""
-        if self.truth is None:
-            return np.full(s_tilde.shape[:2], np.nan)
-        th, thD, thC = self.truth
-        D = self.plant.mass_matrices(q.reshape(len(q), self.c.nv))
-        dt_, dD, dC = theta - th, theta_D - thD, theta_C - thC
-
-        def quad(M, x):
-            return np.einsum("tni,nij,tnj->tn", x, M, x)
-
-        return 0.5 * (np.einsum("tni,tij,tnj->tn", s_tilde, D, s_tilde) + quad(self.GDi, dD) + quad(self.GCi, dC) + quad(self.Gi, dt_))
-
-    def record(self, t, q, dq, u, sigma, x, s_tilde):
+    def record(self, t, q, dq, u, sigma, x, extra):
         r = self.rows
         r["t"].append(t)
         r["q"].append(q)
@@ -90,14 +64,12 @@ class _Recorder:
         r["u"].append(u)
         r["sigma"].append(sigma)
         r["x"].append(x)
-        r["s_tilde"].append(s_tilde)
+        r["extra"].append(extra)
 
     def result(self, info: dict) -> SimulationResult:
         r = self.rows
         c = self.c
         nv = c.nv
-        N = getattr(c, "N", 0)
-        par = c.par
         T = len(r["t"])
         t = np.array(r["t"], dtype=float)
 
@@ -106,25 +78,19 @@ class _Recorder:
 
         q, dq = arr("q", (nv,)), arr("dq", (nv,))
         e = np.array([q[k] - c.trajectory(t[k])[0] for k in range(T)]).reshape(T, nv)
-        s_tilde = arr("s_tilde", (N, nv))
-        if isinstance(c, AdaptiveController):
-            X = np.array(r["x"], dtype=float).reshape(T, c._x0.size)
-            s_hat, theta, theta_D, theta_C, J = c.unpack(X)
-            V = self.lyapunov(q, s_tilde, theta, theta_D, theta_C)
-        else:
-            s_hat = np.zeros((T, 0, nv))
-            theta, theta_D, theta_C = (np.zeros((T, 0, k)) for k in (par.m, par.m_D, par.m_C))
-            J = V = np.zeros((T, 0))
-        switches = [
-            {"t": s.t, "tick": s.tick, "from_model": s.from_model, "to_model": s.to_model, "J": list(s.J)}
-            for s in getattr(c, "_switches", [])
-        ]
-        if self.truth_note:
-            info = dict(info, V_note=self.truth_note)
+        X = arr("x", (c.state_size,))
+        specs = c.signal_specs
+        if T:
+            values = c.signal_values(t, q, dq, X, r["extra"], self.plant)
+        else:  # nothing recorded (a run that failed at its first instant)
+            values = {spec.name: np.zeros((0, *spec.shape)) for spec in specs}
+        notes = c.notes(self.plant)
+        if notes:
+            info = dict(info, **notes)
         return SimulationResult(
             t=t, q=q, dq=dq, e=e, u=arr("u", (nv,)), sigma=np.array(r["sigma"], dtype=int),
-            J=J.copy(), theta=theta.copy(), theta_D=theta_D.copy(), theta_C=theta_C.copy(), s_hat=s_hat.copy(),
-            s_tilde=s_tilde, V=V, switches=switches, info=info,
+            signals={spec.name: values[spec.name] for spec in specs}, specs={spec.name: spec.as_dict() for spec in specs},
+            switches=[dict(s) for s in c.log], info=info,
         )
 
 
@@ -138,46 +104,40 @@ class _Guard:
     """Runtime checks at every control tick; a failure names the time, the signal and
     the model (see :data:`LIMITS`)."""
 
-    def __init__(self, controller: _Base, fail):
+    def __init__(self, controller: Controller, fail):
         self.c = controller
         self.fail = fail
-        self.adaptive = isinstance(controller, AdaptiveController)
         self._limits = np.array([LIMITS["dq"] ** 2, LIMITS["ddq"] ** 2, LIMITS["state"] ** 2, LIMITS["cond"]])
         self._none = np.zeros(0)
-        self._no_D_hat = np.zeros((0, controller.nv, controller.nv))
 
     def check(self, t, q, dq, u, x, ddq=None):
         """Raise :class:`Diverged` (through ``fail``) if a signal is non-finite or beyond
-        :data:`LIMITS`, or a model's D̂ is near singular. Cheap when all is well
-        (:func:`_all_well`); otherwise the checks below name the fault."""
-        D_hat = getattr(self.c, "_D_hat", None) if self.adaptive else None
-        if _all_well(q, dq, u, self._none if ddq is None else ddq, x if self.adaptive else self._none,
-                     self._no_D_hat if D_hat is None else D_hat, self._limits):
+        :data:`LIMITS`, or a matrix the controller inverts (D̂_(i)) is near singular. Cheap
+        when all is well (:func:`_all_well`); otherwise the checks below name the fault."""
+        label, A = self.c.inverted_matrices()
+        if _all_well(q, dq, u, self._none if ddq is None else ddq, x, A, self._limits):
             return
         sq = float(q.dot(q) + u.dot(u))
         v2 = float(dq.dot(dq))
         a2 = 0.0 if ddq is None else float(ddq.dot(ddq))
         if not (sq < np.inf and v2 <= LIMITS["dq"] ** 2 and a2 <= LIMITS["ddq"] ** 2):
             self._name_plant_fault(t, q, dq, u, ddq)
-        if not self.adaptive:
-            return
-        if not float(x.dot(x)) <= LIMITS["state"] ** 2:
+        if x.size and not float(x.dot(x)) <= LIMITS["state"] ** 2:
             self._name_state_fault(t, x)
-        D_hat = getattr(self.c, "_D_hat", None)
-        if D_hat is not None:
-            lam = _eigvalsh(D_hat)  # ascending
+        if A.shape[0]:
+            lam = _eigvalsh(A)  # ascending
             if lam[:, 0].min() > 0 and (lam[:, -1] / lam[:, 0]).max() <= LIMITS["cond"]:
-                return  # every D̂_(i) positive definite and well conditioned (the usual case)
+                return  # every matrix positive definite and well conditioned (the usual case)
             lam = np.abs(lam)
             cond = lam.max(axis=1) / lam.min(axis=1) if np.all(lam > 0) else np.full(len(lam), np.inf)
             if not np.all(cond <= LIMITS["cond"]):
                 worst = int(np.argmax(np.where(np.isfinite(cond), cond, np.inf)))
-                self.fail(f"D̂ of model {worst + 1} is (near) singular: condition number {cond[worst]:.3g} > {LIMITS['cond']:g} "
-                          "(θ_D without a certified projection box?)", signal="D_hat", model=worst, t=t)
+                self.fail(f"{label} of model {worst + 1} is (near) singular: condition number {cond[worst]:.3g} > "
+                          f"{LIMITS['cond']:g} (θ_D without a certified projection box?)", signal="D_hat", model=worst, t=t)
 
     def _name_plant_fault(self, t, q, dq, u, ddq):
         """The plant or the torque is at fault: named with the model that was applied."""
-        sigma = getattr(self.c, "_sigma", -1)
+        sigma = self.c.active_model
         model = sigma if sigma >= 0 else None
         applied = f" (model {sigma + 1} applied)" if model is not None else ""
 
@@ -194,12 +154,11 @@ class _Guard:
         fail(f"torque or joint state overflow (q = {q}, u = {u})", "u")
 
     def _name_state_fault(self, t, x):
-        c = self.c
         bad = ~np.isfinite(x) | (np.abs(x) > LIMITS["state"])
         k = int(np.flatnonzero(bad)[0]) if bad.any() else int(np.argmax(np.abs(x)))
-        model, col = divmod(k, c._K)
-        name = ("s_hat", "theta", "theta_D", "theta_C", "J")[next(i for i, sl in enumerate(c._cols) if sl.start <= col < sl.stop)]
-        self.fail(f"controller state {name} of model {model + 1} is {x[k]:.3g} (non-finite or beyond {LIMITS['state']:g})",
+        name, model = self.c.state_entry(k)
+        which = "" if model is None else f" of model {model + 1}"
+        self.fail(f"controller state {name}{which} is {x[k]:.3g} (non-finite or beyond {LIMITS['state']:g})",
                   signal=name, model=model, t=t)
 
 
@@ -265,18 +224,18 @@ def _rk4_plant(plant: Robot, q, dq, u, h: float, substeps: int):
 
     model, data = plant.model, plant.data
 
-    def F(t, y, sigma):  # unchecked ABA: a NaN is named by the guard at the next tick
+    def F(t, y):  # unchecked ABA: a NaN is named by the guard at the next tick
         return (np.concatenate((y[n:], pin.aba(model, data, plant.configuration(y[:n]), y[n:], u))),)
 
     y = np.concatenate((q, dq))
     for _ in range(substeps):
-        y = _rk4(F, 0.0, y, None, hs, F(0.0, y, None)[0])
+        y = _rk4(F, 0.0, y, hs, F(0.0, y)[0])
     return y[:n], y[n:]
 
 
 def simulate(
     robot: Robot,
-    controller: _Base,
+    controller: Controller,
     trajectory,
     q0,
     dq0,
@@ -295,9 +254,10 @@ def simulate(
     Args:
         robot: the plant. It may differ from the controller's model
             (``controller.par.robot``), e.g. ``robot.with_payload(...)``.
-        controller: an :class:`~mmac.controller.AdaptiveController` or
-            :class:`~mmac.controller.NominalController`; it is reset and left in its
-            final state.
+        controller: any :class:`~mmac.Controller` (the thesis's
+            :class:`~mmac.AdaptiveController`, a :class:`~mmac.NominalController`, or a law
+            of your own); it is reset, and left in its final state so that its real-time
+            loop (:meth:`~mmac.Controller.update`) can go on from t_final.
         trajectory: ``t -> (q_d, q̇_d, q̈_d)``.
         q0, dq0: initial plant state.
         t_final: end time; the run has round(t_final / dt) steps.
@@ -324,8 +284,8 @@ def simulate(
     """
     if not isinstance(robot, Robot):
         raise ConfigurationError(f"robot must be a mmac Robot (the plant), got {type(robot).__name__}")
-    if not isinstance(controller, _Base):
-        raise ConfigurationError(f"controller must be a mmac controller, got {type(controller).__name__}")
+    if not isinstance(controller, Controller):
+        raise ConfigurationError(f"controller must be a mmac.Controller, got {type(controller).__name__}")
     if robot.nv != controller.nv:
         raise ConfigurationError(f"plant has nv={robot.nv} but the controller was built for nv={controller.nv}")
     if method not in METHODS:
@@ -349,7 +309,7 @@ def simulate(
     info = {"method": method, "dt": dt, "t_final": steps * dt, "substeps": int(substeps), "plant": robot.name,
             "robot": {"name": robot.name, "urdf": None if robot.urdf_path is None else str(robot.urdf_path),
                       "locked_joints": list(robot.locked_joints)},
-            "controller": type(controller).__name__, "N": getattr(controller, "N", 0)}
+            "controller": type(controller).__name__, "N": int(controller.N)}
     if extra:
         info.update(dict(extra))
 
@@ -385,8 +345,9 @@ def simulate(
                         fail(f"non-finite plant state q = {q}, dq = {dq}", signal="q", t=t)
                     u = controller.update(t, q, dq)
                     ddq = pin.aba(robot.model, robot.data, robot.configuration(q), dq, u)  # unchecked: NaN -> the guard
-                    guard.check(t, q, dq, u, controller._x, ddq)
-                    rec.record(t, q, dq, u, controller._sigma, controller._x.copy(), controller._s_tilde.copy())
+                    x = controller.loop.x
+                    guard.check(t, q, dq, u, x, ddq)
+                    rec.record(t, q, dq, u, controller.active_model, x.copy(), controller.record())
                     _count_saturation(info, limit, controller, t, (k - 1) * dt)
                     if progress is not None and (k % every == 0 or k == steps):
                         progress(t, steps * dt)
@@ -427,7 +388,7 @@ def check_horizon(t_final, dt) -> tuple[float, float, int]:
 def _count_saturation(info, limit, controller, t, t_prev):
     """Record a tick at which the torque limit clipped u: the count, the first time and
     the intervals [t_start, t_end] of consecutive saturated ticks."""
-    if limit is not None and getattr(controller, "_saturated", False):
+    if limit is not None and controller.saturated:
         sat = info["saturation"]
         sat["ticks"] += 1
         if sat["first_t"] is None:
@@ -443,13 +404,13 @@ def _count_saturation(info, limit, controller, t, t_prev):
 MAX_EVENTS = 8
 
 
-def _rk4(F, t, y, sigma, h, k1):
+def _rk4(F, t, y, h, k1):
     """One classical RK4 step of the joint state y = [q, q̇, x] over [t, t + h];
     ``k1`` = F(t, y)."""
     hh = 0.5 * h
-    k2 = F(t + hh, _axpy(y, hh, k1), sigma)[0]
-    k3 = F(t + hh, _axpy(y, hh, k2), sigma)[0]
-    k4 = F(t + h, _axpy(y, h, k3), sigma)[0]
+    k2 = F(t + hh, _axpy(y, hh, k1))[0]
+    k3 = F(t + hh, _axpy(y, hh, k2))[0]
+    k4 = F(t + h, _axpy(y, h, k3))[0]
     return _rk4_sum(y, h, k1, k2, k3, k4)
 
 
@@ -478,8 +439,8 @@ def _crosses(y, yn, lo, hi):
     return False
 
 
-def _step_with_events(F, t, y, sigma, h, k1, lo, hi, clip):
-    """RK4 over [t, t + h] that stops at projection events (SPEC §5).
+def _step_with_events(F, t, y, h, k1, lo, hi, clip):
+    """RK4 over [t, t + h] that stops at projection events (docs/conventions.md#events).
 
     The projected right-hand side (3.36) switches when a free estimate reaches its
     bound; a step across that instant is only first-order accurate. So a trial step
@@ -489,7 +450,7 @@ def _step_with_events(F, t, y, sigma, h, k1, lo, hi, clip):
     where free); ``clip`` clips y in place.
     """
     for _ in range(MAX_EVENTS):
-        yn = _rk4(F, t, y, sigma, h, k1)
+        yn = _rk4(F, t, y, h, k1)
         if not _crosses(y, yn, lo, hi):
             break
         free = (y > lo) & (y < hi)
@@ -502,68 +463,68 @@ def _step_with_events(F, t, y, sigma, h, k1, lo, hi, clip):
             y = y.copy()
             first = crossing & (frac <= 1e-9)
             y[first] = bound[first]
-            k1 = F(t, y, sigma)[0]
+            k1 = F(t, y)[0]
             continue
-        y1 = _rk4(F, t, y, sigma, h1, k1)
+        y1 = _rk4(F, t, y, h1, k1)
         # components that reached their bound up to the location error are put onto it
         arrived = crossing & ((np.abs(y1 - bound) <= 1e-3 * np.abs(yn - y) + 1e-12 * np.abs(bound)) | (y1 <= lo) | (y1 >= hi))
         y1[arrived] = bound[arrived]
         y = clip(y1)
         t, h = t + h1, h - h1
-        k1 = F(t, y, sigma)[0]
+        k1 = F(t, y)[0]
     return clip(yn)
 
 
 def _run_rk4(robot, controller, rec, guard, q, dq, steps, dt, info, limit, *, progress=None, every=1):
-    """Joint RK4 of plant and controller states, σ held over each step, projection
-    events located inside steps (see module doc)."""
+    """Joint RK4 of plant and controller states, the decisions held over each step,
+    projection events located inside steps (see module doc)."""
     n = robot.nv
     x = controller.initial_state()
-    adaptive = isinstance(controller, AdaptiveController)
-    # bounds of the joint state y = [q, q̇, x] (J is not an event variable: it never reaches 0 from above)
+    # bounds of the joint state y = [q, q̇, x]: the clip box and the event bounds
     lo, hi = np.full(2 * n + x.size, -np.inf), np.full(2 * n + x.size, np.inf)
-    if adaptive:
-        lo[2 * n :], hi[2 * n :] = controller.state_lower, controller.state_upper
     clip_lo = lo.copy()
-    if adaptive:
-        lo[2 * n :][controller._J] = -np.inf
+    box, events = controller.state_bounds(), controller.event_bounds()
+    if box is not None:
+        clip_lo[2 * n :], hi[2 * n :] = box
+    if events is not None:
+        lo[2 * n :], hi[2 * n :] = events
 
     def clip(y):
         np.maximum(y, clip_lo, out=y)
         return np.minimum(y, hi, out=y)
 
     model, data, configuration = robot.model, robot.data, robot.configuration
-    aba, ydot = pin.aba, controller._ydot
+    aba, evaluate = pin.aba, controller.evaluate
     plain_q = robot.model.nq == n  # Pinocchio's q is q itself (no continuous joints)
+    size = 2 * n + x.size
 
-    def F(t, y, sigma):
-        """ẏ at (t, y) with σ held, and the torque and s̃ there."""
-        dy, u, s_tilde = ydot(t, y, sigma)
+    def F(t, y):
+        """ẏ at (t, y) with the decisions held, and the torque there."""
+        dy = np.empty(size)
+        u, _ = evaluate(t, y[:n], y[n : 2 * n], y[2 * n :], clip=True, out=(np.empty(n), dy[2 * n :]))
+        dy[:n] = y[n : 2 * n]
         q = y[:n]
         dy[n : 2 * n] = aba(model, data, q if plain_q else configuration(q), y[n : 2 * n], u)
-        return dy, u, s_tilde
+        return dy, u
 
     y = np.concatenate((q, dq, x))
+    dx = dx_prev = None
     for k in range(steps + 1):
         t = k * dt
         q, dq, x = y[:n], y[n : 2 * n], y[2 * n :]
-        controller._x = x
-        controller._tick, controller._t = k, t
-        controller.decide(k, t)
-        sigma = controller._sigma
-        k1, u, s_tilde = F(t, y, sigma)
-        # the controller is left as update() would leave it, so a real-time loop can go on
-        controller._u, controller._s_tilde = u, s_tilde
-        controller._f_prev, controller._f = controller._f, k1[2 * n :]
+        controller.decide(k, t, x)
+        k1, u = F(t, y)
+        dx_prev, dx = dx, k1[2 * n :]
         guard.check(t, q, dq, u, x, k1[n : 2 * n])
-        rec.record(t, q, dq, u, sigma, x, s_tilde)
+        rec.record(t, q, dq, u, controller.active_model, x, controller.record())
         _count_saturation(info, limit, controller, t, (k - 1) * dt)
         if progress is not None and (k % every == 0 or k == steps):
             progress(t, steps * dt)
         if k == steps:
             break
-        y = _step_with_events(F, t, y, sigma, dt, k1, lo, hi, clip)
-    controller._x = y[2 * n :].copy()
+        y = _step_with_events(F, t, y, dt, k1, lo, hi, clip)
+    # the controller is left as update() would leave it, so a real-time loop can go on
+    controller.resume(t=steps * dt, tick=steps, x=y[2 * n :], u=u, dx=dx, dx_prev=dx_prev)
 
 
 __all__ = ["LIMITS", "METHODS", "simulate"]

@@ -95,7 +95,7 @@ def trajectory(case: str):
 
 def models(case: str, scheme: str):
     """The AdaptiveModel list of a scenario: model 1 alone (single), or models 1, 2, 3."""
-    from .controller import AdaptiveModel
+    from .control import AdaptiveModel
 
     if case not in CASES:
         raise ConfigurationError(unknown_name("case", case, CASES))
@@ -110,7 +110,7 @@ def controller(case: str = "I", scheme: str = "multiple", *, robot: Robot | None
     """The thesis controller of a scenario (SPEC §5), bound to its trajectory."""
     import warnings
 
-    from .controller import AdaptiveController
+    from .control import AdaptiveController
 
     robot = load_robot("thesis_2link") if robot is None else robot
     with warnings.catch_warnings():

@@ -21,7 +21,9 @@ import mmac
 import mmac.thesis as th
 from mmac.cli import COMMANDS, ProgressBar, main
 from mmac.plots import THESIS_FIGURES
-from mmac.results import ARRAYS
+from mmac.results import CORE, LEGACY_SIGNALS
+
+ARRAYS = CORE + LEGACY_SIGNALS  # the arrays of a thesis-scheme result
 from mmac.robot import bundled_robot_path
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"

@@ -45,7 +45,7 @@ def test_thesis_config_is_the_thesis_case_i_run():
     assert cfg.name == "thesis_case_I" and cfg.t_final == 0.3 and cfg.dt == 1e-3
     assert cfg.truth is not None and np.allclose(cfg.truth[0], th.parametrization(cfg.robot).theta)
     mine, ref = cfg.simulate(), th.run("I", "multiple", t_final=0.3)
-    for name in mmac.results.ARRAYS:
+    for name in mmac.results.CORE + mmac.results.LEGACY_SIGNALS:
         np.testing.assert_array_equal(getattr(mine, name), getattr(ref, name), err_msg=name)
     assert mine.switches == ref.switches
 

@@ -5,7 +5,8 @@ import pytest
 
 import mmac
 import mmac.thesis as th
-from mmac.controller import AdaptiveController, AdaptiveModel, NominalController, project
+from mmac.control import AdaptiveController, AdaptiveModel, NominalController
+from mmac.control.kernels import project
 from mmac.trajectories import MinimumJerk, SetPoint, as_trajectory
 
 
@@ -38,7 +39,7 @@ def test_active_predictor_reduces_to_3_42_and_inactive_use_own_D_hat(arm):
     c = th.controller("II", "multiple", robot=robot)
     c.reset()
     c.update(0.0, th.Q0, th.DQ0)
-    x = c._x.copy()
+    x = c.loop.x.copy()
     u, dx, s_tilde = c.rhs(0.0, th.Q0, th.DQ0, x, 0)
     s_hat, theta, theta_D, theta_C, J = c.unpack(x)
     ds = c.unpack(dx)[0]
@@ -100,24 +101,25 @@ def test_dwell_time_counts_integer_ticks_and_first_switch_at_T_min(arm):
     assert c.dwell_ticks == 500
     # force J so that model 3 is best from the start
     c.reset()
-    c._x[c._J] = [1.0, 2.0, 0.5]
+    c.loop.x[c._J] = [1.0, 2.0, 0.5]
     for k in range(499):
-        c.decide(k, k * dt)
-        assert c._sigma == 0
-    c.decide(500, 0.5)
-    assert c._sigma == 2
+        c.decide(k, k * dt, c.loop.x)
+        assert c.sigma == 0
+    c.decide(500, 0.5, c.loop.x)
+    assert c.sigma == 2
     assert c.state.switches[0].tick == 500 and c.state.switches[0].from_model == 0
     # the next switch waits another 500 ticks
-    c._x[c._J] = [0.1, 2.0, 0.5]
-    c.decide(999, 0.999)
-    assert c._sigma == 2
-    c.decide(1000, 1.0)
-    assert c._sigma == 0
+    c.loop.x[c._J] = [0.1, 2.0, 0.5]
+    c.decide(999, 0.999, c.loop.x)
+    assert c.sigma == 2
+    c.decide(1000, 1.0, c.loop.x)
+    assert c.sigma == 0
 
 
 def test_least_cost_is_the_numpy_switching_rule(rng):
-    """_least_cost (4.17) is argmin with strict improvement, on costs with ties and NaNs."""
-    from mmac.controller import _least_cost
+    """least_cost (4.17) is argmin with strict improvement, on costs with ties and NaNs
+    (also on the strided view of the costs in a flat state)."""
+    from mmac.control.switching import least_cost
 
     for _ in range(300):
         N, K = int(rng.integers(1, 6)), int(rng.integers(1, 4))
@@ -127,19 +129,19 @@ def test_least_cost_is_the_numpy_switching_rule(rng):
         sigma = int(rng.integers(N))
         best = int(J.argmin())
         expected = best if best != sigma and J[best] < J[sigma] else sigma
-        assert _least_cost(x, K, sigma) == expected, (J, sigma)
+        assert least_cost(x[K - 1 :: K], sigma) == expected, (J, sigma)
 
 
 def test_eps0_stops_switching_for_good(arm):
     robot, par = arm
     c = th.controller("I", "multiple", robot=robot, T_min=0.0, eps0=1e-3)
     c.reset()
-    c._x[c._J] = [5e-4, 2e-4, 1e-4]
-    c.decide(1, 1e-3)
-    assert c.switching_stopped and c._sigma == 0
-    c._x[c._J] = [1.0, 2.0, 0.5]
-    c.decide(2, 2e-3)
-    assert c._sigma == 0
+    c.loop.x[c._J] = [5e-4, 2e-4, 1e-4]
+    c.decide(1, 1e-3, c.loop.x)
+    assert c.switching_stopped and c.sigma == 0
+    c.loop.x[c._J] = [1.0, 2.0, 0.5]
+    c.decide(2, 2e-3, c.loop.x)
+    assert c.sigma == 0
 
 
 def test_update_checks_rate_shapes_and_reset(arm):
@@ -296,11 +298,14 @@ def test_trajectories():
 
 
 def test_small_product_kernels_are_the_matrix_products(rng):
-    """_dot_rows (A Wᵀ) and _axpy_rows (A B), the loops of the small products, equal
+    """dot_rows (A Wᵀ) and axpy_rows (A B), the loops of the small products, equal
     numpy's products to round-off on every shape class their blocking splits (odd row
-    counts, remainders of 4 and 8), and _matmul / _matmul_t on both sides of the BLAS
+    counts, remainders of 4 and 8), and matmul / matmul_t on both sides of the BLAS
     threshold."""
-    from mmac.controller import _axpy_rows, _dot_rows, _matmul, _matmul_t
+    from mmac.control.linalg import axpy_rows as _axpy_rows
+    from mmac.control.linalg import dot_rows as _dot_rows
+    from mmac.control.linalg import matmul as _matmul
+    from mmac.control.linalg import matmul_t as _matmul_t
 
     for N in (1, 2, 3, 8):
         for C in (1, 5, 8, 13, 70):

@@ -20,7 +20,9 @@ import pytest
 import mmac
 from mmac import AdaptiveController, AdaptiveModel, NominalController, thesis
 from mmac.errors import RobotDescriptionError
-from mmac.results import ARRAYS
+from mmac.results import CORE, LEGACY_SIGNALS
+
+ARRAYS = CORE + LEGACY_SIGNALS  # the arrays of a thesis-scheme result
 
 
 # ====================================================================== the hierarchy
@@ -349,7 +351,7 @@ def test_rhs_arguments(par):
     c.trajectory = None
     expect(mmac.ConfigurationError, ("no trajectory",), lambda: c.rhs(0.0, thesis.Q0, thesis.DQ0, x, 0))
     nominal = mmac.NominalController(par, trajectory=thesis.trajectory("I"))
-    expect(mmac.ShapeError, ("x (controller state)", "(0,)", "(2,)"), lambda: nominal.rhs(0.0, thesis.Q0, thesis.DQ0, np.zeros(2), -1))
+    expect(mmac.ShapeError, ("x (controller state)", "(0,)", "(2,)"), lambda: nominal.rhs(0.0, thesis.Q0, thesis.DQ0, np.zeros(2)))
 
 
 # ====================================================================== atomic result files

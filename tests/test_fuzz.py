@@ -47,7 +47,9 @@ from lxml import etree
 
 import mmac
 from mmac import AdaptiveController, AdaptiveModel, thesis
-from mmac.results import ARRAYS
+from mmac.results import CORE, LEGACY_SIGNALS
+
+ARRAYS = CORE + LEGACY_SIGNALS  # the arrays of a thesis-scheme result
 
 if sys.version_info >= (3, 11):
     import tomllib

@@ -205,7 +205,9 @@ def test_copies_model_is_block_diagonal(thesis_robot, rng):
 def test_compiled_solve_and_products(rng):
     """The kernel's own small solve (Gaussian elimination, NaN on a singular matrix, not an
     exception) and its product (loops below a size, BLAS above) against numpy."""
-    from mmac.controller import _matmul, _matvec, _solve
+    from mmac.control.linalg import matmul as _matmul
+    from mmac.control.linalg import matvec as _matvec
+    from mmac.control.linalg import solve as _solve
 
     for n in (1, 2, 5, 7):
         A = rng.standard_normal((n, n)) + n * np.eye(n)

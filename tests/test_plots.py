@@ -190,5 +190,5 @@ def mmac_result(t, N, m):
     K, nv = t.size, 2
     z = np.zeros
     return SimulationResult(t=t, q=z((K, nv)), dq=z((K, nv)), e=z((K, nv)), u=z((K, nv)), sigma=np.zeros(K, int),
-                            J=z((K, N)), theta=np.ones((K, N, m)), theta_D=z((K, N, 3)), theta_C=z((K, N, 1)),
-                            s_hat=z((K, N, nv)), s_tilde=z((K, N, nv)), V=z((K, N)), info={})
+                            signals=dict(J=z((K, N)), theta=np.ones((K, N, m)), theta_D=z((K, N, 3)), theta_C=z((K, N, 1)),
+                                         s_hat=z((K, N, nv)), s_tilde=z((K, N, nv)), V=z((K, N))), info={"N": N})

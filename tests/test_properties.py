@@ -14,7 +14,7 @@ import pytest
 
 import mmac
 import mmac.thesis as th
-from mmac.controller import AdaptiveController, AdaptiveModel, NominalController
+from mmac.control import AdaptiveController, AdaptiveModel, NominalController
 from mmac.simulation import simulate
 from mmac.trajectories import Sinusoid
 

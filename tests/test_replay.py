@@ -64,8 +64,9 @@ def synthetic(robot, *, t_final=2.0, dt=1e-3, switch_at=1.0, N=2, sigma=None, in
     robot_info = {"name": robot.name, "urdf": str(robot.urdf_path), "locked_joints": list(robot.locked_joints)}
     z = np.zeros((K, N))
     return SimulationResult(
-        t=t, q=q, dq=q, e=e, u=q, sigma=sig, J=z, theta=np.zeros((K, N, 1)), theta_D=np.zeros((K, N, 1)),
-        theta_C=np.zeros((K, N, 1)), s_hat=np.zeros((K, N, nv)), s_tilde=np.zeros((K, N, nv)), V=z,
+        t=t, q=q, dq=q, e=e, u=q, sigma=sig,
+        signals=dict(J=z, theta=np.zeros((K, N, 1)), theta_D=np.zeros((K, N, 1)), theta_C=np.zeros((K, N, 1)),
+                     s_hat=np.zeros((K, N, nv)), s_tilde=np.zeros((K, N, nv)), V=z),
         info={"N": N, "robot": robot_info, "status": "complete"} if info is None else info,
     )
 

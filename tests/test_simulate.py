@@ -7,8 +7,10 @@ import pytest
 
 import mmac
 import mmac.thesis as th
-from mmac.controller import AdaptiveController, AdaptiveModel
-from mmac.results import ARRAYS, load_result
+from mmac.control import AdaptiveController, AdaptiveModel
+from mmac.results import CORE, LEGACY_SIGNALS, load_result
+
+ARRAYS = CORE + LEGACY_SIGNALS  # the arrays of a thesis-scheme result
 from mmac.simulation import simulate
 
 

@@ -1,0 +1,36 @@
+"""Control laws, one file each, on the public interface :class:`Controller` (base.py).
+
+- base.py: :class:`Controller`, :class:`Signal`, the real-time loop;
+- tracking.py: :class:`TrackingController`, a law on a parametrization with the
+  signals (3.1);
+- nominal.py: :class:`NominalController` (3.5);
+- adaptive.py: :class:`AdaptiveController`, the thesis's N-model scheme (Ch. 3, 4);
+- switching.py: the selection rules (4.17) that make the applied torque of N models;
+- kernels.py, linalg.py, step.py: the compiled equations of the adaptive models and
+  the compiled step that evaluates them all at once;
+- gains.py: checks of gains and projection boxes.
+
+Adding a controller is one new file here that subclasses :class:`Controller` (or
+:class:`TrackingController`); see docs/architecture.md.
+"""
+
+from .adaptive import AdaptiveController, AdaptiveModel, ControllerState
+from .base import Controller, LoopState, Signal
+from .nominal import NominalController
+from .switching import SelectionRule, SoftMin, Switch, Switching
+from .tracking import TrackingController
+
+__all__ = [
+    "AdaptiveController",
+    "AdaptiveModel",
+    "Controller",
+    "ControllerState",
+    "LoopState",
+    "NominalController",
+    "SelectionRule",
+    "Signal",
+    "SoftMin",
+    "Switch",
+    "Switching",
+    "TrackingController",
+]

@@ -1,0 +1,467 @@
+"""The thesis's adaptive controller: N dynamic-prediction-error models with switching.
+
+:class:`AdaptiveController` runs N adaptive models (4.1), each with its own estimates
+θ_(i), θ_D(i), θ_C(i), predictor ŝ_(i) and cost J_(i) (4.16), all driven by the applied
+torque; a selection rule (:mod:`mmac.control.switching`, by default the switching of
+(4.17)) decides which candidate control (4.13) is applied. The single-model scheme of
+Ch. 3 is N = 1 of the same code.
+
+All N models share one evaluation's Pinocchio calls (:meth:`~mmac.workspace.Workspace.fill`):
+the inertia basis, gravity and the Coriolis basis (or each model's Coriolis regressor,
+when that is fewer calls). Everything else is one compiled call,
+:func:`~mmac.control.step.adaptive_step`, in link-parameter space: each model's estimates
+θ_all = [θ | θ_D | θ_C] become link-parameter vectors, so Y θ_(i), D̂_(i) and Ĉ_(i) are
+products with Pinocchio's regressor blocks and the adaptive-law gradients are
+Hᵀ (Wᵀ s̃)[cols] (:class:`~mmac.parametrization.BlockMap`: Y = W[:, cols] H). The flat
+state is laid out model by model, rows [ŝ | θ | θ_D | θ_C | J] of ``x.reshape(N, K)``
+(:meth:`AdaptiveController.unpack`).
+
+Conventions where the thesis is silent (docs/conventions.md): J_(i)(0) = 0; a θ_D(0)
+outside its box is clipped into it with a warning; the switching conventions are the
+rule's (:mod:`mmac.control.switching`).
+"""
+
+from __future__ import annotations
+
+import itertools
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+
+from ..errors import ConfigurationError, MmacError, ParametrizationError, check_matrix, check_scalar, check_vector, fast_vector
+from ..parametrization import Parametrization
+from .base import Signal
+from .gains import box, check_spd, check_stable, diagonals
+from .kernels import reference_velocity
+from .step import StepBinding, adaptive_step
+from .switching import SelectionRule, Switch, Switching
+from .tracking import TrackingController
+
+_E1 = np.zeros(0)
+_E3 = np.zeros((0, 0, 0))
+
+
+@dataclass(frozen=True)
+class AdaptiveModel:
+    """Initial estimates and gains of one adaptive model i (thesis 4.1, 4.9–4.13).
+
+    Gains may be scalars (times identity), diagonals, or full matrices.
+
+    theta: (m,) θ_(i)(0);  theta_D: (m_D,) θ_D(i)(0);  theta_C: (m_C,) θ_C(i)(0).
+    s_hat: (nv,) ŝ_(i)(0) (default zero).
+    K0: (nv, nv) predictor gain K0(i) = K0(i)ᵀ > 0.  Lambda1: (nv, nv), −Λ1(i) stable.
+    Gamma: (m, m), Gamma_D: (m_D, m_D) diagonal (projection needs it), Gamma_C: (m_C, m_C).
+    """
+
+    theta: Sequence[float]
+    theta_D: Sequence[float]
+    theta_C: Sequence[float]
+    s_hat: Sequence[float] | None = None
+    K0: object = 1.0
+    Lambda1: object = 1.0
+    Gamma: object = 1.0
+    Gamma_D: object = 1.0
+    Gamma_C: object = 1.0
+
+
+
+
+@dataclass
+class ControllerState:
+    """The evolving state of an :class:`AdaptiveController` (a snapshot, copies).
+
+    theta: (N, m), theta_D: (N, m_D), theta_C: (N, m_C) estimates of the N models.
+    s_hat: (N, nv) predictor states ŝ_(i);  s_tilde: (N, nv) s̃_(i) = s − ŝ_(i) at the last instant.
+    J: (N,) costs (4.16);  sigma: the applied model (0-based);  tick: last control tick.
+    switches: the switch log (:class:`~mmac.control.switching.Switch`).
+    """
+
+    t: float | None
+    tick: int
+    sigma: int
+    theta: np.ndarray
+    theta_D: np.ndarray
+    theta_C: np.ndarray
+    s_hat: np.ndarray
+    s_tilde: np.ndarray
+    J: np.ndarray
+    u: np.ndarray | None
+    switches: list[Switch] = field(default_factory=list)
+
+
+class _Fixed:
+    """A setting of :class:`AdaptiveController` that its compiled step holds from the
+    construction on (:class:`~mmac.control.step.StepConstants`, or what the constructor
+    derives from it): read freely; assigning it later raises instead of being silently ignored."""
+
+    def __set_name__(self, owner, name):
+        self.name, self.slot = name, "_fixed_" + name
+
+    def __get__(self, obj, objtype=None):
+        return self if obj is None else obj.__dict__[self.slot]
+
+    def __set__(self, obj, value):
+        if "_bindings" in obj.__dict__:
+            raise ConfigurationError(
+                f"{self.name} is fixed once the controller is built (its compiled step holds it): "
+                f"build a new {type(obj).__name__} with the new {self.name}"
+            )
+        obj.__dict__[self.slot] = value
+
+
+class AdaptiveController(TrackingController):
+    """N dynamic-prediction-error adaptive models with switching (Ch. 4); N = 1 is Ch. 3.
+
+    Args:
+        par: the parametrization (θ, θ_D, θ_C and their regressors).
+        models: one :class:`AdaptiveModel` per model (initial estimates and gains).
+        Lambda: Λ of the signals (3.1), shared by all models.
+        theta_D_bounds: (lower, upper) of the projection (3.34)–(3.36); they should
+            satisfy Assumption 3.1 (see :func:`mmac.certificate.certify_inertia_box`).
+            ``None`` disables projection (D̂ may then become singular).
+        theta_bounds, theta_C_bounds: optional boxes on θ and θ_C (same projection).
+        lam: forgetting factor λ ≥ 0 of the cost (4.16).
+        T_min: dwell time between switches (rounded to whole ticks of dt) of the default
+            rule, :class:`~mmac.control.switching.Switching`.
+        eps0: switching stops for good once every J_(i) ≤ eps0 (default rule).
+        rule: the selection rule (:mod:`mmac.control.switching`), instead of T_min and eps0.
+        dt: control period (one tick).
+        trajectory: the desired trajectory (may also be bound by :meth:`reset`).
+
+    The gains, boxes, Λ and λ are fixed at construction (the compiled step binds them
+    once): assigning one later raises :class:`ConfigurationError`; build a new
+    controller to change them.
+    """
+
+    Lambda, K0, Lambda1, Gamma, Gamma_D, Gamma_C = (_Fixed() for _ in range(6))
+    theta_D_bounds, theta_bounds, theta_C_bounds, lam = (_Fixed() for _ in range(4))
+
+    def __init__(
+        self,
+        par: Parametrization,
+        models: Sequence[AdaptiveModel],
+        *,
+        Lambda=1.0,
+        theta_D_bounds=None,
+        theta_bounds=None,
+        theta_C_bounds=None,
+        lam: float = 0.5,
+        T_min: float = 0.0,
+        eps0: float = 0.0,
+        rule: SelectionRule | None = None,
+        dt: float = 1e-3,
+        trajectory=None,
+    ):
+        super().__init__(par, Lambda=Lambda, dt=dt, trajectory=trajectory)
+        super().__init__(par, Lambda=Lambda, dt=dt, trajectory=trajectory)
+        if isinstance(models, AdaptiveModel):
+            raise ConfigurationError("models: expected a sequence of AdaptiveModel, got one AdaptiveModel (use [model])")
+        try:
+            models = list(models)
+        except TypeError as exc:
+            raise ConfigurationError(f"models: expected a sequence of AdaptiveModel, got {type(models).__name__}") from exc
+        if not models:
+            raise ConfigurationError("models: expected at least one AdaptiveModel, got none (N = 0)")
+        for i, mo in enumerate(models):
+            if not isinstance(mo, AdaptiveModel):
+                raise ConfigurationError(f"models[{i}] (model {i + 1}): expected an AdaptiveModel, got {type(mo).__name__}")
+        n, m, mD, mC = self.nv, par.m, par.m_D, par.m_C
+        self.N = len(models)
+        self.lam = check_scalar(lam, "lam (λ of the cost 4.16)", nonnegative=True)
+        if rule is None:
+            rule = Switching(T_min, eps0)
+        elif not isinstance(rule, SelectionRule):
+            raise ConfigurationError(f"rule: expected a mmac SelectionRule (e.g. mmac.Switching(T_min)), got {type(rule).__name__}")
+        elif (T_min, eps0) != (0.0, 0.0):
+            raise ConfigurationError("T_min and eps0 are settings of the switching rule: give them to mmac.Switching, not with rule=")
+        rule.bind(self.dt)
+        self.rule = rule
+        self.theta_D_bounds = box(theta_D_bounds, mD, "theta_D_bounds")
+        self.theta_bounds = box(theta_bounds, m, "theta_bounds")
+        self.theta_C_bounds = box(theta_C_bounds, mC, "theta_C_bounds")
+
+        def stack(attr, shape, label):
+            return np.stack([check_matrix(getattr(mo, attr), shape, f"model {i + 1} {label}") for i, mo in enumerate(models)])
+
+        self.K0 = stack("K0", (n, n), "K0")
+        self.Lambda1 = stack("Lambda1", (n, n), "Lambda1")
+        self.Gamma = stack("Gamma", (m, m), "Gamma")
+        self.Gamma_D = stack("Gamma_D", (mD, mD), "Gamma_D")
+        self.Gamma_C = stack("Gamma_C", (mC, mC), "Gamma_C")
+        for i in range(self.N):
+            check_spd(self.K0[i], f"model {i + 1} K0")
+            check_stable(self.Lambda1[i], f"model {i + 1} Lambda1")
+            for G, label, bounds in (
+                (self.Gamma[i], "Gamma", self.theta_bounds),
+                (self.Gamma_D[i], "Gamma_D", self.theta_D_bounds),
+                (self.Gamma_C[i], "Gamma_C", self.theta_C_bounds),
+            ):
+                check_spd(G, f"model {i + 1} {label}")
+                if bounds is not None and np.abs(G - np.diag(np.diag(G))).max() > 0:
+                    raise ConfigurationError(f"model {i + 1} {label} must be diagonal when its estimate is projected (3.34)")
+
+        theta0 = np.stack([check_vector(mo.theta, m, f"model {i + 1} theta") for i, mo in enumerate(models)])
+        thetaD0 = np.stack([check_vector(mo.theta_D, mD, f"model {i + 1} theta_D") for i, mo in enumerate(models)])
+        thetaC0 = np.stack([check_vector(mo.theta_C, mC, f"model {i + 1} theta_C") for i, mo in enumerate(models)])
+        shat0 = np.stack([
+            np.zeros(n) if mo.s_hat is None else check_vector(mo.s_hat, n, f"model {i + 1} s_hat") for i, mo in enumerate(models)
+        ])
+        for arr, bounds, label in ((thetaD0, self.theta_D_bounds, "theta_D"), (theta0, self.theta_bounds, "theta"), (thetaC0, self.theta_C_bounds, "theta_C")):
+            if bounds is None:
+                continue
+            clipped = np.clip(arr, bounds[0], bounds[1])
+            for i in np.flatnonzero(np.any(clipped != arr, axis=1)):
+                warnings.warn(
+                    f"model {i + 1}: {label}(0) = {arr[i]} lies outside its projection box; clipped to {clipped[i]} "
+                    "(projection needs it inside: docs/conventions.md#clipping)",
+                    stacklevel=2,
+                )
+            arr[...] = clipped
+
+        # flat continuous state, model by model: x.reshape(N, K) has rows
+        # [s_hat (n) | theta (m) | theta_D (mD) | theta_C (mC) | J (1)], K = n + m + mD + mC + 1;
+        # θ_all = [θ | θ_D | θ_C] is the row order of the stacked regressor (StepRegressors)
+        self._K = K = n + m + mD + mC + 1
+        edges = np.cumsum([0, n, m, mD, mC, 1])
+        self._cols = tuple(slice(int(a), int(b)) for a, b in itertools.pairwise(edges))
+        self._J = slice(K - 1, None, K)  # J of every model in the flat state
+        self._x0 = np.hstack([shat0, theta0, thetaD0, thetaC0, np.zeros((self.N, 1))]).ravel()
+        # each model's Y_C(q, q̇, ŝ_(i)) from Pinocchio (2 N calls) instead of the Coriolis
+        # basis (2 nv calls, of which W_in needs 2 anyway) when that saves at least 6 calls,
+        # N + 3 < nv: below that the per-model bookkeeping (about 2 µs a model) eats the
+        # saving (measured on the Panda and the UR5, docs/performance.md)
+        self._coriolis_basis = self.N + 3 >= n
+        # Γ_all = blockdiag(Γ, Γ_D, Γ_C) per model, by its diagonals when every one is
+        # diagonal (adaptive_laws): the other is an empty placeholder
+        G_all = np.stack([scipy.linalg.block_diag(self.Gamma[i], self.Gamma_D[i], self.Gamma_C[i])
+                          for i in range(self.N)]).reshape(self.N, m + mD + mC, m + mD + mC)
+        d = diagonals(G_all)
+        self._G_diag, self._G_full = (d, np.zeros((0, 0, 0))) if d is not None else (np.zeros((0, 0)), G_all)
+        # the boxes of θ_all (±inf where a block is free), empty without any box
+        boxes = (self.theta_bounds, self.theta_D_bounds, self.theta_C_bounds)
+        self._theta_box = (np.zeros(0), np.zeros(0))  # no box: empty
+        if any(b is not None for b in boxes):
+            self._theta_box = tuple(
+                np.concatenate([np.full(size, side * np.inf) if b is None else b[k] for b, size in zip(boxes, (m, mD, mC))])
+                for k, side in ((0, -1), (1, 1))
+            )
+        # the box of the flat state: projection boxes (3.34), J ≥ 0, everything else free
+        row_lo, row_hi = np.full(K, -np.inf), np.full(K, np.inf)
+        if self._theta_box[0].size:
+            row_lo[n : K - 1], row_hi[n : K - 1] = self._theta_box
+        row_lo[K - 1] = 0.0
+        self.state_lower, self.state_upper = np.tile(row_lo, self.N), np.tile(row_hi, self.N)
+        self._D_hat = np.zeros((self.N, n, n))  # D̂_(i) of the last evaluation (inverted_matrices)
+        self._s_tilde = np.zeros((self.N, n))  # s̃_(i) of the last evaluation (record)
+        self._v_row = np.empty((1, n))  # v of (3.1) for W_C(q, q̇, v) without the Coriolis basis
+        self._one_hot = np.zeros(self.N)  # rhs(sigma=...)'s weights
+        # the compiled step's constants, with and without the Coriolis basis, bound to this
+        # controller's own workspace (the gains, boxes and D̂ are bound once: fixed from here on)
+        self.workspace = par.create_workspace()
+        arrays = dict(Lambda=self.Lambda, K0=self.K0, L1=self.Lambda1, G_diag=self._G_diag, G_full=self._G_full,
+                      lo=self._theta_box[0], hi=self._theta_box[1], lam=self.lam, D_hat=self._D_hat)
+        self._bindings = {basis: StepBinding(self.workspace, basis, par.layout, arrays) for basis in (True, False)}
+        self.reset()
+
+    _rebound = ("_step_consts", "_hot_basis", "_hot_inertia")
+
+    # ---- settings of the rule -------------------------------------------------------
+    def _rule_setting(name: str):  # noqa: N805 (a property factory of this class body)
+        def get(self):
+            return getattr(self.rule, name, 0.0)
+
+        def refuse(self, value):
+            raise ConfigurationError(f"{name} is fixed once the controller is built (its switching rule holds it): "
+                                     f"build a new {type(self).__name__} with the new {name}")
+
+        return property(get, refuse, doc=f"The rule's {name} (:class:`~mmac.control.switching.Switching`).")
+
+    T_min = _rule_setting("T_min")
+    eps0 = _rule_setting("eps0")
+    del _rule_setting
+
+    @property
+    def dwell_ticks(self) -> int:
+        return getattr(self.rule, "dwell_ticks", 0)
+
+    # ---- state layout ---------------------------------------------------------------
+    def unpack(self, x: np.ndarray):
+        """Views (s_hat (N, n), theta (N, m), theta_D (N, m_D), theta_C (N, m_C), J (N,))
+        into a flat state vector (also of a (T, N K) stack of them: (T, N, ·) views)."""
+        X = x.reshape(x.shape[:-1] + (self.N, self._K))
+        parts = tuple(X[..., sl] for sl in self._cols)
+        return parts[:4] + (parts[4][..., 0],)
+
+    def initial_state(self) -> np.ndarray:
+        return self._x0.copy()
+
+    @property
+    def state_size(self) -> int:
+        return self._x0.size
+
+    def state_bounds(self):
+        """The projection boxes (3.34) of the estimates, J ≥ 0, everything else free."""
+        return self.state_lower, self.state_upper
+
+    def event_bounds(self):
+        """The projection boxes only: J is not an event variable (it never reaches 0 from above)."""
+        lo = self.state_lower.copy()
+        lo[self._J] = -np.inf
+        return lo, self.state_upper
+
+    def state_entry(self, k: int):
+        model, col = divmod(int(k), self._K)
+        name = ("s_hat", "theta", "theta_D", "theta_C", "J")[next(i for i, sl in enumerate(self._cols) if sl.start <= col < sl.stop)]
+        return name, model
+
+    # ---- the equations ------------------------------------------------------------
+    def evaluate(self, t, q, dq, x, *, clip=False, out=None, u_applied=None, weights=None):
+        """(u, ẋ) of all N models at (t, q, q̇, x): the step's Pinocchio calls
+        (:meth:`~mmac.workspace.Workspace.fill`, shared by every model), then one compiled
+        call (:func:`~mmac.control.step.adaptive_step`) for the equations (4.13), (4.1),
+        (4.9)–(4.11), (4.16). ``u`` is the rule's combination of the candidates (u_(σ) for
+        the switching (4.17)), or ``u_applied`` if given (the predictors (4.1) are driven by
+        the torque actually applied); ``weights`` (N,) overrides the rule's. s̃_(i) and D̂_(i)
+        are kept for :meth:`record` and :meth:`inverted_matrices`."""
+        qd, dqd, ddqd = self._desired(t)
+        ws = self.workspace
+        basis = self._coriolis_basis
+        if basis:
+            ws.fill(q, dq)
+            W_Cm = _E3
+        else:  # v first, for W_C(q, q̇, v); then each model's W_C(q, q̇, ŝ_(i)) (3.10)
+            reference_velocity(q, dq, qd, dqd, ddqd, self.Lambda, self._v_row)
+            ws.fill(q, dq, self._v_row)
+            W_Cm = ws.coriolis_rows(q, dq, x.reshape(self.N, self._K)[:, : self.nv])
+        u, dx = (np.empty(self.nv), np.empty(x.size)) if out is None else out
+        x_lo, x_hi = (self.state_lower, self.state_upper) if clip else (_E1, _E1)
+        saturated = adaptive_step(
+            q, dq, qd, dqd, ddqd, self._bindings[basis].constants, x, W_Cm, self.rule.weights if weights is None else weights,
+            _E1 if u_applied is None else fast_vector(u_applied, self.nv, "u_applied"),
+            _E1 if self.torque_limit is None else self.torque_limit, 0, x_lo, x_hi, u, dx, self._s_tilde,
+        )
+        if saturated >= 0:
+            self.saturated = bool(saturated)
+        return u, dx
+
+    def rhs(self, t, q, dq, x, sigma=None, u_applied=None):
+        """(u, ẋ, s̃) at (t, q, q̇, x), checked, with model σ applied (None: the rule's
+        weights), or the torque ``u_applied``: :meth:`evaluate` for a caller outside the loops."""
+        q, dq = fast_vector(q, self.nv, "q"), fast_vector(dq, self.nv, "dq")
+        x = fast_vector(x, self.state_size, "x (controller state)")
+        self.require_trajectory()
+        weights = None
+        if sigma is not None:
+            sigma = check_scalar(sigma, "sigma (applied model)", nonnegative=True, integer=True)
+            if sigma >= self.N:
+                raise ConfigurationError(f"sigma (applied model): expected 0 … {self.N - 1}, got {sigma}")
+            weights = np.zeros(self.N)
+            weights[sigma] = 1.0
+        u, dx = self.evaluate(float(t), q, dq, x, u_applied=u_applied, weights=weights)
+        return u, dx, self._s_tilde.copy()
+
+    def decide(self, tick: int, t: float, x: np.ndarray) -> None:
+        """The rule's decision at a control tick from the costs J_(i) in x (the switching (4.17))."""
+        self.rule.decide(tick, t, x[self._J])
+
+    @property
+    def active_model(self) -> int:
+        return self.rule.active
+
+    @property
+    def log(self) -> list:
+        return [s.as_dict() if isinstance(s, Switch) else dict(s) for s in self.rule.log]
+
+    def inverted_matrices(self):
+        return "D̂", self._D_hat
+
+    def reset(self, *, trajectory=None) -> None:
+        super().reset(trajectory=trajectory)
+        self.rule.reset(self.N)
+        self._s_tilde[...] = 0.0
+
+    # ---- what a run records ---------------------------------------------------------
+    @property
+    def signal_specs(self):
+        n, N, par = self.nv, self.N, self.par
+        return (
+            Signal("J", (N,), "$J_{(i)}$", kind="cost", per_model=True),
+            Signal("theta", (N, par.m), r"$\hat\theta_{(i)}$", kind="estimate", per_model=True),
+            Signal("theta_D", (N, par.m_D), r"$\hat\theta_{D(i)}$", kind="estimate", per_model=True),
+            Signal("theta_C", (N, par.m_C), r"$\hat\theta_{C(i)}$", kind="estimate", per_model=True),
+            Signal("s_hat", (N, n), r"$\hat s_{(i)}$", kind="state", per_model=True),
+            Signal("s_tilde", (N, n), r"$\tilde s_{(i)}$", kind="state", per_model=True),
+            Signal("V", (N,), "$V_{(i)}$", kind="lyapunov", per_model=True),
+        )
+
+    def record(self) -> tuple:
+        return (self._s_tilde.copy(),)
+
+    def truth(self, plant) -> tuple | None:
+        """(θ*, θ_D*, θ_C*) of the plant (its link parameters in this parametrization), or
+        None with the reason in :meth:`notes` if the plant lies outside it."""
+        try:
+            return self.par.thetas_of(plant.dynamic_parameters())
+        except (ParametrizationError, MmacError):
+            return None
+
+    def notes(self, plant) -> dict:
+        try:
+            self.par.thetas_of(plant.dynamic_parameters())
+        except (ParametrizationError, MmacError) as exc:
+            return {"V_note": f"V not evaluated: {exc}"}
+        return {}
+
+    def signal_values(self, t, q, dq, X, records, plant) -> dict:
+        T = len(t)
+        s_hat, theta, theta_D, theta_C, J = self.unpack(X.reshape(T, self._x0.size))
+        s_tilde = np.array([r[0] for r in records], dtype=float).reshape(T, self.N, self.nv)
+        return {"J": J.copy(), "theta": theta.copy(), "theta_D": theta_D.copy(), "theta_C": theta_C.copy(),
+                "s_hat": s_hat.copy(), "s_tilde": s_tilde, "V": self.lyapunov(plant, q, s_tilde, theta, theta_D, theta_C)}
+
+    def lyapunov(self, plant, q, s_tilde, theta, theta_D, theta_C) -> np.ndarray:
+        """V_(i) of (3.22)/(4.18) at every instant, (T, N): ½(s̃ᵀ D s̃ + θ̃_Dᵀ Γ_D⁻¹ θ̃_D +
+        θ̃_Cᵀ Γ_C⁻¹ θ̃_C + θ̃ᵀ Γ⁻¹ θ̃), with the plant's D(q) and true parameters (NaN if the
+        plant lies outside the parametrization)."""
+        truth = self.truth(plant)
+        if truth is None:
+            return np.full(s_tilde.shape[:2], np.nan)
+        par = self.par
+        Gi = np.linalg.inv(self.Gamma) if par.m else self.Gamma
+        GDi = np.linalg.inv(self.Gamma_D) if par.m_D else self.Gamma_D
+        GCi = np.linalg.inv(self.Gamma_C) if par.m_C else self.Gamma_C
+        th, thD, thC = truth
+        D = plant.mass_matrices(q.reshape(len(q), self.nv))
+        dt_, dD, dC = theta - th, theta_D - thD, theta_C - thC
+
+        def quad(M, x):
+            return np.einsum("tni,nij,tnj->tn", x, M, x)
+
+        return 0.5 * (np.einsum("tni,tij,tnj->tn", s_tilde, D, s_tilde) + quad(GDi, dD) + quad(GCi, dC) + quad(Gi, dt_))
+
+    # ---- inspection -----------------------------------------------------------------
+    @property
+    def state(self) -> ControllerState:
+        """A snapshot of the evolving state (copies)."""
+        loop = self.loop
+        s_hat, theta, theta_D, theta_C, J = (a.copy() for a in self.unpack(loop.x))
+        return ControllerState(
+            t=loop.t, tick=loop.tick, sigma=self.rule.active, theta=theta, theta_D=theta_D, theta_C=theta_C,
+            s_hat=s_hat, s_tilde=self._s_tilde.copy(), J=J, u=None if loop.u is None else loop.u.copy(),
+            switches=list(self.rule.log),
+        )
+
+    @property
+    def sigma(self) -> int:
+        """The applied model σ (0-based): cheap, for a loop that reads it every tick."""
+        return self.rule.active
+
+    @property
+    def switching_stopped(self) -> bool:
+        return self.rule.stopped
+
+
+__all__ = ["AdaptiveController", "AdaptiveModel", "ControllerState"]

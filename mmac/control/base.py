@@ -1,0 +1,325 @@
+"""The public controller interface: any control law with an internal state.
+
+:class:`Controller` is the one type that :func:`mmac.simulate`, the real-time loop
+(:meth:`Controller.update`), the divergence guard, the results, the run configs, the
+figures and the replay work with. A control law defines
+
+- its state x (:meth:`initial_state`) and, optionally, a box on it
+  (:meth:`state_bounds`: projection (3.34)–(3.36) keeps estimates in theirs);
+- the torque and the state derivative at (t, q, q̇, x): :meth:`control` and
+  :meth:`derivative`, or both at once in :meth:`evaluate` (one pass, for speed);
+- optionally, decisions at the control instants (:meth:`decide`: the switching of
+  (4.17)), and the named signals a run records (:attr:`signal_specs`, :meth:`record`,
+  :meth:`signal_values`).
+
+Both loops use only these. The continuous-time loop (``simulate(method="rk4")``)
+integrates x with the plant and calls :meth:`evaluate` at every RK stage; the sampled
+loop, as hardware runs it, calls :meth:`update` once per control instant, which
+advances x by the two-step Adams–Bashforth rule from the derivatives :meth:`evaluate`
+gave. Decisions are taken at the control instants only, in both.
+
+A controller with no state needs only :meth:`control`; see the README's PD example.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import ConfigurationError, check_scalar, check_vector, fast_vector
+from ..trajectories import MinimumJerk, SetPoint, Sinusoid, as_trajectory
+from .step import adams_bashforth
+
+
+@dataclass(frozen=True)
+class Signal:
+    """A named signal a run records at every control instant.
+
+    name: the key in ``result.signals`` (also the ``.npz`` array name).
+    shape: the shape of one instant's value, e.g. (N, m) for N models' estimates.
+    label: how figures and the replay page name it (plain text or matplotlib math).
+    unit: its unit ("" if none).
+    kind: how it is shown: "estimate" (parameter estimates, plotted against the truth
+        when known), "cost" (log-scale costs), "index" (an integer index, the applied
+        model σ), "lyapunov" (a Lyapunov function), or "state" (plain traces).
+    per_model: whether the first axis of ``shape`` runs over the N models.
+    """
+
+    name: str
+    shape: tuple[int, ...]
+    label: str
+    unit: str = ""
+    kind: str = "state"
+    per_model: bool = False
+
+    def as_dict(self) -> dict:
+        return {"shape": list(self.shape), "label": self.label, "unit": self.unit, "kind": self.kind,
+                "per_model": self.per_model}
+
+
+@dataclass
+class LoopState:
+    """The real-time loop's state of a controller (:meth:`Controller.update`), read-only
+    for everyone else.
+
+    t, tick: the last control instant (None and −1 before the first); x: the state there;
+    u: the torque returned there; dx, dx_prev: the state derivative at the last two
+    instants (the Adams–Bashforth update reads both).
+    """
+
+    x: np.ndarray
+    t: float | None = None
+    tick: int = -1
+    u: np.ndarray | None = None
+    dx: np.ndarray | None = None
+    dx_prev: np.ndarray | None = None
+    extra: dict = field(default_factory=dict)
+
+
+def writable(trajectory):
+    """``trajectory`` with its values in writable arrays (numba compiles a second version
+    of a compiled step, about 10 s, for read-only ones). A SetPoint's constant values are
+    copied once; Sinusoid and MinimumJerk return new arrays at every call, as they are."""
+    if isinstance(trajectory, (Sinusoid, MinimumJerk)):
+        return trajectory
+    if isinstance(trajectory, SetPoint):
+        out = tuple(a.copy() for a in trajectory(0.0))
+        return lambda t: out
+
+    def call(t):
+        qd, dqd, ddqd = trajectory(t)
+        if qd.flags.writeable and dqd.flags.writeable and ddqd.flags.writeable:
+            return qd, dqd, ddqd
+        return qd.copy(), dqd.copy(), ddqd.copy()
+
+    return call
+
+
+_NONE = np.zeros(0)
+_NONE.flags.writeable = False
+
+
+class Controller:
+    """Base class of every control law mmac runs (module doc).
+
+    Args:
+        nv: number of joints (the size of q, q̇ and u).
+        dt: control period (one tick of :meth:`update`; the simulation's step).
+        trajectory: the desired trajectory ``t -> (q_d, q̇_d, q̈_d)`` (or bind it later with
+            :meth:`reset` or ``simulate``).
+
+    Subclasses call ``super().__init__(nv, dt=dt, trajectory=trajectory)`` and define
+    :meth:`control` (and, with a state, :meth:`initial_state` and :meth:`derivative`),
+    or :meth:`evaluate` directly.
+    """
+
+    #: number of adaptive models (0 for a law without them): the replay and figures
+    #: colour by model, the guard names models in its messages
+    N: int = 0
+
+    def __init__(self, nv: int, *, dt: float, trajectory=None):
+        self.nv = check_scalar(nv, "nv (number of joints)", positive=True, integer=True)
+        self.dt = check_scalar(dt, "dt (control period)", positive=True)
+        #: optional (nv,) torque limits: the applied torque is clipped to ±limit (set by
+        #: ``simulate(saturate=True)``); a law whose state depends on the torque must see
+        #: the clipped one (the default :meth:`evaluate` does)
+        self.torque_limit = None
+        self.saturated = False
+        self._trajectory = self._desired = None
+        self.trajectory = trajectory
+        self._outputs = None
+
+    # ------------------------------------------------------------------ the law
+    def initial_state(self) -> np.ndarray:
+        """x(0), (n_x,) (a new array). None for a law without state."""
+        return np.zeros(0)
+
+    @property
+    def state_size(self) -> int:
+        """n_x, the size of the state x."""
+        return self.initial_state().size
+
+    def state_bounds(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """A box (lower, upper) on x, ±inf where free, or None: the loops clip x into it,
+        and the continuous-time loop locates where a free component reaches a finite
+        bound inside a step (a projection event, :meth:`event_bounds`)."""
+        return None
+
+    def event_bounds(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The bounds whose crossing the continuous-time loop locates inside a step (a
+        component whose derivative switches there); :meth:`state_bounds` by default."""
+        return self.state_bounds()
+
+    def control(self, t: float, q: np.ndarray, dq: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """The torque u (nv,) at (t, q, q̇) with state x, before any torque limit."""
+        raise NotImplementedError(f"{type(self).__name__} must define control() or evaluate()")
+
+    def derivative(self, t: float, q: np.ndarray, dq: np.ndarray, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """ẋ at (t, q, q̇, x) under the applied torque u (after the torque limit)."""
+        return np.zeros(0)
+
+    def evaluate(self, t: float, q: np.ndarray, dq: np.ndarray, x: np.ndarray, *, clip: bool = False, out=None):
+        """(u, ẋ): the applied torque (clipped to ±:attr:`torque_limit` if set) and the
+        state derivative. ``clip``: x may lie slightly outside :meth:`state_bounds` (an RK
+        stage): clip it in place first. ``out``: optional (u, ẋ) arrays to write into.
+        (q, q̇, x are checked float arrays here: this is the loops' hot path.)"""
+        if clip and x.size:
+            box = self.state_bounds()
+            if box is not None:
+                np.clip(x, box[0], box[1], out=x)
+        u = self.control(t, q, dq, x)
+        if self.torque_limit is not None:
+            u = self.saturate(u)
+        dx = self.derivative(t, q, dq, x, u)
+        if out is not None:
+            out[0][...] = u
+            out[1][...] = dx
+            return out
+        return u, dx
+
+    def decide(self, tick: int, t: float, x: np.ndarray) -> None:
+        """Discrete decisions at control tick ``tick`` (time t), from the state x there
+        (the switching of (4.17)). Nothing by default."""
+
+    @property
+    def active_model(self) -> int:
+        """The applied model σ (0-based), −1 for a law without models."""
+        return -1
+
+    @property
+    def log(self) -> list:
+        """The decisions taken so far (dicts, e.g. the switches), saved with a result."""
+        return []
+
+    # ------------------------------------------------------------------ what a run records
+    @property
+    def signal_specs(self) -> tuple[Signal, ...]:
+        """The named signals a run records (:class:`Signal`), beyond t, q, q̇, e, u, σ."""
+        return ()
+
+    def record(self) -> tuple:
+        """This instant's values that x does not hold, right after :meth:`evaluate` (copies:
+        the loops keep them). :meth:`signal_values` receives them."""
+        return ()
+
+    def signal_values(self, t: np.ndarray, q: np.ndarray, dq: np.ndarray, X: np.ndarray, records: list, plant) -> dict:
+        """The values of :attr:`signal_specs` over a run, {name: (T, *shape)}, from the
+        recorded times t (T,), joint states q, q̇ (T, nv), states X (T, n_x), the
+        :meth:`record` of every instant, and the plant (a :class:`~mmac.robot.Robot`).
+        Batched over the instants: the loops record raw values and call this once."""
+        return {}
+
+    def notes(self, plant) -> dict:
+        """Entries for the result's ``info`` that :meth:`signal_values` explains on this
+        plant (e.g. why a Lyapunov function could not be evaluated)."""
+        return {}
+
+    def inverted_matrices(self) -> tuple[str, np.ndarray]:
+        """(label, A): the matrices (k, nv, nv) that the last evaluation inverted (D̂_(i) of
+        each model), which the guard checks stay well conditioned; an empty stack if none."""
+        return "", np.zeros((0, self.nv, self.nv))
+
+    def state_entry(self, k: int) -> tuple[str, int | None]:
+        """(signal name, model) of entry k of x, to name a fault."""
+        return "x", None
+
+    # ------------------------------------------------------------------ trajectory
+    @property
+    def trajectory(self):
+        """The desired trajectory ``t -> (q_d, q̇_d, q̈_d)`` (None until bound)."""
+        return self._trajectory
+
+    @trajectory.setter
+    def trajectory(self, value):
+        self._trajectory = None if value is None else as_trajectory(value, self.nv)
+        self._desired = None if value is None else writable(self._trajectory)
+
+    def desired(self, t: float):
+        """(q_d, q̇_d, q̈_d) at time t of the bound trajectory."""
+        if self._desired is None:
+            self.require_trajectory()
+        return self._desired(t)
+
+    def require_trajectory(self) -> None:
+        if self._trajectory is None:
+            raise ConfigurationError("no trajectory: pass trajectory= or call reset(trajectory=...)")
+
+    # ------------------------------------------------------------------ helpers for laws
+    def saturate(self, u: np.ndarray) -> np.ndarray:
+        """u clipped to ±:attr:`torque_limit` (records in :attr:`saturated` whether it was active)."""
+        lim = self.torque_limit
+        clipped = np.clip(u, -lim, lim)
+        self.saturated = bool(np.any(clipped != u))
+        return clipped
+
+    # ------------------------------------------------------------------ real time
+    def reset(self, *, trajectory=None) -> None:
+        """Back to the initial state (and optionally bind a new trajectory)."""
+        if trajectory is not None:
+            self.trajectory = trajectory
+        self.loop = LoopState(x=self.initial_state())
+        self.saturated = False
+
+    def rhs(self, t, q, dq, x):
+        """(u, ẋ) at (t, q, q̇, x), checked: :meth:`evaluate` for a caller outside the loops."""
+        q, dq = fast_vector(q, self.nv, "q"), fast_vector(dq, self.nv, "dq")
+        x = fast_vector(x, self.state_size, "x (controller state)")
+        self.require_trajectory()
+        return self.evaluate(float(t), q, dq, x)
+
+    def update(self, t: float, q, dq) -> np.ndarray:
+        """One control instant: measurements (q, q̇) at time t in, torque u out.
+
+        Call at a fixed rate: t = t_0 + k·dt. The returned torque is meant to be held
+        until the next call. One evaluation per call: the state advances from t_{k−1}
+        to t_k by the two-step Adams–Bashforth rule x_k = x_{k−1} + dt (3/2 f_{k−1} −
+        1/2 f_{k−2}) (Euler on the first step), with f_j the state derivative at tick j
+        under the torque applied from t_j; then the decisions are taken and the law
+        evaluated at (t_k, q_k, q̇_k, x_k), which also gives f_k. (Against the
+        continuous-time loop it is closer than the trapezoidal rule at every dt tried,
+        at half its cost: docs/performance.md.)
+        """
+        q = fast_vector(q, self.nv, "q")
+        dq = fast_vector(dq, self.nv, "dq")
+        if type(t) is not float or not math.isfinite(t):
+            t = check_scalar(t, "t (time of the measurement)")
+        if self._desired is None:
+            self.require_trajectory()
+        loop = self.loop
+        if loop.t is not None:
+            step = t - loop.t
+            if abs(step - self.dt) > 1e-9 * max(1.0, abs(t)):
+                raise ConfigurationError(
+                    f"update() is called at a fixed rate dt={self.dt:g}: expected t={loop.t + self.dt:.9g}, got {t:.9g}"
+                )
+            if loop.x.size:
+                box = self.state_bounds() or (_NONE, _NONE)
+                adams_bashforth(loop.x, step, loop.dx, _NONE if loop.dx_prev is None else loop.dx_prev, *box)
+            loop.dx_prev = loop.dx
+        loop.tick += 1
+        loop.t = t
+        self.decide(loop.tick, t, loop.x)
+        u, dx = self.evaluate(t, q, dq, loop.x, out=self._tick_outputs(loop.tick))
+        loop.u, loop.dx = u, dx
+        return u.copy()
+
+    def _tick_outputs(self, tick: int):
+        """(u, ẋ) buffers for :meth:`update` at ``tick``: ẋ alternates between two, as the
+        next tick's Adams–Bashforth update reads the last two."""
+        if self._outputs is None:
+            size = self.state_size
+            self._outputs = (np.empty(self.nv), (np.empty(size), np.empty(size)))
+        u, f = self._outputs
+        return u, f[tick & 1]
+
+    def resume(self, *, t: float, tick: int, x: np.ndarray, u: np.ndarray, dx: np.ndarray, dx_prev=None) -> None:
+        """Set the real-time loop to go on from an instant reached elsewhere (the end of a
+        simulation): the next :meth:`update` is at t + dt."""
+        self.loop = LoopState(x=check_vector(x, self.state_size, "x (controller state)").copy(), t=float(t), tick=int(tick),
+                              u=None if u is None else np.array(u, float), dx=None if dx is None else np.array(dx, float),
+                              dx_prev=None if dx_prev is None else np.array(dx_prev, float))
+
+
+__all__ = ["Controller", "LoopState", "Signal", "writable"]
