@@ -15,3 +15,29 @@ def test_readme_python_blocks_run(tmp_path, monkeypatch):
         exec(compile(block, str(README), "exec"), namespace)
     assert (tmp_path / "runs" / "mine.npz").is_file()
     assert namespace["back"].t.size == namespace["res"].t.size
+
+
+def test_readme_controller_runs_saves_plots_and_replays(tmp_path, monkeypatch):
+    """The user-written PD controller of the README: at most 25 lines, subclassing
+    mmac.Controller; simulated, saved, reloaded equal, plotted, replayed, and driven on
+    by update()."""
+    import numpy as np
+
+    text = README.read_text()
+    section = text[text.index("## Your own controller"):text.index("## Your own arm")]
+    (block,) = re.findall(r"```python\n(.*?)```", section, flags=re.S)
+    cls = block[block.index("class PDGravity"):block.index("arm = ")].strip().splitlines()
+    assert len(cls) <= 25, f"the README controller has {len(cls)} lines"
+    monkeypatch.chdir(tmp_path)
+    ns = {}
+    exec(compile(block, str(README), "exec"), ns)
+    import mmac
+
+    assert issubclass(ns["PDGravity"], mmac.Controller)
+    run, again = ns["run"], ns["again"]
+    for name in ("t", "q", "dq", "e", "u", "sigma"):
+        np.testing.assert_array_equal(getattr(run, name), getattr(again, name))
+    assert run.complete and np.all(run.sigma == -1)
+    assert abs(run.e[-1]).max() < 0.05  # the PD loop settles on the goal
+    assert (tmp_path / "runs" / "pd_tracking.png").is_file() and (tmp_path / "runs" / "pd.html").stat().st_size > 1000
+    assert ns["tau"].shape == (2,) and np.all(np.isfinite(ns["tau"]))

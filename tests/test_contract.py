@@ -1,0 +1,196 @@
+"""The contract of mmac.Controller, checked on every controller class mmac ships (and on
+a user-written one): state shapes, the signals a run records, a save and reload that
+compares equal, and a deep copy that continues exactly as the original, independently."""
+
+from __future__ import annotations
+
+import copy
+import warnings
+
+import numpy as np
+import pytest
+
+import mmac
+import mmac.thesis as th
+
+
+class PDGravity(mmac.Controller):
+    """A user-written law without state (as in the README)."""
+
+    def __init__(self, robot, *, dt=1e-3):
+        super().__init__(robot.nv, dt=dt)
+        self.robot = robot
+
+    def control(self, t, q, dq, x):
+        qd, dqd, _ = self.desired(t)
+        return self.robot.gravity(q) - 100.0 * (q - qd) - 20.0 * (dq - dqd)
+
+
+class FilteredPD(mmac.Controller):
+    """A user-written law with a state and a recorded signal: PD on a first-order filtered
+    error z, ż = (e − z) / τ, clipped to a box."""
+
+    def __init__(self, robot, *, dt=1e-3):
+        super().__init__(robot.nv, dt=dt)
+        self.robot = robot
+
+    def initial_state(self):
+        return np.zeros(self.nv)
+
+    def state_bounds(self):
+        return np.full(self.nv, -0.5), np.full(self.nv, 0.5)
+
+    def control(self, t, q, dq, x):
+        qd, dqd, _ = self.desired(t)
+        return self.robot.gravity(q) - 80.0 * (q - qd) - 40.0 * x - 20.0 * (dq - dqd)
+
+    def derivative(self, t, q, dq, x, u):
+        return (q - self.desired(t)[0] - x) / 0.05
+
+    @property
+    def signal_specs(self):
+        return (mmac.Signal("z", (self.nv,), "$z$", unit="rad"),)
+
+    def signal_values(self, t, q, dq, X, records, plant):
+        return {"z": X.copy()}
+
+
+def _adaptive(robot, scheme, rule=None):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        if rule is None:
+            return th.controller("II", scheme, robot=robot)
+        return mmac.AdaptiveController(th.parametrization(robot), th.models("II", scheme), Lambda=th.LAMBDA,
+                                       theta_D_bounds=th.THETA_D_BOUNDS, rule=rule, trajectory=th.trajectory("II"))
+
+
+def _nominal(robot):
+    return mmac.NominalController(th.parametrization(robot), Lambda=1.0, Lambda1=0.8, trajectory=th.trajectory("II"))
+
+
+FACTORIES = {
+    "nominal": _nominal,
+    "adaptive-single": lambda r: _adaptive(r, "single"),
+    "adaptive-multiple": lambda r: _adaptive(r, "multiple"),
+    "adaptive-softmin": lambda r: _adaptive(r, "multiple", mmac.SoftMin(0.2)),
+    "user-pd": PDGravity,
+    "user-filtered-pd": FilteredPD,
+}
+
+
+@pytest.fixture(params=sorted(FACTORIES))
+def make(request, thesis_robot):
+    return lambda: FACTORIES[request.param](thesis_robot)
+
+
+def test_state_shapes_and_evaluation(make):
+    c = make()
+    c.reset(trajectory=c.trajectory or th.trajectory("II"))
+    x = c.initial_state()
+    assert isinstance(c, mmac.Controller) and x.shape == (c.state_size,)
+    box = c.state_bounds()
+    if box is not None:
+        lo, hi = box
+        assert lo.shape == hi.shape == x.shape and np.all(lo <= x) and np.all(x <= hi)
+    u, dx = c.evaluate(0.1, th.Q0.copy(), th.DQ0.copy(), x.copy())
+    assert u.shape == (c.nv,) and dx.shape == x.shape and np.all(np.isfinite(u)) and np.all(np.isfinite(dx))
+    label, A = c.inverted_matrices()
+    assert A.ndim == 3 and A.shape[1:] == (c.nv, c.nv)
+
+
+@pytest.mark.parametrize("method", ["rk4", "sampled"])
+def test_signals_recorded_and_saved_equal(make, method, thesis_robot, tmp_path):
+    c = make()
+    traj = c.trajectory or th.trajectory("II")
+    res = mmac.simulate(thesis_robot, c, traj, th.Q0, th.DQ0, t_final=0.6, dt=1e-3, method=method)
+    T = res.t.size
+    assert T == 601 and res.complete
+    specs = {s.name: s for s in c.signal_specs}
+    assert set(res.signals) == set(specs)
+    for name, spec in specs.items():
+        assert res.signals[name].shape == (T, *spec.shape), name
+        assert getattr(res, name) is res.signals[name]
+    assert res.sigma.shape == (T,) and res.n_models == c.N
+    if c.N == 0:
+        assert np.all(res.sigma == -1)
+    res.save(tmp_path / "run")
+    back = mmac.load_result(tmp_path / "run")
+    for name in ("t", "q", "dq", "e", "u", "sigma"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(res, name))
+    assert set(back.signals) == set(res.signals)
+    for name in res.signals:
+        np.testing.assert_array_equal(back.signals[name], res.signals[name])
+    assert back.specs == res.specs and back.switches == res.switches and back.n_models == res.n_models
+
+
+def _drive(c, plant, ticks, q, dq, k0=0):
+    """update() at ticks k0 … k0 + ticks − 1 with the plant moved on by RK4 (torque held)."""
+    taus = []
+    for k in range(k0, k0 + ticks):
+        tau = c.update(k * c.dt, q, dq)
+        taus.append(tau)
+        q, dq = _plant_step(plant, q, dq, tau, c.dt)
+    return np.array(taus), q, dq
+
+
+def _plant_step(plant, q, dq, tau, h):
+    import pinocchio as pin
+
+    def f(y):
+        return np.concatenate((y[plant.nv :], pin.aba(plant.model, plant.data, y[: plant.nv], y[plant.nv :], tau)))
+
+    y = np.concatenate((q, dq))
+    k1 = f(y)
+    k2 = f(y + h / 2 * k1)
+    k3 = f(y + h / 2 * k2)
+    k4 = f(y + h * k3)
+    y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return y[: plant.nv], y[plant.nv :]
+
+
+def test_deep_copy_continues_identically_and_independently(make, thesis_robot):
+    c = make()
+    c.reset(trajectory=c.trajectory or th.trajectory("II"))
+    _, q, dq = _drive(c, thesis_robot, 600, th.Q0.copy(), th.DQ0.copy())  # past the first switch at T_min
+    twin = copy.deepcopy(c)
+    x_before = c.loop.x.copy()
+    a, _, _ = _drive(twin, thesis_robot, 200, q, dq, k0=600)
+    np.testing.assert_array_equal(c.loop.x, x_before)  # the copy's run leaves the original as it was
+    b, _, _ = _drive(c, thesis_robot, 200, q, dq, k0=600)
+    np.testing.assert_array_equal(a, b)
+    assert c.log == twin.log and c.active_model == twin.active_model
+
+
+def test_identical_models_equal_the_single_model_run(thesis_robot):
+    """N identical models are the single-model scheme (they never switch: J ties), and
+    mixed by SoftMin they are too, to round-off."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        par = th.parametrization(thesis_robot)
+        one = th.models("II", "single")
+        kw = dict(Lambda=th.LAMBDA, theta_D_bounds=th.THETA_D_BOUNDS, trajectory=th.trajectory("II"))
+        single = mmac.AdaptiveController(par, one, lam=0.5, T_min=0.5, **kw)
+        three = mmac.AdaptiveController(par, one * 3, lam=0.5, T_min=0.5, **kw)
+        mixed = mmac.AdaptiveController(par, one * 3, lam=0.5, rule=mmac.SoftMin(0.1), **kw)
+    runs = [mmac.simulate(thesis_robot, c, c.trajectory, th.Q0, th.DQ0, t_final=1.0, dt=1e-3) for c in (single, three, mixed)]
+    np.testing.assert_array_equal(runs[1].q, runs[0].q)
+    np.testing.assert_array_equal(runs[1].theta[:, 2], runs[0].theta[:, 0])
+    assert runs[1].switches == []
+    np.testing.assert_allclose(runs[2].q, runs[0].q, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(runs[2].u, runs[0].u, rtol=0, atol=1e-9)
+
+
+def test_a_mixing_rule_applies_the_weighted_candidates(thesis_robot):
+    """The compiled step applies Σ w_i u_(i) (mmac.control.step.apply): with SoftMin's
+    weights, the applied torque is the weighted sum of the one-model torques."""
+    c = _adaptive(thesis_robot, "multiple", mmac.SoftMin(0.5))
+    c.reset()
+    x = c.initial_state()
+    x[c._J] = [0.3, 0.1, 0.2]
+    c.decide(1, 1e-3, x)
+    w = c.rule.weights.copy()
+    assert np.isclose(w.sum(), 1.0) and c.active_model == 1 and np.all(w > 0)
+    q, dq = th.Q0.copy(), th.DQ0.copy()
+    u = c.evaluate(0.1, q, dq, x.copy())[0]
+    each = np.array([c.rhs(0.1, q, dq, x.copy(), i)[0] for i in range(3)])
+    np.testing.assert_allclose(u, w @ each, rtol=1e-12, atol=1e-12)
