@@ -497,6 +497,20 @@ def _base_combinations(Wn: np.ndarray, free_names: list[str], rtol: float) -> tu
 
     Returns (A, names, idx): ``Wn = Wn[:, idx] A`` with A (r, f) and r the numeric rank,
     from a column-pivoted QR of the column-normalized matrix.
+
+    Both cut-offs are relative, so that they remove nothing but round-off:
+
+    - a column is dead (its parameter unidentifiable, left out of θ) when its norm is
+      at most 1e-12 of the largest column's;
+    - a dependency coefficient is zeroed when it is round-off in the column-normalized
+      system: ``|coef_ij| ‖W_i‖ / ‖W_j‖ < 16 ε``. Zeroing it moves the reconstructed
+      column j by less than 16 ε of its own norm. On the example-robot-data arms the
+      rounding noise of these normalized coefficients stays below 4 ε and the smallest
+      genuine one is above 64 ε (xarm7); a cut in physical units (kg against kg m²)
+      would instead remove genuine small coefficients and break ``Y θ = W π`` at 1e-12.
+
+    The zeroed noise matters only for the names (``+ 1e-17*link3.Ixx`` terms);
+    the identity holds to round-off with or without it.
     """
     f = Wn.shape[1]
     norms = np.linalg.norm(Wn, axis=0)
@@ -513,8 +527,8 @@ def _base_combinations(Wn: np.ndarray, free_names: list[str], rtol: float) -> tu
     A[np.arange(r), live[idx_l]] = 1.0
     if dep_l.size:
         coef = scipy.linalg.solve_triangular(R[:r, :r], R[:r, r:])  # Ws[:, dep] = Ws[:, idx] coef
+        coef[np.abs(coef) < 16 * np.finfo(float).eps] = 0.0  # round-off, relative to column j
         coef = coef * norms[live[dep_l]][None, :] / norms[live[idx_l]][:, None]
-        coef[np.abs(coef) < 1e-12] = 0.0
         A[:, live[dep_l]] = coef
     names = []
     for i in range(r):
