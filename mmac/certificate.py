@@ -1,6 +1,6 @@
 """Check Assumption 3.1 for a parameter box: is D̂(q, θ_D) positive definite on it?
 
-Assumption 3.1 of the thesis (§3.2.3, SPEC §3) asks for bounds
+Assumption 3.1 of the thesis (§3.2.3) asks for bounds
 ``θ_Di ∈ [θ_Di^a, θ_Di^b]`` such that every θ_D in the box keeps the estimated
 inertia matrix D̂(q, θ_D) of (3.14) nonsingular. Projection (3.34)–(3.36) keeps
 each estimate inside the box, and the proofs of Lemma 3.2, Theorem 3.1 and

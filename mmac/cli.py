@@ -1,6 +1,6 @@
 """The ``mmac`` command line (console script ``mmac = mmac.cli:main``).
 
-    mmac thesis [--case I|II|III|all] [--out DIR] [--force]    the thesis reproduction (SPEC §5):
+    mmac thesis [--case I|II|III|all] [--out DIR] [--force]    the thesis reproduction (Ch. 3.4, 4.5):
                                                                claims table, Figs 3.1-4.10, results, replay pages
     mmac run CONFIG.toml [--out DIR] [--force]                 one run of any arm (mmac.config), same artifacts
     mmac replay RESULT.npz [--html FILE | --live]              a replay page, or live meshcat
@@ -211,7 +211,7 @@ def _run_thesis(args: argparse.Namespace) -> int:
     artifacts.refuse_overwrite(artifacts.thesis_paths(out, keys, replay=replay), force=args.force)
 
     t0 = time.perf_counter()
-    print(f"Thesis reproduction (SPEC §5): {len(keys)} run(s) of {args.t_final:g} s at dt = {args.dt:g} s "
+    print(f"Thesis reproduction (Ch. 3.4, 4.5): {len(keys)} run(s) of {args.t_final:g} s at dt = {args.dt:g} s "
           f"({', '.join(f'Case {c} {s}' for c, s in keys)}), {max(1, args.jobs)} process(es)", flush=True)
     bar = _progress(args, "simulating")
     try:

@@ -420,7 +420,7 @@ class _Builder:
 
         sw = top.table("switching", ("lam", "T_min", "eps0"))
         with warnings.catch_warnings(record=True) as caught:
-            # an initial estimate outside its box is clipped (SPEC §5): said again below, with the file
+            # an initial estimate outside its box is clipped (docs/conventions.md#clipping): said again below, with the file
             warnings.simplefilter("always")
             controller = AdaptiveController(
                 par, models, Lambda=Lambda, theta_D_bounds=boxes["theta_D"], theta_bounds=boxes["theta"],

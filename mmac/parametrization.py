@@ -14,7 +14,7 @@ are structurally zero.
 
 As in the thesis (3.46), θ = [θ_inertial; θ_gravity]: the inertial block (D v̇ + C v)
 and the gravity block (φ) carry separate parameters, each through its own map
-from π (SPEC §2: one map over both blocks would give a different, minimum-norm Y).
+from π (docs/conventions.md#block-maps: one map over both blocks would give a different, minimum-norm Y).
 
 By default every block's θ is a set of identifiable (base) combinations of the free
 link parameters, found by a rank-revealing (column-pivoted) QR of sampled

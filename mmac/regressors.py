@@ -1,4 +1,4 @@
-"""Link-parameter regressors from ``pin.computeJointTorqueRegressor`` (SPEC §2).
+"""Link-parameter regressors from ``pin.computeJointTorqueRegressor`` (docs/conventions.md#polarization).
 
 Pinocchio gives ``Y_π(q, w, a)`` with ``Y_π π = D(q) a + C(q, w) w + φ(q)``, where π
 stacks every body's 10 dynamic parameters. Everything mmac needs is linear in π

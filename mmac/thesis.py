@@ -1,4 +1,4 @@
-"""The thesis's own parametrization and simulation scenarios (Ch. 3.4, 4.5; SPEC §5).
+"""The thesis's own parametrization and simulation scenarios (Ch. 3.4, 4.5; docs/conventions.md#reproduction-case).
 
 The thesis arm ships as ``robots/thesis_2link.urdf`` (``load_robot("thesis_2link")``).
 Its parameter vectors (3.46), (3.48), (3.49) are *declared* here as linear
@@ -59,19 +59,20 @@ def parametrization(robot: Robot) -> Parametrization:
 
 
 # ============================================================================ scenarios
-#: Gains of every thesis run (Ch. 3.4; "K_d" in the text is K0, SPEC §6).
+#: Gains of every thesis run (Ch. 3.4; "K_d" in the text is K0, docs/conventions.md#erratum-kd).
 GAINS = dict(K0=1.0, Lambda1=0.8, Gamma=10.0, Gamma_D=0.1, Gamma_C=0.1)
 LAMBDA = 1.0
 #: Projection box (3.51) on θ_D.
 THETA_D_BOUNDS = (np.array([0.28, 0.0125, 0.0085]), np.array([0.55, 0.0410, 0.0125]))
 Q0 = np.array([np.pi / 6, np.pi / 3])
 DQ0 = np.array([np.pi / 4, np.pi / 4])
-S_HAT0 = np.array([1.0, 1.0])  # "ṡ1(0) = 1" in Ch. 3.4 is ŝ1(0) = 1 (SPEC §6)
+S_HAT0 = np.array([1.0, 1.0])  # "ṡ1(0) = 1" in Ch. 3.4 is ŝ1(0) = 1 (docs/conventions.md#erratum-s-hat-0)
 LAM = 0.5  # λ of the cost (4.16), Ch. 4.5
 T_MIN = 0.5  # dwell time, Ch. 4.5
 
-#: Initial estimates (θ(0), θ_D(0), θ_C(0)) of the models (SPEC §5 table; the text's
-#: model 2 of Cases I/II is garbled and model 3's "θ_D3(0) = 0.012" in the θ list is θ3(0)).
+#: Initial estimates (θ(0), θ_D(0), θ_C(0)) of the models (docs/conventions.md#models; the text's
+#: model 2 of Cases I/II is garbled and model 3's "θ_D3(0) = 0.012" in the θ list is θ3(0):
+#: docs/conventions.md#erratum-model-2, #erratum-model-3).
 MODELS = {
     1: ([0.3, 0.01, 0.01, 10.0, 1.0], [0.01, 0.01, 0.01], [0.01]),
     2: ([0.1, 1.0, 1.0, 1.0, 1.0], [1.0, 1.0, 1.0], [1.0]),
@@ -107,14 +108,14 @@ def models(case: str, scheme: str):
 
 def controller(case: str = "I", scheme: str = "multiple", *, robot: Robot | None = None, dt: float = 1e-3,
                lam: float = LAM, T_min: float = T_MIN, eps0: float = 0.0):
-    """The thesis controller of a scenario (SPEC §5), bound to its trajectory."""
+    """The thesis controller of a scenario (docs/conventions.md#reproduction-case), bound to its trajectory."""
     import warnings
 
     from .controller import AdaptiveController
 
     robot = load_robot("thesis_2link") if robot is None else robot
     with warnings.catch_warnings():
-        # θ_D(0) of models 1 and 2 lie outside (3.51): clipped by convention (SPEC §5)
+        # θ_D(0) of models 1 and 2 lie outside (3.51): clipped by convention (docs/conventions.md#clipping)
         warnings.filterwarnings("ignore", message="model .* outside its projection box")
         return AdaptiveController(
             parametrization(robot), models(case, scheme), Lambda=LAMBDA, theta_D_bounds=THETA_D_BOUNDS,
@@ -127,7 +128,7 @@ def run(case: str = "I", scheme: str = "multiple", *, t_final: float = 20.0, dt:
         progress=None):
     """Simulate a thesis scenario: Case "I", "II" or "III" with the "single" or "multiple" scheme.
 
-    Every setting is the thesis's (SPEC §5) unless overridden: the plant (default the
+    Every setting is the thesis's (docs/conventions.md#reproduction-case) unless overridden: the plant (default the
     shipped arm itself), the control period/RK4 step ``dt``, the horizon ``t_final``,
     the integration ``method``, and the switching settings ``lam``, ``T_min``, ``eps0``.
     ``progress(t, t_final)`` is passed on to :func:`mmac.simulate` (a progress hook).
@@ -147,7 +148,7 @@ def run(case: str = "I", scheme: str = "multiple", *, t_final: float = 20.0, dt:
 # ============================================================================ claims
 @dataclass(frozen=True)
 class Claim:
-    """One claim of the thesis text (SPEC §5), with our number and a verdict.
+    """One claim of the thesis text (docs/conventions.md#text-claims), with our number and a verdict.
 
     criterion: how "reproduced" is decided (stated before looking at our number).
     """
@@ -190,7 +191,7 @@ def _sooner(single, multiple, tol):
 
 
 def claims(runs: dict) -> list[Claim]:
-    """Evaluate the claims SPEC §5 lists on the runs ``{(case, scheme): SimulationResult}``.
+    """Evaluate the claims of docs/conventions.md#text-claims on the runs ``{(case, scheme): SimulationResult}``.
 
     Every claim whose runs are all present is evaluated (all of them when ``runs`` holds
     every entry of :data:`RUNS`); a claim that needs a missing run is left out.
