@@ -3,8 +3,8 @@ titles), not by comparing pixels.
 
 The thesis figures are drawn from short thesis runs (0.6 s at dt = 5 ms: enough for
 the switch at T_min = 0.5 s); their mapping to runs and signals is
-``mmac.plots.THESIS_FIGURES``, and their captions are checked against the thesis text
-when it is at hand (``../shared/seed/thesis.txt``).
+``mmac.plots.THESIS_FIGURES``, and their captions are checked against the thesis's
+captions, shipped verbatim in ``tests/data/thesis_captions.txt`` (with their sections).
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ import mmac.thesis as th
 from mmac import plots
 from mmac.plots import THESIS_FIGURES
 
-THESIS_TEXT = Path(__file__).resolve().parents[2] / "shared" / "seed" / "thesis.txt"
+THESIS_CAPTIONS = Path(__file__).resolve().parent / "data" / "thesis_captions.txt"
 T_FINAL, DT = 0.6, 5e-3
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -133,9 +133,9 @@ def test_thesis_figure_table_covers_the_thesis():
     assert kinds["4.9"] == "tracking"
 
 
-@pytest.mark.skipif(not THESIS_TEXT.is_file(), reason="thesis text not at hand")
 def test_captions_are_the_thesis_captions():
-    captions = dict(re.findall(r"^Figure (\d\.\d+): (.*)$", THESIS_TEXT.read_text(encoding="utf-8"), flags=re.MULTILINE))
+    captions = dict(re.findall(r"^Figure (\d\.\d+): (.*)$", THESIS_CAPTIONS.read_text(encoding="utf-8"), flags=re.MULTILINE))
+    assert sorted(captions) == sorted(f.number for f in THESIS_FIGURES)
     for f in THESIS_FIGURES:
         assert f.caption == captions[f.number].strip(), f.number
 
