@@ -3,7 +3,7 @@
 Reproduces the runs behind Figures 3.1–3.3 (single-model scheme, Ch. 3.4) and
 Figures 4.1–4.4 (multiple-model scheme, Ch. 4.5) of the thesis: q_d = [π, π/2],
 q(0) = [π/6, π/3], q̇(0) = [π/4, π/4], ŝ(0) = [1, 1], the gains of Ch. 3.4, the box
-(3.51), λ = 0.5, T_min = 0.5 s (SPEC §5). The text says (Ch. 3.5, 4.5): with one model
+(3.51), λ = 0.5, T_min = 0.5 s (docs/conventions.md#reproduction-case). The text says (Ch. 3.5, 4.5): with one model
 the tracking and parameter errors converge after about 6 s with an overshoot of about
 0.2; with three models, about 4 s and no overshoot, σ switching 1 → 3 once, J_3
 staying smallest. The example prints our numbers beside those, evaluates the claims

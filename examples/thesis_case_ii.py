@@ -1,7 +1,7 @@
 """Thesis Case II: the single-model scheme against three switched models.
 
 Reproduces the Case II simulations of the thesis on the shipped 2-link arm
-(``robots/thesis_2link.urdf``), with every setting of SPEC §5:
+(``robots/thesis_2link.urdf``), with every setting of docs/conventions.md#reproduction-case:
 
 - single model (Ch. 3.5, Figures 3.4–3.6): model 1 alone;
 - multiple models (Ch. 4.5, Figures 4.5–4.8): models 1, 2, 3 with the switching

@@ -64,7 +64,7 @@ def _unbatch(Wb, W_D, plus, minus):
 
 #: Arms with at most this many joints evaluate a step's 3 nv zero-gravity regressors in
 #: one Pinocchio call on a model of 3 nv independent copies of the arm (:func:`copies`):
-#: for them the per-call overhead exceeds the work. Measured (README "Performance"):
+#: for them the per-call overhead exceeds the work. Measured (docs/performance.md):
 #: 2 joints 5.5 → 2.5 µs, 3 joints 11 → 8.6 µs, 4 joints 20 → 25 µs.
 BATCH_MAX_NV = 3
 

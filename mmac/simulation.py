@@ -17,7 +17,7 @@ t_k = k·dt (integer ticks):
 
 Both converge as dt → 0 (RK4: fourth order where smooth, lower where an estimate
 leaves a bound and at switches; sampled: first order, from the zero-order hold);
-the tests measure it (README "Integration and accuracy" has the figures).
+the tests measure it (docs/performance.md, "Integration and accuracy", has the figures).
 
 Every tick is checked by :class:`_Guard` (:data:`LIMITS`): a run that diverges
 stops with :class:`~mmac.errors.Diverged`, keeping (and saving) what it computed.
@@ -440,7 +440,7 @@ def _crosses(y, yn, lo, hi):
 
 
 def _step_with_events(F, t, y, h, k1, lo, hi, clip):
-    """RK4 over [t, t + h] that stops at projection events (docs/conventions.md#events).
+    """RK4 over [t, t + h] that stops at projection events (docs/conventions.md#projection-events).
 
     The projected right-hand side (3.36) switches when a free estimate reaches its
     bound; a step across that instant is only first-order accurate. So a trial step

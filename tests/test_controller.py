@@ -22,7 +22,7 @@ def test_projection_3_36_cases():
     g = np.array([-3.0, -2.0, 2.0, 5.0])
     # inside: free; at lower with g<0: stopped; at upper with g>0: stopped; at lower with g>=0: free
     np.testing.assert_array_equal(project(x, g, lo, hi), [-3.0, 0.0, 0.0, 5.0])
-    # erratum (SPEC §6): at the upper bound with g <= 0 the law is free
+    # erratum (docs/conventions.md#erratum-3-36): at the upper bound with g <= 0 the law is free
     np.testing.assert_array_equal(project(np.array([1.0]), np.array([-1.0]), lo[:1], hi[:1]), [-1.0])
     # (3.37): (θ - θ*) f <= 0 for any θ* in the box
     rng = np.random.default_rng(0)

@@ -241,17 +241,10 @@ def test_config_doc_links_exist():
         assert anchor in _anchors(CONVENTIONS), anchor
 
 
-#: Files whose SPEC citations the lead replaces in the controller refactoring, with the
-#: mapping of docs/conventions.md; remove this exclusion once that is merged.
-LEAD_FILES = {"controller.py", "simulation.py", "results.py"}
-
-
 def test_library_cites_no_spec():
     """mmac cites docs/ or the thesis, never the SPEC digest (it does not ship)."""
     offenders = []
-    for p in (ROOT / "mmac").glob("*.py"):
-        if p.name in LEAD_FILES:
-            continue
+    for p in sorted((ROOT / "mmac").rglob("*.py")):
         for k, line in enumerate(p.read_text(encoding="utf-8").splitlines(), 1):
             if re.search(r"\bSPEC\b", line):
                 offenders.append(f"{p.name}:{k}: {line.strip()}")

@@ -130,7 +130,7 @@ def test_bounds_malformed(par, bounds, error, words):
 
 
 def test_theta_D0_outside_its_box_is_clipped_with_a_warning(par):
-    """SPEC §5: θ_D(0) outside its box is clipped into it, with a warning naming the model."""
+    """docs/conventions.md#clipping: θ_D(0) outside its box is clipped into it, with a warning naming the model."""
     lo, hi = np.array([0.28, 0.0125, 0.0085]), np.array([0.55, 0.0410, 0.0125])
     inside = np.array([0.3, 0.02, 0.01])
     outside = np.array([0.01, 0.02, 1.0])

@@ -1,4 +1,4 @@
-"""Regressor identities of the default parametrization (SPEC §1–2), on Panda (fingers
+"""Regressor identities of the default parametrization (docs/conventions.md#block-maps, #polarization), on Panda (fingers
 locked), UR5, the thesis arm and random serial chains:
 
     Y θ + y0 = D v̇ + C v + φ      (3.3)      Y_D θ_D = D a   (3.13)

@@ -1,4 +1,4 @@
-"""The thesis reproduction (SPEC §5): every claim is asserted as reproduced or as not
+"""The thesis reproduction (docs/conventions.md#claims): every claim is asserted as reproduced or as not
 reproduced, with our number in the message. The verdicts here are the README table's.
 
 Runs: Cases I, II (single and multiple) and III (multiple), 20 s at dt = 1 ms, RK4.

@@ -231,7 +231,7 @@ def test_torque_saturation_is_optional_and_recorded(robot):
 
 def test_projection_events_keep_rk4_accurate(robot):
     """Step refinement on a multiple-model run where θ_D sits on its bounds most of the
-    time (SPEC §5): with the events located, halving the step from 2 ms shrinks the error
+    time (docs/conventions.md#projection-events): with the events located, halving the step from 2 ms shrinks the error
     by more than a first-order method would (measured ≈ 4.9 over 2 s; 13 over 20 s),
     and 1 ms is within 1e-4 rad of 0.5 ms."""
     runs = [th.run("I", "multiple", t_final=2.0, dt=dt) for dt in (2e-3, 1e-3, 5e-4)]

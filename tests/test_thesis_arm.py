@@ -1,4 +1,4 @@
-"""The thesis arm against the thesis's closed-form model (SPEC §5; thesis (3.43)–(3.50)).
+"""The thesis arm against the thesis's closed-form model (docs/conventions.md#reproduction-case; thesis (3.43)–(3.50)).
 
 Everything on the right-hand side is written here by hand from the thesis text,
 independently of mmac: D (3.43), C (3.44), φ (3.45), θ* (3.46), Y (3.47), Y_C (3.48),
@@ -13,7 +13,7 @@ import pytest
 import mmac
 import mmac.thesis
 
-# SPEC §5 / thesis 3.4.1
+# docs/conventions.md#reproduction-case / thesis 3.4.1
 m1, m2 = 6.5225, 2.0458
 l1 = 0.26
 lc1, lc2 = 0.0983, 0.0229

@@ -16,7 +16,7 @@ Hᵀ (Wᵀ s̃)[cols] (:class:`~mmac.parametrization.BlockMap`: Y = W[:, cols] H
 state is laid out model by model, rows [ŝ | θ | θ_D | θ_C | J] of ``x.reshape(N, K)``
 (:meth:`AdaptiveController.unpack`).
 
-Conventions where the thesis is silent (docs/conventions.md): J_(i)(0) = 0; a θ_D(0)
+Conventions where the thesis is silent (docs/conventions.md#conventions): J_(i)(0) = 0; a θ_D(0)
 outside its box is clipped into it with a warning; the switching conventions are the
 rule's (:mod:`mmac.control.switching`).
 """

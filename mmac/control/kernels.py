@@ -25,7 +25,7 @@ def project(x: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.
     """Projected adaptive law (3.34)–(3.36), componentwise: returns ẋ = g + f.
 
     f_i = 0 inside (a_i, b_i), or at a_i with g_i ≥ 0, or at b_i with g_i ≤ 0 (erratum,
-    docs/conventions.md: the text says ≥ at the upper bound); otherwise f_i = −g_i, so the
+    docs/conventions.md#erratum-3-36: the text says ≥ at the upper bound); otherwise f_i = −g_i, so the
     estimate stops at the bound. A component at or beyond a bound counts as on it
     (RK stages may step slightly past). Needs a diagonal Γ for (3.37)–(3.38).
     ``g`` is overwritten.
@@ -40,7 +40,7 @@ def project(x: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.
 
 @njit(cache=True, error_model="numpy", inline="always")
 def signals(q, dq, qd, dqd, ddqd, Lambda):
-    """Signals (3.1), with the erratum "u s = q̇ − v" read as s = q̇ − v (docs/conventions.md):
+    """Signals (3.1), with the erratum "u s = q̇ − v" read as s = q̇ − v (docs/conventions.md#erratum-3-1):
     (e, ė, v, v̇, s) = (q − q_d, q̇ − q̇_d, q̇_d − Λ e, q̈_d − Λ ė, q̇ − v), new arrays."""
     n = q.shape[0]
     out = np.empty((5, n))

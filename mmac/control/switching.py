@@ -9,7 +9,7 @@ instead of picking one is a new rule here, with no change to the step.
   the ε0 stop of the proof of Theorem 4.1; its weights are one-hot at σ.
 - :class:`SoftMin`: a mixing rule, w_i ∝ exp(−J_(i) / (τ min_k J_(k))), for comparison.
 
-Conventions where the thesis is silent (docs/conventions.md#switching): the applied
+Conventions where the thesis is silent (docs/conventions.md#conventions): the applied
 model starts as model 1 (index 0); the first switch is allowed at t = T_min and dwell
 is counted in integer control ticks, round(T_min / dt); a switch needs a strictly
 smaller J and ties go to the lowest index; once every J_(i) ≤ ε0 switching stops for

@@ -14,7 +14,7 @@ from .kernels import signals
 class TrackingController(Controller):
     """A :class:`Controller` on a parametrization ``par`` (its model of the arm) with the
     reference signals (3.1) of gain Λ: e = q − q_d, v = q̇_d − Λ e, v̇ = q̈_d − Λ ė,
-    s = q̇ − v (erratum "u s = q̇ − v", docs/conventions.md#errata)."""
+    s = q̇ − v (erratum "u s = q̇ − v", docs/conventions.md#erratum-3-1)."""
 
     def __init__(self, par: Parametrization, *, Lambda, dt: float, trajectory=None):
         if not isinstance(par, Parametrization):
