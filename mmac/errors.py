@@ -149,7 +149,8 @@ def check_vector(x, n: int, name: str):
 
 
 @njit(cache=True)
-def _all_finite(x) -> bool:
+def all_finite(x) -> bool:
+    """Whether every entry of the 1-D array x is finite (compiled: a tick calls it)."""
     for v in x:
         if not math.isfinite(v):
             return False
@@ -162,7 +163,7 @@ _FLOAT64 = np.dtype(np.float64)
 def fast_vector(x, n: int, name: str):
     """:func:`check_vector` with a cheap path for a finite float array of shape (n,)
     (about 0.35 µs: for public methods that may also be called once per tick)."""
-    if type(x) is np.ndarray and x.shape == (n,) and x.dtype is _FLOAT64 and x.flags.c_contiguous and _all_finite(x):
+    if type(x) is np.ndarray and x.shape == (n,) and x.dtype is _FLOAT64 and x.flags.c_contiguous and all_finite(x):
         return x
     return check_vector(x, n, name)  # a precise error, or a conversion
 

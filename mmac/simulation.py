@@ -51,10 +51,15 @@ class _Recorder:
     controller's state parts, its Lyapunov functions with the plant's truth) are
     computed at the end, batched over the instants (:meth:`Controller.signal_values`)."""
 
-    def __init__(self, plant: Robot, controller: Controller):
+    def __init__(self, plant: Robot, controller: Controller, every: int = 1, steps: int = 0):
         self.plant = plant
         self.c = controller
+        self.every, self.steps = every, steps
         self.rows: dict[str, list] = {k: [] for k in ("t", "q", "dq", "u", "sigma", "x", "extra")}
+
+    def due(self, k: int) -> bool:
+        """Whether control instant k is recorded (every ``every``-th, and the last)."""
+        return k % self.every == 0 or k == self.steps
 
     def record(self, t, q, dq, u, sigma, x, extra):
         r = self.rows
@@ -248,6 +253,7 @@ def simulate(
     progress=None,
     saturate: bool = False,
     info: dict | None = None,
+    record_every: int = 1,
 ) -> SimulationResult:
     """Run ``controller`` on the plant ``robot`` along ``trajectory``.
 
@@ -274,6 +280,10 @@ def simulate(
             it first was, and the intervals of consecutive saturated ticks.
         info: extra entries for the result's ``info`` (e.g. a scenario name), saved
             with it, also in a partial result.
+        record_every: record every k-th control instant (and the last): a long run's
+            memory is proportional to the instants it records (:func:`recording_bytes`),
+            and the run is refused up front if that exceeds the memory available. The
+            loop, its checks and its decisions still run at every instant.
 
     Raises:
         Diverged: a non-finite or exploding state, a near-singular D̂_(i) or an
@@ -299,10 +309,12 @@ def simulate(
     if save_path is not None and not isinstance(save_path, (str, os.PathLike)):
         raise ConfigurationError(f"save_path: expected a file path (str or Path), got {type(save_path).__name__} {save_path!r}")
     every = max(1, steps // 100)  # progress reports
+    record_every = check_scalar(record_every, "record_every", positive=True, integer=True)
+    _check_memory(controller, steps, record_every)
     controller.reset(trajectory=trajectory)
     if controller.trajectory is None:
         raise ConfigurationError("trajectory: expected a callable t -> (q_d, dq_d, ddq_d), got None (and the controller has none bound)")
-    rec = _Recorder(robot, controller)
+    rec = _Recorder(robot, controller, record_every, steps)
     extra = info
     if extra is not None and not isinstance(extra, dict):
         raise ConfigurationError(f"info: expected a dict of extra result entries, got {type(extra).__name__}")
@@ -310,6 +322,8 @@ def simulate(
             "robot": {"name": robot.name, "urdf": None if robot.urdf_path is None else str(robot.urdf_path),
                       "locked_joints": list(robot.locked_joints)},
             "controller": type(controller).__name__, "N": int(controller.N)}
+    if record_every > 1:
+        info["record_every"] = int(record_every)
     if extra:
         info.update(dict(extra))
 
@@ -343,11 +357,15 @@ def simulate(
                     t = k * dt
                     if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
                         fail(f"non-finite plant state q = {q}, dq = {dq}", signal="q", t=t)
-                    u = controller.update(t, q, dq)
+                    try:
+                        u = controller.update(t, q, dq)
+                    except Diverged as exc:  # a non-finite torque: stopped with the partial result
+                        fail(str(exc), exc, signal=exc.signal, model=exc.model, t=t)
                     ddq = pin.aba(robot.model, robot.data, robot.configuration(q), dq, u)  # unchecked: NaN -> the guard
                     x = controller.loop.x
                     guard.check(t, q, dq, u, x, ddq)
-                    rec.record(t, q, dq, u, controller.active_model, x.copy(), controller.record())
+                    if rec.due(k):
+                        rec.record(t, q, dq, u, controller.active_model, x.copy(), controller.record())
                     _count_saturation(info, limit, controller, t, (k - 1) * dt)
                     if progress is not None and (k % every == 0 or k == steps):
                         progress(t, steps * dt)
@@ -370,6 +388,46 @@ def simulate(
     if save_path is not None:
         result.save(save_path)
     return result
+
+
+def recording_bytes(controller: Controller, instants: int) -> int:
+    """An estimate of the memory a run that records ``instants`` control instants needs,
+    at its peak (the recorded rows, then the result's arrays made from them)."""
+    n, nx = controller.nv, controller.state_size
+    extra = sum(int(np.prod(s.shape)) for s in controller.signal_specs)
+    rows = 8 * (3 * n + nx + extra) + 112 * 6 + 200  # per instant: arrays, their headers, the lists
+    arrays = 2 * 8 * (4 * n + nx + 2 * extra + 2)  # the result's arrays and their intermediate copies
+    return instants * (rows + arrays)
+
+
+def _available_memory() -> int | None:
+    """Bytes of memory available to a new allocation (Linux: MemAvailable), or None."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def _check_memory(controller: Controller, steps: int, every: int) -> None:
+    """Refuse a run whose recording cannot fit in memory, saying what it needs."""
+    instants = steps // every + 2
+    need = recording_bytes(controller, instants)
+    have = _available_memory()
+    if have is not None and need > 0.8 * have:
+        per = recording_bytes(controller, 1)
+        k = int(np.ceil(need / (0.5 * have))) * every
+        raise ConfigurationError(
+            f"this run would record {instants} control instants of about {per} bytes each, {need / 2**30:.3g} GiB in all, "
+            f"more than the {have / 2**30:.3g} GiB of memory available: record fewer with record_every={k} "
+            f"(or a shorter t_final)"
+        )
 
 
 def check_horizon(t_final, dt) -> tuple[float, float, int]:
@@ -516,7 +574,8 @@ def _run_rk4(robot, controller, rec, guard, q, dq, steps, dt, info, limit, *, pr
         k1, u = F(t, y)
         dx_prev, dx = dx, k1[2 * n :]
         guard.check(t, q, dq, u, x, k1[n : 2 * n])
-        rec.record(t, q, dq, u, controller.active_model, x, controller.record())
+        if rec.due(k):
+            rec.record(t, q, dq, u, controller.active_model, x, controller.record())
         _count_saturation(info, limit, controller, t, (k - 1) * dt)
         if progress is not None and (k % every == 0 or k == steps):
             progress(t, steps * dt)

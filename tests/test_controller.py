@@ -153,6 +153,8 @@ def test_update_checks_rate_shapes_and_reset(arm):
         c.update(0.0, [0.0, 0.0], [np.nan, 0.0])
     c.update(0.0, th.Q0, th.DQ0)
     with pytest.raises(mmac.ConfigurationError, match="fixed rate"):
+        c.update(0.0015, th.Q0, th.DQ0)
+    with pytest.raises(mmac.ConfigurationError, match="missed 4 tick"):
         c.update(0.005, th.Q0, th.DQ0)
     c.update(0.001, th.Q0, th.DQ0)
     assert c.state.tick == 1

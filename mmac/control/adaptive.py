@@ -265,6 +265,7 @@ class AdaptiveController(TrackingController):
                       lo=self._theta_box[0], hi=self._theta_box[1], lam=self.lam, D_hat=self._D_hat)
         self._bindings = {basis: StepBinding(self.workspace, basis, par.layout, arrays) for basis in (True, False)}
         self.reset()
+        self.warm_up()
 
     _rebound = ("_step_consts", "_hot_basis", "_hot_inertia")
 
@@ -458,6 +459,19 @@ class AdaptiveController(TrackingController):
     def sigma(self) -> int:
         """The applied model σ (0-based): cheap, for a loop that reads it every tick."""
         return self.rule.active
+
+    def estimates(self, model: int | None = None):
+        """(θ, θ_D, θ_C) of a model (default: the applied one) at the last tick, as
+        read-only views of the state: cheap, for a loop that reads them every tick (copy
+        what must outlive the next tick)."""
+        i = self.rule.active if model is None else int(model)
+        if not 0 <= i < self.N:
+            raise ConfigurationError(f"model: expected 0 … {self.N - 1}, got {model}")
+        row = self.loop.x[i * self._K : (i + 1) * self._K]
+        out = tuple(row[sl] for sl in self._cols[1:4])
+        for a in out:
+            a.flags.writeable = False
+        return out
 
     @property
     def switching_stopped(self) -> bool:

@@ -23,12 +23,13 @@ A controller with no state needs only :meth:`control`; see the README's PD examp
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import ConfigurationError, check_scalar, check_vector, fast_vector
+from ..errors import ConfigurationError, Diverged, MmacError, all_finite, check_scalar, check_vector, fast_vector
 from ..trajectories import MinimumJerk, SetPoint, Sinusoid, as_trajectory
 from .step import adams_bashforth
 
@@ -130,6 +131,37 @@ class Controller:
         self._trajectory = self._desired = None
         self.trajectory = trajectory
         self._outputs = None
+        self.jitter = 0.25 * self.dt
+        self.missed_ticks = "raise"
+
+    # ------------------------------------------------------------------ real-time settings
+    @property
+    def jitter(self) -> float:
+        """How far, s, a call of :meth:`update` may lie from its instant t_{k−1} + dt (a real
+        loop's timing jitter; default dt / 4). The state advances by the time actually
+        elapsed."""
+        return self._jitter
+
+    @jitter.setter
+    def jitter(self, value) -> None:
+        value = check_scalar(value, "jitter (s)", nonnegative=True)
+        if not value < 0.5 * self.dt:
+            raise ConfigurationError(f"jitter: expected less than dt / 2 = {0.5 * self.dt:g} s (else a tick is ambiguous), got {value:g}")
+        self._jitter = value
+
+    @property
+    def missed_ticks(self) -> str:
+        """What :meth:`update` does when called k ≥ 2 periods after the last call (ticks were
+        missed): ``"raise"`` (the default, a :class:`~mmac.errors.ConfigurationError` naming
+        how many) or ``"advance"`` (the state advances over the elapsed time, the tick
+        count by k, as if the law had been held)."""
+        return self._missed
+
+    @missed_ticks.setter
+    def missed_ticks(self, value) -> None:
+        if value not in ("raise", "advance"):
+            raise ConfigurationError(f"missed_ticks: expected 'raise' or 'advance', got {value!r}")
+        self._missed = value
 
     # ------------------------------------------------------------------ the law
     def initial_state(self) -> np.ndarray:
@@ -272,14 +304,17 @@ class Controller:
     def update(self, t: float, q, dq) -> np.ndarray:
         """One control instant: measurements (q, q̇) at time t in, torque u out.
 
-        Call at a fixed rate: t = t_0 + k·dt. The returned torque is meant to be held
-        until the next call. One evaluation per call: the state advances from t_{k−1}
-        to t_k by the two-step Adams–Bashforth rule x_k = x_{k−1} + dt (3/2 f_{k−1} −
-        1/2 f_{k−2}) (Euler on the first step), with f_j the state derivative at tick j
-        under the torque applied from t_j; then the decisions are taken and the law
-        evaluated at (t_k, q_k, q̇_k, x_k), which also gives f_k. (Against the
-        continuous-time loop it is closer than the trapezoidal rule at every dt tried,
-        at half its cost: docs/performance.md.)
+        Call at a fixed rate, t = t_0 + k·dt, within :attr:`jitter`; after missed ticks see
+        :attr:`missed_ticks`. The returned torque is meant to be held until the next call;
+        it is always finite (a non-finite one raises :class:`~mmac.errors.Diverged`, naming
+        the time and the model). One evaluation per call: the state advances from t_{k−1}
+        to t_k by the two-step Adams–Bashforth rule x_k = x_{k−1} + h (3/2 f_{k−1} −
+        1/2 f_{k−2}) (Euler on the first step), h the elapsed time, with f_j the state
+        derivative at tick j under the torque applied from t_j; then the decisions are
+        taken and the law evaluated at (t_k, q_k, q̇_k, x_k), which also gives f_k.
+        (Against the continuous-time loop it is closer than the trapezoidal rule at every
+        dt tried, at half its cost: docs/performance.md.) Call :meth:`warm_up` once before
+        a hard real-time loop starts.
         """
         q = fast_vector(q, self.nv, "q")
         dq = fast_vector(dq, self.nv, "dq")
@@ -288,31 +323,73 @@ class Controller:
         if self._desired is None:
             self.require_trajectory()
         loop = self.loop
+        ticks = 1
         if loop.t is not None:
             step = t - loop.t
-            if abs(step - self.dt) > 1e-9 * max(1.0, abs(t)):
-                raise ConfigurationError(
-                    f"update() is called at a fixed rate dt={self.dt:g}: expected t={loop.t + self.dt:.9g}, got {t:.9g}"
-                )
+            if abs(step - self.dt) > self._jitter:
+                ticks = round(step / self.dt)
+                if ticks < 2 or abs(step - ticks * self.dt) > self._jitter:
+                    raise ConfigurationError(
+                        f"update() is called at a fixed rate dt={self.dt:g} (jitter ≤ {self._jitter:g} s): expected "
+                        f"t={loop.t + self.dt:.9g}, got {t:.9g}"
+                    )
+                if self._missed == "raise":
+                    raise ConfigurationError(
+                        f"update() at t={t:.9g} missed {ticks - 1} tick(s) after t={loop.t:.9g} (dt={self.dt:g}); "
+                        "set missed_ticks = 'advance' to go on over the elapsed time"
+                    )
             if loop.x.size:
                 box = self.state_bounds() or (_NONE, _NONE)
                 adams_bashforth(loop.x, step, loop.dx, _NONE if loop.dx_prev is None else loop.dx_prev, *box)
             loop.dx_prev = loop.dx
-        loop.tick += 1
+        loop.tick += ticks
         loop.t = t
         self.decide(loop.tick, t, loop.x)
         u, dx = self.evaluate(t, q, dq, loop.x, out=self._tick_outputs(loop.tick))
         loop.u, loop.dx = u, dx
+        if not all_finite(u):
+            model = self.active_model
+            raise Diverged(f"update() at t={t:.9g}: the torque is not finite, u = {u}"
+                           + (f" (model {model + 1} applied)" if model >= 0 else "")
+                           + "; nothing may reach the motors", t=t, signal="u", model=model if model >= 0 else None)
         return u.copy()
 
+    def warm_up(self) -> None:
+        """Run the compiled paths of a tick once, on a copy (this controller is unchanged),
+        so that no later tick pays for loading compiled code (tens of ms on the first
+        tick, milliseconds at the first switching decision). The constructors of mmac's
+        controllers call it; call it again for a trajectory of another kind bound later
+        (its values are then of other array types). Before the first tick it also touches
+        this controller's own scratch, and leaves it reset."""
+        if self._desired is None:
+            return
+        twin = copy.deepcopy(self)
+        q, dq = np.zeros(self.nv), np.zeros(self.nv)
+        with np.errstate(all="ignore"):
+            try:
+                twin.reset()
+                for k in range(3):
+                    twin.update(k * self.dt, q, dq)
+                twin.decide(2**40, 1.0, twin.loop.x)  # a decision past any dwell
+            except (MmacError, FloatingPointError, ArithmeticError):
+                pass  # a zero state may be no valid one: the calls were made all the same
+            if self.loop.t is None:  # not started: this controller's own scratch too, then back to the start
+                try:
+                    self.evaluate(0.0, q, dq, self.initial_state())
+                except (MmacError, FloatingPointError, ArithmeticError):
+                    pass
+                self.reset()
+
     def _tick_outputs(self, tick: int):
-        """(u, ẋ) buffers for :meth:`update` at ``tick``: ẋ alternates between two, as the
-        next tick's Adams–Bashforth update reads the last two."""
+        """(u, ẋ) buffers for :meth:`update`: ẋ alternates between two, as the next tick's
+        Adams–Bashforth update reads the last two (by call, not by tick: a missed tick
+        must not overwrite the last derivative)."""
         if self._outputs is None:
             size = self.state_size
-            self._outputs = (np.empty(self.nv), (np.empty(size), np.empty(size)))
-        u, f = self._outputs
-        return u, f[tick & 1]
+            self._outputs = [np.empty(self.nv), (np.empty(size), np.empty(size)), 0]
+        out = self._outputs
+        out[2] ^= 1
+        return out[0], out[1][out[2]]
 
     def resume(self, *, t: float, tick: int, x: np.ndarray, u: np.ndarray, dx: np.ndarray, dx_prev=None) -> None:
         """Set the real-time loop to go on from an instant reached elsewhere (the end of a

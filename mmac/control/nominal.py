@@ -22,6 +22,7 @@ class NominalController(TrackingController):
         self.Lambda1 = check_matrix(Lambda1, (self.nv, self.nv), "Lambda1")
         check_stable(self.Lambda1, "Lambda1")
         self.reset()
+        self.warm_up()
 
     def control(self, t, q, dq, x):
         """Nominal controller (3.5): u = C s + Y θ* − D Λ1 s, with the model's own D, C."""
