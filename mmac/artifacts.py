@@ -18,6 +18,7 @@ long run is not lost to a refusal at its end.
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -92,10 +93,18 @@ def thesis_paths(out_dir, keys, *, replay: bool = True) -> list[Path]:
 
 
 def refuse_overwrite(paths, *, force: bool) -> None:
-    """Raise :class:`~mmac.errors.MmacError` naming the first of ``paths`` that exists, unless ``force``."""
+    """Raise :class:`~mmac.errors.MmacError` naming the first of ``paths`` that exists, unless
+    ``force``; and, even with ``force``, naming the first one that exists but is not a
+    regular file (a symlink, even a broken one, a device, a FIFO, a folder:
+    :func:`mmac.files.check_target`), which no artifact may be written through."""
+    from .files import check_target
+
+    paths = [Path(p) for p in paths]
+    for p in paths:
+        check_target(p)
     if force:
         return
-    existing = [Path(p) for p in paths if Path(p).exists()]
+    existing = [p for p in paths if os.path.lexists(p)]
     if existing:
         more = f" (and {len(existing) - 1} more file(s) this job would write)" if len(existing) > 1 else ""
         raise MmacError(f"{existing[0]} exists{more}: refusing to overwrite existing results; "
@@ -153,20 +162,23 @@ def claims_text(items) -> str:
 def write_claims(items, out_dir, *, force: bool = False, settings: dict | None = None) -> tuple[Path, Path]:
     """The claims as ``claims.json`` (every field of each :class:`~mmac.thesis.Claim`, plus
     ``settings``) and ``claims.md`` (the Markdown table). Returns both paths."""
+    from .files import write_atomic
     from .thesis import claims_table
 
     js, md = claims_paths(out_dir)
     refuse_overwrite([js, md], force=force)
     Path(out_dir).mkdir(parents=True, exist_ok=True)
     n_ok = sum(c.reproduced for c in items)
-    js.write_text(json.dumps({"settings": settings or {}, "reproduced": n_ok, "total": len(items),
-                              "claims": [asdict(c) for c in items]}, indent=2, ensure_ascii=False), encoding="utf-8")
+    data = json.dumps({"settings": settings or {}, "reproduced": n_ok, "total": len(items),
+                       "claims": [asdict(c) for c in items]}, indent=2, ensure_ascii=False)
     what = ""
     if settings:
         what = " (" + "; ".join(f"{k}: {', '.join(map(str, v)) if isinstance(v, list) else v}"
                                 for k, v in settings.items()) + ")"
-    md.write_text(f"# Thesis claims, reproduced or not{what}\n\n{claims_table(items)}\n\n"
-                  f"{n_ok} of {len(items)} claims reproduced.\n", encoding="utf-8")
+    table = (f"# Thesis claims, reproduced or not{what}\n\n{claims_table(items)}\n\n"
+             f"{n_ok} of {len(items)} claims reproduced.\n")
+    write_atomic({js: lambda f: f.write(data.encode("utf-8")), md: lambda f: f.write(table.encode("utf-8"))},
+                 what="claims table")
     return js, md
 
 

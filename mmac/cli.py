@@ -16,14 +16,23 @@ add an entry to :data:`COMMANDS`; nothing else changes.
 Errors that mmac raises on purpose (:class:`mmac.MmacError`) are printed as one
 line ``mmac: error: ...`` on stderr with exit code 2, without a traceback; warnings
 as ``mmac: warning: ...``. Usage errors are argparse's own (also exit code 2).
-Existing results are never overwritten without ``--force``. Long runs draw a
-progress bar on stderr (``--no-progress`` turns it off).
+Existing results are never overwritten without ``--force``, and nothing that is not a
+regular file (a symlink, a device, a FIFO) is ever written over (:mod:`mmac.files`).
+The output folder is checked (it must be a writable folder) and locked before any
+simulation runs: a second run on the same folder is refused, naming the holder.
+Every artifact is written atomically. Ctrl-C (exit code 130) and SIGTERM (143) end
+the worker processes and print one line saying what was kept. Long runs draw a
+progress bar on stderr (``--no-progress`` turns it off); the one-time numba
+compilation of a first run is announced on stderr.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import signal
 import sys
+import threading
 import time
 import warnings
 from collections.abc import Callable, Sequence
@@ -80,18 +89,19 @@ def _run_demo(args: argparse.Namespace) -> int:
     arm = load_robot("thesis_2link")
     par = thesis.parametrization(arm)
 
-    print(f"Thesis arm: {arm!r}")
-    print("Thesis parametrization (3.46), (3.48), (3.49), true values from the URDF:")
-    print(par.describe())
-    print(f"theta* = {np.array2string(par.theta, precision=6, suppress_small=True, separator=', ')}")
-    print()
-
+    # the robot asked for first; the thesis arm's parameters after it, for reference
     locked = f" (locked: {', '.join(args.lock)})" if args.lock else ""
     print(f"Robot {robot.name!r}{locked}")
     print(f"  nv = {robot.nv}")
     print(f"  joints: {', '.join(robot.joint_names)}")
     print("  default parametrization (identifiable base parameters):")
     print(f"    m = {default.m}, m_D = {default.m_D}, m_C = {default.m_C}")
+    print()
+
+    print(f"Thesis arm{' (for reference)' if robot.name != arm.name else ''}: {arm!r}")
+    print("Thesis parametrization (3.46), (3.48), (3.49), true values from the URDF:")
+    print(par.describe())
+    print(f"theta* = {np.array2string(par.theta, precision=6, suppress_small=True, separator=', ')}")
     return 0
 
 
@@ -115,6 +125,10 @@ class ProgressBar:
     On a terminal it redraws one line (at most every ``min_interval`` s); elsewhere (a
     log, CI) it prints a line at every tenth of the way. Nothing is drawn during the
     first ``delay`` seconds, so a short job stays quiet.
+
+    The estimate of the time left uses the rate measured since the first report that
+    showed progress, not since the bar was made: start-up (loading, compiling, starting
+    processes) is not counted as if it were part of the work still to do.
     """
 
     def __init__(self, label: str, *, unit: str = "s simulated", stream=None, width: int = 28, min_interval: float = 0.2,
@@ -127,10 +141,13 @@ class ProgressBar:
         self._last = -float("inf")
         self._tenth = -1
         self._drawn = False
+        self._anchor = None  # (time, done) of the first report with progress: the rate is measured from it
 
     def __call__(self, done: float, total: float) -> None:
         frac = 1.0 if total <= 0 else min(1.0, max(0.0, done / total))
         now = time.perf_counter()
+        if self._anchor is None and done > 0:
+            self._anchor = (now, done)
         if now - self.t0 < self.delay:
             return
         if self.tty:
@@ -150,7 +167,11 @@ class ProgressBar:
     def _line(self, frac, done, total, now) -> str:
         k = round(self.width * frac)
         elapsed = now - self.t0
-        eta = f", ~{elapsed * (1 - frac) / frac:.0f} s left" if 0.02 < frac < 1.0 else ""
+        eta = ""
+        if self._anchor is not None and frac < 1.0:
+            t_a, done_a = self._anchor
+            if now - t_a > 0.5 and done > done_a:  # a rate measured over some progress
+                eta = f", ~{(now - t_a) / (done - done_a) * (total - done):.0f} s left"
         return (f"{self.label} [{'#' * k}{'.' * (self.width - k)}] {100 * frac:3.0f}%  "
                 f"{done:.3g}/{total:.3g} {self.unit}, {elapsed:.0f} s{eta}")
 
@@ -162,6 +183,82 @@ class ProgressBar:
 
 def _progress(args: argparse.Namespace, label: str):
     return None if args.no_progress else ProgressBar(label)
+
+
+# ====================================================================== first-run compilation
+def numba_cache_warm() -> bool | None:
+    """Whether numba's on-disk cache already holds mmac's compiled tick: True, False, or
+    None when it cannot be told (then :class:`CompileNotice` falls back to timing).
+
+    It reads the cache index files (``*.nbi``) of ``mmac.controller``'s compiled
+    functions: an index is valid when it was written for the current source (numba
+    compares the file's stamp); a missing or stale one means compiling (about 20 s).
+    """
+    try:
+        from numba.core.registry import CPUDispatcher
+
+        from . import controller
+
+        indexes = [d._cache._cache_file for d in vars(controller).values()
+                   if isinstance(d, CPUDispatcher) and d._cache._enabled]
+        present = [ix for ix in indexes if os.path.exists(ix._index_path)]
+        return bool(present) and all(ix._load_index() for ix in present)
+    except Exception:  # numba's cache layout is not public API: do not guess
+        return None
+
+
+class CompileNotice:
+    """Announces numba's one-time compilation on stderr before a simulation starts.
+
+    With a cold cache (:func:`numba_cache_warm` is False) the notice is printed at once;
+    when the cache state cannot be told, it is printed if the first progress report has
+    not come within ``after`` s. ``notice.wrap(progress)`` gives the progress hook that
+    ends the wait at its first call; ``notice.done()`` ends it otherwise.
+    """
+
+    MESSAGE = ("mmac: compiling the numerical code with numba (first run only, about 20 s; "
+               "cached for later runs)...")
+
+    def __init__(self, *, stream=None, after: float = 3.0, warm: bool | None = None):
+        self.stream = sys.stderr if stream is None else stream
+        warm = numba_cache_warm() if warm is None else warm
+        self.printed = False
+        self._timer = None
+        if warm is False:
+            self._print()
+        elif warm is None:
+            self._timer = threading.Timer(after, self._print)
+            self._timer.daemon = True
+            self._timer.start()
+
+    def _print(self) -> None:
+        self.printed = True
+        print(self.MESSAGE, file=self.stream, flush=True)
+
+    def done(self) -> None:
+        if self._timer is not None:
+            self._timer.cancel()
+            self._timer = None
+
+    def wrap(self, progress):
+        def hook(done, total):
+            self.done()
+            if progress is not None:
+                progress(done, total)
+
+        return hook
+
+
+def _prepare_out(out: Path, subdirs=()) -> None:
+    from .files import prepare_output_dir
+
+    prepare_output_dir(out, subdirs=subdirs)
+
+
+def _lock(out: Path, args: argparse.Namespace):
+    from .files import OutputLock
+
+    return OutputLock(out, command=f"mmac {args.command}")
 
 
 def _add_output_options(p: argparse.ArgumentParser, default_out: str) -> None:
@@ -208,16 +305,26 @@ def _run_thesis(args: argparse.Namespace) -> int:
         raise MmacError(f"no thesis run has case {'/'.join(cases)} with scheme {'/'.join(schemes)} (runs: {thesis.RUNS})")
     out = Path(args.out)
     replay = not args.no_replay
-    artifacts.refuse_overwrite(artifacts.thesis_paths(out, keys, replay=replay), force=args.force)
+    paths = artifacts.thesis_paths(out, keys, replay=replay)
+    _prepare_out(out, (artifacts.FIGURES_DIR,))  # a bad folder is refused before the work
+    with _lock(out, args):
+        artifacts.refuse_overwrite(paths, force=args.force)  # again, now that no other run can write here
+        return _thesis_locked(args, out, keys, cases, schemes, replay)
+
+
+def _thesis_locked(args, out: Path, keys, cases, schemes, replay: bool) -> int:
+    from . import artifacts, thesis
 
     t0 = time.perf_counter()
     print(f"Thesis reproduction (SPEC §5): {len(keys)} run(s) of {args.t_final:g} s at dt = {args.dt:g} s "
           f"({', '.join(f'Case {c} {s}' for c, s in keys)}), {max(1, args.jobs)} process(es)", flush=True)
     bar = _progress(args, "simulating")
+    notice = CompileNotice()
     try:
         items, runs = thesis.reproduce(t_final=args.t_final, dt=args.dt, jobs=max(1, args.jobs),
-                                       cases=cases, schemes=schemes, progress=bar)
+                                       cases=cases, schemes=schemes, progress=notice.wrap(bar))
     finally:
+        notice.done()
         if bar is not None:
             bar.close()
     t_sim = time.perf_counter() - t0
@@ -260,16 +367,28 @@ def _run_run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     replay = not args.no_replay
     c = cfg.controller
-    artifacts.refuse_overwrite(artifacts.run_paths(out, cfg.name, c.N, replay=replay), force=args.force)
+    paths = artifacts.run_paths(out, cfg.name, c.N, replay=replay)
+    _prepare_out(out)  # a bad folder is refused before the work
+    with _lock(out, args):
+        artifacts.refuse_overwrite(paths, force=args.force)  # again, now that no other run can write here
+        return _run_locked(args, cfg, out, replay)
+
+
+def _run_locked(args, cfg, out: Path, replay: bool) -> int:
+    from . import artifacts
+
+    c = cfg.controller
     par = cfg.par
     print(f"{cfg.source}: {cfg.robot!r}; θ: {par.m}, θ_D: {par.m_D}, θ_C: {par.m_C} parameters; N = {c.N} model(s) "
           f"({', '.join(cfg.labels)}); plant{' = model' if cfg.plant is cfg.robot else ' differs from the model'}"
           f"{'' if cfg.truth is not None else ' (outside the parametrization: no parameter errors)'}; "
           f"{cfg.t_final:g} s at dt = {cfg.dt:g} s ({cfg.method})", flush=True)
     bar = _progress(args, "simulating")
+    notice = CompileNotice()
     try:
-        res = cfg.simulate(save_path=out / cfg.name, progress=bar)
+        res = cfg.simulate(save_path=out / cfg.name, progress=notice.wrap(bar))
     finally:
+        notice.done()
         if bar is not None:
             bar.close()
     written = artifacts.write_run(res, out, cfg.name, truth=cfg.truth, robot=cfg.plant, force=True, replay=replay, save=False)
@@ -359,6 +478,7 @@ def _run_replay(args: argparse.Namespace) -> int:
     if stem.suffix in (".npz", ".json"):
         stem = stem.with_suffix("")
     path = Path(args.html) if args.html else stem.with_name(stem.name + ".html")
+    _prepare_out(path.parent)
     artifacts.refuse_overwrite([path], force=args.force)
     path = replay.save_html(res, path, fps=args.fps)
     print(f"wrote {path}")
@@ -397,21 +517,54 @@ def _show_warning(message, category, filename, lineno, file=None, line=None) -> 
     print(f"mmac: warning: {' '.join(str(message).split())}", file=sys.stderr)
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread by the ``mmac`` command's handler: it unwinds
+    like Ctrl-C (worker processes ended, temporary files removed, partial results kept)."""
+
+
+def _on_sigterm(signum, frame) -> None:
+    raise Terminated()
+
+
+def _kept(written) -> str:
+    """What an interrupted command leaves behind, in one phrase."""
+    if not written:
+        return "nothing was written"
+    names = ", ".join(str(p) for p in written[:4]) + (f" and {len(written) - 4} more" if len(written) > 4 else "")
+    return f"kept {len(written)} complete file(s): {names}"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``mmac`` with ``argv`` (default ``sys.argv[1:]``); returns the exit code.
 
     Usage errors raise ``SystemExit(2)`` (argparse); :class:`mmac.MmacError` is
-    printed as ``mmac: error: ...`` on stderr and gives 2.
+    printed as ``mmac: error: ...`` on stderr and gives 2. Ctrl-C (exit code 130) and
+    SIGTERM (143) stop the command: worker processes are ended, no partial file is left
+    (every artifact is written atomically), and one line says what was kept.
     """
+    from .files import record_writes
+
     args = build_parser().parse_args(None if argv is None else list(argv))
-    with warnings.catch_warnings():
-        warnings.showwarning = _show_warning
-        try:
-            return COMMANDS[args.command].run(args)
-        except MmacError as exc:
-            message = " ".join(str(exc).split("\n"))
-            print(f"mmac: error: {message}", file=sys.stderr)
-            return 2
+    handled = threading.current_thread() is threading.main_thread()  # (signal handlers live there only)
+    if handled:
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    try:
+        with warnings.catch_warnings(), record_writes() as written:
+            warnings.showwarning = _show_warning
+            try:
+                return COMMANDS[args.command].run(args)
+            except MmacError as exc:
+                message = " ".join(str(exc).split("\n"))
+                print(f"mmac: error: {message}", file=sys.stderr)
+                return 2
+            except KeyboardInterrupt as exc:
+                term = isinstance(exc, Terminated)
+                print(f"\nmmac: interrupted by {'SIGTERM' if term else 'Ctrl-C'}: {_kept(written)}; "
+                      "no partial file left", file=sys.stderr)
+                return 143 if term else 130
+    finally:
+        if handled:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":  # python -m mmac.cli

@@ -194,10 +194,17 @@ def switching(result: SimulationResult, *, title: str | None = None, log: bool =
 
 
 def save_figure(fig: Figure, path, *, dpi: int = DPI) -> Path:
-    """Write ``fig`` as a PNG at ``path`` (folders created)."""
+    """Write ``fig`` as a PNG at ``path`` (folders created), atomically and never through a
+    symlink (:func:`mmac.files.write_atomic`): an interrupted save leaves no truncated PNG."""
+    from .errors import MmacError
+    from .files import write_atomic
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi, format="png")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise MmacError(f"{path.parent}: cannot create the figures folder ({exc.strerror or exc})") from exc
+    write_atomic({path: lambda f: fig.savefig(f, dpi=dpi, format="png")}, what="figure")
     return path
 
 

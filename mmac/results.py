@@ -135,31 +135,12 @@ def _stem(path) -> Path:
 
 
 def _write_atomic(files) -> None:
-    """Write ``{target: write}`` (``write(f)`` fills a binary file) atomically: each into a
-    temporary file next to its target, flushed to disk; once all are written they are
-    renamed over their targets (``os.replace``, atomic on POSIX and Windows)."""
-    done: dict[Path, Path] = {}
-    try:
-        for target, write in files.items():
-            # a fresh name in the same folder (the rename stays on one file system), made
-            # with "x" (exclusive, and the usual umask permissions, unlike mkstemp's 0600)
-            tmp = target.with_name(f".{target.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
-            with open(tmp, "xb") as f:
-                done[target] = tmp
-                write(f)
-                f.flush()
-                os.fsync(f.fileno())
-        for target, tmp in done.items():
-            os.replace(tmp, target)
-    except BaseException as exc:
-        for tmp in done.values():
-            try:
-                os.unlink(tmp)
-            except OSError:
-                pass
-        if isinstance(exc, OSError):
-            raise MmacError(f"{target}: cannot write the result ({exc})") from exc
-        raise
+    """Write ``{target: write}`` (``write(f)`` fills a binary file) atomically, never through
+    a symlink (:func:`mmac.files.write_atomic`): temporary files next to their targets,
+    renamed over them once all are written."""
+    from .files import write_atomic
+
+    write_atomic(files, what="result")
 
 
 def _json_default(obj):

@@ -314,11 +314,28 @@ _SHARED_PROGRESS = None
 
 
 def _init_worker(shared) -> None:
+    """Set up a worker process of :func:`reproduce`: the shared progress array; Ctrl-C
+    ignored (the parent handles it and ends the workers); SIGTERM ends the worker at
+    once, removing the temporary files of a result it was saving."""
+    import signal
+
     global _SHARED_PROGRESS
     _SHARED_PROGRESS = shared
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _worker_sigterm)
+
+
+def _worker_sigterm(signum, frame) -> None:
+    import os
+
+    from .files import remove_pending
+
+    remove_pending()
+    os._exit(128 + signum)
 
 
 def _run_one(args):
+    """One run in a worker process (its simulated seconds reported in the shared array)."""
     i, case, scheme, kw = args
     if _SHARED_PROGRESS is not None:
         shared = _SHARED_PROGRESS
@@ -328,6 +345,21 @@ def _run_one(args):
 
         kw = dict(kw, progress=report)
     return run(case, scheme, **kw)
+
+
+def _end_workers(pool, timeout: float = 5.0) -> None:
+    """Stop a process pool now: its queued runs cancelled, its workers sent SIGTERM (then
+    SIGKILL after ``timeout`` s), so that an interrupted reproduction leaves no process."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    for p in processes:
+        if p.is_alive():
+            p.terminate()
+    for p in processes:
+        p.join(timeout)
+        if p.is_alive():
+            p.kill()
+            p.join(1.0)
+    pool.shutdown(wait=False, cancel_futures=True)
 
 
 def reproduce(*, t_final: float = 20.0, dt: float = 1e-3, method: str = "rk4", save_dir=None, jobs: int = 1,
@@ -362,7 +394,8 @@ def reproduce(*, t_final: float = 20.0, dt: float = 1e-3, method: str = "rk4", s
         run(keys[0][0], keys[0][1], t_final=2 * dt, dt=dt, method=method)
 
         shared = multiprocessing.RawArray("d", len(tasks)) if progress is not None else None
-        with ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), initializer=_init_worker, initargs=(shared,)) as pool:
+        pool = ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), initializer=_init_worker, initargs=(shared,))
+        try:
             futures = [pool.submit(_run_one, t) for t in tasks]
             if progress is not None:
                 pending = futures
@@ -370,6 +403,10 @@ def reproduce(*, t_final: float = 20.0, dt: float = 1e-3, method: str = "rk4", s
                     _, pending = wait(futures, timeout=0.25)
                     progress(min(sum(shared), total), total)
             results = [f.result() for f in futures]
+        except BaseException:  # Ctrl-C, SIGTERM (raised by the mmac command) or a failed run
+            _end_workers(pool)
+            raise
+        pool.shutdown(wait=True)
     else:
         done = np.zeros(len(tasks))
         results = []
