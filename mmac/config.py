@@ -113,6 +113,7 @@ _TRAJECTORY_KEYS = {
     "sinusoid": ("kind", "offset", "amplitude", "omega", "phase"),
     "minimum-jerk": ("kind", "q_start", "q_goal", "duration", "t0"),
 }
+_BOX_KEYS = ("lower", "upper", "center", "relative", "absolute", "hull")
 _D_DIAG = re.compile(r"^\s*(.+?)\s*\*\s*diag\(\s*D\(\s*q0\s*\)\s*\)\s*$")
 _TRUE = re.compile(r"^\s*true\s*(?:\*\s*(.+?))?\s*$")
 
@@ -178,9 +179,25 @@ def load_config(path, *, t_final: float | None = None, dt: float | None = None) 
     if not path.is_file():
         raise ConfigurationError(f"{path}: no such config file")
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise ConfigurationError(f"{path}: the config file has {size} bytes, more than a configuration needs "
+                                     f"(at most {MAX_FILE_BYTES}); is it the right file?")
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigurationError(f"{path}: cannot read the config file ({exc.strerror or exc})") from exc
+    except UnicodeDecodeError as exc:
         raise ConfigurationError(f"{path}: not valid TOML: {exc}") from exc
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigurationError(f"{path}: not valid TOML: {exc}") from exc
+    except RecursionError as exc:  # tomllib parses nested inline tables and arrays recursively
+        raise ConfigurationError(f"{path}: not valid TOML: inline tables or arrays nested too deeply "
+                                 f"{_deepest_line(text)}(a configuration needs at most {MAX_DEPTH} levels)") from None
+    except (ValueError, MemoryError) as exc:  # e.g. an integer of more than 4300 digits (int's own limit)
+        number = _longest_number(text)
+        raise ConfigurationError(f"{path}: not valid TOML: " + (number or f"{type(exc).__name__}: {exc}")) from None
     return parse_config(data, base_dir=path.resolve().parent, source=str(path), default_name=re.sub(r"[^A-Za-z0-9_-]", "_", path.stem),
                         t_final=t_final, dt=dt)
 
@@ -190,8 +207,10 @@ def parse_config(data: dict, *, base_dir=".", source: str = "<config>", default_
     """Validate a configuration already read into a dict (the TOML's tables) and build the run.
 
     ``base_dir`` resolves a relative URDF path; ``source`` prefixes every error message.
+    Every mistake found is reported at once (one error; its message names each key path).
     """
     try:
+        _check_limits(data)
         return _Builder(data, Path(base_dir), source).build(default_name, t_final, dt)
     except MmacError as exc:
         if str(exc).startswith(f"{source}: "):
@@ -201,6 +220,76 @@ def parse_config(data: dict, *, base_dir=".", source: str = "<config>", default_
         except TypeError:
             new = ConfigurationError(f"{source}: {exc}")
         raise new from exc
+
+
+# ============================================================================ limits
+#: Bounds on what a configuration can hold: far above any real one, far below what
+#: would exhaust the parser (Python's recursion limit, its int-string limit, memory).
+MAX_FILE_BYTES = 1 << 20
+MAX_DEPTH = 32
+MAX_STRING = 4096
+MAX_EXPRESSION = 200
+_MAX_INT_BITS = 1024  # beyond this an integer is no float (about 1.8e308)
+
+
+def _short(value) -> str:
+    """``repr(value)``, cut to 80 characters (and safe for an integer too long to print)."""
+    if isinstance(value, int) and value.bit_length() > 100:  # (repr fails beyond 4300 digits)
+        return f"an integer of {math.floor(math.log10(abs(value))) + 1} digits"
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _check_limits(data) -> None:
+    """A :class:`ConfigurationError` naming the key path of the first value that lies beyond
+    the limits above: nested deeper than :data:`MAX_DEPTH`, a string longer than
+    :data:`MAX_STRING`, an integer beyond the range of a float."""
+    stack = [(data, "", 0)]
+    while stack:
+        value, where, depth = stack.pop()
+        name = where or "the top level"
+        if isinstance(value, (dict, list, tuple)):
+            if depth > MAX_DEPTH:
+                raise ConfigurationError(f"{name}: tables or arrays nested more than {MAX_DEPTH} levels deep")
+            items = value.items() if isinstance(value, dict) else enumerate(value)
+            for k, v in items:
+                if isinstance(value, dict) and isinstance(k, str) and len(k) > MAX_STRING:
+                    raise ConfigurationError(f"{name}: a key of {len(k)} characters (at most {MAX_STRING})")
+                child = f"{where}[{k}]" if not isinstance(value, dict) else (f"{where}.{k}" if where else str(k))
+                stack.append((v, child, depth + 1))
+        elif isinstance(value, str) and len(value) > MAX_STRING:
+            raise ConfigurationError(f"{name}: a string of {len(value)} characters (at most {MAX_STRING})")
+        elif isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > _MAX_INT_BITS:
+            raise ConfigurationError(f"{name}: {_short(value)}, beyond the range of a float (about 1.8e308)")
+
+
+def _line_of(text: str, pos: int) -> str:
+    return f"at line {text.count(chr(10), 0, pos) + 1} "
+
+
+def _deepest_line(text: str) -> str:
+    """Where brackets nest deepest in ``text`` (strings and comments not told apart: for a message)."""
+    depth = best = pos = 0
+    for i, ch in enumerate(text):
+        if ch in "[{":
+            depth += 1
+            if depth > best:
+                best, pos = depth, i
+        elif ch in "]}":
+            depth -= 1
+    return _line_of(text, pos) if best else ""
+
+
+def _longest_number(text: str) -> str:
+    """The key and line of the longest run of digits in ``text`` (for a message), if long."""
+    runs = list(re.finditer(r"\d[\d_]{399,}", text))
+    if not runs:
+        return ""
+    m = max(runs, key=lambda r: len(r.group()))
+    line_start = text.rfind("\n", 0, m.start()) + 1
+    key = re.match(r"\s*([A-Za-z0-9_.\"'-]+)\s*=", text[line_start:m.start()])
+    return (f"{'key ' + repr(key.group(1)) + ' ' if key else ''}{_line_of(text, m.start())}holds a number of "
+            f"{len(m.group())} digits, more than any value needs")
 
 
 # ============================================================================ values
@@ -227,16 +316,24 @@ def _number(value, where: str) -> float:
     if isinstance(value, bool):
         raise ConfigurationError(f"{where}: expected a number, got {value!r}")
     if isinstance(value, (int, float)):
-        x = float(value)
+        try:
+            x = float(value)
+        except OverflowError:
+            raise ConfigurationError(f"{where}: expected a finite number, got {_short(value)} (beyond the range "
+                                     "of a float, about 1.8e308)") from None
     elif isinstance(value, str):
+        if len(value) > MAX_EXPRESSION:
+            raise ConfigurationError(f"{where}: expected a number or a short expression such as \"pi/3\", got a string "
+                                     f"of {len(value)} characters (at most {MAX_EXPRESSION}): {_short(value)}")
         try:
             x = float(_eval(ast.parse(value, mode="eval")))
-        except (SyntaxError, ValueError, ZeroDivisionError, OverflowError, RecursionError) as exc:
-            raise ConfigurationError(f"{where}: expected a number or an expression such as \"pi/3\", got {value!r}") from exc
+        except (SyntaxError, ValueError, ZeroDivisionError, OverflowError, RecursionError, MemoryError) as exc:
+            raise ConfigurationError(f"{where}: expected a number or an expression such as \"pi/3\", "
+                                     f"got {_short(value)}") from exc
     else:
-        raise ConfigurationError(f"{where}: expected a number, got {type(value).__name__} {value!r}")
+        raise ConfigurationError(f"{where}: expected a number, got {type(value).__name__} {_short(value)}")
     if not math.isfinite(x):
-        raise ConfigurationError(f"{where}: expected a finite number, got {value!r}")
+        raise ConfigurationError(f"{where}: expected a finite number, got {_short(value)}")
     return x
 
 
@@ -270,16 +367,19 @@ def _named(names) -> str:
 class _Table:
     """A TOML table at ``path``, its keys checked against ``allowed`` up front."""
 
-    def __init__(self, data, path: str, allowed, *, context: str | None = None):
+    def __init__(self, data, path: str, allowed, *, context: str | None = None, sink: list | None = None):
+        """``sink``: a list that collects the unknown-key errors (else they are raised, all at once)."""
         if not isinstance(data, dict):
-            raise ConfigurationError(f"{path or 'the file'}: expected a table, got {type(data).__name__} {data!r}")
+            raise ConfigurationError(f"{path or 'the file'}: expected a table, got {type(data).__name__} {_short(data)}")
         self.data, self.path = data, path
-        for key in data:
-            if key not in allowed:
-                where = f"{path}.{key}" if path else key
-                raise ConfigurationError(
-                    f"unknown key '{where}'{nearest(key, allowed)}; valid keys in {context or path or 'the top level'}: "
-                    f"{', '.join(allowed)}")
+        unknown = [
+            ConfigurationError(f"unknown key '{f'{path}.{key}' if path else key}'{nearest(key, allowed)}; valid keys in "
+                               f"{context or path or 'the top level'}: {', '.join(allowed)}")
+            for key in data if key not in allowed]
+        if sink is not None:
+            sink.extend(unknown)
+        elif unknown:
+            raise _combined(unknown)
 
     def where(self, key: str) -> str:
         return f"{self.path}.{key}" if self.path else key
@@ -295,10 +395,10 @@ class _Table:
             raise ConfigurationError(f"missing required key '{self.where(key)}'{': ' + what if what else ''}")
         return self.data[key]
 
-    def table(self, key: str, allowed, *, required: bool = False) -> _Table:
+    def table(self, key: str, allowed, *, required: bool = False, sink: list | None = None) -> _Table:
         if key not in self.data and not required:
             return _Table({}, self.where(key), allowed)
-        return _Table(self.require(key), self.where(key), allowed)
+        return _Table(self.require(key), self.where(key), allowed, sink=sink)
 
     def number(self, key: str, default=None, *, positive: bool = False, nonnegative: bool = False) -> float:
         if key not in self.data:
@@ -331,107 +431,209 @@ class _Table:
 
 
 # ============================================================================ building
+_FAILED = object()  # a part of the configuration that had a mistake (reported with the others)
+
+
+def _combined(errors) -> MmacError:
+    """One error for the mistakes ``errors`` (each message names its key path): the first
+    one's message, then the others, numbered; the first one's type when they all share it."""
+    unique = list({str(e): e for e in errors}.values())
+    first = unique[0]
+    if len(unique) == 1:
+        return first
+    kinds = {type(e) for e in unique}
+    kind = kinds.pop() if len(kinds) == 1 else (
+        ConfigurationError if all(isinstance(e, ConfigurationError) for e in unique) else MmacError)
+    more = "; ".join(f"({k}) {e}" for k, e in enumerate(unique[1:], start=2))
+    try:
+        out = kind(f"{first}; and {len(unique) - 1} more mistake(s): {more}")
+    except TypeError:
+        out = ConfigurationError(f"{first}; and {len(unique) - 1} more mistake(s): {more}")
+    out.mistakes = unique
+    return out
+
+
 class _Builder:
+    """Builds a :class:`RunConfig`, collecting every mistake it can find rather than stopping
+    at the first: each independent part is checked on its own (:meth:`attempt`), and a part
+    that depends on one with a mistake is skipped (its own errors would be consequences)."""
+
     def __init__(self, data: dict, base_dir: Path, source: str):
-        self.top = _Table(data, "", _TOP)
+        self.errors: list[MmacError] = []
+        self.top = _Table(data, "", _TOP, sink=self.errors)
         self.base_dir = base_dir
         self.source = source
 
-    def build(self, default_name: str, t_final, dt) -> RunConfig:
-        top = self.top
-        name = top.string("name", default=default_name)
-        if not re.fullmatch(r"[A-Za-z0-9_-]+", name):
-            raise ConfigurationError(f"name: expected letters, digits, '_' or '-' (it names the output files), got {name!r}")
-        t_final = top.number("t_final", positive=True) if t_final is None else float(t_final)
-        dt = top.number("dt", 1e-3, positive=True) if dt is None else float(dt)
-        t_final, dt, _ = check_horizon(t_final, dt)  # with the overrides too: at least one step of dt
-        method = top.string("method", METHODS, default="rk4")
-        substeps = top.number("substeps", 1.0, positive=True)
-        if substeps != int(substeps):
-            raise ConfigurationError(f"substeps: expected an integer ≥ 1, got {substeps:g}")
-        robot = self.arm()
-        par = self.parametrization(robot)
-        nv = robot.nv
-        traj, q_first = self.trajectory(nv)
-        initial = top.table("initial", ("q", "dq"))
-        if initial.has("q"):
-            q0 = _vector(initial.get("q"), nv, initial.where("q"), names=robot.joint_names)
-        elif q_first is None:
-            raise ConfigurationError("missing required key 'trajectory.q_start' (or 'initial.q'): where the minimum-jerk motion starts")
-        else:
-            q0 = q_first
-        dq0 = _vector(initial.get("dq"), nv, initial.where("dq"), names=robot.joint_names) if initial.has("dq") else np.zeros(nv)
-        if traj is None:  # minimum-jerk from the initial q
-            traj = self.minimum_jerk(nv, q0)
-        plant = self.plant(robot)
+    def attempt(self, fn, *args, **kw):
+        """``fn(*args, **kw)``, or :data:`_FAILED` with its error collected."""
         try:
-            truth = par.thetas_of(plant.dynamic_parameters())
-        except ParametrizationError:
-            truth = None
+            return fn(*args, **kw)
+        except MmacError as exc:
+            self.errors.append(exc)
+            return _FAILED
 
-        models_raw = top.require("models", "one [[models]] table per adaptive model")
-        if not isinstance(models_raw, list) or not models_raw or not all(isinstance(m, dict) for m in models_raw):
-            raise ConfigurationError("models: expected one or more [[models]] tables")
-        model_tables = [_Table(m, f"models[{i}]", ("label", "theta", "theta_D", "theta_C", "s_hat", "payload", "gains"),
-                               context=f"models[{i}] (model {i + 1})") for i, m in enumerate(models_raw)]
-        # "true" of each model: the URDF arm, or the arm carrying the model's payload guess
-        trues = []
-        for mt in model_tables:
-            arm = self.payloads(robot, mt.get("payload"), mt.where("payload")) if mt.has("payload") else robot
+    def failure(self) -> MmacError:
+        return _combined(self.errors)
+
+    def check_tables(self) -> None:
+        """The unknown keys of the tables whose keys do not depend on other values."""
+        top, A = self.top, self.attempt
+        for key, allowed in (("arm", ("robot", "locked_joints")), ("initial", ("q", "dq")),
+                             ("parametrization", ("preset", "known", "zero", "inertial", "gravity", "D", "C")),
+                             ("gains", ("Lambda", *GAIN_KEYS)), ("switching", ("lam", "T_min", "eps0")),
+                             ("plant", ("payload", "scale"))):
+            if top.has(key):
+                A(top.table, key, allowed)
+        bounds = A(top.table, "bounds", ESTIMATES)
+        if bounds is not _FAILED:
+            for k in ESTIMATES:
+                if bounds.has(k):
+                    A(_Table, bounds.get(k), bounds.where(k), _BOX_KEYS)
+
+    def build(self, default_name: str, t_final, dt) -> RunConfig:
+        top, A, F = self.top, self.attempt, _FAILED
+        self.check_tables()
+        name = A(self.run_name, default_name)
+        horizon = A(self.horizon, t_final, dt)
+        method = A(top.string, "method", METHODS, default="rk4")
+        substeps = A(self.substeps)
+        sw = A(top.table, "switching", ("lam", "T_min", "eps0"), sink=[])  # (unknown keys: check_tables)
+        switching = F
+        if sw is not F:
+            lam, T_min, eps0 = (A(sw.number, "lam", 0.5, nonnegative=True), A(sw.number, "T_min", 0.0, nonnegative=True),
+                                A(sw.number, "eps0", 0.0, nonnegative=True))
+            switching = F if F in (lam, T_min, eps0) else (lam, T_min, eps0)
+        robot = A(self.arm)
+        models_raw = A(top.require, "models", "one [[models]] table per adaptive model")
+        if models_raw is not F and (not isinstance(models_raw, list) or not models_raw
+                                    or not all(isinstance(m, dict) for m in models_raw)):
+            self.errors.append(ConfigurationError("models: expected one or more [[models]] tables"))
+            models_raw = F
+        model_tables = F
+        if models_raw is not F:
+            model_tables = [A(_Table, m, f"models[{i}]", ("label", "theta", "theta_D", "theta_C", "s_hat", "payload", "gains"),
+                              context=f"models[{i}] (model {i + 1})", sink=self.errors) for i, m in enumerate(models_raw)]
+            model_tables = F if F in model_tables else model_tables
+        if robot is F:
+            raise self.failure()
+        nv = robot.nv
+        par = A(self.parametrization, robot)
+        traj_q = A(self.trajectory, nv)
+        traj, q_first = (F, F) if traj_q is F else traj_q
+        initial = A(top.table, "initial", ("q", "dq"), sink=[])
+        q0 = dq0 = F
+        if initial is not F:
+            if initial.has("q"):
+                q0 = A(_vector, initial.get("q"), nv, initial.where("q"), names=robot.joint_names)
+            elif q_first is None:
+                self.errors.append(ConfigurationError("missing required key 'trajectory.q_start' (or 'initial.q'): "
+                                                      "where the minimum-jerk motion starts"))
+            else:
+                q0 = q_first
+            dq0 = (A(_vector, initial.get("dq"), nv, initial.where("dq"), names=robot.joint_names) if initial.has("dq")
+                   else np.zeros(nv))
+        if traj is None and q0 is not F:  # minimum-jerk from the initial q
+            traj = A(self.minimum_jerk, nv, q0)
+        plant = A(self.plant, robot)
+        truth = None
+        if par is not F and plant is not F:
             try:
-                trues.append(par.thetas_of(arm.dynamic_parameters()))
-            except ParametrizationError as exc:
-                raise ConfigurationError(f"{mt.where('payload')}: {exc}") from exc
+                truth = par.thetas_of(plant.dynamic_parameters())
+            except ParametrizationError:
+                truth = None
+
+        gains_t = A(top.table, "gains", ("Lambda", *GAIN_KEYS), sink=[])
+        Lambda = F if gains_t is F or q0 is F else A(self.gain, gains_t, "Lambda", nv, robot, q0, 1.0)
+        labels = []
+        if model_tables is not F:
+            for i, mt in enumerate(model_tables):
+                label = mt.get("label", f"model {i + 1}")
+                if not isinstance(label, str):
+                    self.errors.append(ConfigurationError(f"{mt.where('label')}: expected a string, got {label!r}"))
+                labels.append(label)
+        if par is F or model_tables is F:
+            raise self.failure()
+
+        # "true" of each model: the URDF arm, or the arm carrying the model's payload guess
+        trues = [A(self.model_truth, robot, par, mt) for mt in model_tables]
         sizes = {"theta": (par.m, par.theta_names), "theta_D": (par.m_D, par.theta_D_names), "theta_C": (par.m_C, par.theta_C_names)}
-        bounds_t = top.table("bounds", ESTIMATES)
+        bounds_t = A(top.table, "bounds", ESTIMATES, sink=[])
+        if bounds_t is F:
+            raise self.failure()
         # boxes given explicitly (or about "true") first; a "hull" box needs the estimates
-        fixed = {k: self.box(bounds_t, k, sizes[k], par, None) for k in ESTIMATES if not _is_hull(bounds_t.get(k))}
+        fixed = {k: A(self.box, bounds_t, k, sizes[k], par, None) for k in ESTIMATES if not _is_hull(bounds_t.get(k))}
         estimates = [
-            {k: self.estimate(mt, k, sizes[k], true, fixed.get(k)) for k, true in zip(ESTIMATES, trues[i])}
-            for i, mt in enumerate(model_tables)
+            {k: F if true is F or fixed.get(k) is F else A(self.estimate, mt, k, sizes[k], true[j], fixed.get(k))
+             for j, k in enumerate(ESTIMATES)}
+            for mt, true in zip(model_tables, trues)
         ]
         boxes = dict(fixed)
         for k in ESTIMATES:
             if k not in boxes:
-                boxes[k] = self.box(bounds_t, k, sizes[k], par, [e[k] for e in estimates])
+                if any(e[k] is F for e in estimates):
+                    boxes[k] = F
+                    continue
+                boxes[k] = A(self.box, bounds_t, k, sizes[k], par, [e[k] for e in estimates])
                 for i, e in enumerate(estimates):
                     if e[k] is None:
-                        raise ConfigurationError(f"models[{i}].{k}: random within 'bounds' needs an explicit "
-                                                 f"bounds.{k} (not a hull of the models)")
+                        self.errors.append(ConfigurationError(f"models[{i}].{k}: random within 'bounds' needs an explicit "
+                                                              f"bounds.{k} (not a hull of the models)"))
 
-        gains_t = top.table("gains", ("Lambda", *GAIN_KEYS))
-        Lambda = self.gain(gains_t, "Lambda", nv, robot, q0, 1.0)
-        shared = {k: gains_t.get(k, 1.0) for k in GAIN_KEYS}
-        models, labels = [], []
+        shared = {k: gains_t.get(k, 1.0) for k in GAIN_KEYS} if gains_t is not F else None
+        gains, s_hats = [], []
         for i, mt in enumerate(model_tables):
-            own = _Table(mt.get("gains", {}), mt.where("gains"), GAIN_KEYS, context=f"{mt.where('gains')} (Lambda is "
-                         "shared by every model: set it in [gains])")
+            own = A(_Table, mt.get("gains", {}), mt.where("gains"), GAIN_KEYS, context=f"{mt.where('gains')} (Lambda is "
+                    "shared by every model: set it in [gains])", sink=self.errors)
             dims = {"K0": nv, "Lambda1": nv, "Gamma": par.m, "Gamma_D": par.m_D, "Gamma_C": par.m_C}
             g = {}
             for k in GAIN_KEYS:
-                table = own if own.has(k) else gains_t
-                g[k] = self.gain(table, k, dims[k], robot, q0, shared[k])
-            s_hat = _vector(mt.get("s_hat"), nv, mt.where("s_hat")) if mt.has("s_hat") else None
-            models.append(AdaptiveModel(estimates[i]["theta"], estimates[i]["theta_D"], estimates[i]["theta_C"], s_hat=s_hat, **g))
-            label = mt.get("label", f"model {i + 1}")
-            if not isinstance(label, str):
-                raise ConfigurationError(f"{mt.where('label')}: expected a string, got {label!r}")
-            labels.append(label)
+                table = own if own is not F and own.has(k) else gains_t
+                g[k] = F if table is F or q0 is F else A(self.gain, table, k, dims[k], robot, q0, shared[k])
+            gains.append(g)
+            s_hats.append(A(_vector, mt.get("s_hat"), nv, mt.where("s_hat")) if mt.has("s_hat") else None)
+        if self.errors:
+            raise self.failure()
 
-        sw = top.table("switching", ("lam", "T_min", "eps0"))
+        t_final, dt = horizon
+        models = [AdaptiveModel(e["theta"], e["theta_D"], e["theta_C"], s_hat=s, **g) for e, s, g in zip(estimates, s_hats, gains)]
+        lam, T_min, eps0 = switching
         with warnings.catch_warnings(record=True) as caught:
             # an initial estimate outside its box is clipped (SPEC §5): said again below, with the file
             warnings.simplefilter("always")
             controller = AdaptiveController(
                 par, models, Lambda=Lambda, theta_D_bounds=boxes["theta_D"], theta_bounds=boxes["theta"],
-                theta_C_bounds=boxes["theta_C"], lam=sw.number("lam", 0.5, nonnegative=True),
-                T_min=sw.number("T_min", 0.0, nonnegative=True), eps0=sw.number("eps0", 0.0, nonnegative=True),
-                dt=dt, trajectory=traj,
+                theta_C_bounds=boxes["theta_C"], lam=lam, T_min=T_min, eps0=eps0, dt=dt, trajectory=traj,
             )
         for w in caught:
             warnings.warn(f"{self.source}: {w.message}", UserWarning, stacklevel=3)
         return RunConfig(self.source, name, robot, plant, par, controller, q0, dq0, t_final, dt, method, int(substeps),
                          truth, boxes["theta_D"], tuple(labels))
+
+    # ---------------------------------------------------------------- top-level values
+    def run_name(self, default_name: str) -> str:
+        name = self.top.string("name", default=default_name)
+        if not re.fullmatch(r"[A-Za-z0-9_-]+", name):
+            raise ConfigurationError(f"name: expected letters, digits, '_' or '-' (it names the output files), got {name!r}")
+        return name
+
+    def horizon(self, t_final, dt) -> tuple[float, float]:
+        t_final = self.top.number("t_final", positive=True) if t_final is None else float(t_final)
+        dt = self.top.number("dt", 1e-3, positive=True) if dt is None else float(dt)
+        t_final, dt, _ = check_horizon(t_final, dt)  # with the overrides too: at least one step of dt
+        return t_final, dt
+
+    def substeps(self) -> float:
+        substeps = self.top.number("substeps", 1.0, positive=True)
+        if substeps != int(substeps):
+            raise ConfigurationError(f"substeps: expected an integer ≥ 1, got {substeps:g}")
+        return substeps
+
+    def model_truth(self, robot: Robot, par: Parametrization, mt: _Table):
+        arm = self.payloads(robot, mt.get("payload"), mt.where("payload")) if mt.has("payload") else robot
+        try:
+            return par.thetas_of(arm.dynamic_parameters())
+        except ParametrizationError as exc:
+            raise ConfigurationError(f"{mt.where('payload')}: {exc}") from exc
 
     # ---------------------------------------------------------------- sections
     def arm(self) -> Robot:
@@ -519,7 +721,11 @@ class _Builder:
                         for row in raw] if isinstance(raw, list) else _number(raw, p.where("inertia"))
                 inertia = check_matrix(vals, (3, 3), p.where("inertia"))
             link = p.string("link", robot.link_names, default=robot.link_names[-1])
-            robot = robot.with_payload(mass, com=com, inertia=inertia, link=link)
+            try:
+                robot = robot.with_payload(mass, com=com, inertia=inertia, link=link)
+            except MmacError as exc:  # the key is at fault, not the URDF
+                raise ConfigurationError(f"{w}: the arm carrying this payload ({mass:g} kg on link '{link}') is not physical: "
+                                         f"{_without_file(exc, robot)}") from exc
         return robot
 
     def plant(self, robot: Robot) -> Robot:
@@ -542,7 +748,11 @@ class _Builder:
                                                  f"{nearest(key, [*robot.link_names, *names])}; links: {', '.join(robot.link_names)}")
             else:
                 pi = pi * _number(scale, p.where("scale"))
-            plant = plant.with_parameters(pi)
+            try:
+                plant = plant.with_parameters(pi)
+            except MmacError as exc:  # the key is at fault, not the URDF
+                raise ConfigurationError(f"{p.where('scale')}: the scaled arm is not physical: "
+                                         f"{_without_file(exc, robot)}") from exc
         if p.has("payload"):
             plant = self.payloads(plant, p.get("payload"), p.where("payload"))
         return plant
@@ -585,7 +795,7 @@ class _Builder:
         if not bounds_t.has(key):
             return None
         n, names = size
-        b = _Table(bounds_t.get(key), bounds_t.where(key), ("lower", "upper", "center", "relative", "absolute", "hull"))
+        b = _Table(bounds_t.get(key), bounds_t.where(key), _BOX_KEYS)
         given = [k for k in ("lower", "upper", "center", "hull") if b.has(k)]
         forms = {"lower": "lower/upper", "upper": "lower/upper", "center": "center", "hull": "hull"}
         if len({forms[k] for k in given}) != 1:
@@ -643,6 +853,12 @@ class _Builder:
         else:
             value = _number(value, where)
         return check_matrix(value, (n, n), where)
+
+
+def _without_file(exc: MmacError, robot: Robot) -> str:
+    """``exc``'s message without the URDF's path in front (the URDF is not what is wrong)."""
+    text, prefix = str(exc), f"{robot.urdf_path}: "
+    return text[len(prefix):] if robot.urdf_path is not None and text.startswith(prefix) else text
 
 
 def _is_hull(value) -> bool:
