@@ -165,7 +165,9 @@ class InertiaCertificate:
         head = (
             f"Assumption 3.1 inertia-box check for {self.robot} (m_D = {self.lower.size}, "
             f"{k} non-degenerate interval(s)): {self.verdict.upper()}"
-            f" ({'passed' if self.passed else 'failed'}, margin {self.margin:g})."
+            f" ({'passed' if self.passed else 'failed'}: {'a lower bound on ' if self.conservative else ''}"
+            f"min λ_min(D̂) = {self.min_eigenvalue:.6g} {'>' if self.passed else '≤'} {self.margin:g}, "
+            f"the required margin)."
         )
         n_e = len(self.theta_D_enumerated)
         if not self.conservative:

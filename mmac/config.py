@@ -207,7 +207,8 @@ def parse_config(data: dict, *, base_dir=".", source: str = "<config>", default_
     """Validate a configuration already read into a dict (the TOML's tables) and build the run.
 
     ``base_dir`` resolves a relative URDF path; ``source`` prefixes every error message.
-    Every mistake found is reported at once (one error; its message names each key path).
+    Every mistake found is reported at once: one error, whose message gives each one with
+    its key path, and whose ``mistakes`` attribute lists them as errors.
     """
     try:
         _check_limits(data)
@@ -219,6 +220,7 @@ def parse_config(data: dict, *, base_dir=".", source: str = "<config>", default_
             new = type(exc)(f"{source}: {exc}")
         except TypeError:
             new = ConfigurationError(f"{source}: {exc}")
+        new.mistakes = getattr(exc, "mistakes", [exc])
         raise new from exc
 
 
@@ -235,7 +237,10 @@ _MAX_INT_BITS = 1024  # beyond this an integer is no float (about 1.8e308)
 def _short(value) -> str:
     """``repr(value)``, cut to 80 characters (and safe for an integer too long to print)."""
     if isinstance(value, int) and value.bit_length() > 100:  # (repr fails beyond 4300 digits)
-        return f"an integer of {math.floor(math.log10(abs(value))) + 1} digits"
+        try:
+            return f"an integer of {len(str(abs(value)))} digits"
+        except ValueError:  # beyond int's string-conversion limit (4300 digits)
+            return f"an integer of about {math.floor(math.log10(abs(value))) + 1} digits"
     text = repr(value)
     return text if len(text) <= 80 else text[:77] + "..."
 

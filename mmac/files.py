@@ -66,6 +66,8 @@ def check_target(path) -> None:
         st = os.lstat(path)
     except (FileNotFoundError, NotADirectoryError):  # (a folder that is a file: reported where it is made)
         return
+    except ValueError as exc:  # a NUL byte in the path
+        raise MmacError(f"{path!r}: not a usable file path ({exc})") from None
     except OSError as exc:
         raise MmacError(f"{path}: cannot check the output file ({exc.strerror or exc})") from exc
     if not stat.S_ISREG(st.st_mode):
@@ -165,6 +167,8 @@ def prepare_output_dir(path, *, subdirs=()) -> Path:
     written, before any work starts; an :class:`~mmac.errors.MmacError` naming the path
     otherwise (``path`` is a file, lies under a file, or is read-only)."""
     path = Path(path)
+    if "\0" in str(path):
+        raise MmacError(f"{str(path)!r}: not a usable folder path (it holds a NUL byte)")
     for d in (path, *(path / s for s in subdirs)):
         for p in (d, *d.parents):
             if p.exists() and not p.is_dir():
