@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 import mmac
@@ -536,14 +536,15 @@ def _materialize(tokens, tmp: Path, saved_stem: Path) -> list[str]:
 
 
 @FUZZ
-@given(tokens=st.lists(st.sampled_from(TOKENS), min_size=0, max_size=8),
+@given(tokens=st.tuples(st.sampled_from(["thesis", "run", "replay", "check-bounds", "demo", "robots", "x"])).map(list)
+       | st.just([]), rest=st.lists(st.sampled_from(TOKENS), max_size=7),
        t_final=st.sampled_from(["0.01", "0.002", "0", "-1", "nan", "inf", "x"]))
-def test_fuzz_random_argv_gives_an_exit_code_and_a_message(tokens, t_final, saved, tmp_path_factory):
+def test_fuzz_random_argv_gives_an_exit_code_and_a_message(tokens, rest, t_final, saved, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("argv")
     (tmp / "garbage.toml").write_text("t_final = [1,\n[[[")
     (tmp / "link").symlink_to(tmp / "nowhere")
     os.mkfifo(tmp / "fifo")
-    argv = _materialize(tokens, tmp, saved[0])
+    argv = _materialize(tokens + rest, tmp, saved[0])
     if argv and argv[0] in ("thesis", "run"):  # short runs only (the last --t-final wins), in the example's folder
         argv += ["--t-final", t_final, "--no-progress", "--no-replay", "--out", str(tmp / "out")]
         if argv[0] == "thesis":
@@ -555,6 +556,7 @@ def test_fuzz_random_argv_gives_an_exit_code_and_a_message(tokens, t_final, save
         except SystemExit as exc:  # argparse: usage errors, --help, --version
             code = exc.code
     text = err.getvalue()
+    event(f"{argv[0] if argv else '-'}: exit {code}")
     assert "Traceback" not in text, (argv, text)
     assert code in (0, 1, 2), (argv, code, text)
     if code == 2:
@@ -601,8 +603,10 @@ def test_fuzz_config_tables_give_a_run_or_an_mmac_error(data):
         cfg = parse_config(data, source="fuzz.toml")
     except MmacError as exc:
         msg = str(exc)
+        event(f"{type(exc).__name__}, {len(getattr(exc, 'mistakes', [exc]))} mistake(s)")
         assert msg.startswith("fuzz.toml: ") and len(msg) < 20000, msg[:300]
     else:
+        event("accepted")
         assert np.all(np.isfinite(cfg.q0)) and cfg.t_final > 0
 
 
@@ -613,5 +617,7 @@ def test_fuzz_config_text_gives_a_run_or_an_mmac_error(cut, junk, tmp_path_facto
     path.write_text(BASE[:cut] + junk + BASE[cut:], encoding="utf-8", errors="surrogatepass")
     try:
         load_config(path)
+        event("accepted")
     except MmacError as exc:
+        event(type(exc).__name__)
         assert str(exc).startswith(f"{path}: ")
