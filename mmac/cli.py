@@ -303,6 +303,9 @@ def _run_thesis(args: argparse.Namespace) -> int:
     keys = thesis.runs_of(cases, schemes)
     if not keys:
         raise MmacError(f"no thesis run has case {'/'.join(cases)} with scheme {'/'.join(schemes)} (runs: {thesis.RUNS})")
+    from .simulation import check_horizon
+
+    check_horizon(args.t_final, args.dt)  # (bad settings are refused before the folder is made)
     out = Path(args.out)
     replay = not args.no_replay
     paths = artifacts.thesis_paths(out, keys, replay=replay)

@@ -163,9 +163,10 @@ def remove_pending() -> None:
 
 # ============================================================================ folders
 def prepare_output_dir(path, *, subdirs=()) -> Path:
-    """Create the output folder ``path`` (and ``subdirs`` in it) and check that it can be
-    written, before any work starts; an :class:`~mmac.errors.MmacError` naming the path
-    otherwise (``path`` is a file, lies under a file, or is read-only)."""
+    """Create the output folder ``path`` and check that it can be written, before any work
+    starts; an :class:`~mmac.errors.MmacError` naming the path otherwise (``path`` is a
+    file, lies under a file, or is read-only). Each of ``subdirs`` (folders inside it the
+    job will write into) is checked the same way if it exists, and is not created."""
     path = Path(path)
     if "\0" in str(path):
         raise MmacError(f"{str(path)!r}: not a usable folder path (it holds a NUL byte)")
@@ -174,6 +175,8 @@ def prepare_output_dir(path, *, subdirs=()) -> Path:
             if p.exists() and not p.is_dir():
                 what = "" if p == d else f" (it lies under {p}, which is a file)"
                 raise MmacError(f"{d}: cannot be the output folder{what or ', it is a file'}")
+        if d != path and not d.exists():
+            continue
         try:
             d.mkdir(parents=True, exist_ok=True)
         except OSError as exc:

@@ -281,7 +281,10 @@ def test_bad_output_folders_are_refused_before_the_work(tmp_path, capsys, no_sim
 
 def test_prepare_output_dir_makes_the_folders(tmp_path):
     out = prepare_output_dir(tmp_path / "a" / "b", subdirs=("figures",))
-    assert (out / "figures").is_dir() and list(out.rglob(".mmac-probe*")) == []
+    assert out.is_dir() and not (out / "figures").exists() and list(out.rglob(".mmac-probe*")) == []
+    (out / "figures").write_text("x")
+    with pytest.raises(MmacError, match=r"b/figures: cannot be the output folder, it is a file"):
+        prepare_output_dir(out, subdirs=("figures",))
 
 
 # ============================================================================ 7. signals
