@@ -12,7 +12,9 @@ and the claims table as ``claims.json`` and ``claims.md``.
 
 Existing files are never overwritten unless ``force`` is given: the check is made for
 every file a job will write before the job starts (:func:`refuse_overwrite`), so a
-long run is not lost to a refusal at its end.
+long run is not lost to a refusal at its end. A path that is not a regular file (a
+symlink, a device, a FIFO) is refused even with ``force``, and every file is written
+atomically (:mod:`mmac.files`): an interrupted job leaves complete files or none.
 """
 
 from __future__ import annotations
@@ -138,7 +140,10 @@ def write_run(result: SimulationResult, out_dir, name: str, *, truth=None, robot
     paths = run_paths(out_dir, name, N, figures=figures, replay=replay)
     refuse_overwrite(paths if save else paths[2:], force=force)
     npz, js = _result_paths(out_dir, name)
-    Path(out_dir).mkdir(parents=True, exist_ok=True)
+    try:
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise MmacError(f"{out_dir}: cannot create the output folder ({exc.strerror or exc})") from exc
     if save:
         npz, js = result.save(Path(out_dir) / name)
     figs = run_figures(result, out_dir, name, truth=truth) if figures else {}
@@ -167,7 +172,10 @@ def write_claims(items, out_dir, *, force: bool = False, settings: dict | None =
 
     js, md = claims_paths(out_dir)
     refuse_overwrite([js, md], force=force)
-    Path(out_dir).mkdir(parents=True, exist_ok=True)
+    try:
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise MmacError(f"{out_dir}: cannot create the output folder ({exc.strerror or exc})") from exc
     n_ok = sum(c.reproduced for c in items)
     data = json.dumps({"settings": settings or {}, "reproduced": n_ok, "total": len(items),
                        "claims": [asdict(c) for c in items]}, indent=2, ensure_ascii=False)

@@ -7,7 +7,10 @@ gains, the projection boxes (3.34)–(3.36), the switching settings (4.16)–(4.
 the horizon. Every key is checked: an unknown key is an error naming the key, where
 it is (``models[1].gains.K0x``; ``models[i]`` counts from 0 in file order) and the
 nearest valid key; a value of the wrong shape is named with the expected and the
-actual shape; a missing required key is named.
+actual shape; a missing required key is named. Every mistake found is reported at
+once, in one error (the parts that depend on a wrong one are not checked). A file is
+at most 1 MiB, with tables and arrays nested at most 32 deep, strings of at most 4096
+characters and arithmetic strings of at most 200 (:mod:`mmac.config_values`).
 
     name = "case_I"                     # optional: the run's file names (default: the file's stem)
     t_final = 20.0                      # required, s
@@ -69,9 +72,6 @@ model's ``payload`` guess, of the URDF arm carrying it), not the plant's.
 
 from __future__ import annotations
 
-import ast
-import math
-import operator
 import re
 import sys
 import warnings
@@ -80,12 +80,22 @@ from pathlib import Path
 
 import numpy as np
 
+from .config_values import (
+    MAX_DEPTH,
+    MAX_FILE_BYTES,
+    _check_limits,
+    _combined,
+    _deepest_line,
+    _longest_number,
+    _number,
+    _Table,
+    _vector,
+)
 from .controller import AdaptiveController, AdaptiveModel
 from .errors import (
     ConfigurationError,
     MmacError,
     ParametrizationError,
-    ShapeError,
     check_matrix,
     nearest,
 )
@@ -224,238 +234,8 @@ def parse_config(data: dict, *, base_dir=".", source: str = "<config>", default_
         raise new from exc
 
 
-# ============================================================================ limits
-#: Bounds on what a configuration can hold: far above any real one, far below what
-#: would exhaust the parser (Python's recursion limit, its int-string limit, memory).
-MAX_FILE_BYTES = 1 << 20
-MAX_DEPTH = 32
-MAX_STRING = 4096
-MAX_EXPRESSION = 200
-_MAX_INT_BITS = 1024  # beyond this an integer is no float (about 1.8e308)
-
-
-def _short(value) -> str:
-    """``repr(value)``, cut to 80 characters (and safe for an integer too long to print)."""
-    if isinstance(value, int) and value.bit_length() > 100:  # (repr fails beyond 4300 digits)
-        try:
-            return f"an integer of {len(str(abs(value)))} digits"
-        except ValueError:  # beyond int's string-conversion limit (4300 digits)
-            return f"an integer of about {math.floor(math.log10(abs(value))) + 1} digits"
-    text = repr(value)
-    return text if len(text) <= 80 else text[:77] + "..."
-
-
-def _check_limits(data) -> None:
-    """A :class:`ConfigurationError` naming the key path of the first value that lies beyond
-    the limits above: nested deeper than :data:`MAX_DEPTH`, a string longer than
-    :data:`MAX_STRING`, an integer beyond the range of a float."""
-    stack = [(data, "", 0)]
-    while stack:
-        value, where, depth = stack.pop()
-        name = where or "the top level"
-        if isinstance(value, (dict, list, tuple)):
-            if depth > MAX_DEPTH:
-                raise ConfigurationError(f"{name}: tables or arrays nested more than {MAX_DEPTH} levels deep")
-            items = value.items() if isinstance(value, dict) else enumerate(value)
-            for k, v in items:
-                if isinstance(value, dict) and isinstance(k, str) and len(k) > MAX_STRING:
-                    raise ConfigurationError(f"{name}: a key of {len(k)} characters (at most {MAX_STRING})")
-                child = f"{where}[{k}]" if not isinstance(value, dict) else (f"{where}.{k}" if where else str(k))
-                stack.append((v, child, depth + 1))
-        elif isinstance(value, str) and len(value) > MAX_STRING:
-            raise ConfigurationError(f"{name}: a string of {len(value)} characters (at most {MAX_STRING})")
-        elif isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > _MAX_INT_BITS:
-            raise ConfigurationError(f"{name}: {_short(value)}, beyond the range of a float (about 1.8e308)")
-
-
-def _line_of(text: str, pos: int) -> str:
-    return f"at line {text.count(chr(10), 0, pos) + 1} "
-
-
-def _deepest_line(text: str) -> str:
-    """Where brackets nest deepest in ``text`` (strings and comments not told apart: for a message)."""
-    depth = best = pos = 0
-    for i, ch in enumerate(text):
-        if ch in "[{":
-            depth += 1
-            if depth > best:
-                best, pos = depth, i
-        elif ch in "]}":
-            depth -= 1
-    return _line_of(text, pos) if best else ""
-
-
-def _longest_number(text: str) -> str:
-    """The key and line of the longest run of digits in ``text`` (for a message), if long."""
-    runs = list(re.finditer(r"\d[\d_]{399,}", text))
-    if not runs:
-        return ""
-    m = max(runs, key=lambda r: len(r.group()))
-    line_start = text.rfind("\n", 0, m.start()) + 1
-    key = re.match(r"\s*([A-Za-z0-9_.\"'-]+)\s*=", text[line_start:m.start()])
-    return (f"{'key ' + repr(key.group(1)) + ' ' if key else ''}{_line_of(text, m.start())}holds a number of "
-            f"{len(m.group())} digits, more than any value needs")
-
-
-# ============================================================================ values
-_OPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv,
-        ast.Pow: operator.pow, ast.USub: operator.neg, ast.UAdd: operator.pos}
-
-
-def _eval(node):
-    if isinstance(node, ast.Expression):
-        return _eval(node.body)
-    if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) and not isinstance(node.value, bool):
-        return float(node.value)
-    if isinstance(node, ast.Name) and node.id == "pi":
-        return math.pi
-    if isinstance(node, ast.BinOp) and type(node.op) in _OPS:
-        return _OPS[type(node.op)](_eval(node.left), _eval(node.right))
-    if isinstance(node, ast.UnaryOp) and type(node.op) in _OPS:
-        return _OPS[type(node.op)](_eval(node.operand))
-    raise ValueError("not an arithmetic expression in numbers and pi")
-
-
-def _number(value, where: str) -> float:
-    """A TOML number, or an arithmetic string in ``pi``."""
-    if isinstance(value, bool):
-        raise ConfigurationError(f"{where}: expected a number, got {value!r}")
-    if isinstance(value, (int, float)):
-        try:
-            x = float(value)
-        except OverflowError:
-            raise ConfigurationError(f"{where}: expected a finite number, got {_short(value)} (beyond the range "
-                                     "of a float, about 1.8e308)") from None
-    elif isinstance(value, str):
-        if len(value) > MAX_EXPRESSION:
-            raise ConfigurationError(f"{where}: expected a number or a short expression such as \"pi/3\", got a string "
-                                     f"of {len(value)} characters (at most {MAX_EXPRESSION}): {_short(value)}")
-        try:
-            x = float(_eval(ast.parse(value, mode="eval")))
-        except (SyntaxError, ValueError, ZeroDivisionError, OverflowError, RecursionError, MemoryError) as exc:
-            raise ConfigurationError(f"{where}: expected a number or an expression such as \"pi/3\", "
-                                     f"got {_short(value)}") from exc
-    else:
-        raise ConfigurationError(f"{where}: expected a number, got {type(value).__name__} {_short(value)}")
-    if not math.isfinite(x):
-        raise ConfigurationError(f"{where}: expected a finite number, got {_short(value)}")
-    return x
-
-
-def _shape_of(value) -> str:
-    if isinstance(value, list):
-        if value and all(isinstance(v, list) for v in value):
-            inner = {len(v) for v in value}
-            return f"({len(value)}, {inner.pop()})" if len(inner) == 1 else f"{len(value)} rows of lengths {sorted(inner)}"
-        return f"({len(value)},)"
-    return "a scalar" if isinstance(value, (int, float, str)) else type(value).__name__
-
-
-def _vector(value, n: int, where: str, *, names=None, broadcast: bool = False) -> np.ndarray:
-    """``n`` numbers from a list (or one number when ``broadcast`` or n = 1)."""
-    if not isinstance(value, list):
-        if broadcast or n == 1:
-            return np.full(n, _number(value, where))
-        raise ShapeError(f"{where}: expected a list of {n} numbers{_named(names)}, got {_shape_of(value)} {value!r}")
-    if len(value) != n or any(isinstance(v, (list, dict)) for v in value):
-        raise ShapeError(f"{where}: expected shape ({n},){_named(names)}, got shape {_shape_of(value)}")
-    return np.array([_number(v, f"{where}[{k}]") for k, v in enumerate(value)])
-
-
-def _named(names) -> str:
-    if not names:
-        return ""
-    names = list(names)
-    return f" ({', '.join(names[:6])}{', ...' if len(names) > 6 else ''})"
-
-
-class _Table:
-    """A TOML table at ``path``, its keys checked against ``allowed`` up front."""
-
-    def __init__(self, data, path: str, allowed, *, context: str | None = None, sink: list | None = None):
-        """``sink``: a list that collects the unknown-key errors (else they are raised, all at once)."""
-        if not isinstance(data, dict):
-            raise ConfigurationError(f"{path or 'the file'}: expected a table, got {type(data).__name__} {_short(data)}")
-        self.data, self.path = data, path
-        unknown = [
-            ConfigurationError(f"unknown key '{f'{path}.{key}' if path else key}'{nearest(key, allowed)}; valid keys in "
-                               f"{context or path or 'the top level'}: {', '.join(allowed)}")
-            for key in data if key not in allowed]
-        if sink is not None:
-            sink.extend(unknown)
-        elif unknown:
-            raise _combined(unknown)
-
-    def where(self, key: str) -> str:
-        return f"{self.path}.{key}" if self.path else key
-
-    def has(self, key: str) -> bool:
-        return key in self.data
-
-    def get(self, key: str, default=None):
-        return self.data.get(key, default)
-
-    def require(self, key: str, what: str = ""):
-        if key not in self.data:
-            raise ConfigurationError(f"missing required key '{self.where(key)}'{': ' + what if what else ''}")
-        return self.data[key]
-
-    def table(self, key: str, allowed, *, required: bool = False, sink: list | None = None) -> _Table:
-        if key not in self.data and not required:
-            return _Table({}, self.where(key), allowed)
-        return _Table(self.require(key), self.where(key), allowed, sink=sink)
-
-    def number(self, key: str, default=None, *, positive: bool = False, nonnegative: bool = False) -> float:
-        if key not in self.data:
-            if default is None:
-                self.require(key)
-            return default
-        x = _number(self.data[key], self.where(key))
-        if positive and not x > 0:
-            raise ConfigurationError(f"{self.where(key)}: expected a number > 0, got {x:g}")
-        if nonnegative and not x >= 0:
-            raise ConfigurationError(f"{self.where(key)}: expected a number ≥ 0, got {x:g}")
-        return x
-
-    def string(self, key: str, choices=None, default=None) -> str:
-        value = self.data.get(key, default)
-        if value is None:
-            self.require(key)
-        if not isinstance(value, str):
-            raise ConfigurationError(f"{self.where(key)}: expected a string, got {type(value).__name__} {value!r}")
-        if choices is not None and value not in choices:
-            raise ConfigurationError(f"{self.where(key)}: unknown value {value!r}{nearest(value, choices)}; "
-                                     f"valid: {', '.join(choices)}")
-        return value
-
-    def strings(self, key: str) -> tuple[str, ...]:
-        value = self.data.get(key, [])
-        if isinstance(value, str) or not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-            raise ConfigurationError(f"{self.where(key)}: expected a list of strings, got {value!r}")
-        return tuple(value)
-
-
 # ============================================================================ building
 _FAILED = object()  # a part of the configuration that had a mistake (reported with the others)
-
-
-def _combined(errors) -> MmacError:
-    """One error for the mistakes ``errors`` (each message names its key path): the first
-    one's message, then the others, numbered; the first one's type when they all share it."""
-    unique = list({str(e): e for e in errors}.values())
-    first = unique[0]
-    if len(unique) == 1:
-        return first
-    kinds = {type(e) for e in unique}
-    kind = kinds.pop() if len(kinds) == 1 else (
-        ConfigurationError if all(isinstance(e, ConfigurationError) for e in unique) else MmacError)
-    more = "; ".join(f"({k}) {e}" for k, e in enumerate(unique[1:], start=2))
-    try:
-        out = kind(f"{first}; and {len(unique) - 1} more mistake(s): {more}")
-    except TypeError:
-        out = ConfigurationError(f"{first}; and {len(unique) - 1} more mistake(s): {more}")
-    out.mistakes = unique
-    return out
 
 
 class _Builder:

@@ -372,6 +372,11 @@ def reproduce(*, t_final: float = 20.0, dt: float = 1e-3, method: str = "rk4", s
     ``case_<case>_<scheme>.npz/.json`` when given. ``progress(done, total)``, if given,
     is called in this process about every 1% of each run and at the end, with the
     simulated seconds done over all runs and their total.
+
+    An exception in this process while the workers run (Ctrl-C, the ``mmac`` command's
+    SIGTERM, a failed run) ends every worker at once (SIGTERM, then SIGKILL) before it is
+    raised; the workers ignore Ctrl-C themselves, and on SIGTERM remove the temporary
+    file of a result they were saving.
     """
     from pathlib import Path
 
