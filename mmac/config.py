@@ -7,7 +7,10 @@ gains, the projection boxes (3.34)–(3.36), the switching settings (4.16)–(4.
 the horizon. Every key is checked: an unknown key is an error naming the key, where
 it is (``models[1].gains.K0x``; ``models[i]`` counts from 0 in file order) and the
 nearest valid key; a value of the wrong shape is named with the expected and the
-actual shape; a missing required key is named.
+actual shape; a missing required key is named. Every mistake found is reported at
+once, in one error (the parts that depend on a wrong one are not checked). A file is
+at most 1 MiB, with tables and arrays nested at most 32 deep, strings of at most 4096
+characters and arithmetic strings of at most 200 (:mod:`mmac.config_values`).
 
     name = "case_I"                     # optional: the run's file names (default: the file's stem)
     t_final = 20.0                      # required, s
@@ -69,9 +72,6 @@ model's ``payload`` guess, of the URDF arm carrying it), not the plant's.
 
 from __future__ import annotations
 
-import ast
-import math
-import operator
 import re
 import sys
 import warnings
@@ -80,12 +80,22 @@ from pathlib import Path
 
 import numpy as np
 
+from .config_values import (
+    MAX_DEPTH,
+    MAX_FILE_BYTES,
+    _check_limits,
+    _combined,
+    _deepest_line,
+    _longest_number,
+    _number,
+    _Table,
+    _vector,
+)
 from .control import AdaptiveController, AdaptiveModel
 from .errors import (
     ConfigurationError,
     MmacError,
     ParametrizationError,
-    ShapeError,
     check_matrix,
     nearest,
 )
@@ -113,6 +123,7 @@ _TRAJECTORY_KEYS = {
     "sinusoid": ("kind", "offset", "amplitude", "omega", "phase"),
     "minimum-jerk": ("kind", "q_start", "q_goal", "duration", "t0"),
 }
+_BOX_KEYS = ("lower", "upper", "center", "relative", "absolute", "hull")
 _D_DIAG = re.compile(r"^\s*(.+?)\s*\*\s*diag\(\s*D\(\s*q0\s*\)\s*\)\s*$")
 _TRUE = re.compile(r"^\s*true\s*(?:\*\s*(.+?))?\s*$")
 
@@ -178,9 +189,25 @@ def load_config(path, *, t_final: float | None = None, dt: float | None = None) 
     if not path.is_file():
         raise ConfigurationError(f"{path}: no such config file")
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise ConfigurationError(f"{path}: the config file has {size} bytes, more than a configuration needs "
+                                     f"(at most {MAX_FILE_BYTES}); is it the right file?")
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigurationError(f"{path}: cannot read the config file ({exc.strerror or exc})") from exc
+    except UnicodeDecodeError as exc:
         raise ConfigurationError(f"{path}: not valid TOML: {exc}") from exc
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigurationError(f"{path}: not valid TOML: {exc}") from exc
+    except RecursionError as exc:  # tomllib parses nested inline tables and arrays recursively
+        raise ConfigurationError(f"{path}: not valid TOML: inline tables or arrays nested too deeply "
+                                 f"{_deepest_line(text)}(a configuration needs at most {MAX_DEPTH} levels)") from None
+    except (ValueError, MemoryError) as exc:  # e.g. an integer of more than 4300 digits (int's own limit)
+        number = _longest_number(text)
+        raise ConfigurationError(f"{path}: not valid TOML: " + (number or f"{type(exc).__name__}: {exc}")) from None
     return parse_config(data, base_dir=path.resolve().parent, source=str(path), default_name=re.sub(r"[^A-Za-z0-9_-]", "_", path.stem),
                         t_final=t_final, dt=dt)
 
@@ -190,8 +217,11 @@ def parse_config(data: dict, *, base_dir=".", source: str = "<config>", default_
     """Validate a configuration already read into a dict (the TOML's tables) and build the run.
 
     ``base_dir`` resolves a relative URDF path; ``source`` prefixes every error message.
+    Every mistake found is reported at once: one error, whose message gives each one with
+    its key path, and whose ``mistakes`` attribute lists them as errors.
     """
     try:
+        _check_limits(data)
         return _Builder(data, Path(base_dir), source).build(default_name, t_final, dt)
     except MmacError as exc:
         if str(exc).startswith(f"{source}: "):
@@ -200,238 +230,195 @@ def parse_config(data: dict, *, base_dir=".", source: str = "<config>", default_
             new = type(exc)(f"{source}: {exc}")
         except TypeError:
             new = ConfigurationError(f"{source}: {exc}")
+        new.mistakes = getattr(exc, "mistakes", [exc])
         raise new from exc
 
 
-# ============================================================================ values
-_OPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv,
-        ast.Pow: operator.pow, ast.USub: operator.neg, ast.UAdd: operator.pos}
-
-
-def _eval(node):
-    if isinstance(node, ast.Expression):
-        return _eval(node.body)
-    if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) and not isinstance(node.value, bool):
-        return float(node.value)
-    if isinstance(node, ast.Name) and node.id == "pi":
-        return math.pi
-    if isinstance(node, ast.BinOp) and type(node.op) in _OPS:
-        return _OPS[type(node.op)](_eval(node.left), _eval(node.right))
-    if isinstance(node, ast.UnaryOp) and type(node.op) in _OPS:
-        return _OPS[type(node.op)](_eval(node.operand))
-    raise ValueError("not an arithmetic expression in numbers and pi")
-
-
-def _number(value, where: str) -> float:
-    """A TOML number, or an arithmetic string in ``pi``."""
-    if isinstance(value, bool):
-        raise ConfigurationError(f"{where}: expected a number, got {value!r}")
-    if isinstance(value, (int, float)):
-        x = float(value)
-    elif isinstance(value, str):
-        try:
-            x = float(_eval(ast.parse(value, mode="eval")))
-        except (SyntaxError, ValueError, ZeroDivisionError, OverflowError, RecursionError) as exc:
-            raise ConfigurationError(f"{where}: expected a number or an expression such as \"pi/3\", got {value!r}") from exc
-    else:
-        raise ConfigurationError(f"{where}: expected a number, got {type(value).__name__} {value!r}")
-    if not math.isfinite(x):
-        raise ConfigurationError(f"{where}: expected a finite number, got {value!r}")
-    return x
-
-
-def _shape_of(value) -> str:
-    if isinstance(value, list):
-        if value and all(isinstance(v, list) for v in value):
-            inner = {len(v) for v in value}
-            return f"({len(value)}, {inner.pop()})" if len(inner) == 1 else f"{len(value)} rows of lengths {sorted(inner)}"
-        return f"({len(value)},)"
-    return "a scalar" if isinstance(value, (int, float, str)) else type(value).__name__
-
-
-def _vector(value, n: int, where: str, *, names=None, broadcast: bool = False) -> np.ndarray:
-    """``n`` numbers from a list (or one number when ``broadcast`` or n = 1)."""
-    if not isinstance(value, list):
-        if broadcast or n == 1:
-            return np.full(n, _number(value, where))
-        raise ShapeError(f"{where}: expected a list of {n} numbers{_named(names)}, got {_shape_of(value)} {value!r}")
-    if len(value) != n or any(isinstance(v, (list, dict)) for v in value):
-        raise ShapeError(f"{where}: expected shape ({n},){_named(names)}, got shape {_shape_of(value)}")
-    return np.array([_number(v, f"{where}[{k}]") for k, v in enumerate(value)])
-
-
-def _named(names) -> str:
-    if not names:
-        return ""
-    names = list(names)
-    return f" ({', '.join(names[:6])}{', ...' if len(names) > 6 else ''})"
-
-
-class _Table:
-    """A TOML table at ``path``, its keys checked against ``allowed`` up front."""
-
-    def __init__(self, data, path: str, allowed, *, context: str | None = None):
-        if not isinstance(data, dict):
-            raise ConfigurationError(f"{path or 'the file'}: expected a table, got {type(data).__name__} {data!r}")
-        self.data, self.path = data, path
-        for key in data:
-            if key not in allowed:
-                where = f"{path}.{key}" if path else key
-                raise ConfigurationError(
-                    f"unknown key '{where}'{nearest(key, allowed)}; valid keys in {context or path or 'the top level'}: "
-                    f"{', '.join(allowed)}")
-
-    def where(self, key: str) -> str:
-        return f"{self.path}.{key}" if self.path else key
-
-    def has(self, key: str) -> bool:
-        return key in self.data
-
-    def get(self, key: str, default=None):
-        return self.data.get(key, default)
-
-    def require(self, key: str, what: str = ""):
-        if key not in self.data:
-            raise ConfigurationError(f"missing required key '{self.where(key)}'{': ' + what if what else ''}")
-        return self.data[key]
-
-    def table(self, key: str, allowed, *, required: bool = False) -> _Table:
-        if key not in self.data and not required:
-            return _Table({}, self.where(key), allowed)
-        return _Table(self.require(key), self.where(key), allowed)
-
-    def number(self, key: str, default=None, *, positive: bool = False, nonnegative: bool = False) -> float:
-        if key not in self.data:
-            if default is None:
-                self.require(key)
-            return default
-        x = _number(self.data[key], self.where(key))
-        if positive and not x > 0:
-            raise ConfigurationError(f"{self.where(key)}: expected a number > 0, got {x:g}")
-        if nonnegative and not x >= 0:
-            raise ConfigurationError(f"{self.where(key)}: expected a number ≥ 0, got {x:g}")
-        return x
-
-    def string(self, key: str, choices=None, default=None) -> str:
-        value = self.data.get(key, default)
-        if value is None:
-            self.require(key)
-        if not isinstance(value, str):
-            raise ConfigurationError(f"{self.where(key)}: expected a string, got {type(value).__name__} {value!r}")
-        if choices is not None and value not in choices:
-            raise ConfigurationError(f"{self.where(key)}: unknown value {value!r}{nearest(value, choices)}; "
-                                     f"valid: {', '.join(choices)}")
-        return value
-
-    def strings(self, key: str) -> tuple[str, ...]:
-        value = self.data.get(key, [])
-        if isinstance(value, str) or not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-            raise ConfigurationError(f"{self.where(key)}: expected a list of strings, got {value!r}")
-        return tuple(value)
-
-
 # ============================================================================ building
+_FAILED = object()  # a part of the configuration that had a mistake (reported with the others)
+
+
 class _Builder:
+    """Builds a :class:`RunConfig`, collecting every mistake it can find rather than stopping
+    at the first: each independent part is checked on its own (:meth:`attempt`), and a part
+    that depends on one with a mistake is skipped (its own errors would be consequences)."""
+
     def __init__(self, data: dict, base_dir: Path, source: str):
-        self.top = _Table(data, "", _TOP)
+        self.errors: list[MmacError] = []
+        self.top = _Table(data, "", _TOP, sink=self.errors)
         self.base_dir = base_dir
         self.source = source
 
-    def build(self, default_name: str, t_final, dt) -> RunConfig:
-        top = self.top
-        name = top.string("name", default=default_name)
-        if not re.fullmatch(r"[A-Za-z0-9_-]+", name):
-            raise ConfigurationError(f"name: expected letters, digits, '_' or '-' (it names the output files), got {name!r}")
-        t_final = top.number("t_final", positive=True) if t_final is None else float(t_final)
-        dt = top.number("dt", 1e-3, positive=True) if dt is None else float(dt)
-        t_final, dt, _ = check_horizon(t_final, dt)  # with the overrides too: at least one step of dt
-        method = top.string("method", METHODS, default="rk4")
-        substeps = top.number("substeps", 1.0, positive=True)
-        if substeps != int(substeps):
-            raise ConfigurationError(f"substeps: expected an integer ≥ 1, got {substeps:g}")
-        robot = self.arm()
-        par = self.parametrization(robot)
-        nv = robot.nv
-        traj, q_first = self.trajectory(nv)
-        initial = top.table("initial", ("q", "dq"))
-        if initial.has("q"):
-            q0 = _vector(initial.get("q"), nv, initial.where("q"), names=robot.joint_names)
-        elif q_first is None:
-            raise ConfigurationError("missing required key 'trajectory.q_start' (or 'initial.q'): where the minimum-jerk motion starts")
-        else:
-            q0 = q_first
-        dq0 = _vector(initial.get("dq"), nv, initial.where("dq"), names=robot.joint_names) if initial.has("dq") else np.zeros(nv)
-        if traj is None:  # minimum-jerk from the initial q
-            traj = self.minimum_jerk(nv, q0)
-        plant = self.plant(robot)
+    def attempt(self, fn, *args, **kw):
+        """``fn(*args, **kw)``, or :data:`_FAILED` with its error collected."""
         try:
-            truth = par.thetas_of(plant.dynamic_parameters())
-        except ParametrizationError:
-            truth = None
+            return fn(*args, **kw)
+        except MmacError as exc:
+            self.errors.append(exc)
+            return _FAILED
 
-        models_raw = top.require("models", "one [[models]] table per adaptive model")
-        if not isinstance(models_raw, list) or not models_raw or not all(isinstance(m, dict) for m in models_raw):
-            raise ConfigurationError("models: expected one or more [[models]] tables")
-        model_tables = [_Table(m, f"models[{i}]", ("label", "theta", "theta_D", "theta_C", "s_hat", "payload", "gains"),
-                               context=f"models[{i}] (model {i + 1})") for i, m in enumerate(models_raw)]
-        # "true" of each model: the URDF arm, or the arm carrying the model's payload guess
-        trues = []
-        for mt in model_tables:
-            arm = self.payloads(robot, mt.get("payload"), mt.where("payload")) if mt.has("payload") else robot
+    def failure(self) -> MmacError:
+        return _combined(self.errors)
+
+    def check_tables(self) -> None:
+        """The unknown keys of the tables whose keys do not depend on other values."""
+        top, A = self.top, self.attempt
+        for key, allowed in (("arm", ("robot", "locked_joints")), ("initial", ("q", "dq")),
+                             ("parametrization", ("preset", "known", "zero", "inertial", "gravity", "D", "C")),
+                             ("gains", ("Lambda", *GAIN_KEYS)), ("switching", ("lam", "T_min", "eps0")),
+                             ("plant", ("payload", "scale"))):
+            if top.has(key):
+                A(top.table, key, allowed)
+        bounds = A(top.table, "bounds", ESTIMATES)
+        if bounds is not _FAILED:
+            for k in ESTIMATES:
+                if bounds.has(k):
+                    A(_Table, bounds.get(k), bounds.where(k), _BOX_KEYS)
+
+    def build(self, default_name: str, t_final, dt) -> RunConfig:
+        top, A, F = self.top, self.attempt, _FAILED
+        self.check_tables()
+        name = A(self.run_name, default_name)
+        horizon = A(self.horizon, t_final, dt)
+        method = A(top.string, "method", METHODS, default="rk4")
+        substeps = A(self.substeps)
+        sw = A(top.table, "switching", ("lam", "T_min", "eps0"), sink=[])  # (unknown keys: check_tables)
+        switching = F
+        if sw is not F:
+            lam, T_min, eps0 = (A(sw.number, "lam", 0.5, nonnegative=True), A(sw.number, "T_min", 0.0, nonnegative=True),
+                                A(sw.number, "eps0", 0.0, nonnegative=True))
+            switching = F if F in (lam, T_min, eps0) else (lam, T_min, eps0)
+        robot = A(self.arm)
+        models_raw = A(top.require, "models", "one [[models]] table per adaptive model")
+        if models_raw is not F and (not isinstance(models_raw, list) or not models_raw
+                                    or not all(isinstance(m, dict) for m in models_raw)):
+            self.errors.append(ConfigurationError("models: expected one or more [[models]] tables"))
+            models_raw = F
+        model_tables = F
+        if models_raw is not F:
+            model_tables = [A(_Table, m, f"models[{i}]", ("label", "theta", "theta_D", "theta_C", "s_hat", "payload", "gains"),
+                              context=f"models[{i}] (model {i + 1})", sink=self.errors) for i, m in enumerate(models_raw)]
+            model_tables = F if F in model_tables else model_tables
+        if robot is F:
+            raise self.failure()
+        nv = robot.nv
+        par = A(self.parametrization, robot)
+        traj_q = A(self.trajectory, nv)
+        traj, q_first = (F, F) if traj_q is F else traj_q
+        initial = A(top.table, "initial", ("q", "dq"), sink=[])
+        q0 = dq0 = F
+        if initial is not F:
+            if initial.has("q"):
+                q0 = A(_vector, initial.get("q"), nv, initial.where("q"), names=robot.joint_names)
+            elif q_first is None:
+                self.errors.append(ConfigurationError("missing required key 'trajectory.q_start' (or 'initial.q'): "
+                                                      "where the minimum-jerk motion starts"))
+            else:
+                q0 = q_first
+            dq0 = (A(_vector, initial.get("dq"), nv, initial.where("dq"), names=robot.joint_names) if initial.has("dq")
+                   else np.zeros(nv))
+        if traj is None and q0 is not F:  # minimum-jerk from the initial q
+            traj = A(self.minimum_jerk, nv, q0)
+        plant = A(self.plant, robot)
+        truth = None
+        if par is not F and plant is not F:
             try:
-                trues.append(par.thetas_of(arm.dynamic_parameters()))
-            except ParametrizationError as exc:
-                raise ConfigurationError(f"{mt.where('payload')}: {exc}") from exc
+                truth = par.thetas_of(plant.dynamic_parameters())
+            except ParametrizationError:
+                truth = None
+
+        gains_t = A(top.table, "gains", ("Lambda", *GAIN_KEYS), sink=[])
+        Lambda = F if gains_t is F or q0 is F else A(self.gain, gains_t, "Lambda", nv, robot, q0, 1.0)
+        labels = []
+        if model_tables is not F:
+            for i, mt in enumerate(model_tables):
+                label = mt.get("label", f"model {i + 1}")
+                if not isinstance(label, str):
+                    self.errors.append(ConfigurationError(f"{mt.where('label')}: expected a string, got {label!r}"))
+                labels.append(label)
+        if par is F or model_tables is F:
+            raise self.failure()
+
+        # "true" of each model: the URDF arm, or the arm carrying the model's payload guess
+        trues = [A(self.model_truth, robot, par, mt) for mt in model_tables]
         sizes = {"theta": (par.m, par.theta_names), "theta_D": (par.m_D, par.theta_D_names), "theta_C": (par.m_C, par.theta_C_names)}
-        bounds_t = top.table("bounds", ESTIMATES)
+        bounds_t = A(top.table, "bounds", ESTIMATES, sink=[])
+        if bounds_t is F:
+            raise self.failure()
         # boxes given explicitly (or about "true") first; a "hull" box needs the estimates
-        fixed = {k: self.box(bounds_t, k, sizes[k], par, None) for k in ESTIMATES if not _is_hull(bounds_t.get(k))}
+        fixed = {k: A(self.box, bounds_t, k, sizes[k], par, None) for k in ESTIMATES if not _is_hull(bounds_t.get(k))}
         estimates = [
-            {k: self.estimate(mt, k, sizes[k], true, fixed.get(k)) for k, true in zip(ESTIMATES, trues[i])}
-            for i, mt in enumerate(model_tables)
+            {k: F if true is F or fixed.get(k) is F else A(self.estimate, mt, k, sizes[k], true[j], fixed.get(k))
+             for j, k in enumerate(ESTIMATES)}
+            for mt, true in zip(model_tables, trues)
         ]
         boxes = dict(fixed)
         for k in ESTIMATES:
             if k not in boxes:
-                boxes[k] = self.box(bounds_t, k, sizes[k], par, [e[k] for e in estimates])
+                if any(e[k] is F for e in estimates):
+                    boxes[k] = F
+                    continue
+                boxes[k] = A(self.box, bounds_t, k, sizes[k], par, [e[k] for e in estimates])
                 for i, e in enumerate(estimates):
                     if e[k] is None:
-                        raise ConfigurationError(f"models[{i}].{k}: random within 'bounds' needs an explicit "
-                                                 f"bounds.{k} (not a hull of the models)")
+                        self.errors.append(ConfigurationError(f"models[{i}].{k}: random within 'bounds' needs an explicit "
+                                                              f"bounds.{k} (not a hull of the models)"))
 
-        gains_t = top.table("gains", ("Lambda", *GAIN_KEYS))
-        Lambda = self.gain(gains_t, "Lambda", nv, robot, q0, 1.0)
-        shared = {k: gains_t.get(k, 1.0) for k in GAIN_KEYS}
-        models, labels = [], []
+        shared = {k: gains_t.get(k, 1.0) for k in GAIN_KEYS} if gains_t is not F else None
+        gains, s_hats = [], []
         for i, mt in enumerate(model_tables):
-            own = _Table(mt.get("gains", {}), mt.where("gains"), GAIN_KEYS, context=f"{mt.where('gains')} (Lambda is "
-                         "shared by every model: set it in [gains])")
+            own = A(_Table, mt.get("gains", {}), mt.where("gains"), GAIN_KEYS, context=f"{mt.where('gains')} (Lambda is "
+                    "shared by every model: set it in [gains])", sink=self.errors)
             dims = {"K0": nv, "Lambda1": nv, "Gamma": par.m, "Gamma_D": par.m_D, "Gamma_C": par.m_C}
             g = {}
             for k in GAIN_KEYS:
-                table = own if own.has(k) else gains_t
-                g[k] = self.gain(table, k, dims[k], robot, q0, shared[k])
-            s_hat = _vector(mt.get("s_hat"), nv, mt.where("s_hat")) if mt.has("s_hat") else None
-            models.append(AdaptiveModel(estimates[i]["theta"], estimates[i]["theta_D"], estimates[i]["theta_C"], s_hat=s_hat, **g))
-            label = mt.get("label", f"model {i + 1}")
-            if not isinstance(label, str):
-                raise ConfigurationError(f"{mt.where('label')}: expected a string, got {label!r}")
-            labels.append(label)
+                table = own if own is not F and own.has(k) else gains_t
+                g[k] = F if table is F or q0 is F else A(self.gain, table, k, dims[k], robot, q0, shared[k])
+            gains.append(g)
+            s_hats.append(A(_vector, mt.get("s_hat"), nv, mt.where("s_hat")) if mt.has("s_hat") else None)
+        if self.errors:
+            raise self.failure()
 
-        sw = top.table("switching", ("lam", "T_min", "eps0"))
+        t_final, dt = horizon
+        models = [AdaptiveModel(e["theta"], e["theta_D"], e["theta_C"], s_hat=s, **g) for e, s, g in zip(estimates, s_hats, gains)]
+        lam, T_min, eps0 = switching
         with warnings.catch_warnings(record=True) as caught:
             # an initial estimate outside its box is clipped (docs/conventions.md#clipping): said again below, with the file
             warnings.simplefilter("always")
             controller = AdaptiveController(
                 par, models, Lambda=Lambda, theta_D_bounds=boxes["theta_D"], theta_bounds=boxes["theta"],
-                theta_C_bounds=boxes["theta_C"], lam=sw.number("lam", 0.5, nonnegative=True),
-                T_min=sw.number("T_min", 0.0, nonnegative=True), eps0=sw.number("eps0", 0.0, nonnegative=True),
-                dt=dt, trajectory=traj,
+                theta_C_bounds=boxes["theta_C"], lam=lam, T_min=T_min, eps0=eps0, dt=dt, trajectory=traj,
             )
         for w in caught:
             warnings.warn(f"{self.source}: {w.message}", UserWarning, stacklevel=3)
         return RunConfig(self.source, name, robot, plant, par, controller, q0, dq0, t_final, dt, method, int(substeps),
                          truth, boxes["theta_D"], tuple(labels))
+
+    # ---------------------------------------------------------------- top-level values
+    def run_name(self, default_name: str) -> str:
+        name = self.top.string("name", default=default_name)
+        if not re.fullmatch(r"[A-Za-z0-9_-]+", name):
+            raise ConfigurationError(f"name: expected letters, digits, '_' or '-' (it names the output files), got {name!r}")
+        return name
+
+    def horizon(self, t_final, dt) -> tuple[float, float]:
+        t_final = self.top.number("t_final", positive=True) if t_final is None else float(t_final)
+        dt = self.top.number("dt", 1e-3, positive=True) if dt is None else float(dt)
+        t_final, dt, _ = check_horizon(t_final, dt)  # with the overrides too: at least one step of dt
+        return t_final, dt
+
+    def substeps(self) -> float:
+        substeps = self.top.number("substeps", 1.0, positive=True)
+        if substeps != int(substeps):
+            raise ConfigurationError(f"substeps: expected an integer ≥ 1, got {substeps:g}")
+        return substeps
+
+    def model_truth(self, robot: Robot, par: Parametrization, mt: _Table):
+        arm = self.payloads(robot, mt.get("payload"), mt.where("payload")) if mt.has("payload") else robot
+        try:
+            return par.thetas_of(arm.dynamic_parameters())
+        except ParametrizationError as exc:
+            raise ConfigurationError(f"{mt.where('payload')}: {exc}") from exc
 
     # ---------------------------------------------------------------- sections
     def arm(self) -> Robot:
@@ -519,7 +506,11 @@ class _Builder:
                         for row in raw] if isinstance(raw, list) else _number(raw, p.where("inertia"))
                 inertia = check_matrix(vals, (3, 3), p.where("inertia"))
             link = p.string("link", robot.link_names, default=robot.link_names[-1])
-            robot = robot.with_payload(mass, com=com, inertia=inertia, link=link)
+            try:
+                robot = robot.with_payload(mass, com=com, inertia=inertia, link=link)
+            except MmacError as exc:  # the key is at fault, not the URDF
+                raise ConfigurationError(f"{w}: the arm carrying this payload ({mass:g} kg on link '{link}') is not physical: "
+                                         f"{_without_file(exc, robot)}") from exc
         return robot
 
     def plant(self, robot: Robot) -> Robot:
@@ -542,7 +533,11 @@ class _Builder:
                                                  f"{nearest(key, [*robot.link_names, *names])}; links: {', '.join(robot.link_names)}")
             else:
                 pi = pi * _number(scale, p.where("scale"))
-            plant = plant.with_parameters(pi)
+            try:
+                plant = plant.with_parameters(pi)
+            except MmacError as exc:  # the key is at fault, not the URDF
+                raise ConfigurationError(f"{p.where('scale')}: the scaled arm is not physical: "
+                                         f"{_without_file(exc, robot)}") from exc
         if p.has("payload"):
             plant = self.payloads(plant, p.get("payload"), p.where("payload"))
         return plant
@@ -585,7 +580,7 @@ class _Builder:
         if not bounds_t.has(key):
             return None
         n, names = size
-        b = _Table(bounds_t.get(key), bounds_t.where(key), ("lower", "upper", "center", "relative", "absolute", "hull"))
+        b = _Table(bounds_t.get(key), bounds_t.where(key), _BOX_KEYS)
         given = [k for k in ("lower", "upper", "center", "hull") if b.has(k)]
         forms = {"lower": "lower/upper", "upper": "lower/upper", "center": "center", "hull": "hull"}
         if len({forms[k] for k in given}) != 1:
@@ -643,6 +638,12 @@ class _Builder:
         else:
             value = _number(value, where)
         return check_matrix(value, (n, n), where)
+
+
+def _without_file(exc: MmacError, robot: Robot) -> str:
+    """``exc``'s message without the URDF's path in front (the URDF is not what is wrong)."""
+    text, prefix = str(exc), f"{robot.urdf_path}: "
+    return text[len(prefix):] if robot.urdf_path is not None and text.startswith(prefix) else text
 
 
 def _is_hull(value) -> bool:
