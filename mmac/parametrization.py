@@ -359,19 +359,43 @@ class Parametrization:
         return self._W_check
 
     def describe(self) -> str:
-        """A table of the parameters and their true values."""
+        """A table of θ, θ_D and θ_C: each entry's index, figure symbol, block, true value,
+        unit and name (with its link-parameter combination when the name is a label).
+
+        It says why θ_D's (and θ_C's) order is not θ's: each is found from its own block,
+        so the same combination can sit at another index; such coincidences are marked
+        "≡ θ[k]". An inertial and a gravity entry that are multiples of one link-parameter
+        combination (the thesis's θ3 = l1 m2 lc2 and θ5 = g m2 lc2) are one physical
+        quantity estimated twice, and are marked so (see :func:`mmac.parameter_table.parameter_rows`)."""
+        from .parameter_table import parameter_rows
+
+        rows = parameter_rows(self)
+        head = {
+            "theta": (f"θ ({self.m} = {self.inertial.stop} inertial + {self.m - self.inertial.stop} gravity): "
+                      "θ = [θ inertial; θ gravity] (3.46); the two blocks carry separate parameters, so a combination "
+                      "in both is estimated twice (marked)"),
+            "theta_D": (f"θ_D ({self.m_D}): D(q) v̇ = Y_D(q, v̇) θ_D (3.13), found from D(q) alone, so its entries and "
+                        "their order are its own, not θ's; \"≡ θ[k]\" marks an entry that is θ's entry k"),
+            "theta_C": (f"θ_C ({self.m_C}): C(q, q̇) b = Y_C(q, q̇, b) θ_C (3.10), found from C alone, in its own "
+                        "order; \"≡ θ[k]\" as above"),
+        }
         lines = []
-        for label, names, vals in (
-            ("theta", self.theta_names, self.theta),
-            ("theta_D", self.theta_D_names, self.theta_D),
-            ("theta_C", self.theta_C_names, self.theta_C),
-        ):
-            lines.append(f"{label} ({len(names)}):")
-            lines += [f"  {v: .6g}  {n}" for n, v in zip(names, vals)]
+        for vector in ("theta", "theta_D", "theta_C"):
+            lines.append(head[vector] + ":")
+            table = [(f"[{r.index}]", r.symbol, r.block, f"{r.value: .6g}", r.unit,
+                      r.name if r.name == r.combination or "." in r.name else f"{r.name} = {r.combination}", r.note)
+                     for r in rows if r.vector == vector]
+            cols = ("index", "symbol", "block", "value", "unit", "name", "")
+            widths = [max(len(x[c]) for x in [cols, *table]) for c in range(5)]
+            for x in [cols, *table]:
+                lines.append("  " + "  ".join(f"{v:<{w}}" for v, w in zip(x[:5], widths)) + "  " + x[5]
+                             + (f"   [{x[6]}]" if x[6] else ""))
         return "\n".join(lines)
 
     def __repr__(self) -> str:
         return f"Parametrization({self.robot.name!r}, m={self.m}, m_D={self.m_D}, m_C={self.m_C})"
+
+
 
 
 def _stacked_index(blocks: Mapping[str, BlockMap], n: int, zero: int) -> np.ndarray:
