@@ -1,20 +1,35 @@
-"""Figures of a run: tracking errors, parameter errors, switching index and costs.
+"""Figures of a run: tracking, torques, parameter errors, switching index and costs.
 
 Each drawing function takes a :class:`~mmac.results.SimulationResult` and returns a
 :class:`matplotlib.figure.Figure` built with matplotlib's object API on an Agg canvas
 (no ``pyplot``: no window, no display needed, no global state). Its axes, lines,
-labels and titles are there to inspect, as the tests do.
+labels and titles are there to inspect, as the tests do. Legends sit beside their
+panel, never over the traces.
 
 - :func:`tracking_errors`: e_j(t) = q_j(t) − q_dj(t), one line per joint.
+- :func:`joint_tracking`: q_j(t) against q_dj(t) = q_j − e_j, one panel per joint.
+- :func:`torques`: the applied torque u_j(t), one line per joint.
 - :func:`parameter_errors`: θ_(i)(t) − θ* (or θ_(i)(t) itself without a truth), one
   panel per model.
 - :func:`inertia_parameter_errors`: θ_D(i) − θ_D* (left) and θ_C(i) − θ_C* (right),
   one row per model.
 - :func:`switching`: (a) the applied model σ(t), 1-based as in the thesis, and
   (b) the costs J_i(t) (4.16).
+- :func:`costs`: (a) J_i(t) on a log scale and (b) J_i / min_k J_k − 1, where costs
+  a fraction of a percent apart (Case I's J₁ and J₃) are told apart.
+- :func:`overlay`: several runs (e.g. single and multiple models) overlaid: e(t),
+  u(t) and q against q_d, one panel per joint and signal.
+
+Units come from the arm (``Robot.joints[i].kind``: "rad" for revolute joints, "m" for
+prismatic ones, "rad or m" only for a mixed arm), found from ``result.info["robot"]``
+or given as ``robot``. Legends name the parameters when a ``par``
+(:class:`~mmac.parametrization.Parametrization`) is given (the leading term of a long
+combination plus "…", and each entry's unit, :mod:`mmac.parameter_table`); without one
+they read θ₁…θₙ.
 
 :func:`thesis_figures` writes the thesis's Figures 3.1–3.6 and 4.1–4.10 from the runs
-of :func:`mmac.thesis.reproduce`, each titled with its number and caption;
+of :func:`mmac.thesis.reproduce`, each titled with its number and caption, and beside
+them the figures above that the thesis does not have (:data:`THESIS_EXTRAS`);
 :func:`run_figures` writes the same kinds of figure for any run (``mmac run``).
 """
 
@@ -27,12 +42,18 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from .errors import ConfigurationError, ShapeError
+from .labels import FORCE_UNITS, POSITION_UNITS, common_unit, joint_units, parameter_labels, parameter_unit_label, robot_of
 from .results import SimulationResult
 
 __all__ = [
+    "THESIS_EXTRAS",
     "THESIS_FIGURES",
     "ThesisFigure",
+    "costs",
     "inertia_parameter_errors",
+    "joint_tracking",
+    "overlay",
     "parameter_errors",
     "run_figure_paths",
     "run_figures",
@@ -41,6 +62,7 @@ __all__ = [
     "thesis_figure",
     "thesis_figure_paths",
     "thesis_figures",
+    "torques",
     "tracking_errors",
 ]
 
@@ -50,10 +72,10 @@ _MAX_LEGEND = 16  # more lines than this: no legend
 DPI = 110
 
 
-def _figure(rows: int, cols: int = 1, *, title: str | None):
-    fig = Figure(figsize=(_WIDTH, 1.0 + _ROW * rows))
+def _figure(rows: int, cols: int = 1, *, title: str | None, row: float = _ROW, sharex: bool = True):
+    fig = Figure(figsize=(_WIDTH, 1.0 + row * rows))
     FigureCanvasAgg(fig)  # the Agg canvas: PNGs without a display
-    axes = fig.subplots(rows, cols, squeeze=False, sharex=True)
+    axes = fig.subplots(rows, cols, squeeze=False, sharex=sharex)
     if title:
         fig.suptitle(title, fontsize=10)
     for ax in axes[-1]:
@@ -61,6 +83,11 @@ def _figure(rows: int, cols: int = 1, *, title: str | None):
     for ax in axes.flat:
         ax.grid(True, alpha=0.3)
     return fig, axes
+
+
+def _row_height(n: int) -> float:
+    """Inches per panel row: less for many rows (a 7-joint arm stays about 12 inches tall)."""
+    return _ROW if n <= 3 else max(1.5, 10.0 / n)
 
 
 def _finish(fig: Figure, side_legend: bool = False) -> Figure:
@@ -82,14 +109,12 @@ def _finish(fig: Figure, side_legend: bool = False) -> Figure:
 
 
 def _legend(ax) -> bool:
-    """Inside the panel for a few lines, beside it for more (returns True), none past :data:`_MAX_LEGEND`."""
+    """A legend beside the panel (right of the axes: it never covers a trace); none past
+    :data:`_MAX_LEGEND` lines. Returns whether one was placed."""
     n = len([ln for ln in ax.get_lines() if not ln.get_label().startswith("_")])
     if n == 0 or n > _MAX_LEGEND:
         return False
-    if n <= 5:
-        ax.legend(loc="upper right", fontsize=8, ncol=n)
-        return False
-    ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=7, ncol=1 + (n - 1) // 8,
+    ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=7 if n > 5 else 8, ncol=1 + (n - 1) // 8,
               handlelength=1.2, borderaxespad=0.0)
     return True
 
@@ -110,62 +135,107 @@ def _panel_title(result: SimulationResult, i: int) -> str:
 
 
 # ============================================================================ drawings
-def tracking_errors(result: SimulationResult, *, title: str | None = None) -> Figure:
-    """Tracking errors e_j(t) = q_j(t) − q_dj(t), one line per joint, in one panel."""
+def tracking_errors(result: SimulationResult, *, title: str | None = None, robot=None) -> Figure:
+    """Tracking errors e_j(t) = q_j(t) − q_dj(t), one line per joint, in one panel; the
+    y-unit from the joint types ("rad", "m", or "rad or m" for a mixed or unknown arm)."""
     fig, axes = _figure(1, title=title)
     ax = axes[0, 0]
     for j in range(result.e.shape[1]):
         ax.plot(result.t, result.e[:, j], label=f"$e_{{{j + 1}}}$", lw=1.2)
     ax.axhline(0.0, color="0.5", lw=0.6)
-    ax.set_ylabel("e (rad or m)")
+    ax.set_ylabel(f"e ({common_unit(joint_units(result, robot), POSITION_UNITS, 'rad or m')})")
     return _finish(fig, _legend(ax))
 
 
-def _estimate_panels(ax, t, est, truth, symbol: str, latex: str) -> None:
-    """One line per parameter: est[:, k] − truth[k] (or est itself if truth is None)."""
+def joint_tracking(result: SimulationResult, *, title: str | None = None, robot=None) -> Figure:
+    """q_j(t) (solid) against q_dj(t) = q_j(t) − e_j(t) (dashed), one panel per joint,
+    each in its joint's unit; panel titles name the joints when the arm is known."""
+    n = result.q.shape[1]
+    robot = robot_of(result, robot)
+    units = joint_units(result, robot)
+    fig, axes = _figure(n, title=title, row=_row_height(n))
+    qd = result.q - result.e
+    for j, ax in enumerate(axes[:, 0]):
+        ax.plot(result.t, result.q[:, j], lw=1.2, label="$q$")
+        ax.plot(result.t, qd[:, j], "--", lw=1.0, color="k", label="$q_d$")
+        ax.set_ylabel(f"$q_{{{j + 1}}}$ ({units[j] or 'rad or m'})")
+        if robot is not None:
+            ax.set_title(f"joint {j + 1}: {robot.joints[j].name}", fontsize=8)
+    _legend(axes[0, 0])
+    return _finish(fig, True)
+
+
+def torques(result: SimulationResult, *, title: str | None = None, robot=None) -> Figure:
+    """The applied torques u_j(t), one line per joint ("N·m" for revolute, "N" for prismatic joints)."""
+    fig, axes = _figure(1, title=title)
+    ax = axes[0, 0]
+    for j in range(result.u.shape[1]):
+        ax.plot(result.t, result.u[:, j], label=f"$u_{{{j + 1}}}$", lw=1.0)
+    ax.axhline(0.0, color="0.5", lw=0.6)
+    ax.set_ylabel(f"u ({common_unit(joint_units(result, robot), FORCE_UNITS, 'N·m or N')})")
+    return _finish(fig, _legend(ax))
+
+
+def _estimate_panels(ax, t, est, truth, symbol: str, latex: str, labels=None) -> None:
+    """One line per parameter: est[:, k] − truth[k] (or est itself if truth is None);
+    ``labels`` (from :func:`parameter_labels`) replace the θ_k symbols."""
     for k in range(est.shape[1]):
         sub = latex if latex and est.shape[1] == 1 else f"{latex}{k + 1}"  # θ_C alone: no index, as the thesis
-        if truth is None:
-            ax.plot(t, est[:, k], label=f"$\\{symbol}_{{{sub}}}$", lw=1.0)
+        if labels is not None:
+            label = labels[k]
+        elif truth is None:
+            label = f"$\\{symbol}_{{{sub}}}$"
         else:
-            ax.plot(t, est[:, k] - truth[k], label=f"$\\{symbol}_{{{sub}}} - \\{symbol}_{{{sub}}}^*$", lw=1.0)
+            label = f"$\\{symbol}_{{{sub}}} - \\{symbol}_{{{sub}}}^*$"
+        ax.plot(t, est[:, k] if truth is None else est[:, k] - truth[k], label=label, lw=1.0)
     if truth is not None:
         ax.axhline(0.0, color="0.5", lw=0.6)
 
 
-def parameter_errors(result: SimulationResult, *, truth=None, models=None, title: str | None = None) -> Figure:
+def parameter_errors(result: SimulationResult, *, truth=None, models=None, title: str | None = None,
+                     par=None, names: bool = True) -> Figure:
     """Parameter errors θ_(i)(t) − θ* of the given models (default all, 0-based), one panel each.
 
     ``truth`` is θ* (m,) or the triple (θ*, θ_D*, θ_C*) (e.g. ``par.thetas_of(plant.dynamic_parameters())``);
-    without it the estimates θ_(i)(t) themselves are drawn.
+    without it the estimates θ_(i)(t) themselves are drawn. ``par``: the parametrization,
+    for the parameters' names and units in the legend (:func:`parameter_labels`;
+    ``names=False``: symbols and units only); without it the legend reads θ₁…θₙ.
     """
     theta_true = None if truth is None else np.asarray(truth[0] if isinstance(truth, tuple) else truth, float)
+    labels = None if par is None else parameter_labels(par, "theta", names=names)
     idx = _models(result, models)
     fig, axes = _figure(len(idx), title=title)
     side = False
+    unit = parameter_unit_label(par, "theta")
     for ax, i in zip(axes[:, 0], idx):
-        _estimate_panels(ax, result.t, result.theta[:, i], theta_true, "theta", "")
-        ax.set_ylabel(r"$\theta - \theta^*$" if theta_true is not None else r"$\theta$")
+        _estimate_panels(ax, result.t, result.theta[:, i], theta_true, "theta", "", labels)
+        ax.set_ylabel((r"$\theta - \theta^*$" if theta_true is not None else r"$\theta$") + unit)
         if len(idx) > 1:
             ax.set_title(_panel_title(result, i), fontsize=9)
         side |= _legend(ax)
     return _finish(fig, side)
 
 
-def inertia_parameter_errors(result: SimulationResult, *, truth=None, models=None, title: str | None = None) -> Figure:
+def inertia_parameter_errors(result: SimulationResult, *, truth=None, models=None, title: str | None = None,
+                             par=None, names: bool = True) -> Figure:
     """Parameter errors θ_D(i)(t) − θ_D* (left panel) and θ_C(i)(t) − θ_C* (right panel), one row per
-    model (default all, 0-based). ``truth`` is (θ*, θ_D*, θ_C*), or None to draw the estimates."""
+    model (default all, 0-based). ``truth`` is (θ*, θ_D*, θ_C*), or None to draw the estimates;
+    ``par``, ``names``: as in :func:`parameter_errors`."""
     tD = tC = None
     if truth is not None:
         tD, tC = (np.asarray(x, float) for x in truth[1:3])
+    lD = lC = None
+    if par is not None:
+        lD, lC = parameter_labels(par, "theta_D", names=names), parameter_labels(par, "theta_C", names=names)
     idx = _models(result, models)
     fig, axes = _figure(len(idx), 2, title=title)
     side = False
+    uD, uC = parameter_unit_label(par, "theta_D"), parameter_unit_label(par, "theta_C")
     for row, i in zip(axes, idx):
-        _estimate_panels(row[0], result.t, result.theta_D[:, i], tD, "theta", "D")
-        _estimate_panels(row[1], result.t, result.theta_C[:, i], tC, "theta", "C")
-        row[0].set_ylabel(r"$\theta_D - \theta_D^*$" if tD is not None else r"$\theta_D$")
-        row[1].set_ylabel(r"$\theta_C - \theta_C^*$" if tC is not None else r"$\theta_C$")
+        _estimate_panels(row[0], result.t, result.theta_D[:, i], tD, "theta", "D", lD)
+        _estimate_panels(row[1], result.t, result.theta_C[:, i], tC, "theta", "C", lC)
+        row[0].set_ylabel((r"$\theta_D - \theta_D^*$" if tD is not None else r"$\theta_D$") + uD)
+        row[1].set_ylabel((r"$\theta_C - \theta_C^*$" if tC is not None else r"$\theta_C$") + uC)
         if len(idx) > 1:
             row[0].set_title(_panel_title(result, i), fontsize=9)
         for ax in row:
@@ -191,6 +261,94 @@ def switching(result: SimulationResult, *, title: str | None = None, log: bool =
     bx.set_ylabel("$J_i$")
     bx.set_title("(b) cost functions $J_i(t)$ (4.16)", fontsize=9)
     return _finish(fig, _legend(bx))
+
+
+#: linear range of the relative-cost axis of :func:`costs` (0.01 %): costs closer than this read as equal
+RELATIVE_LINTHRESH = 1e-4
+
+
+def costs(result: SimulationResult, *, title: str | None = None) -> Figure:
+    """(a) The costs J_i(t) (4.16) on a log scale, the applied model's J_σ(t) dotted over
+    them, and (b) J_i(t) / min_k J_k(t) − 1 on a symmetric-log scale (linear below
+    :data:`RELATIVE_LINTHRESH`): 0 for the cheapest model, so costs 0.41 % apart (Case I's
+    J₁ and J₃) are as far apart as costs 400 % apart are from them, a decade per factor 10."""
+    N = result.J.shape[1]
+    if N == 0:
+        raise ConfigurationError("costs: the result has no models (a fixed controller): no costs J_i to draw")
+    fig, axes = _figure(2, title=title)
+    ax, bx = axes[:, 0]
+    J = np.asarray(result.J, float)
+    for i in range(N):
+        ax.plot(result.t, J[:, i], label=f"$J_{{{i + 1}}}$", lw=1.2)
+    applied = J[np.arange(J.shape[0]), np.clip(result.sigma, 0, N - 1)]
+    ax.plot(result.t, applied, ":", color="k", lw=1.0, label=r"$J_\sigma$ (applied)")
+    ax.set_yscale("log")
+    ax.set_ylabel("$J_i$ (log)")
+    ax.set_title("(a) cost functions $J_i(t)$ (4.16)", fontsize=9)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        low = J.min(axis=1, keepdims=True)
+        rel = np.where(low > 0, J / low - 1.0, np.nan)
+    for i in range(N):
+        bx.plot(result.t, rel[:, i], label=f"$J_{{{i + 1}}}$", lw=1.2)
+    bx.set_yscale("symlog", linthresh=RELATIVE_LINTHRESH)
+    bx.set_ylabel(r"$J_i / \min_k J_k - 1$")
+    bx.set_title(r"(b) relative to the cheapest model (0: the cheapest; $10^{-2}$: 1 % more)", fontsize=9)
+    _legend(ax)
+    _legend(bx)
+    return _finish(fig, True)
+
+
+_SIGNALS = {"e": ("e", "tracking error"), "u": ("u", "torque"), "q": ("q", "position")}
+
+
+def overlay(results: dict, *, signals=("e",), title: str | None = None, robot=None) -> Figure:
+    """Several runs overlaid, one line per run (labelled by its key, e.g. ``{"single": r1,
+    "multiple (N = 3)": r2}``): a grid of one row per joint and one column per signal of
+    ``signals`` ("e": e_j(t), "u": u_j(t), "q": q_j(t), with q_dj(t) of the first run
+    dashed in black). The runs need the same number of joints, not the same time grid.
+
+    Raises:
+        ConfigurationError: no runs, a run that is not a SimulationResult, an unknown signal.
+        ShapeError: runs with different numbers of joints.
+    """
+    if not isinstance(results, dict) or not results:
+        raise ConfigurationError("overlay: results must be a non-empty dict {label: SimulationResult}")
+    for label, res in results.items():
+        if not isinstance(res, SimulationResult):
+            raise ConfigurationError(f"overlay: results[{label!r}] is a {type(res).__name__}, not a SimulationResult")
+    signals = (signals,) if isinstance(signals, str) else tuple(signals)
+    for s in signals:
+        if s not in _SIGNALS:
+            from .errors import unknown_name
+
+            raise ConfigurationError("overlay: " + unknown_name("signal", s, list(_SIGNALS)))
+    first_label, first = next(iter(results.items()))
+    n = first.q.shape[1]
+    for label, res in results.items():
+        if res.q.shape[1] != n:
+            raise ShapeError(f"overlay: results[{label!r}] has {res.q.shape[1]} joints, results[{first_label!r}] has {n}")
+    units = joint_units(first, robot)
+    fig, axes = _figure(n, len(signals), title=title, row=_row_height(n))
+    for c, s in enumerate(signals):
+        for j in range(n):
+            ax = axes[j, c]
+            if s == "q":
+                ax.plot(first.t, first.q[:, j] - first.e[:, j], "--", color="k", lw=1.0, label="$q_d$")
+            for label, res in results.items():
+                ax.plot(res.t, getattr(res, s)[:, j], lw=1.1, label=str(label))
+            if s != "q":
+                ax.axhline(0.0, color="0.5", lw=0.6)
+            unit = (units[j] or "rad or m") if s != "u" else (FORCE_UNITS.get(units[j]) or "N·m or N")
+            ax.set_ylabel(f"${s}_{{{j + 1}}}$ ({unit})")
+            if j == 0:
+                ax.set_title(_SIGNALS[s][1], fontsize=9)
+    handles = {}
+    for ax in axes[0]:  # one legend for the figure (q_d and the runs), beside the top-right panel
+        for h, label in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(label, h)
+    axes[0, -1].legend(list(handles.values()), list(handles), loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=8,
+                       handlelength=1.2, borderaxespad=0.0)
+    return _finish(fig, True)
 
 
 def save_figure(fig: Figure, path, *, dpi: int = DPI) -> Path:
@@ -274,18 +432,25 @@ THESIS_FIGURES: tuple[ThesisFigure, ...] = (
 )
 
 _DRAW = {
-    "tracking": lambda res, truth, title: tracking_errors(res, title=title),
-    "theta": lambda res, truth, title: parameter_errors(res, truth=truth, title=title),
-    "theta_D_C": lambda res, truth, title: inertia_parameter_errors(res, truth=truth, title=title),
-    "switching": lambda res, truth, title: switching(res, title=title),
+    "tracking": lambda res, truth, title, par: tracking_errors(res, title=title),
+    "joints": lambda res, truth, title, par: joint_tracking(res, title=title),
+    "torque": lambda res, truth, title, par: torques(res, title=title),
+    "theta": lambda res, truth, title, par: parameter_errors(res, truth=truth, title=title, par=par),
+    "theta_D_C": lambda res, truth, title, par: inertia_parameter_errors(res, truth=truth, title=title, par=par),
+    "switching": lambda res, truth, title, par: switching(res, title=title),
+    "costs": lambda res, truth, title, par: costs(res, title=title),
 }
 
 
-def _thesis_truth():
+def _thesis_par():
     from . import thesis
     from .robot import load_robot
 
-    par = thesis.parametrization(load_robot("thesis_2link"))
+    return thesis.parametrization(load_robot("thesis_2link"))
+
+
+def _thesis_truth():
+    par = _thesis_par()
     return par.theta, par.theta_D, par.theta_C
 
 
@@ -293,43 +458,107 @@ def _figure_entry(number: str) -> ThesisFigure:
     for f in THESIS_FIGURES:
         if f.number == number:
             return f
-    from .errors import ConfigurationError, unknown_name
+    from .errors import unknown_name
 
     raise ConfigurationError(unknown_name("thesis figure", number, [f.number for f in THESIS_FIGURES]))
 
 
-def thesis_figure(number: str, runs: dict, *, truth=None) -> Figure:
+def thesis_figure(number: str, runs: dict, *, truth=None, par=None) -> Figure:
     """Thesis Figure ``number`` ("3.1" … "4.10") from ``runs = {(case, scheme): result}``
     (:func:`mmac.thesis.reproduce`), titled "Figure <number>: <caption>".
-    ``truth`` defaults to the thesis arm's (θ*, θ_D*, θ_C*) (3.50)."""
+    ``truth`` defaults to the thesis arm's (θ*, θ_D*, θ_C*) (3.50); the legends carry the
+    thesis's symbols θ1…θ5 and each one's unit (from ``par``, default the thesis arm's)."""
     f = _figure_entry(number)
     if f.run not in runs:
-        from .errors import ConfigurationError
-
         raise ConfigurationError(f"Figure {number} shows Case {f.run[0]} {f.run[1]}, which is not among the runs {sorted(runs)}")
-    return _DRAW[f.kind](runs[f.run], _thesis_truth() if truth is None else truth, f.title)
+    par = _thesis_par() if par is None else par
+    truth = (par.theta, par.theta_D, par.theta_C) if truth is None else truth
+    res = runs[f.run]
+    if f.kind == "theta":
+        return parameter_errors(res, truth=truth, title=f.title, par=par, names=False)
+    if f.kind == "theta_D_C":
+        return inertia_parameter_errors(res, truth=truth, title=f.title, par=par, names=False)
+    return _DRAW[f.kind](res, truth, f.title, None)
+
+
+@dataclass(frozen=True)
+class ThesisExtra:
+    """A figure of the thesis runs that the thesis does not have: ``key`` (its file stem
+    in the figures folder), the runs it needs, and how it is drawn from them."""
+
+    key: str
+    runs: tuple[tuple[str, str], ...]
+    kind: str
+    title: str
+
+    @property
+    def filename(self) -> str:
+        return f"{self.key}.png"
+
+
+def _extras() -> tuple[ThesisExtra, ...]:
+    from .thesis import CASES, RUNS
+
+    out = []
+    for case in CASES:
+        for scheme in ("single", "multiple"):
+            if (case, scheme) not in RUNS:
+                continue
+            what = f"Case {case}, {scheme}-model scheme"
+            out.append(ThesisExtra(f"tracking_{case}_{scheme}", ((case, scheme),), "joints",
+                                   f"Joint positions $q(t)$ against $q_d(t)$ ({what})"))
+            out.append(ThesisExtra(f"torque_{case}_{scheme}", ((case, scheme),), "torque", f"Torques $u(t)$ ({what})"))
+        if (case, "multiple") in RUNS:
+            out.append(ThesisExtra(f"costs_{case}", ((case, "multiple"),), "costs",
+                                   f"Costs $J_i(t)$, log scale and relative to the cheapest (Case {case})"))
+        if (case, "single") in RUNS and (case, "multiple") in RUNS:
+            out.append(ThesisExtra(f"overlay_{case}", ((case, "single"), (case, "multiple")), "overlay",
+                                   f"Single and multiple models overlaid: $q$ vs $q_d$, $e(t)$, $u(t)$ (Case {case})"))
+    return tuple(out)
+
+
+#: Figures of the thesis runs beside Figures 3.1–4.10 (not in the thesis): per run
+#: ``tracking_<case>_<scheme>`` (q against q_d, :func:`joint_tracking`) and
+#: ``torque_<case>_<scheme>`` (u(t), :func:`torques`); per multiple-model run
+#: ``costs_<case>`` (:func:`costs`); per case with both schemes ``overlay_<case>``
+#: (:func:`overlay` of q, e, u).
+THESIS_EXTRAS: tuple[ThesisExtra, ...] = _extras()
+
+
+def _draw_extra(x: ThesisExtra, runs: dict) -> Figure:
+    if x.kind == "overlay":
+        return overlay({f"{s}-model": runs[(c, s)] for c, s in x.runs}, signals=("q", "e", "u"), title=x.title)
+    return _DRAW[x.kind](runs[x.runs[0]], None, x.title, None)
 
 
 def thesis_figure_paths(out_dir, runs) -> dict[str, Path]:
-    """{number: path} of the thesis figures that the runs (keys (case, scheme)) allow."""
-    return {f.number: Path(out_dir) / f.filename for f in THESIS_FIGURES if tuple(f.run) in set(runs)}
+    """{number or key: path} of the thesis figures, then of the :data:`THESIS_EXTRAS`, that
+    the runs (keys (case, scheme)) allow."""
+    have = {tuple(r) for r in runs}
+    out = {f.number: Path(out_dir) / f.filename for f in THESIS_FIGURES if tuple(f.run) in have}
+    out.update({x.key: Path(out_dir) / x.filename for x in THESIS_EXTRAS if set(x.runs) <= have})
+    return out
 
 
 def thesis_figures(runs: dict, out_dir, *, dpi: int = DPI) -> dict[str, Path]:
-    """Write every thesis figure whose run is in ``runs`` as ``out_dir/figure_3_1.png`` etc.;
-    returns {number: path}. See :data:`THESIS_FIGURES` for what each shows."""
-    truth = _thesis_truth()
+    """Write every thesis figure whose run is in ``runs`` as ``out_dir/figure_3_1.png`` etc.,
+    and the :data:`THESIS_EXTRAS` beside them (``out_dir/tracking_I_single.png``,
+    ``overlay_I.png``...); returns {number or key: path}. See :data:`THESIS_FIGURES`."""
+    par = _thesis_par()
+    truth = par.theta, par.theta_D, par.theta_C
+    extras = {x.key: x for x in THESIS_EXTRAS}
     out = {}
-    for number, path in thesis_figure_paths(out_dir, runs).items():
-        out[number] = save_figure(thesis_figure(number, runs, truth=truth), path, dpi=dpi)
+    for key, path in thesis_figure_paths(out_dir, runs).items():
+        fig = _draw_extra(extras[key], runs) if key in extras else thesis_figure(key, runs, truth=truth, par=par)
+        out[key] = save_figure(fig, path, dpi=dpi)
     return out
 
 
 # ============================================================================ any run
 def _run_kinds(n_models: int) -> tuple[str, ...]:
     if n_models == 0:  # a fixed controller: no estimates
-        return ("tracking",)
-    return ("tracking", "theta", "theta_D_C") + (("switching",) if n_models > 1 else ())
+        return ("tracking", "joints", "torque")
+    return ("tracking", "joints", "torque", "theta", "theta_D_C") + (("switching", "costs") if n_models > 1 else ())
 
 
 def run_figure_paths(out_dir, name: str, n_models: int) -> dict[str, Path]:
@@ -337,21 +566,26 @@ def run_figure_paths(out_dir, name: str, n_models: int) -> dict[str, Path]:
     return {k: Path(out_dir) / f"{name}_{k}.png" for k in _run_kinds(n_models)}
 
 
-def run_figures(result: SimulationResult, out_dir, name: str, truth=None, *, dpi: int = DPI) -> dict[str, Path]:
+def run_figures(result: SimulationResult, out_dir, name: str, truth=None, *, par=None, dpi: int = DPI) -> dict[str, Path]:
     """Write the figures of one run as ``out_dir/<name>_<kind>.png``; returns {kind: path}.
 
-    Kinds: ``tracking`` (e(t)), ``theta`` and ``theta_D_C`` (parameter errors against
-    ``truth`` = (θ*, θ_D*, θ_C*) of the plant, or the estimates when None), and
-    ``switching`` (σ(t) and J_i(t), when there are several models).
+    Kinds: ``tracking`` (e(t)), ``joints`` (q against q_d), ``torque`` (u(t)), ``theta``
+    and ``theta_D_C`` (parameter errors against ``truth`` = (θ*, θ_D*, θ_C*) of the plant,
+    or the estimates when None; legends with the parameter names when ``par`` is given),
+    and ``switching`` (σ(t) and J_i(t)) and ``costs`` (:func:`costs`) when there are
+    several models.
     """
     N = result.J.shape[1]
     what = {"tracking": "tracking errors $e(t) = q(t) - q_d(t)$",
+            "joints": "joint positions $q(t)$ against $q_d(t)$",
+            "torque": "torques $u(t)$",
             "theta": r"parameter errors $\theta_{(i)} - \theta^*$" if truth is not None else r"estimates $\theta_{(i)}$",
             "theta_D_C": (r"parameter errors $\theta_{D(i)} - \theta_D^*$, $\theta_{C(i)} - \theta_C^*$" if truth is not None
                           else r"estimates $\theta_{D(i)}$, $\theta_{C(i)}$"),
-            "switching": "switching index i and costs $J_i(t)$"}
+            "switching": "switching index i and costs $J_i(t)$",
+            "costs": "costs $J_i(t)$, log scale and relative to the cheapest"}
     out = {}
     for kind, path in run_figure_paths(out_dir, name, N).items():
         title = f"{name}: {what[kind]}"
-        out[kind] = save_figure(_DRAW[kind](result, truth, title), path, dpi=dpi)
+        out[kind] = save_figure(_DRAW[kind](result, truth, title, par), path, dpi=dpi)
     return out
