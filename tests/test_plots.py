@@ -140,17 +140,27 @@ def test_captions_are_the_thesis_captions():
         assert f.caption == captions[f.number].strip(), f.number
 
 
+EXTRAS_I = ["tracking_I_single", "torque_I_single", "tracking_I_multiple", "torque_I_multiple", "costs_I", "overlay_I"]
+
+
 def test_thesis_figures_written_as_png(runs, tmp_path):
     paths = plots.thesis_figures(runs, tmp_path)
-    assert list(paths) == [f.number for f in THESIS_FIGURES]
-    for number, path in paths.items():
-        assert path == tmp_path / f"figure_{number.replace('.', '_')}.png"
+    extras = [x.key for x in plots.THESIS_EXTRAS]
+    assert list(paths) == [f.number for f in THESIS_FIGURES] + extras
+    assert extras == EXTRAS_I + [k.replace("_I", "_II") for k in EXTRAS_I] + [
+        "tracking_III_multiple", "torque_III_multiple", "costs_III"]
+    for key, path in paths.items():
+        name = f"figure_{key.replace('.', '_')}.png" if key[0].isdigit() else f"{key}.png"
+        assert path == tmp_path / name
         assert path.read_bytes()[:8] == PNG
     # a subset of the runs: only their figures
     subset = {k: v for k, v in runs.items() if k[0] == "III"}
-    assert list(plots.thesis_figures(subset, tmp_path / "III")) == ["4.9", "4.10"]
+    assert list(plots.thesis_figures(subset, tmp_path / "III")) == [
+        "4.9", "4.10", "tracking_III_multiple", "torque_III_multiple", "costs_III"]
     assert list(plots.thesis_figure_paths(tmp_path, [("I", "single"), ("I", "multiple")])) == [
-        "3.1", "3.2", "3.3", "4.1", "4.2", "4.3", "4.4"]
+        "3.1", "3.2", "3.3", "4.1", "4.2", "4.3", "4.4"] + EXTRAS_I
+    # an overlay needs both schemes of its case
+    assert "overlay_I" not in plots.thesis_figure_paths(tmp_path, [("I", "multiple")])
 
 
 def test_thesis_figure_needs_its_run(runs):
@@ -162,10 +172,10 @@ def test_thesis_figure_needs_its_run(runs):
 
 def test_run_figures(runs, truth, tmp_path):
     multi = plots.run_figures(runs[("II", "multiple")], tmp_path, "m", truth=truth)
-    assert list(multi) == ["tracking", "theta", "theta_D_C", "switching"]
+    assert list(multi) == ["tracking", "joints", "torque", "theta", "theta_D_C", "switching", "costs"]
     assert all(p.read_bytes()[:8] == PNG and p.name.startswith("m_") for p in multi.values())
     single = plots.run_figures(runs[("II", "single")], tmp_path, "s")
-    assert list(single) == ["tracking", "theta", "theta_D_C"]  # one model: no switching figure
+    assert list(single) == ["tracking", "joints", "torque", "theta", "theta_D_C"]  # one model: no switching, no costs
     assert plots.run_figure_paths(tmp_path, "s", 1) == single
 
 
