@@ -21,9 +21,18 @@ coordinate, and a box with small margins on the others passes
 ``mmac.certify_inertia_box`` (exact over the box vertices, sampled in q). θ and θ_C
 keep the default numeric parametrization.
 
-It compares the single model that guesses 0 kg with the four switched models and
-prints which model is applied over time, the switch log with the costs J, and the
-tracking metrics of both; ``--out DIR`` saves both runs.
+It compares the single model that guesses 0 kg (with ŝ(0) = 0, and again with a
+nonzero predictor state ŝ(0) = 0.1·1 rad/s) with the four switched models and prints
+which model is applied over time, the switch log with the costs J, and the tracking
+metrics of the runs, with how far the applied model's θ_D mass coordinate moved;
+``--out DIR`` saves the runs and ``panda_overlay.png`` (the runs overlaid).
+
+ŝ(0) and θ_D. With ŝ(0) = 0 the applied model's predictor gives ŝ̇ = −Λ1 ŝ
+(3.41)–(3.42): ŝ stays 0, and the laws (3.19)–(3.20), driven by Y_D(q, ŝ̇)ᵀ s̃ and
+Y_C(q, q̇, ŝ)ᵀ s̃, leave θ_D and θ_C where they started (the table's change is exactly
+0). A nonzero ŝ(0) moves them only while ŝ(t) = e^{−Λ1 t} ŝ(0) lasts (0.2 s here), by
+grams against a 1.8 kg payload; a model that starts near the payload (the switched
+run's 2 kg guess) is what brings D̂ near the plant's. See ``docs/notes_s_hat.md``.
 
     python examples/panda_payload.py [--payload-mass 1.8] [--t-final 4] [--dt 1e-3] [--out DIR] [--quick]
 
@@ -62,6 +71,7 @@ MASS_MARGIN = (0.3, 0.5)  # kg below the lightest and above the heaviest guess
 MARGINS = {"h": 0.01, "hz": 0.015, "I": 0.003, "Ioff": 0.001, "Izz": 0.0015}
 GAINS = {"kappa": 30.0, "Lambda": 5.0, "Lambda1": 5.0, "Gamma": 2.0, "Gamma_D": 0.1, "Gamma_C": 0.1}
 TOLERANCES = (0.005, 0.01)
+S_HAT0 = 0.1  # rad/s: ŝ(0) = S_HAT0·1 in the second single-model run (0 in the others)
 
 
 # ============================================================================ parameters
@@ -136,11 +146,12 @@ def raw_box(par_raw, robot, com) -> tuple[np.ndarray, np.ndarray]:
 
 
 # ============================================================================ control
-def make_controller(par, robot, thetas, box, *, dt, lam, T_min, gains=GAINS) -> AdaptiveController:
-    """An AdaptiveController with one model per (θ, θ_D, θ_C) in ``thetas``, all with the same gains."""
+def make_controller(par, robot, thetas, box, *, dt, lam, T_min, gains=GAINS, s_hat=None) -> AdaptiveController:
+    """An AdaptiveController with one model per (θ, θ_D, θ_C) in ``thetas``, all with the same
+    gains and ŝ(0) = ``s_hat`` (default 0)."""
     K0 = np.diag(gains["kappa"] * np.diag(robot.mass_matrix(Q_START)))  # ≈ a 30/s bandwidth per joint
     models = [
-        AdaptiveModel(theta, theta_D, theta_C, K0=K0, Lambda1=gains["Lambda1"], Gamma=gains["Gamma"],
+        AdaptiveModel(theta, theta_D, theta_C, s_hat=s_hat, K0=K0, Lambda1=gains["Lambda1"], Gamma=gains["Gamma"],
                       Gamma_D=gains["Gamma_D"], Gamma_C=gains["Gamma_C"])
         for theta, theta_D, theta_C in thetas
     ]
@@ -151,6 +162,13 @@ def payload_estimate(par, res, link: str, m_link: float) -> float:
     """The payload mass the applied model's gravity parameters imply at the end (kg)."""
     k = par.theta_names.index(f"{link}.m", par.gravity.start)
     return float(res.theta[-1, res.sigma[-1], k] - m_link)
+
+
+def theta_D_mass(par, res) -> tuple[float, float]:
+    """(start, end − start) of the applied model's θ_D mass coordinate ``m`` (kg)."""
+    k = par.theta_D_names.index("m")
+    i = res.sigma[-1]
+    return float(res.theta_D[0, i, k]), float(res.theta_D[-1, i, k] - res.theta_D[0, i, k])
 
 
 def timeline(res, times) -> str:
@@ -195,14 +213,24 @@ def report(runs: dict, par, link: str, m_link: float, guesses, t_move: float) ->
         _row("peak |u| over joints (N m)", [np.abs(runs[k].u).max() for k in names], lambda v: f"{v:.2f}"),
         _row("final applied model", [runs[k].sigma[-1] + 1 for k in names], str),
         _row("payload implied by θ̂ (gravity part, kg)", [payload_estimate(par, runs[k], link, m_link) for k in names], lambda v: f"{v:.3f}"),
+        _row("θ_D mass coordinate m at t = 0 (kg)", [theta_D_mass(par, runs[k])[0] for k in names], lambda v: f"{v:.4f}"),
+        _row("θ_D mass coordinate's change over the run (kg)", [theta_D_mass(par, runs[k])[1] for k in names],
+             lambda v: f"{v:+.2e}"),
         _row("wall time (s)", [runs[k].info["wall_time_s"] for k in names], lambda v: f"{v:.1f}"),
     ]
-    heads = ["single (guess 0 kg)", f"multiple (N = {len(guesses)})"]
+    heads = [HEADS.get(k, k).format(N=len(guesses), s=S_HAT0) for k in names]
     w0 = max(len(r[0]) for r in rows)
     w = [max(len(h), *(len(r[i + 1]) for r in rows)) for i, h in enumerate(heads)]
-    print(f"  {'':{w0}}  {heads[0]:>{w[0]}}  {heads[1]:>{w[1]}}")
+    print(f"  {'':{w0}}" + "".join(f"  {h:>{wi}}" for h, wi in zip(heads, w)))
     for r in rows:
-        print(f"  {r[0]:{w0}}  {r[1]:>{w[0]}}  {r[2]:>{w[1]}}")
+        print(f"  {r[0]:{w0}}" + "".join(f"  {v:>{wi}}" for v, wi in zip(r[1:], w)))
+    print("\nWith ŝ(0) = 0 the applied model's predictor keeps ŝ = 0 (3.41)–(3.42), so its θ_D and θ_C do not move\n"
+          f"(3.19)–(3.20); a nonzero ŝ(0) moves them only while ŝ(t) = exp(−Λ1 t) ŝ(0) lasts (1/Λ1 = {1 / GAINS['Lambda1']:g} s). "
+          "The switched run\napplies a model whose θ_D starts near the plant's.")
+
+
+#: column heads of the runs' table
+HEADS = {"single": "single (guess 0 kg)", "single_s_hat": "same, ŝ(0) = {s:g}·1", "multiple": "multiple (N = {N})"}
 
 
 # ============================================================================ main
@@ -215,7 +243,7 @@ def main(argv=None) -> int:
     ap.add_argument("--T-min", type=float, default=0.1, help="dwell time between switches in s (default: %(default)s)")
     ap.add_argument("--gamma", type=float, default=GAINS["Gamma"], help="adaptation gain Γ of every model (default: %(default)s)")
     ap.add_argument("--samples", type=int, default=None, help="configurations the certificate samples (default 2000, or 200 with --quick)")
-    ap.add_argument("--out", type=Path, default=None, metavar="DIR", help="save both runs there (panda_single/multiple .npz + .json)")
+    ap.add_argument("--out", type=Path, default=None, metavar="DIR", help="save the runs there (panda_single/single_s_hat/multiple .npz + .json) and their overlay")
     ap.add_argument("--quick", action="store_true", help="a short run for CI (1.5 s at dt = 2 ms, coarse certificate)")
     args = ap.parse_args(argv)
     t_final = args.t_final if args.t_final is not None else (1.5 if args.quick else 4.0)
@@ -256,9 +284,10 @@ def main(argv=None) -> int:
           f"{t_final:g} s at dt = {dt:g} s (rk4); λ = {args.lam:g}, T_min = {args.T_min:g} s, Γ = {args.gamma:g}\n")
 
     runs = {}
-    for name, idx in (("single", [0]), ("multiple", list(range(len(GUESSES))))):
+    for name, idx, s_hat in (("single", [0], None), ("single_s_hat", [0], S_HAT0 * np.ones(robot.nv)),
+                             ("multiple", list(range(len(GUESSES))), None)):
         ctrl = make_controller(par, robot, [thetas[i] for i in idx], (lo, hi), dt=dt, lam=args.lam, T_min=args.T_min,
-                               gains={**GAINS, "Gamma": args.gamma})
+                               gains={**GAINS, "Gamma": args.gamma}, s_hat=s_hat)
         path = None if args.out is None else args.out / f"panda_{name}"
         t0 = time.perf_counter()
         runs[name] = simulate(plant, ctrl, traj, Q_START, np.zeros(robot.nv), t_final=t_final, dt=dt, save_path=path)
@@ -267,7 +296,13 @@ def main(argv=None) -> int:
     m_link = float(robot.dynamic_parameters()[10 * (robot.nv - 1)])
     report(runs, par, link, m_link, GUESSES, MOVE_DURATION)
     if args.out is not None:
-        print(f"\nsaved: {args.out / 'panda_single'}.npz/.json, {args.out / 'panda_multiple'}.npz/.json")
+        from mmac.plots import overlay, save_figure
+
+        fig = overlay({HEADS[k].format(N=len(GUESSES), s=S_HAT0): r for k, r in runs.items()}, signals=("q", "e", "u"),
+                      robot=robot, title="Panda with an unknown payload: the runs overlaid")
+        save_figure(fig, args.out / "panda_overlay.png")
+        print(f"\nsaved: {args.out / 'panda_single'}.npz/.json, {args.out / 'panda_single_s_hat'}.npz/.json, "
+              f"{args.out / 'panda_multiple'}.npz/.json, {args.out / 'panda_overlay.png'}")
     return 0 if all(r.complete for r in runs.values()) else 1
 
 

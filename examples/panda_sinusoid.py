@@ -114,7 +114,7 @@ def main(argv=None) -> int:
     print(f"applied model's final ‖θ − θ*‖∞ = {th_err:.4g} (the plant's θ*)")
     if args.out is not None:
         npz, js = res.save(args.out / "panda_sinusoid")
-        figs = run_figures(res, args.out, "panda_sinusoid", truth=truth)
+        figs = run_figures(res, args.out, "panda_sinusoid", truth=truth, par=par)  # legends name the parameters
         print(f"\nsaved: {npz}, {js}; figures: {', '.join(p.name for p in figs.values())}")
     return 0 if res.complete and cert.passed else 1
 

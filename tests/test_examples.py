@@ -76,6 +76,14 @@ def test_panda_payload(tmp_path, capsys):
     # the naive box fails Assumption 3.1, the payload-frame box passes
     assert "VIOLATED" in out and "CERTIFIED" in out
     assert "switch log" in out and "model 1 → 3" in out
+    # ŝ(0) = 0: the applied model's θ_D does not move (3.41)–(3.42); ŝ(0) ≠ 0 moves it (a little)
+    with_s_hat = load_saved(tmp_path, "panda_single_s_hat")
+    k = [ln for ln in out.splitlines() if ln.strip().startswith("θ_D mass coordinate's change")]
+    assert len(k) == 1 and k[0].split()[-3:][0] == "+0.00e+00"
+    assert np.ptp(single.theta_D[:, 0], axis=0).max() == 0.0 and np.ptp(single.theta_C[:, 0], axis=0).max() == 0.0
+    assert np.ptp(with_s_hat.theta_D[:, 0], axis=0).max() > 0.0
+    np.testing.assert_array_equal(with_s_hat.s_hat[0, 0], 0.1)
+    assert (tmp_path / "panda_overlay.png").is_file()
 
 
 def test_custom_urdf(tmp_path, capsys):
@@ -101,8 +109,10 @@ def test_thesis_case_i(tmp_path, capsys):
         err = np.abs(res.e).max(axis=1)
         assert err[-1] < 0.05 * err[0]  # from 2.6 rad to well under 0.13 rad in the quick 4 s
     # the Case I figures (and only those), from the two runs
-    assert sorted(p.name for p in (tmp_path / "figures").iterdir()) == [
-        f"figure_{n}.png" for n in ("3_1", "3_2", "3_3", "4_1", "4_2", "4_3", "4_4")]
+    assert sorted(p.name for p in (tmp_path / "figures").iterdir()) == sorted(
+        [f"figure_{n}.png" for n in ("3_1", "3_2", "3_3", "4_1", "4_2", "4_3", "4_4")]
+        + [f"{k}.png" for k in ("tracking_I_single", "torque_I_single", "tracking_I_multiple", "torque_I_multiple",
+                                "costs_I", "overlay_I")])
     for text in ("Case I, single model", "Case I, multiple models", "thesis:", "model 1 → 3", "claims reproduced"):
         assert text in out
 
@@ -114,7 +124,7 @@ def test_panda_sinusoid(tmp_path, capsys):
     assert np.abs(res.e).max() < 0.05  # rad: it tracks, starting at rest on q_d(0)
     assert np.max(np.diff(res.V, axis=0)) <= 1e-9 * np.abs(res.V).max()  # Lemma 4.1, plant inside the class
     assert "CERTIFIED" in out and "inside the box" in out and "switch log" in out
-    for kind in ("tracking", "theta", "theta_D_C", "switching"):
+    for kind in ("tracking", "joints", "torque", "theta", "theta_D_C", "switching", "costs"):
         assert (tmp_path / f"panda_sinusoid_{kind}.png").is_file()
 
 
@@ -147,6 +157,16 @@ def test_ur5_payload(tmp_path, capsys):
     assert multiple.switches and multiple.switches[0]["to_model"] != 0
     assert "CERTIFIED" in out and "inside the box" in out and "payload implied" in out
     assert (tmp_path / "ur5_multiple_switching.png").is_file() and not (tmp_path / "ur5_single_switching.png").exists()
+    for kind in ("joints", "torque", "theta"):
+        assert (tmp_path / f"ur5_single_s_hat_{kind}.png").is_file()
+    assert (tmp_path / "ur5_multiple_costs.png").is_file() and (tmp_path / "ur5_overlay.png").is_file()
+    # ŝ(0) = 0: θ_D and θ_C of the single model stay put (3.41)–(3.42), (3.19)–(3.20); ŝ(0) = 0.1·1 moves them
+    with_s_hat = load_saved(tmp_path, "ur5_single_s_hat")
+    np.testing.assert_array_equal(with_s_hat.s_hat[0, 0], 0.1)
+    assert np.ptp(single.theta_D[:, 0], axis=0).max() == 0.0 and np.ptp(single.theta_C[:, 0], axis=0).max() == 0.0
+    assert np.ptp(with_s_hat.theta_D[:, 0], axis=0).max() > 0.0 and np.ptp(with_s_hat.theta_C[:, 0], axis=0).max() > 0.0
+    (row,) = [ln.split() for ln in out.splitlines() if ln.strip().startswith("θ_D mass entry's change")]
+    assert row[-3] == "+0.00e+00" and float(row[-2]) > 0.0  # single, single with ŝ(0), multiple
 
 
 def test_ur5_payload_is_the_ur5_config():
