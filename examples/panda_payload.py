@@ -21,18 +21,20 @@ coordinate, and a box with small margins on the others passes
 ``mmac.certify_inertia_box`` (exact over the box vertices, sampled in q). θ and θ_C
 keep the default numeric parametrization.
 
-It compares the single model that guesses 0 kg (with ŝ(0) = 0, and again with a
-nonzero predictor state ŝ(0) = 0.1·1 rad/s) with the four switched models and prints
-which model is applied over time, the switch log with the costs J, and the tracking
-metrics of the runs, with how far the applied model's θ_D mass coordinate moved;
-``--out DIR`` saves the runs and ``panda_overlay.png`` (the runs overlaid).
+It compares the single model that guesses 0 kg with the four switched models and
+prints which model is applied over time, the switch log with the costs J, and the
+tracking metrics of both, with how far the applied model's θ_D mass coordinate moved;
+``--out DIR`` saves both runs, the ŝ(0) run below and ``panda_overlay.png`` (the runs
+overlaid).
 
 ŝ(0) and θ_D. With ŝ(0) = 0 the applied model's predictor gives ŝ̇ = −Λ1 ŝ
 (3.41)–(3.42): ŝ stays 0, and the laws (3.19)–(3.20), driven by Y_D(q, ŝ̇)ᵀ s̃ and
 Y_C(q, q̇, ŝ)ᵀ s̃, leave θ_D and θ_C where they started (the table's change is exactly
-0). A nonzero ŝ(0) moves them only while ŝ(t) = e^{−Λ1 t} ŝ(0) lasts (0.2 s here), by
-grams against a 1.8 kg payload; a model that starts near the payload (the switched
-run's 2 kg guess) is what brings D̂ near the plant's. See ``docs/notes_s_hat.md``.
+0). A short third run (the single model with ŝ(0) = 0.1·1 rad/s over the first second,
+by when ŝ(t) = e^{−Λ1 t} ŝ(0) is down to e^{−5}) shows what a nonzero ŝ(0) does:
+measured (dt = 1 ms), θ_D's mass moves by −0.0003 kg against a 1.8 kg payload, and the
+first second's ISE grows from 2.56e-3 to 2.66e-3 rad² s. A model that starts near the payload (the switched run's
+2 kg guess) is what brings D̂ near the plant's. See ``docs/notes_s_hat.md``.
 
     python examples/panda_payload.py [--payload-mass 1.8] [--t-final 4] [--dt 1e-3] [--out DIR] [--quick]
 
@@ -71,7 +73,8 @@ MASS_MARGIN = (0.3, 0.5)  # kg below the lightest and above the heaviest guess
 MARGINS = {"h": 0.01, "hz": 0.015, "I": 0.003, "Ioff": 0.001, "Izz": 0.0015}
 GAINS = {"kappa": 30.0, "Lambda": 5.0, "Lambda1": 5.0, "Gamma": 2.0, "Gamma_D": 0.1, "Gamma_C": 0.1}
 TOLERANCES = (0.005, 0.01)
-S_HAT0 = 0.1  # rad/s: ŝ(0) = S_HAT0·1 in the second single-model run (0 in the others)
+S_HAT0 = 0.1  # rad/s: ŝ(0) = S_HAT0·1 in the short ŝ(0) run (0 in the others)
+S_HAT_HORIZON = 1.0  # s, the ŝ(0) run: ŝ(t) = exp(−Λ1 t) ŝ(0) is down to exp(−5) by then
 
 
 # ============================================================================ parameters
@@ -164,11 +167,30 @@ def payload_estimate(par, res, link: str, m_link: float) -> float:
     return float(res.theta[-1, res.sigma[-1], k] - m_link)
 
 
-def theta_D_mass(par, res) -> tuple[float, float]:
-    """(start, end − start) of the applied model's θ_D mass coordinate ``m`` (kg)."""
+def theta_D_mass(par, res, t_end: float | None = None) -> tuple[float, float]:
+    """(start, change up to ``t_end`` (default: the end)) of the applied model's θ_D mass coordinate ``m`` (kg)."""
     k = par.theta_D_names.index("m")
-    i = res.sigma[-1]
-    return float(res.theta_D[0, i, k]), float(res.theta_D[-1, i, k] - res.theta_D[0, i, k])
+    n = res.t.size if t_end is None else int(np.searchsorted(res.t, t_end + 1e-12))
+    i = res.sigma[n - 1]
+    return float(res.theta_D[0, i, k]), float(res.theta_D[n - 1, i, k] - res.theta_D[0, i, k])
+
+
+def s_hat_report(par, runs: dict, true_m: float, t_end: float) -> list[str]:
+    """Lines comparing ŝ(0) = 0 with ŝ(0) ≠ 0 over [0, ``t_end``]: the applied model's θ_D mass
+    coordinate's change, ‖Δθ_C‖∞ and the ISE (``runs``: {label: result})."""
+    lines = [f"ŝ(0) and θ_D over the first {t_end:g} s (the plant's θ_D mass coordinate is {true_m:.4f} kg):"]
+    w = max(len(label) for label in runs)
+    for label, r in runs.items():
+        n = int(np.searchsorted(r.t, t_end + 1e-12))
+        i = r.sigma[n - 1]
+        start, change = theta_D_mass(par, r, t_end)
+        dC = float(np.abs(r.theta_C[n - 1, i] - r.theta_C[0, i]).max())
+        ise = float(np.trapezoid(np.sum(r.e[:n] ** 2, axis=1), r.t[:n]))
+        lines.append(f"  {label:{w}}  θ_D mass {start:.4f} kg, change {change:+.2e} kg; ‖Δθ_C‖∞ {dC:.2e}; ISE {ise:.3e} rad² s")
+    lines.append("With ŝ(0) = 0 the applied model's predictor keeps ŝ = 0 (3.41)–(3.42), so its θ_D and θ_C do not move\n"
+                 f"(3.19)–(3.20); a nonzero ŝ(0) moves them only while ŝ(t) = exp(−Λ1 t) ŝ(0) lasts (1/Λ1 = "
+                 f"{1 / GAINS['Lambda1']:g} s). The switched\nrun applies a model whose θ_D starts near the plant's.")
+    return lines
 
 
 def timeline(res, times) -> str:
@@ -218,19 +240,16 @@ def report(runs: dict, par, link: str, m_link: float, guesses, t_move: float) ->
              lambda v: f"{v:+.2e}"),
         _row("wall time (s)", [runs[k].info["wall_time_s"] for k in names], lambda v: f"{v:.1f}"),
     ]
-    heads = [HEADS.get(k, k).format(N=len(guesses), s=S_HAT0) for k in names]
+    heads = [HEADS[k].format(N=len(guesses), s=S_HAT0) for k in names]
     w0 = max(len(r[0]) for r in rows)
     w = [max(len(h), *(len(r[i + 1]) for r in rows)) for i, h in enumerate(heads)]
     print(f"  {'':{w0}}" + "".join(f"  {h:>{wi}}" for h, wi in zip(heads, w)))
     for r in rows:
         print(f"  {r[0]:{w0}}" + "".join(f"  {v:>{wi}}" for v, wi in zip(r[1:], w)))
-    print("\nWith ŝ(0) = 0 the applied model's predictor keeps ŝ = 0 (3.41)–(3.42), so its θ_D and θ_C do not move\n"
-          f"(3.19)–(3.20); a nonzero ŝ(0) moves them only while ŝ(t) = exp(−Λ1 t) ŝ(0) lasts (1/Λ1 = {1 / GAINS['Lambda1']:g} s). "
-          "The switched run\napplies a model whose θ_D starts near the plant's.")
 
 
 #: column heads of the runs' table
-HEADS = {"single": "single (guess 0 kg)", "single_s_hat": "same, ŝ(0) = {s:g}·1", "multiple": "multiple (N = {N})"}
+HEADS = {"single": "single (guess 0 kg)", "multiple": "multiple (N = {N})"}
 
 
 # ============================================================================ main
@@ -284,26 +303,33 @@ def main(argv=None) -> int:
           f"{t_final:g} s at dt = {dt:g} s (rk4); λ = {args.lam:g}, T_min = {args.T_min:g} s, Γ = {args.gamma:g}\n")
 
     runs = {}
-    for name, idx, s_hat in (("single", [0], None), ("single_s_hat", [0], S_HAT0 * np.ones(robot.nv)),
-                             ("multiple", list(range(len(GUESSES))), None)):
+    for name, idx in (("single", [0]), ("multiple", list(range(len(GUESSES))))):
         ctrl = make_controller(par, robot, [thetas[i] for i in idx], (lo, hi), dt=dt, lam=args.lam, T_min=args.T_min,
-                               gains={**GAINS, "Gamma": args.gamma}, s_hat=s_hat)
+                               gains={**GAINS, "Gamma": args.gamma})
         path = None if args.out is None else args.out / f"panda_{name}"
         t0 = time.perf_counter()
         runs[name] = simulate(plant, ctrl, traj, Q_START, np.zeros(robot.nv), t_final=t_final, dt=dt, save_path=path)
         runs[name].info["wall_time_s"] = time.perf_counter() - t0
+    t_s = min(t_final, S_HAT_HORIZON)  # the ŝ(0) ≠ 0 run: the single model, while ŝ lasts
+    ctrl = make_controller(par, robot, [thetas[0]], (lo, hi), dt=dt, lam=args.lam, T_min=args.T_min,
+                           gains={**GAINS, "Gamma": args.gamma}, s_hat=S_HAT0 * np.ones(robot.nv))
+    probe = simulate(plant, ctrl, traj, Q_START, np.zeros(robot.nv), t_final=t_s, dt=dt,
+                     save_path=None if args.out is None else args.out / "panda_single_s_hat")
 
     m_link = float(robot.dynamic_parameters()[10 * (robot.nv - 1)])
     report(runs, par, link, m_link, GUESSES, MOVE_DURATION)
+    labels = {"single": "ŝ(0) = 0, single model", "single_s_hat": f"ŝ(0) = {S_HAT0:g}·1, single model",
+              "multiple": f"ŝ(0) = 0, {len(GUESSES)} models"}
+    three = {labels["single"]: runs["single"], labels["single_s_hat"]: probe, labels["multiple"]: runs["multiple"]}
+    print("\n" + "\n".join(s_hat_report(par, three, float(true_D[par.theta_D_names.index("m")]), t_s)))
     if args.out is not None:
         from mmac.plots import overlay, save_figure
 
-        fig = overlay({HEADS[k].format(N=len(GUESSES), s=S_HAT0): r for k, r in runs.items()}, signals=("q", "e", "u"),
-                      robot=robot, title="Panda with an unknown payload: the runs overlaid")
+        fig = overlay(three, signals=("q", "e", "u"), robot=robot, title="Panda with an unknown payload: the runs overlaid")
         save_figure(fig, args.out / "panda_overlay.png")
         print(f"\nsaved: {args.out / 'panda_single'}.npz/.json, {args.out / 'panda_single_s_hat'}.npz/.json, "
               f"{args.out / 'panda_multiple'}.npz/.json, {args.out / 'panda_overlay.png'}")
-    return 0 if all(r.complete for r in runs.values()) else 1
+    return 0 if all(r.complete for r in (*runs.values(), probe)) else 1
 
 
 if __name__ == "__main__":

@@ -10,23 +10,25 @@ from the URDF arm carrying a guessed point payload at the tool, 0, 1 or 2 kg:
 The θ_D box is the hull of the three guesses widened by 10 % of its width + 0.01; it
 holds the plant's θ_D and passes the Assumption 3.1 certificate (printed).
 
-Three runs: the single model that guesses 0 kg (what a controller that trusts the URDF
-does), the same model started with a nonzero predictor state ŝ(0) = 0.1·1 rad/s, and
-the three models switched by (4.16)–(4.17). The switched run is ``examples/ur5.toml``
-(``mmac run examples/ur5.toml``). Printed: the certificate, a metrics table of the runs
-(tracking errors, ISE, the payload mass the applied model's gravity parameters imply at
-the end, and how far the applied model's θ_D mass entry moved), and the switch log;
-``--out DIR`` saves the runs (``ur5_single``, ``ur5_single_s_hat``, ``ur5_multiple``:
-``.npz`` + ``.json``), their figures and ``ur5_overlay.png`` (the runs overlaid).
+Two runs: the single model that guesses 0 kg (what a controller that trusts the URDF
+does), and the three models switched by (4.16)–(4.17). The switched run is
+``examples/ur5.toml`` (``mmac run examples/ur5.toml``). Printed: the certificate, a
+metrics table of both runs (tracking errors, ISE, the payload mass the applied model's
+gravity parameters imply at the end, how far the applied model's θ_D mass entry
+moved), the switch log, and what a nonzero ŝ(0) does (below); ``--out DIR`` saves the
+runs (``ur5_single``, ``ur5_multiple``, ``ur5_single_s_hat``: ``.npz`` + ``.json``), their
+figures and ``ur5_overlay.png`` (the runs overlaid).
 
-Why the second run. With ŝ(0) = 0 the applied model's predictor gives ŝ̇ = −Λ1 ŝ
+ŝ(0) and θ_D. With ŝ(0) = 0 the applied model's predictor gives ŝ̇ = −Λ1 ŝ
 (3.41)–(3.42), so ŝ(t) = 0 and the laws (3.19)–(3.20), driven by Y_D(q, ŝ̇)ᵀ s̃ and
 Y_C(q, q̇, ŝ)ᵀ s̃, leave θ_D and θ_C where they started: the single model's θ_D mass
-moves by exactly 0 kg. A nonzero ŝ(0) moves them, but only while ŝ(t) = e^{−Λ1 t} ŝ(0)
-lasts (about 1/Λ1 = 0.2 s here), and the mismatch ŝ(0) ≠ s(0) costs tracking early on;
-measured (3 s at 1 ms): the θ_D mass moves by +0.0006 kg, against a 1.5 kg payload.
-What brings D̂ near the plant's is a model that starts near it: the switched run's
-applied model carries the 2 kg guess's θ_D. See ``docs/notes_s_hat.md``.
+entry moves by exactly 0 kg. A third, short run (the single model with ŝ(0) =
+0.1·1 rad/s, over the first second, by when ŝ(t) = e^{−Λ1 t} ŝ(0) is down to e^{−5})
+shows what a nonzero ŝ(0) does: θ_D and θ_C move, but only while ŝ lasts, and the
+mismatch ŝ(0) ≠ s(0) costs tracking early on. Measured (dt = 1 ms): the θ_D mass entry
+moves by +0.0006 kg against a 1.5 kg payload, and the first second's ISE grows from
+1.06e-3 to 1.15e-3 rad² s. What brings D̂ near the plant's is a model that starts
+near it: the switched run applies the 2 kg guess's θ_D. See ``docs/notes_s_hat.md``.
 
     python examples/ur5_payload.py [--payload-mass 1.5] [--t-final 3] [--dt 1e-3] [--out DIR] [--quick]
 
@@ -47,7 +49,8 @@ from mmac.plots import overlay, run_figures, save_figure
 
 TOOL = np.array([0.0, 0.12, 0.0])  # payload point in wrist_3_link's frame (the flange is at y = 0.0823)
 GUESSES = (0.0, 1.0, 2.0)  # kg, one model each
-S_HAT0 = 0.1  # rad/s: ŝ(0) = S_HAT0·1 in the second single-model run (0 in the others)
+S_HAT0 = 0.1  # rad/s: ŝ(0) = S_HAT0·1 in the short ŝ(0) run (0 in the others)
+S_HAT_HORIZON = 1.0  # s, the ŝ(0) run: ŝ(t) = exp(−Λ1 t) ŝ(0) is down to exp(−5) by then
 TRUE_COM = np.array([0.004, 0.125, -0.003])
 CUBE = 0.06  # m: the payload's inertia is that of a cube of this side
 Q_START = np.array([0.0, -1.571, 1.571, -1.571, -1.571, 0.0])
@@ -82,17 +85,32 @@ def implied_payload(par, res, link: str, m_link: float) -> float:
     return float(res.theta[-1, res.sigma[-1], k] - m_link)
 
 
-def theta_D_mass_change(par, res, link: str) -> tuple[float, float]:
-    """(start, end − start) of the applied model's θ_D mass entry (``<link>.m``, kg)."""
+def theta_D_mass_change(par, res, link: str, t_end: float | None = None) -> tuple[float, float]:
+    """(start, change up to ``t_end`` (default: the end)) of the applied model's θ_D mass entry (``<link>.m``, kg)."""
     k = par.theta_D_names.index(f"{link}.m")
-    i = res.sigma[-1]
-    return float(res.theta_D[0, i, k]), float(res.theta_D[-1, i, k] - res.theta_D[0, i, k])
+    n = res.t.size if t_end is None else int(np.searchsorted(res.t, t_end + 1e-12))
+    i = res.sigma[n - 1]
+    return float(res.theta_D[0, i, k]), float(res.theta_D[n - 1, i, k] - res.theta_D[0, i, k])
 
 
-def theta_C_change(res) -> float:
-    """‖θ_C(end) − θ_C(0)‖∞ of the applied model."""
-    i = res.sigma[-1]
-    return float(np.abs(res.theta_C[-1, i] - res.theta_C[0, i]).max())
+def s_hat_report(par, runs: dict, link: str, true_mD: float, t_end: float) -> list[str]:
+    """Lines comparing ŝ(0) = 0 with ŝ(0) ≠ 0 over [0, ``t_end``]: the applied model's θ_D mass
+    entry's change, ‖Δθ_C‖∞ and the ISE (``runs``: {label: result})."""
+    lines = [f"ŝ(0) and θ_D over the first {t_end:g} s (the plant's θ_D mass entry is {true_mD:.4f} kg):"]
+    w = max(len(label) for label in runs)
+    for label, r in runs.items():
+        n = int(np.searchsorted(r.t, t_end + 1e-12))
+        i = r.sigma[n - 1]
+        start, change = theta_D_mass_change(par, r, link, t_end)
+        dC = float(np.abs(r.theta_C[n - 1, i] - r.theta_C[0, i]).max())
+        ise = float(np.trapezoid(np.sum(r.e[:n] ** 2, axis=1), r.t[:n]))
+        lines.append(f"  {label:{w}}  θ_D mass entry {start:.4f} kg, change {change:+.2e} kg; ‖Δθ_C‖∞ {dC:.2e}; "
+                     f"ISE {ise:.3e} rad² s")
+    lines.append(f"With ŝ(0) = 0 the applied model's predictor keeps ŝ = 0 (3.41)–(3.42), so its θ_D and θ_C do not move\n"
+                 f"(3.19)–(3.20); a nonzero ŝ(0) moves them only while ŝ(t) = exp(−Λ1 t) ŝ(0) lasts (1/Λ1 = "
+                 f"{1 / GAINS['Lambda1']:g} s). The switched\nrun applies a model whose θ_D starts near the plant's (the "
+                 "models not applied predict ŝ ≠ 0, so they adapt θ_D and θ_C).")
+    return lines
 
 
 def main(argv=None) -> int:
@@ -129,13 +147,16 @@ def main(argv=None) -> int:
           f"{t_final:g} s at dt = {dt:g} s\n")
 
     runs = {}
-    for name, idx, s_hat in (("single", [0], None), ("single_s_hat", [0], S_HAT0 * np.ones(robot.nv)),
-                             ("multiple", list(range(len(GUESSES))), None)):
-        ctrl = controller(par, robot, [thetas[i] for i in idx], (lo, hi), dt=dt, s_hat=s_hat)
+    for name, idx in (("single", [0]), ("multiple", list(range(len(GUESSES))))):
+        ctrl = controller(par, robot, [thetas[i] for i in idx], (lo, hi), dt=dt)
         t0 = time.perf_counter()
         res = simulate(plant, ctrl, traj, Q_START, np.zeros(robot.nv), t_final=t_final, dt=dt)
         res.info.update(models=[f"{GUESSES[i]:g} kg" for i in idx], wall_time_s=time.perf_counter() - t0)
         runs[name] = res
+    t_s = min(t_final, S_HAT_HORIZON)  # the ŝ(0) ≠ 0 run: the single model, while ŝ lasts
+    ctrl = controller(par, robot, [thetas[0]], (lo, hi), dt=dt, s_hat=S_HAT0 * np.ones(robot.nv))
+    probe = simulate(plant, ctrl, traj, Q_START, np.zeros(robot.nv), t_final=t_s, dt=dt)
+    probe.info.update(models=[f"{GUESSES[0]:g} kg"])
 
     m_link = float(robot.dynamic_parameters()[10 * (robot.nv - 1)])
     rows = [
@@ -147,33 +168,32 @@ def main(argv=None) -> int:
         ("payload implied by θ̂ (kg)", lambda r: f"{implied_payload(par, r, link, m_link):.3f}"),
         ("θ_D mass entry at t = 0 (kg)", lambda r: f"{theta_D_mass_change(par, r, link)[0]:.4f}"),
         ("θ_D mass entry's change over the run (kg)", lambda r: f"{theta_D_mass_change(par, r, link)[1]:+.2e}"),
-        ("‖Δθ_C‖∞ over the run", lambda r: f"{theta_C_change(r):.2e}"),
         ("wall time (s)", lambda r: f"{r.info['wall_time_s']:.1f}"),
     ]
-    heads = {"single": "single (guess 0 kg)", "single_s_hat": f"same, ŝ(0) = {S_HAT0:g}·1",
-             "multiple": f"multiple (N = {len(GUESSES)})"}
+    heads = ("single (guess 0 kg)", f"multiple (N = {len(GUESSES)})")
     w0 = max(len(label) for label, _ in rows)
-    print(f"  {'':{w0}}" + "".join(f"  {heads[k]:>20}" for k in runs))
+    print(f"  {'':{w0}}  {heads[0]:>20}  {heads[1]:>20}")
     for label, f in rows:
-        print(f"  {label:{w0}}" + "".join(f"  {f(r):>20}" for r in runs.values()))
+        print(f"  {label:{w0}}  {f(runs['single']):>20}  {f(runs['multiple']):>20}")
     true_mD = truth[1][par.theta_D_names.index(f"{link}.m")]
-    print(f"\nθ_D and θ_C (the plant's θ_D mass entry: {true_mD:.4f} kg). With ŝ(0) = 0 the applied model's predictor keeps\n"
-          "ŝ = 0 (3.41)–(3.42), so its θ_D and θ_C do not move (3.19)–(3.20); a nonzero ŝ(0) moves them only while\n"
-          f"ŝ(t) = exp(−Λ1 t) ŝ(0) lasts (1/Λ1 = {1 / GAINS['Lambda1']:g} s). The switched run applies a model whose θ_D starts "
-          "near the plant's\n(the models not applied predict ŝ ≠ 0, so they adapt θ_D and θ_C while they wait).")
+    labels = {"single": "ŝ(0) = 0, single model", "single_s_hat": f"ŝ(0) = {S_HAT0:g}·1, single model",
+              "multiple": f"ŝ(0) = 0, {len(GUESSES)} models"}
+    print("\n" + "\n".join(s_hat_report(par, {labels["single"]: runs["single"], labels["single_s_hat"]: probe,
+                                               labels["multiple"]: runs["multiple"]}, link, true_mD, t_s)))
     res = runs["multiple"]
     print("\nswitch log: " + ("; ".join(f"t = {s['t']:.3f} s: {res.info['models'][s['from_model']]} → "
                                           f"{res.info['models'][s['to_model']]}" for s in res.switches) or "no switch"))
     print("final J: [" + ", ".join(f"{j:.3g}" for j in res.J[-1]) + "]")
     if args.out is not None:
-        for name, r in runs.items():
+        for name, r in {**runs, "single_s_hat": probe}.items():
             r.save(args.out / f"ur5_{name}")
             run_figures(r, args.out, f"ur5_{name}", truth=truth, par=par)
-        save_figure(overlay({heads[k]: r for k, r in runs.items()}, signals=("q", "e", "u"), robot=robot,
-                            title="UR5 with an unknown payload: the runs overlaid"), args.out / "ur5_overlay.png")
-        print(f"\nsaved: {args.out}/ur5_single, ur5_single_s_hat, ur5_multiple (.npz + .json), their figures "
+        both = {labels["single"]: runs["single"], labels["single_s_hat"]: probe, labels["multiple"]: runs["multiple"]}
+        save_figure(overlay(both, signals=("q", "e", "u"), robot=robot, title="UR5 with an unknown payload: the runs overlaid"),
+                    args.out / "ur5_overlay.png")
+        print(f"\nsaved: {args.out}/ur5_single, ur5_multiple, ur5_single_s_hat (.npz + .json), their figures "
               "(ur5_*_<kind>.png) and ur5_overlay.png")
-    return 0 if all(r.complete for r in runs.values()) and cert.passed else 1
+    return 0 if all(r.complete for r in (*runs.values(), probe)) and cert.passed else 1
 
 
 if __name__ == "__main__":

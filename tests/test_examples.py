@@ -78,8 +78,10 @@ def test_panda_payload(tmp_path, capsys):
     assert "switch log" in out and "model 1 → 3" in out
     # ŝ(0) = 0: the applied model's θ_D does not move (3.41)–(3.42); ŝ(0) ≠ 0 moves it (a little)
     with_s_hat = load_saved(tmp_path, "panda_single_s_hat")
-    k = [ln for ln in out.splitlines() if ln.strip().startswith("θ_D mass coordinate's change")]
-    assert len(k) == 1 and k[0].split()[-3:][0] == "+0.00e+00"
+    (row,) = [ln.split() for ln in out.splitlines() if ln.strip().startswith("θ_D mass coordinate's change")]
+    assert row[-2] == "+0.00e+00"  # the single model's; the switched run's applied model follows
+    assert "change +0.00e+00 kg" in line_of(out, "ŝ(0) = 0, single model")
+    assert float(line_of(out, "ŝ(0) = 0.1·1, single model").split("change ")[1].split()[0]) != 0.0
     assert np.ptp(single.theta_D[:, 0], axis=0).max() == 0.0 and np.ptp(single.theta_C[:, 0], axis=0).max() == 0.0
     assert np.ptp(with_s_hat.theta_D[:, 0], axis=0).max() > 0.0
     np.testing.assert_array_equal(with_s_hat.s_hat[0, 0], 0.1)
@@ -148,8 +150,15 @@ def test_panda_sinusoid_is_the_panda_config():
     np.testing.assert_allclose(cfg.controller.K0[0], K0)
 
 
+def line_of(out: str, start: str) -> str:
+    """The one printed line that starts (after indentation) with ``start``."""
+    (line,) = [ln for ln in out.splitlines() if ln.strip().startswith(start)]
+    return line
+
+
 def test_ur5_payload(tmp_path, capsys):
     out = run_quick("ur5_payload", tmp_path, capsys)
+    module = sys.modules["mmac_example_ur5_payload"]
     single, multiple = (load_saved(tmp_path, f"ur5_{s}") for s in ("single", "multiple"))
     assert single.q.shape[1] == 6 and multiple.J.shape[1] == 3 and single.J.shape[1] == 1
     # the 1.5 kg payload: the switched models track better than the 0 kg single model
@@ -166,7 +175,10 @@ def test_ur5_payload(tmp_path, capsys):
     assert np.ptp(single.theta_D[:, 0], axis=0).max() == 0.0 and np.ptp(single.theta_C[:, 0], axis=0).max() == 0.0
     assert np.ptp(with_s_hat.theta_D[:, 0], axis=0).max() > 0.0 and np.ptp(with_s_hat.theta_C[:, 0], axis=0).max() > 0.0
     (row,) = [ln.split() for ln in out.splitlines() if ln.strip().startswith("θ_D mass entry's change")]
-    assert row[-3] == "+0.00e+00" and float(row[-2]) > 0.0  # single, single with ŝ(0), multiple
+    assert row[-2] == "+0.00e+00"  # the single model's; the switched run's applied model follows
+    assert "change +0.00e+00 kg" in line_of(out, "ŝ(0) = 0, single model")
+    assert float(line_of(out, "ŝ(0) = 0.1·1, single model").split("change ")[1].split()[0]) > 0.0
+    assert with_s_hat.t[-1] == pytest.approx(module.S_HAT_HORIZON)  # the ŝ(0) run is short: ŝ has decayed by then
 
 
 def test_ur5_payload_is_the_ur5_config():
