@@ -371,12 +371,11 @@ class Parametrization:
 
         rows = parameter_rows(self)
         head = {
-            "theta": (f"θ ({self.m} = {self.inertial.stop} inertial + {self.m - self.inertial.stop} gravity): "
-                      "θ = [θ inertial; θ gravity] (3.46); the two blocks carry separate parameters, so a combination "
-                      "in both is estimated twice (marked)"),
-            "theta_D": (f"θ_D ({self.m_D}): D(q) v̇ = Y_D(q, v̇) θ_D (3.13), found from D(q) alone, so its entries and "
+            "theta": (f"theta ({self.m}): θ = [θ inertial ({self.inertial.stop}); θ gravity ({self.m - self.inertial.stop})] "
+                      "(3.46); the two blocks carry separate parameters, so a combination in both is estimated twice (marked)"),
+            "theta_D": (f"theta_D ({self.m_D}): D(q) v̇ = Y_D(q, v̇) θ_D (3.13), found from D(q) alone, so its entries and "
                         "their order are its own, not θ's; \"≡ θ[k]\" marks an entry that is θ's entry k"),
-            "theta_C": (f"θ_C ({self.m_C}): C(q, q̇) b = Y_C(q, q̇, b) θ_C (3.10), found from C alone, in its own "
+            "theta_C": (f"theta_C ({self.m_C}): C(q, q̇) b = Y_C(q, q̇, b) θ_C (3.10), found from C alone, in its own "
                         "order; \"≡ θ[k]\" as above"),
         }
         lines = []

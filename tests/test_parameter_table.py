@@ -49,14 +49,14 @@ def test_thesis_rows_blocks_units_and_the_twin(thesis_par):
 def test_describe_prints_indices_blocks_units_and_marks(thesis_par):
     text = thesis_par.describe()
     lines = text.splitlines()
-    assert lines[0].startswith("θ (5 = 3 inertial + 2 gravity)")
+    assert lines[0].startswith("theta (5): θ = [θ inertial (3); θ gravity (2)]")
     row3 = next(ln for ln in lines if ln.split()[:2] == ["[2]", "θ3"])
     assert "θ inertial" in row3 and "SI" in row3 and "theta3 = 0.26 link2.mx" in row3
     assert "θ[4] (gravity)" in row3 and "estimated twice" in row3
     row4 = next(ln for ln in lines if ln.split()[:2] == ["[3]", "θ4"])
     assert "θ gravity" in row4 and "N·m" in row4 and "estimated twice" not in row4
     # why θ_D's order is its own
-    head_D = next(ln for ln in lines if ln.startswith("θ_D (3)"))
+    head_D = next(ln for ln in lines if ln.startswith("theta_D (3):"))
     assert "found from D(q) alone" in head_D and "not θ's" in head_D
     assert re.search(r"\[0\]\s+θ_D1\s+θ_D\s+0\.335295\s+kg·m²\s+theta_D1 = link1\.Izz", text)
     assert text.count("estimated twice") == 2 + 1  # the two marked rows and the θ header
