@@ -39,6 +39,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from matplotlib import colormaps
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
@@ -178,7 +179,10 @@ def torques(result: SimulationResult, *, title: str | None = None, robot=None) -
 
 def _estimate_panels(ax, t, est, truth, symbol: str, latex: str, labels=None) -> None:
     """One line per parameter: est[:, k] − truth[k] (or est itself if truth is None);
-    ``labels`` (from :func:`parameter_labels`) replace the θ_k symbols."""
+    ``labels`` (from :func:`parameter_labels`) replace the θ_k symbols. Past 10 lines the
+    colours come from the 20 of tab20 (matplotlib's default cycle has 10)."""
+    if est.shape[1] > 10:
+        ax.set_prop_cycle(color=colormaps["tab20"].colors)
     for k in range(est.shape[1]):
         sub = latex if latex and est.shape[1] == 1 else f"{latex}{k + 1}"  # θ_C alone: no index, as the thesis
         if labels is not None:
