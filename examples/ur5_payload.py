@@ -119,7 +119,7 @@ def main(argv=None) -> int:
     ap.add_argument("--t-final", type=float, default=None, help="horizon in s (default 3, or 1 with --quick)")
     ap.add_argument("--dt", type=float, default=None, help="control period and RK4 step in s (default 1e-3, or 2e-3 with --quick)")
     ap.add_argument("--samples", type=int, default=None, help="configurations the certificate samples (default 2000, or 200 with --quick)")
-    ap.add_argument("--out", type=Path, default=None, metavar="DIR", help="save both runs and their figures there")
+    ap.add_argument("--out", type=Path, default=None, metavar="DIR", help="save the runs, their figures and ur5_overlay.png there")
     ap.add_argument("--quick", action="store_true", help="a short run for CI (1 s at dt = 2 ms, coarse certificate)")
     args = ap.parse_args(argv)
     t_final = args.t_final if args.t_final is not None else (1.0 if args.quick else 3.0)

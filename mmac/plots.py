@@ -196,6 +196,17 @@ def _estimate_panels(ax, t, est, truth, symbol: str, latex: str, labels=None) ->
         ax.axhline(0.0, color="0.5", lw=0.6)
 
 
+def _check_par(par, result: SimulationResult, vectors) -> None:
+    """ShapeError when ``par``'s θ, θ_D or θ_C has another size than the result's estimates."""
+    if par is None:
+        return
+    for v in vectors:
+        m, have = getattr(par, v).size, getattr(result, v).shape[2]
+        if m != have:
+            raise ShapeError(f"par: its {v} has {m} entries, the result's {v} estimates have {have} "
+                             f"(par is {par!r}: pass the parametrization the run used)")
+
+
 def parameter_errors(result: SimulationResult, *, truth=None, models=None, title: str | None = None,
                      par=None, names: bool = True) -> Figure:
     """Parameter errors θ_(i)(t) − θ* of the given models (default all, 0-based), one panel each.
@@ -206,6 +217,7 @@ def parameter_errors(result: SimulationResult, *, truth=None, models=None, title
     ``names=False``: symbols and units only); without it the legend reads θ₁…θₙ.
     """
     theta_true = None if truth is None else np.asarray(truth[0] if isinstance(truth, tuple) else truth, float)
+    _check_par(par, result, ("theta",))
     labels = None if par is None else parameter_labels(par, "theta", names=names)
     idx = _models(result, models)
     fig, axes = _figure(len(idx), title=title)
@@ -229,6 +241,7 @@ def inertia_parameter_errors(result: SimulationResult, *, truth=None, models=Non
     if truth is not None:
         tD, tC = (np.asarray(x, float) for x in truth[1:3])
     lD = lC = None
+    _check_par(par, result, ("theta_D", "theta_C"))
     if par is not None:
         lD, lC = parameter_labels(par, "theta_D", names=names), parameter_labels(par, "theta_C", names=names)
     idx = _models(result, models)

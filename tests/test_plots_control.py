@@ -277,3 +277,11 @@ def test_run_figures_with_par_name_the_parameters(runs, thesis_par, tmp_path):
     paths = plots.run_figures(runs[("I", "multiple")], tmp_path, "r", par=thesis_par)
     assert {"joints", "torque", "costs"} <= set(paths)
     assert all(p.is_file() for p in paths.values())
+
+
+def test_a_parametrization_of_another_size_is_refused(runs):
+    ur5 = mmac.parametrize(mmac.load_robot("ur5"))
+    with pytest.raises(ShapeError, match=r"par: its theta has 44 entries, the result's theta estimates have 5"):
+        plots.parameter_errors(runs[("I", "single")], par=ur5)
+    with pytest.raises(ShapeError, match=r"its theta_D has \d+ entries, the result's theta_D estimates have 3"):
+        plots.inertia_parameter_errors(runs[("I", "single")], par=ur5)
