@@ -190,16 +190,16 @@ def numba_cache_warm() -> bool | None:
     """Whether numba's on-disk cache already holds mmac's compiled tick: True, False, or
     None when it cannot be told (then :class:`CompileNotice` falls back to timing).
 
-    It reads the cache index files (``*.nbi``) of ``mmac.controller``'s compiled
+    It reads the cache index files (``*.nbi``) of ``mmac.control.step``'s compiled
     functions: an index is valid when it was written for the current source (numba
     compares the file's stamp); a missing or stale one means compiling (about 20 s).
     """
     try:
         from numba.core.registry import CPUDispatcher
 
-        from . import controller
+        from .control import step
 
-        indexes = [d._cache._cache_file for d in vars(controller).values()
+        indexes = [d._cache._cache_file for d in vars(step).values()
                    if isinstance(d, CPUDispatcher) and d._cache._enabled]
         present = [ix for ix in indexes if os.path.exists(ix._index_path)]
         return bool(present) and all(ix._load_index() for ix in present)

@@ -160,7 +160,9 @@ def test_thesis_single_case(tmp_path, capsys):
     printed = capsys.readouterr().out
     assert sorted(p.name for p in tmp_path.glob("*.npz")) == ["case_I_multiple.npz", "case_I_single.npz"]
     figures = sorted(p.name for p in (tmp_path / "figures").iterdir())
-    assert figures == [f"figure_{n}.png" for n in ("3_1", "3_2", "3_3", "4_1", "4_2", "4_3", "4_4")]
+    assert figures == sorted([f"figure_{n}.png" for n in ("3_1", "3_2", "3_3", "4_1", "4_2", "4_3", "4_4")] + [
+        f"{k}.png" for k in ("tracking_I_single", "torque_I_single", "tracking_I_multiple", "torque_I_multiple",
+                             "costs_I", "overlay_I")])
     keys = [c["key"] for c in json.loads((tmp_path / "claims.json").read_text())["claims"]]
     assert "ch4_I_switch" in keys and "ch3_I_convergence" in keys
     assert not [k for k in keys if "II" in k]  # no claim needs a run that was not made
@@ -172,8 +174,10 @@ def test_thesis_scheme_filter(tmp_path, capsys):
     assert main(["thesis", "--case", "III", "II", "--scheme", "multiple", "--t-final", "0.6", "--dt", "0.005",
                  "--out", str(tmp_path), "--no-replay", "--jobs", "2"]) == 0
     assert sorted(p.name for p in tmp_path.glob("*.npz")) == ["case_III_multiple.npz", "case_II_multiple.npz"]
-    assert sorted(p.name for p in (tmp_path / "figures").iterdir()) == [
-        f"figure_4_{k}.png" for k in (10, 5, 6, 7, 8, 9)]
+    assert sorted(p.name for p in (tmp_path / "figures").iterdir()) == sorted(
+        [f"figure_4_{k}.png" for k in (10, 5, 6, 7, 8, 9)]
+        + [f"{kind}_{case}{scheme}.png" for case in ("II", "III")
+           for kind, scheme in (("tracking", "_multiple"), ("torque", "_multiple"), ("costs", ""))])
 
 
 @pytest.mark.parametrize("argv, needles", [
@@ -284,7 +288,7 @@ def test_run_arm_configs(tmp_path, capsys, config, nv):
     res = mmac.load_result(npz)
     assert res.complete and res.q.shape == (101, nv) and res.J.shape == (101, 3)
     assert np.all(np.isfinite(res.V)) and np.max(np.diff(res.V, axis=0)) <= 1e-9 * np.abs(res.V).max()  # Lemma 4.1
-    assert len(list(tmp_path.glob("*.png"))) == 4
+    assert len(list(tmp_path.glob("*.png"))) == 7  # tracking, joints, torque, theta, theta_D_C, switching, costs
     assert "switches:" in capsys.readouterr().out
 
 

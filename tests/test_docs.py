@@ -31,6 +31,8 @@ ROOT = Path(__file__).resolve().parents[1]
 CONFIG_DOC = ROOT / "docs" / "config.md"
 CONVENTIONS = ROOT / "docs" / "conventions.md"
 CONFIG_SRC = Path(mmac.config.__file__)
+#: the parser's sources: config.py and the value checks it imports (config_values.py)
+CONFIG_SOURCES = (CONFIG_SRC, CONFIG_SRC.with_name("config_values.py"))
 
 
 # ---------------------------------------------------------------- the parser's keys
@@ -87,20 +89,29 @@ def _path(node) -> str | None:
 
 
 def parser_key_sets() -> list[tuple[str | None, frozenset[str], int]]:
-    """(table path or None, allowed keys, line) of every key check in mmac/config.py."""
-    tree = ast.parse(CONFIG_SRC.read_text(encoding="utf-8"))
+    """(table path or None, allowed keys, line) of every key check in the parser's sources."""
+    found = []
+    for src in CONFIG_SOURCES:
+        found += _key_sets(ast.parse(src.read_text(encoding="utf-8")))
+    return found
+
+
+def _key_sets(tree) -> list[tuple[str | None, frozenset[str], int]]:
     consts = _constants(tree)
     found = []
     generic = set()  # the _Table class's own methods forward `allowed` unchanged
     for node in ast.walk(tree):
-        if isinstance(node, ast.ClassDef) and node.name == "_Table":
+        if isinstance(node, ast.ClassDef) and node.name in ("_Table", "Table"):
             generic |= {id(n) for n in ast.walk(node)}
     for node in ast.walk(tree):
         if not isinstance(node, ast.Call) or id(node) in generic:
             continue
-        f = node.func
+        f, call_args = node.func, list(node.args)
+        if call_args and (isinstance(call_args[0], ast.Name) and call_args[0].id == "_Table"
+                          or isinstance(call_args[0], ast.Attribute) and call_args[0].attr == "table"):
+            f, call_args = call_args[0], call_args[1:]  # a call through a wrapper, A(_Table, data, path, keys)
         if isinstance(f, ast.Name) and f.id == "_Table":
-            args = list(node.args) + [kw.value for kw in node.keywords if kw.arg in ("data", "path", "allowed")]
+            args = call_args + [kw.value for kw in node.keywords if kw.arg in ("data", "path", "allowed")]
             if len(args) < 3:
                 raise AssertionError(f"config.py line {node.lineno}: a _Table call without its allowed keys")
             path, allowed = _path(args[1]), args[2]
@@ -108,15 +119,17 @@ def parser_key_sets() -> list[tuple[str | None, frozenset[str], int]]:
             receiver = f.value
             is_top = (isinstance(receiver, ast.Name) and receiver.id == "top") or (
                 isinstance(receiver, ast.Attribute) and receiver.attr == "top")
-            if len(node.args) < 2:
+            if len(call_args) < 2:
                 continue  # not a _Table.table call
-            path = _path(node.args[0]) if is_top else None
-            allowed = node.args[1]
+            path = _path(call_args[0]) if is_top else None
+            allowed = call_args[1]
         else:
             continue
         try:
             keys = _literal(allowed, consts)
         except ValueError:
+            if isinstance(allowed, ast.Name) and isinstance(f, ast.Attribute):
+                continue  # a loop over tables that are read with literal keys elsewhere (check_tables)
             raise AssertionError(f"config.py line {node.lineno}: cannot read the allowed keys {ast.unparse(allowed)}; "
                                  "make them a literal tuple or a module constant") from None
         found.append((path, frozenset(keys), node.lineno))
