@@ -40,9 +40,9 @@ def fake_result(t, nv, N, m, *, m_D=3, m_C=1, info=None, rng=None):
     K = t.size
     r = rng.standard_normal
     return mmac.SimulationResult(
-        t=t, q=r((K, nv)), dq=r((K, nv)), e=r((K, nv)), u=r((K, nv)), sigma=np.zeros(K, int), J=np.abs(r((K, N))) + 1,
-        theta=r((K, N, m)), theta_D=r((K, N, m_D)), theta_C=r((K, N, m_C)), s_hat=r((K, N, nv)),
-        s_tilde=r((K, N, nv)), V=r((K, N)), info=info or {})
+        t=t, q=r((K, nv)), dq=r((K, nv)), e=r((K, nv)), u=r((K, nv)), sigma=np.zeros(K, int),
+        signals=dict(J=np.abs(r((K, N))) + 1, theta=r((K, N, m)), theta_D=r((K, N, m_D)), theta_C=r((K, N, m_C)),
+                     s_hat=r((K, N, nv)), s_tilde=r((K, N, nv)), V=r((K, N))), info=info or {"N": N})
 
 
 URDF_LINK = """  <link name="{name}"><inertial><mass value="1.0"/><origin xyz="0.05 0 0"/>
