@@ -83,13 +83,13 @@ import numpy as np
 from .config_values import (
     MAX_DEPTH,
     MAX_FILE_BYTES,
-    _check_limits,
-    _combined,
-    _deepest_line,
-    _longest_number,
-    _number,
-    _Table,
-    _vector,
+    check_limits,
+    combined,
+    deepest_line,
+    longest_number,
+    number,
+    Table,
+    vector,
 )
 from .control import AdaptiveController, AdaptiveModel
 from .errors import (
@@ -204,10 +204,10 @@ def load_config(path, *, t_final: float | None = None, dt: float | None = None) 
         raise ConfigurationError(f"{path}: not valid TOML: {exc}") from exc
     except RecursionError as exc:  # tomllib parses nested inline tables and arrays recursively
         raise ConfigurationError(f"{path}: not valid TOML: inline tables or arrays nested too deeply "
-                                 f"{_deepest_line(text)}(a configuration needs at most {MAX_DEPTH} levels)") from None
+                                 f"{deepest_line(text)}(a configuration needs at most {MAX_DEPTH} levels)") from None
     except (ValueError, MemoryError) as exc:  # e.g. an integer of more than 4300 digits (int's own limit)
-        number = _longest_number(text)
-        raise ConfigurationError(f"{path}: not valid TOML: " + (number or f"{type(exc).__name__}: {exc}")) from None
+        digits = longest_number(text)
+        raise ConfigurationError(f"{path}: not valid TOML: " + (digits or f"{type(exc).__name__}: {exc}")) from None
     return parse_config(data, base_dir=path.resolve().parent, source=str(path), default_name=re.sub(r"[^A-Za-z0-9_-]", "_", path.stem),
                         t_final=t_final, dt=dt)
 
@@ -221,7 +221,7 @@ def parse_config(data: dict, *, base_dir=".", source: str = "<config>", default_
     its key path, and whose ``mistakes`` attribute lists them as errors.
     """
     try:
-        _check_limits(data)
+        check_limits(data)
         return _Builder(data, Path(base_dir), source).build(default_name, t_final, dt)
     except MmacError as exc:
         if str(exc).startswith(f"{source}: "):
@@ -245,7 +245,7 @@ class _Builder:
 
     def __init__(self, data: dict, base_dir: Path, source: str):
         self.errors: list[MmacError] = []
-        self.top = _Table(data, "", _TOP, sink=self.errors)
+        self.top = Table(data, "", _TOP, sink=self.errors)
         self.base_dir = base_dir
         self.source = source
 
@@ -258,7 +258,7 @@ class _Builder:
             return _FAILED
 
     def failure(self) -> MmacError:
-        return _combined(self.errors)
+        return combined(self.errors)
 
     def check_tables(self) -> None:
         """The unknown keys of the tables whose keys do not depend on other values."""
@@ -273,7 +273,7 @@ class _Builder:
         if bounds is not _FAILED:
             for k in ESTIMATES:
                 if bounds.has(k):
-                    A(_Table, bounds.get(k), bounds.where(k), _BOX_KEYS)
+                    A(Table, bounds.get(k), bounds.where(k), _BOX_KEYS)
 
     def build(self, default_name: str, t_final, dt) -> RunConfig:
         top, A, F = self.top, self.attempt, _FAILED
@@ -296,7 +296,7 @@ class _Builder:
             models_raw = F
         model_tables = F
         if models_raw is not F:
-            model_tables = [A(_Table, m, f"models[{i}]", ("label", "theta", "theta_D", "theta_C", "s_hat", "payload", "gains"),
+            model_tables = [A(Table, m, f"models[{i}]", ("label", "theta", "theta_D", "theta_C", "s_hat", "payload", "gains"),
                               context=f"models[{i}] (model {i + 1})", sink=self.errors) for i, m in enumerate(models_raw)]
             model_tables = F if F in model_tables else model_tables
         if robot is F:
@@ -309,13 +309,13 @@ class _Builder:
         q0 = dq0 = F
         if initial is not F:
             if initial.has("q"):
-                q0 = A(_vector, initial.get("q"), nv, initial.where("q"), names=robot.joint_names)
+                q0 = A(vector, initial.get("q"), nv, initial.where("q"), names=robot.joint_names)
             elif q_first is None:
                 self.errors.append(ConfigurationError("missing required key 'trajectory.q_start' (or 'initial.q'): "
                                                       "where the minimum-jerk motion starts"))
             else:
                 q0 = q_first
-            dq0 = (A(_vector, initial.get("dq"), nv, initial.where("dq"), names=robot.joint_names) if initial.has("dq")
+            dq0 = (A(vector, initial.get("dq"), nv, initial.where("dq"), names=robot.joint_names) if initial.has("dq")
                    else np.zeros(nv))
         if traj is None and q0 is not F:  # minimum-jerk from the initial q
             traj = A(self.minimum_jerk, nv, q0)
@@ -367,7 +367,7 @@ class _Builder:
         shared = {k: gains_t.get(k, 1.0) for k in GAIN_KEYS} if gains_t is not F else None
         gains, s_hats = [], []
         for i, mt in enumerate(model_tables):
-            own = A(_Table, mt.get("gains", {}), mt.where("gains"), GAIN_KEYS, context=f"{mt.where('gains')} (Lambda is "
+            own = A(Table, mt.get("gains", {}), mt.where("gains"), GAIN_KEYS, context=f"{mt.where('gains')} (Lambda is "
                     "shared by every model: set it in [gains])", sink=self.errors)
             dims = {"K0": nv, "Lambda1": nv, "Gamma": par.m, "Gamma_D": par.m_D, "Gamma_C": par.m_C}
             g = {}
@@ -375,7 +375,7 @@ class _Builder:
                 table = own if own is not F and own.has(k) else gains_t
                 g[k] = F if table is F or q0 is F else A(self.gain, table, k, dims[k], robot, q0, shared[k])
             gains.append(g)
-            s_hats.append(A(_vector, mt.get("s_hat"), nv, mt.where("s_hat")) if mt.has("s_hat") else None)
+            s_hats.append(A(vector, mt.get("s_hat"), nv, mt.where("s_hat")) if mt.has("s_hat") else None)
         if self.errors:
             raise self.failure()
 
@@ -413,7 +413,7 @@ class _Builder:
             raise ConfigurationError(f"substeps: expected an integer ≥ 1, got {substeps:g}")
         return substeps
 
-    def model_truth(self, robot: Robot, par: Parametrization, mt: _Table):
+    def model_truth(self, robot: Robot, par: Parametrization, mt: Table):
         arm = self.payloads(robot, mt.get("payload"), mt.where("payload")) if mt.has("payload") else robot
         try:
             return par.thetas_of(arm.dynamic_parameters())
@@ -451,7 +451,7 @@ class _Builder:
                 if not isinstance(combos, dict) or not all(isinstance(c, dict) for c in combos.values()):
                     raise ConfigurationError(f"{p.where(block)}: expected a table of named combinations, "
                                              "{theta1 = {\"link1.Izz\" = 1.0}, ...}")
-                declared[block] = {name: {k: _number(v, f"{p.where(block)}.{name}.{k}") for k, v in c.items()}
+                declared[block] = {name: {k: number(v, f"{p.where(block)}.{name}.{k}") for k, v in c.items()}
                                    for name, c in combos.items()}
         try:
             return parametrize(robot, known=p.strings("known"), zero=p.strings("zero"), **declared)
@@ -465,15 +465,15 @@ class _Builder:
             self.top.require("trajectory", f"a table with kind = one of {', '.join(TRAJECTORIES)}")
         if not isinstance(tr, dict):
             raise ConfigurationError(f"trajectory: expected a table, got {tr!r}")
-        kind = _Table({"kind": tr.get("kind")} if "kind" in tr else {}, "trajectory", ("kind",)).string("kind", TRAJECTORIES)
-        t = _Table(tr, "trajectory", _TRAJECTORY_KEYS[kind], context=f"a {kind} trajectory")
+        kind = Table({"kind": tr.get("kind")} if "kind" in tr else {}, "trajectory", ("kind",)).string("kind", TRAJECTORIES)
+        t = Table(tr, "trajectory", _TRAJECTORY_KEYS[kind], context=f"a {kind} trajectory")
         if kind == "set-point":
-            traj = SetPoint(_vector(t.require("q_d"), nv, t.where("q_d")))
+            traj = SetPoint(vector(t.require("q_d"), nv, t.where("q_d")))
         elif kind == "sinusoid":
-            offset = _vector(t.require("offset"), nv, t.where("offset"))
-            amplitude = _vector(t.require("amplitude"), nv, t.where("amplitude"), broadcast=True)
-            omega = _vector(t.require("omega"), nv, t.where("omega"), broadcast=True)
-            phase = _vector(t.get("phase", 0.0), nv, t.where("phase"), broadcast=True)
+            offset = vector(t.require("offset"), nv, t.where("offset"))
+            amplitude = vector(t.require("amplitude"), nv, t.where("amplitude"), broadcast=True)
+            omega = vector(t.require("omega"), nv, t.where("omega"), broadcast=True)
+            phase = vector(t.get("phase", 0.0), nv, t.where("phase"), broadcast=True)
             traj = Sinusoid(offset, amplitude, omega, phase)
         else:
             t.require("q_goal")
@@ -483,12 +483,12 @@ class _Builder:
         return traj, traj(0.0)[0]
 
     def minimum_jerk(self, nv: int, q_start) -> MinimumJerk:
-        t = _Table(self.top.get("trajectory"), "trajectory", _TRAJECTORY_KEYS["minimum-jerk"])
+        t = Table(self.top.get("trajectory"), "trajectory", _TRAJECTORY_KEYS["minimum-jerk"])
         if q_start is None or t.has("q_start"):
             if not t.has("q_start"):
                 t.require("q_start", "or give initial.q")
-            q_start = _vector(t.get("q_start"), nv, t.where("q_start"))
-        return MinimumJerk(q_start, _vector(t.require("q_goal"), nv, t.where("q_goal")), t.number("duration", positive=True),
+            q_start = vector(t.get("q_start"), nv, t.where("q_start"))
+        return MinimumJerk(q_start, vector(t.require("q_goal"), nv, t.where("q_goal")), t.number("duration", positive=True),
                            t.number("t0", 0.0, nonnegative=True))
 
     def payloads(self, robot: Robot, value, where: str) -> Robot:
@@ -496,14 +496,14 @@ class _Builder:
         items = value if isinstance(value, list) else [value]
         for k, item in enumerate(items):
             w = f"{where}[{k}]" if isinstance(value, list) else where
-            p = _Table(item, w, ("mass", "com", "inertia", "link"))
+            p = Table(item, w, ("mass", "com", "inertia", "link"))
             mass = p.number("mass", nonnegative=True)
-            com = _vector(p.get("com", [0.0, 0.0, 0.0]), 3, p.where("com"))
+            com = vector(p.get("com", [0.0, 0.0, 0.0]), 3, p.where("com"))
             inertia = None
             if p.has("inertia"):
                 raw = p.get("inertia")
-                vals = [[_number(x, p.where("inertia")) for x in row] if isinstance(row, list) else _number(row, p.where("inertia"))
-                        for row in raw] if isinstance(raw, list) else _number(raw, p.where("inertia"))
+                vals = [[number(x, p.where("inertia")) for x in row] if isinstance(row, list) else number(row, p.where("inertia"))
+                        for row in raw] if isinstance(raw, list) else number(raw, p.where("inertia"))
                 inertia = check_matrix(vals, (3, 3), p.where("inertia"))
             link = p.string("link", robot.link_names, default=robot.link_names[-1])
             try:
@@ -522,7 +522,7 @@ class _Builder:
             names = robot.parameter_names
             if isinstance(scale, dict):
                 for key, val in scale.items():
-                    f = _number(val, f"{p.where('scale')}.{key}")
+                    f = number(val, f"{p.where('scale')}.{key}")
                     if key in names:
                         pi[names.index(key)] *= f
                     elif key in robot.link_names:
@@ -532,7 +532,7 @@ class _Builder:
                         raise ConfigurationError(f"{p.where('scale')}: unknown link or link parameter '{key}'"
                                                  f"{nearest(key, [*robot.link_names, *names])}; links: {', '.join(robot.link_names)}")
             else:
-                pi = pi * _number(scale, p.where("scale"))
+                pi = pi * number(scale, p.where("scale"))
             try:
                 plant = plant.with_parameters(pi)
             except MmacError as exc:  # the key is at fault, not the URDF
@@ -542,7 +542,7 @@ class _Builder:
             plant = self.payloads(plant, p.get("payload"), p.where("payload"))
         return plant
 
-    def estimate(self, mt: _Table, key: str, size, true: np.ndarray, box):
+    def estimate(self, mt: Table, key: str, size, true: np.ndarray, box):
         """An initial estimate: numbers, "true", "true*f", or {random = {...}}; None for "random
         within a hull box" (an error reported by the caller)."""
         n, names = size
@@ -550,10 +550,10 @@ class _Builder:
         value = mt.get(key, "true")
         if isinstance(value, str) and _TRUE.match(value):
             factor = _TRUE.match(value).group(1)
-            return true * (1.0 if factor is None else _number(factor, where))
+            return true * (1.0 if factor is None else number(factor, where))
         if isinstance(value, dict):
-            r = _Table(value, where, ("random",))
-            spec = _Table(r.require("random"), f"{where}.random", ("seed", "within", "scale"))
+            r = Table(value, where, ("random",))
+            spec = Table(r.require("random"), f"{where}.random", ("seed", "within", "scale"))
             seed = spec.require("seed")
             if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
                 raise ConfigurationError(f"{spec.where('seed')}: expected a non-negative integer, got {seed!r}")
@@ -561,7 +561,7 @@ class _Builder:
             if spec.has("scale"):
                 if spec.has("within"):
                     raise ConfigurationError(f"{where}.random: give either 'within' or 'scale', not both")
-                a, b = _vector(spec.get("scale"), 2, spec.where("scale"))
+                a, b = vector(spec.get("scale"), 2, spec.where("scale"))
                 return true * rng.uniform(a, b, n)
             spec.string("within", ("bounds",), default="bounds")
             if box is None:
@@ -573,14 +573,14 @@ class _Builder:
         if isinstance(value, str):
             raise ConfigurationError(f"{where}: expected numbers, \"true\", \"true*<factor>\" or "
                                      f"{{random = {{seed = .., within = \"bounds\"}}}}, got {value!r}")
-        return _vector(value, n, where, names=names)
+        return vector(value, n, where, names=names)
 
-    def box(self, bounds_t: _Table, key: str, size, par: Parametrization, estimates):
+    def box(self, bounds_t: Table, key: str, size, par: Parametrization, estimates):
         """(lower, upper) of bounds.<key>, or None; ``estimates``: the models' initial ones (for a hull)."""
         if not bounds_t.has(key):
             return None
         n, names = size
-        b = _Table(bounds_t.get(key), bounds_t.where(key), _BOX_KEYS)
+        b = Table(bounds_t.get(key), bounds_t.where(key), _BOX_KEYS)
         given = [k for k in ("lower", "upper", "center", "hull") if b.has(k)]
         forms = {"lower": "lower/upper", "upper": "lower/upper", "center": "center", "hull": "hull"}
         if len({forms[k] for k in given}) != 1:
@@ -592,8 +592,8 @@ class _Builder:
             v = b.get(k)
             if isinstance(v, str) and _TRUE.match(v):
                 f = _TRUE.match(v).group(1)
-                return true * (1.0 if f is None else _number(f, b.where(k)))
-            return _vector(v, n, b.where(k), names=names, broadcast=True)
+                return true * (1.0 if f is None else number(f, b.where(k)))
+            return vector(v, n, b.where(k), names=names, broadcast=True)
 
         if "lower" in given:
             for k in ("relative", "absolute"):
@@ -603,8 +603,8 @@ class _Builder:
             b.require("upper")
             lo, hi = values("lower"), values("upper")
         else:
-            rel = _vector(b.get("relative", 0.0), n, b.where("relative"), broadcast=True)
-            ab = _vector(b.get("absolute", 0.0), n, b.where("absolute"), broadcast=True)
+            rel = vector(b.get("relative", 0.0), n, b.where("relative"), broadcast=True)
+            ab = vector(b.get("absolute", 0.0), n, b.where("absolute"), broadcast=True)
             if np.any(rel < 0) or np.any(ab < 0):
                 raise ConfigurationError(f"{b.path}: relative and absolute margins must be ≥ 0")
             if "center" in given:
@@ -622,7 +622,7 @@ class _Builder:
             raise ConfigurationError(f"{b.path}: lower > upper for {names[j]} (index {j}): {lo[j]:.6g} > {hi[j]:.6g}")
         return lo, hi
 
-    def gain(self, table: _Table, key: str, n: int, robot: Robot, q0, default):
+    def gain(self, table: Table, key: str, n: int, robot: Robot, q0, default):
         value = table.get(key, default)
         where = table.where(key)
         if isinstance(value, str):
@@ -632,11 +632,11 @@ class _Builder:
                                          f"got {value!r}")
             if n != robot.nv:
                 raise ConfigurationError(f"{where}: \"{value}\" is only for joint-space gains (K0, Lambda1, Lambda)")
-            return _number(m.group(1), where) * np.diag(np.diag(robot.mass_matrix(q0)))
+            return number(m.group(1), where) * np.diag(np.diag(robot.mass_matrix(q0)))
         if isinstance(value, list):
-            value = [[_number(x, where) for x in row] if isinstance(row, list) else _number(row, where) for row in value]
+            value = [[number(x, where) for x in row] if isinstance(row, list) else number(row, where) for row in value]
         else:
-            value = _number(value, where)
+            value = number(value, where)
         return check_matrix(value, (n, n), where)
 
 

@@ -38,7 +38,7 @@ def _short(value) -> str:
     return text if len(text) <= 80 else text[:77] + "..."
 
 
-def _check_limits(data) -> None:
+def check_limits(data) -> None:
     """A :class:`ConfigurationError` naming the key path of the first value that lies beyond
     the limits above: nested deeper than :data:`MAX_DEPTH`, a string longer than
     :data:`MAX_STRING`, an integer beyond the range of a float."""
@@ -65,7 +65,7 @@ def _line_of(text: str, pos: int) -> str:
     return f"at line {text.count(chr(10), 0, pos) + 1} "
 
 
-def _deepest_line(text: str) -> str:
+def deepest_line(text: str) -> str:
     """Where brackets nest deepest in ``text`` (strings and comments not told apart: for a message)."""
     depth = best = pos = 0
     for i, ch in enumerate(text):
@@ -78,7 +78,7 @@ def _deepest_line(text: str) -> str:
     return _line_of(text, pos) if best else ""
 
 
-def _longest_number(text: str) -> str:
+def longest_number(text: str) -> str:
     """The key and line of the longest run of digits in ``text`` (for a message), if long."""
     runs = list(re.finditer(r"\d[\d_]{399,}", text))
     if not runs:
@@ -109,7 +109,7 @@ def _eval(node):
     raise ValueError("not an arithmetic expression in numbers and pi")
 
 
-def _number(value, where: str) -> float:
+def number(value, where: str) -> float:
     """A TOML number, or an arithmetic string in ``pi``."""
     if isinstance(value, bool):
         raise ConfigurationError(f"{where}: expected a number, got {value!r}")
@@ -144,15 +144,15 @@ def _shape_of(value) -> str:
     return "a scalar" if isinstance(value, (int, float, str)) else type(value).__name__
 
 
-def _vector(value, n: int, where: str, *, names=None, broadcast: bool = False) -> np.ndarray:
+def vector(value, n: int, where: str, *, names=None, broadcast: bool = False) -> np.ndarray:
     """``n`` numbers from a list (or one number when ``broadcast`` or n = 1)."""
     if not isinstance(value, list):
         if broadcast or n == 1:
-            return np.full(n, _number(value, where))
+            return np.full(n, number(value, where))
         raise ShapeError(f"{where}: expected a list of {n} numbers{_named(names)}, got {_shape_of(value)} {value!r}")
     if len(value) != n or any(isinstance(v, (list, dict)) for v in value):
         raise ShapeError(f"{where}: expected shape ({n},){_named(names)}, got shape {_shape_of(value)}")
-    return np.array([_number(v, f"{where}[{k}]") for k, v in enumerate(value)])
+    return np.array([number(v, f"{where}[{k}]") for k, v in enumerate(value)])
 
 
 def _named(names) -> str:
@@ -162,7 +162,7 @@ def _named(names) -> str:
     return f" ({', '.join(names[:6])}{', ...' if len(names) > 6 else ''})"
 
 
-class _Table:
+class Table:
     """A TOML table at ``path``, its keys checked against ``allowed`` up front."""
 
     def __init__(self, data, path: str, allowed, *, context: str | None = None, sink: list | None = None):
@@ -177,7 +177,7 @@ class _Table:
         if sink is not None:
             sink.extend(unknown)
         elif unknown:
-            raise _combined(unknown)
+            raise combined(unknown)
 
     def where(self, key: str) -> str:
         return f"{self.path}.{key}" if self.path else key
@@ -193,17 +193,17 @@ class _Table:
             raise ConfigurationError(f"missing required key '{self.where(key)}'{': ' + what if what else ''}")
         return self.data[key]
 
-    def table(self, key: str, allowed, *, required: bool = False, sink: list | None = None) -> _Table:
+    def table(self, key: str, allowed, *, required: bool = False, sink: list | None = None) -> Table:
         if key not in self.data and not required:
-            return _Table({}, self.where(key), allowed)
-        return _Table(self.require(key), self.where(key), allowed, sink=sink)
+            return Table({}, self.where(key), allowed)
+        return Table(self.require(key), self.where(key), allowed, sink=sink)
 
     def number(self, key: str, default=None, *, positive: bool = False, nonnegative: bool = False) -> float:
         if key not in self.data:
             if default is None:
                 self.require(key)
             return default
-        x = _number(self.data[key], self.where(key))
+        x = number(self.data[key], self.where(key))
         if positive and not x > 0:
             raise ConfigurationError(f"{self.where(key)}: expected a number > 0, got {x:g}")
         if nonnegative and not x >= 0:
@@ -229,7 +229,7 @@ class _Table:
 
 
 
-def _combined(errors) -> MmacError:
+def combined(errors) -> MmacError:
     """One error for the mistakes ``errors`` (each message names its key path): the first
     one's message, then the others, numbered; the first one's type when they all share it."""
     unique = list({str(e): e for e in errors}.values())

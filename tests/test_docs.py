@@ -107,10 +107,10 @@ def _key_sets(tree) -> list[tuple[str | None, frozenset[str], int]]:
         if not isinstance(node, ast.Call) or id(node) in generic:
             continue
         f, call_args = node.func, list(node.args)
-        if call_args and (isinstance(call_args[0], ast.Name) and call_args[0].id == "_Table"
+        if call_args and (isinstance(call_args[0], ast.Name) and call_args[0].id in ("_Table", "Table")
                           or isinstance(call_args[0], ast.Attribute) and call_args[0].attr == "table"):
             f, call_args = call_args[0], call_args[1:]  # a call through a wrapper, A(_Table, data, path, keys)
-        if isinstance(f, ast.Name) and f.id == "_Table":
+        if isinstance(f, ast.Name) and f.id in ("_Table", "Table"):
             args = call_args + [kw.value for kw in node.keywords if kw.arg in ("data", "path", "allowed")]
             if len(args) < 3:
                 raise AssertionError(f"config.py line {node.lineno}: a _Table call without its allowed keys")
