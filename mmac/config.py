@@ -83,12 +83,12 @@ import numpy as np
 from .config_values import (
     MAX_DEPTH,
     MAX_FILE_BYTES,
+    Table,
     check_limits,
     combined,
     deepest_line,
     longest_number,
     number,
-    Table,
     vector,
 )
 from .control import AdaptiveController, AdaptiveModel
@@ -202,7 +202,7 @@ def load_config(path, *, t_final: float | None = None, dt: float | None = None) 
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigurationError(f"{path}: not valid TOML: {exc}") from exc
-    except RecursionError as exc:  # tomllib parses nested inline tables and arrays recursively
+    except RecursionError:  # tomllib parses nested inline tables and arrays recursively
         raise ConfigurationError(f"{path}: not valid TOML: inline tables or arrays nested too deeply "
                                  f"{deepest_line(text)}(a configuration needs at most {MAX_DEPTH} levels)") from None
     except (ValueError, MemoryError) as exc:  # e.g. an integer of more than 4300 digits (int's own limit)

@@ -16,7 +16,6 @@ import numpy as np
 
 from .errors import ConfigurationError, MmacError, ShapeError, nearest
 
-
 # ============================================================================ limits
 #: Bounds on what a configuration can hold: far above any real one, far below what
 #: would exhaust the parser (Python's recursion limit, its int-string limit, memory).

@@ -44,7 +44,15 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from .errors import ConfigurationError, ShapeError
-from .labels import FORCE_UNITS, POSITION_UNITS, common_unit, joint_units, parameter_labels, parameter_unit_label, robot_of
+from .labels import (
+    FORCE_UNITS,
+    POSITION_UNITS,
+    common_unit,
+    joint_units,
+    parameter_labels,
+    parameter_unit_label,
+    robot_of,
+)
 from .results import SimulationResult
 
 __all__ = [

@@ -173,7 +173,7 @@ def _fmt(x, unit=" s"):
 def _settle_time(res, frac: float = 0.05):
     """First time after which every estimate of the applied model stays within ``frac`` of its
     total excursion from its final value."""
-    k = res.sigma[-1] if res.sigma[-1] >= 0 else 0
+    k = max(res.sigma[-1], 0)
     est = np.hstack([res.theta[:, k], res.theta_D[:, k], res.theta_C[:, k]])
     dev = np.abs(est - est[-1])
     span = np.maximum(dev.max(axis=0), 1e-300)

@@ -9,7 +9,7 @@ For the default base parametrization (``mmac.parametrize(robot)``) of each arm,
 within 1e-13 of the right side's norm, at random states, with D, C, φ from Pinocchio
 (``robot.mass_matrix``, ``robot.coriolis``, ``robot.gravity``). The base-parameter
 dependency coefficients are cut relative to the column norms
-(``mmac.parametrization._base_combinations``); an absolute cut-off removed genuine
+(``mmac.combinations.base_combinations``); an absolute cut-off removed genuine
 small coefficients and left errors of about 1e-12 on xarm7 and kinova.
 
 Kinova's Coriolis block is the one known exception, and it is the URDF's: its joint

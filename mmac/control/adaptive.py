@@ -31,7 +31,15 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg
 
-from ..errors import ConfigurationError, MmacError, ParametrizationError, check_matrix, check_scalar, check_vector, fast_vector
+from ..errors import (
+    ConfigurationError,
+    MmacError,
+    ParametrizationError,
+    check_matrix,
+    check_scalar,
+    check_vector,
+    fast_vector,
+)
 from ..parametrization import Parametrization
 from .base import Signal
 from .gains import box, check_spd, check_stable, diagonals
@@ -270,7 +278,7 @@ class AdaptiveController(TrackingController):
     _rebound = ("_step_consts", "_hot_basis", "_hot_inertia")
 
     # ---- settings of the rule -------------------------------------------------------
-    def _rule_setting(name: str):  # noqa: N805 (a property factory of this class body)
+    def _rule_setting(name: str):
         def get(self):
             return getattr(self.rule, name, 0.0)
 

@@ -29,7 +29,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import ConfigurationError, Diverged, MmacError, all_finite, check_scalar, check_vector, fast_vector
+from ..errors import (
+    ConfigurationError,
+    Diverged,
+    MmacError,
+    all_finite,
+    check_scalar,
+    check_vector,
+    fast_vector,
+)
 from ..trajectories import MinimumJerk, SetPoint, Sinusoid, as_trajectory
 from .step import adams_bashforth
 

@@ -20,6 +20,7 @@ from numba import njit
 
 from .linalg import matmul, matvec, solve
 
+
 @njit(cache=True, error_model="numpy", inline="always")
 def project(x: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """Projected adaptive law (3.34)–(3.36), componentwise: returns ẋ = g + f.

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+
 @njit(cache=True, error_model="numpy", inline="always")
 def matmul(A, B, out):
     """out = A B: BLAS for large products (into ``out``, no temporary), :func:`axpy_rows`

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from ..errors import check_matrix
 from ..parametrization import Parametrization
 from .gains import check_stable

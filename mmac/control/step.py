@@ -20,7 +20,15 @@ from numba.experimental import structref
 
 from ..regressors import polarized
 from ..workspace import inertial_regressor
-from .kernels import adaptive_laws, candidate_controls, cost_rate, link_parameters, predictor, signals_into, upper_rows
+from .kernels import (
+    adaptive_laws,
+    candidate_controls,
+    cost_rate,
+    link_parameters,
+    predictor,
+    signals_into,
+    upper_rows,
+)
 from .linalg import matmul_t, matvec
 
 
