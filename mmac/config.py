@@ -91,7 +91,8 @@ from .config_values import (
     number,
     vector,
 )
-from .control import AdaptiveController, AdaptiveModel
+from .control import AdaptiveModel, Controller, registry
+from .control.registry import BuildSpec
 from .errors import (
     ConfigurationError,
     MmacError,
@@ -117,7 +118,7 @@ GAIN_KEYS = ("K0", "Lambda1", "Gamma", "Gamma_D", "Gamma_C")
 ESTIMATES = ("theta", "theta_D", "theta_C")
 
 _TOP = ("name", "t_final", "dt", "method", "substeps", "arm", "parametrization", "initial", "trajectory", "gains",
-        "switching", "bounds", "models", "plant")
+        "switching", "bounds", "models", "plant", "controller")
 _TRAJECTORY_KEYS = {
     "set-point": ("kind", "q_d"),
     "sinusoid": ("kind", "offset", "amplitude", "omega", "phase"),
@@ -133,8 +134,9 @@ class RunConfig:
     """A validated run: everything :func:`mmac.simulate` needs, built from a configuration.
 
     robot: the controller's model (the URDF);  plant: the simulated arm (may differ).
-    par: the parametrization;  controller: the N-model :class:`AdaptiveController`
-    (its trajectory bound);  q0, dq0: (nv,) initial plant state.
+    par: the parametrization;  controller: the :class:`~mmac.Controller` of the
+    ``[controller] kind`` (default the N-model :class:`~mmac.AdaptiveController`), its
+    trajectory bound;  q0, dq0: (nv,) initial plant state.
     truth: (θ*, θ_D*, θ_C*) of the plant, or None when the plant lies outside the
     parametrization (e.g. a payload on a link declared known).
     theta_D_bounds: (lower, upper), each (m_D,), or None (no projection).
@@ -146,7 +148,7 @@ class RunConfig:
     robot: Robot
     plant: Robot
     par: Parametrization
-    controller: AdaptiveController
+    controller: Controller
     q0: np.ndarray
     dq0: np.ndarray
     t_final: float
@@ -289,9 +291,15 @@ class _Builder:
                                 A(sw.number, "eps0", 0.0, nonnegative=True))
             switching = F if F in (lam, T_min, eps0) else (lam, T_min, eps0)
         robot = A(self.arm)
-        models_raw = A(top.require, "models", "one [[models]] table per adaptive model")
-        if models_raw is not F and (not isinstance(models_raw, list) or not models_raw
-                                    or not all(isinstance(m, dict) for m in models_raw)):
+        kind_options = A(self.controller_kind)
+        kind, options = (F, F) if kind_options is F else kind_options
+        if kind is F or kind.needs_models or top.has("models"):
+            models_raw = A(top.require, "models", "one [[models]] table per adaptive model")
+        else:
+            models_raw = []  # a kind without models (e.g. "nominal")
+        needed = kind is F or kind.needs_models
+        if models_raw is not F and (needed or models_raw != []) and (
+                not isinstance(models_raw, list) or not models_raw or not all(isinstance(m, dict) for m in models_raw)):
             self.errors.append(ConfigurationError("models: expected one or more [[models]] tables"))
             models_raw = F
         model_tables = F
@@ -382,19 +390,30 @@ class _Builder:
         t_final, dt = horizon
         models = [AdaptiveModel(e["theta"], e["theta_D"], e["theta_C"], s_hat=s, **g) for e, s, g in zip(estimates, s_hats, gains)]
         lam, T_min, eps0 = switching
+        spec = BuildSpec(par=par, robot=robot, models=models, labels=tuple(labels), Lambda=Lambda, boxes=boxes, lam=lam,
+                         T_min=T_min, eps0=eps0, dt=dt, trajectory=traj, q0=q0, options=options,
+                         truth=(par.theta, par.theta_D, par.theta_C))
         with warnings.catch_warnings(record=True) as caught:
             # an initial estimate outside its box is clipped (docs/conventions.md#clipping): said again below, with the file
             warnings.simplefilter("always")
-            controller = AdaptiveController(
-                par, models, Lambda=Lambda, theta_D_bounds=boxes["theta_D"], theta_bounds=boxes["theta"],
-                theta_C_bounds=boxes["theta_C"], lam=lam, T_min=T_min, eps0=eps0, dt=dt, trajectory=traj,
-            )
+            try:
+                controller = kind.build(spec)
+            except MmacError as exc:
+                raise type(exc)(f"controller (kind {kind.name!r}): {exc}") from exc
         for w in caught:
             warnings.warn(f"{self.source}: {w.message}", UserWarning, stacklevel=3)
         return RunConfig(self.source, name, robot, plant, par, controller, q0, dq0, t_final, dt, method, int(substeps),
                          truth, boxes["theta_D"], tuple(labels))
 
     # ---------------------------------------------------------------- top-level values
+    def controller_kind(self):
+        """(kind, options) of the [controller] table: its ``kind`` (default "mmac", the
+        thesis's scheme) and the table with the keys that kind reads."""
+        raw = self.top.get("controller", {})
+        kind_t = Table({"kind": raw["kind"]} if isinstance(raw, dict) and "kind" in raw else {}, "controller", ("kind",))
+        kind = registry.kind(kind_t.string("kind", tuple(registry.KINDS), default=registry.DEFAULT))
+        return kind, self.top.table("controller", ("kind", *kind.options))
+
     def run_name(self, default_name: str) -> str:
         name = self.top.string("name", default=default_name)
         if not re.fullmatch(r"[A-Za-z0-9_-]+", name):

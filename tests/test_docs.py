@@ -130,6 +130,8 @@ def _key_sets(tree) -> list[tuple[str | None, frozenset[str], int]]:
         except ValueError:
             if isinstance(allowed, ast.Name) and isinstance(f, ast.Attribute):
                 continue  # a loop over tables that are read with literal keys elsewhere (check_tables)
+            if isinstance(allowed, ast.Tuple) and any(isinstance(e, ast.Starred) for e in allowed.elts):
+                continue  # [controller]: the keys of the registered kind (test_config_doc_lists_every_kind)
             raise AssertionError(f"config.py line {node.lineno}: cannot read the allowed keys {ast.unparse(allowed)}; "
                                  "make them a literal tuple or a module constant") from None
         found.append((path, frozenset(keys), node.lineno))
@@ -262,3 +264,17 @@ def test_library_cites_no_spec():
             if re.search(r"\bSPEC\b", line):
                 offenders.append(f"{p.name}:{k}: {line.strip()}")
     assert not offenders, "\n".join(offenders)
+
+
+def test_config_doc_lists_every_kind():
+    """Every registered [controller] kind is a row of docs/config.md's kinds table, with
+    its options and whether it needs [[models]]."""
+    from mmac.control import registry
+
+    text = CONFIG_DOC.read_text(encoding="utf-8")
+    rows = {m.group(1): m.group(0) for m in re.finditer(r'^\| "([a-z0-9-]+)" \| (required|optional) \|.*$', text, re.M)}
+    assert set(rows) == set(registry.KINDS), sorted(set(rows) ^ set(registry.KINDS))
+    for name, k in registry.KINDS.items():
+        assert ("| required |" in rows[name]) == k.needs_models, name
+        for option in k.options:
+            assert f"`{option}`" in rows[name], (name, option)

@@ -1,0 +1,103 @@
+"""The controller kinds a run configuration can name: ``[controller] kind = "..."``.
+
+A kind is a name, a builder and the options it reads from the ``[controller]`` table.
+:mod:`mmac.config` parses what every kind shares (the arm, the parametrization, the
+trajectory, the models' estimates and gains, the boxes, the switching settings) into a
+:class:`BuildSpec`; the kind's builder makes its controller from it. A control law in
+its own file registers its kind with :func:`register` at import; ``"mmac"`` (the
+thesis's scheme) is the default.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import ConfigurationError, unknown_name
+from .adaptive import AdaptiveController
+from .base import Controller
+from .nominal import NominalController
+
+
+@dataclass(frozen=True)
+class BuildSpec:
+    """What a run configuration gives a kind's builder.
+
+    par: the parametrization;  robot: the controller's model (a Robot).
+    models: the [[models]] tables as :class:`~mmac.AdaptiveModel` (initial estimates and gains),
+    in order;  labels: their names.  Lambda: (nv, nv) Λ of (3.1).
+    boxes: {"theta", "theta_D", "theta_C"}: (lower, upper) or None each.
+    lam, T_min, eps0: the [switching] settings;  dt: the control period.
+    trajectory: the desired trajectory;  q0: (nv,) the initial joint positions.
+    options: the [controller] table (``number``, ``string``, ``get``, ``has``, ``where``);
+    truth: (θ*, θ_D*, θ_C*) of the controller's model (its URDF).
+    """
+
+    par: object
+    robot: object
+    models: list
+    labels: tuple
+    Lambda: np.ndarray
+    boxes: dict
+    lam: float
+    T_min: float
+    eps0: float
+    dt: float
+    trajectory: object
+    q0: np.ndarray
+    options: object
+    truth: tuple = field(default=())
+
+
+@dataclass(frozen=True)
+class Kind:
+    """A controller kind: its builder, the [controller] options it reads, whether it needs
+    [[models]] tables, and one line for ``mmac run --help`` and docs/config.md."""
+
+    name: str
+    build: Callable[[BuildSpec], Controller]
+    options: tuple[str, ...] = ()
+    needs_models: bool = True
+    summary: str = ""
+
+
+KINDS: dict[str, Kind] = {}
+DEFAULT = "mmac"
+
+
+def register(name: str, build: Callable[[BuildSpec], Controller], *, options=(), needs_models: bool = True,
+             summary: str = "") -> None:
+    """Make ``name`` a kind that run configurations can select."""
+    if name in KINDS and KINDS[name].build is not build:
+        raise ConfigurationError(f"controller kind {name!r} is registered twice")
+    KINDS[name] = Kind(name, build, tuple(options), needs_models, summary)
+
+
+def kind(name: str) -> Kind:
+    """The registered kind ``name`` (an unknown one is named with the nearest)."""
+    if name not in KINDS:
+        raise ConfigurationError(unknown_name("controller.kind", name, sorted(KINDS)))
+    return KINDS[name]
+
+
+def _mmac(spec: BuildSpec) -> Controller:
+    """The thesis's scheme (Ch. 3, 4): the N models with projection and switching (4.17)."""
+    b = spec.boxes
+    return AdaptiveController(spec.par, spec.models, Lambda=spec.Lambda, theta_D_bounds=b.get("theta_D"),
+                              theta_bounds=b.get("theta"), theta_C_bounds=b.get("theta_C"), lam=spec.lam,
+                              T_min=spec.T_min, eps0=spec.eps0, dt=spec.dt, trajectory=spec.trajectory)
+
+
+def _nominal(spec: BuildSpec) -> Controller:
+    """The nominal controller (3.5) with the URDF's parameters; Λ1 from the first model's gains
+    (or 1)."""
+    Lambda1 = spec.models[0].Lambda1 if spec.models else 1.0
+    return NominalController(spec.par, Lambda=spec.Lambda, Lambda1=Lambda1, dt=spec.dt, trajectory=spec.trajectory)
+
+
+register(DEFAULT, _mmac, summary="the thesis's scheme: N adaptive models, projection (3.34)–(3.36), switching (4.17)")
+register("nominal", _nominal, needs_models=False, summary="the known-parameter controller (3.5) with the URDF's θ*")
+
+__all__ = ["DEFAULT", "KINDS", "BuildSpec", "Kind", "kind", "register"]
