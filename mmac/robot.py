@@ -13,9 +13,11 @@ Naming: arguments are ordered ``(q, dq, ...)``; Pinocchio's ``nv``, ``tau`` are 
 
 from __future__ import annotations
 
+import errno
 import importlib.metadata
 import importlib.resources
 import os
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -35,7 +37,7 @@ from .errors import (
     nearest,
     unknown_name,
 )
-from .validation import validate_urdf
+from .validation import MAX_JOINTS, _check_inertia_tensor, links_without_inertial, validate_urdf
 
 #: Pinocchio's order of the 10 dynamic parameters of one body (first moments and
 #: inertia about the joint frame origin): π_j = [m, m c_x, m c_y, m c_z, I_xx, I_xy,
@@ -102,12 +104,13 @@ def _resolve(source) -> tuple[Path, list[str]]:
             f"source: expected a URDF path or a robot name (str), got {type(source).__name__} {source!r}"
         )
     text = str(source)
+    if "\0" in text:
+        raise ConfigurationError(
+            f"source: the URDF path {text[:80]!r} contains a NUL byte (at index {text.index(chr(0))}): no file can have that name"
+        )
     if isinstance(source, os.PathLike) or text.endswith((".urdf", ".xml")) or "/" in text or "\\" in text:
         path = Path(source).expanduser()
-        if path.is_dir():
-            raise URDFError("is a directory, not a URDF file", path=path)
-        if not path.is_file():
-            raise URDFError("no such URDF file", path=path)
+        _check_regular_file(path, text)
         # package://PKG/... meshes: PKG may sit beside the URDF or in any folder above it
         # (e.g. share/example-robot-data/robots/panda_description/urdf/panda.urdf)
         return path, list(dict.fromkeys(str(p) for p in [path.parent, *path.resolve().parents[:5]]))
@@ -121,6 +124,51 @@ def _resolve(source) -> tuple[Path, list[str]]:
     raise UnknownRobotError(
         f"unknown robot '{text}'{nearest(text, names)}: give a URDF path or one of {', '.join(names)}"
     )
+
+
+#: What a path that exists but is not a regular file is, by its stat mode.
+_FILE_KINDS = (
+    (stat.S_ISDIR, "a directory"),
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISFIFO, "a FIFO (named pipe)"),
+    (stat.S_ISSOCK, "a socket"),
+)
+
+
+def _check_regular_file(path: Path, text: str) -> None:
+    """Raise unless ``path`` is a regular file (through symlinks), saying what it is
+    instead: missing, a dangling symlink, a symlink loop, a device, a FIFO, a directory,
+    a path too long for the system, or one that runs through a file."""
+    try:
+        mode = os.stat(path).st_mode
+    except OSError as exc:
+        if exc.errno == errno.ENAMETOOLONG:
+            raise ConfigurationError(
+                f"source: the URDF path is {len(text)} characters long, longer than the system allows "
+                f"(a name at most {_limit('PC_NAME_MAX', 255)}, a path {_limit('PC_PATH_MAX', 4096)}): {text[:60]}…"
+            ) from exc
+        if exc.errno == errno.ELOOP:
+            raise URDFError("is a symlink loop (the links point at each other), not a URDF file", path=path) from exc
+        if exc.errno == errno.ENOTDIR:
+            raise URDFError("no such URDF file: a folder of that path is a file", path=path) from exc
+        if exc.errno == errno.EACCES:
+            raise URDFError("cannot read the URDF file: permission denied on a folder of its path", path=path) from exc
+        if exc.errno == errno.ENOENT and os.path.islink(path):
+            raise URDFError(f"is a dangling symlink (to {os.readlink(path)}), not a URDF file", path=path) from exc
+        if exc.errno == errno.ENOENT:
+            raise URDFError("no such URDF file", path=path) from exc
+        raise URDFError(f"cannot open the URDF file ({exc.strerror or exc})", path=path) from exc
+    if not stat.S_ISREG(mode):
+        kind = next((name for test, name in _FILE_KINDS if test(mode)), "not a regular file")
+        raise URDFError(f"is {kind}, not a URDF file", path=path)
+
+
+def _limit(name: str, default: int) -> int:
+    try:
+        return int(os.pathconf("/", name))
+    except (OSError, ValueError):  # pragma: no cover - every POSIX system has both
+        return default
 
 
 @dataclass(frozen=True)
@@ -151,6 +199,11 @@ class Robot:
     def __init__(self, model: pin.Model, *, name: str | None = None, urdf_path=None, package_dirs=(), locked_joints=()):
         if not isinstance(model, pin.Model):
             raise ConfigurationError(f"model: expected a pinocchio.Model (or use mmac.load_robot), got {type(model).__name__}")
+        if model.nv > MAX_JOINTS:
+            raise ConfigurationError(
+                f"model: {model.nv} joint coordinates, mmac handles at most {MAX_JOINTS} (its dynamics data and the "
+                "controller's regressors grow as nv³; see mmac.validation.MAX_JOINTS)"
+            )
         self.model = model
         self.locked_joints = tuple(locked_joints)
         self.data = model.createData()
@@ -245,7 +298,8 @@ class Robot:
         for k, j in enumerate(range(1, model.njoints)):
             p = pi[10 * k : 10 * k + 10]
             _check_body(p, self.link_names[k], self.urdf_path)
-            model.inertias[j] = pin.Inertia.FromDynamicParameters(p)
+            # a massless body (no <inertial>): FromDynamicParameters would divide 0 by 0
+            model.inertias[j] = pin.Inertia.FromDynamicParameters(p) if p[0] else pin.Inertia.Zero()
         robot = Robot(model, name=self.name, urdf_path=self.urdf_path, package_dirs=self.package_dirs, locked_joints=self.locked_joints)
         _check_mass_matrix(robot, self.urdf_path)
         return robot
@@ -354,6 +408,8 @@ def _check_body(p: np.ndarray, link: str, path) -> None:
     m = p[0]
     if not np.all(np.isfinite(p)):
         raise URDFError("non-finite inertial parameters", path=path, link=link)
+    if m == 0 and not np.any(p):  # a massless body: the mass matrix decides (_check_mass_matrix)
+        return
     if m <= 0:
         raise URDFError(f"moving body has non-positive mass {m}", path=path, link=link)
     c = p[1:4] / m
@@ -375,30 +431,11 @@ def _check_inertia(inertia: pin.Inertia, link: str, path) -> None:
     m, c, I_c = float(inertia.mass), np.asarray(inertia.lever), np.asarray(inertia.inertia)
     if not (np.isfinite(m) and np.all(np.isfinite(c)) and np.all(np.isfinite(I_c))):
         raise URDFError("non-finite inertial parameters", path=path, link=link)
+    if m == 0 and not np.any(I_c):  # a massless body (no <inertial>): the mass matrix decides
+        return
     if m <= 0:
         raise URDFError(f"moving body has non-positive mass {m}", path=path, link=link)
     _check_inertia_tensor(I_c, link, path)
-
-
-def _check_inertia_tensor(I_c: np.ndarray, link: str, path, *, rtol: float = 1e-9, definite: bool = True) -> None:
-    """Positive definite (semi-definite if not ``definite``: idealized rods and point
-    masses of single URDF links), and principal moments meeting the triangle inequality."""
-    if not np.all(np.isfinite(I_c)):
-        raise URDFError("inertia tensor has non-finite entries", path=path, link=link)
-    if np.abs(I_c - I_c.T).max() > 1e-12 * max(1.0, np.abs(I_c).max()):
-        raise URDFError("inertia tensor is not symmetric", path=path, link=link)
-    lam = np.linalg.eigvalsh(I_c)
-    scale = max(abs(lam).max(), 1e-300)
-    if lam[0] <= 0 if definite else lam[0] < -rtol * scale:
-        kind = "positive definite" if definite else "positive semi-definite"
-        raise URDFError(f"inertia tensor is not {kind} (principal moments {lam})", path=path, link=link)
-    if lam[0] + lam[1] < lam[2] * (1 - rtol) - rtol * scale:
-        raise URDFError(
-            f"inertia tensor breaks the triangle inequality: principal moments {lam} "
-            f"({lam[0]:.6g} + {lam[1]:.6g} < {lam[2]:.6g})",
-            path=path,
-            link=link,
-        )
 
 
 def _iterable(x, name: str):
@@ -463,9 +500,13 @@ def load_robot(source, *, locked_joints=()) -> Robot:
 
 def _check_mass_matrix(robot: Robot, path, *, max_condition: float = 1e12) -> None:
     """D(q) finite and well conditioned, and the forward dynamics finite, at a few
-    configurations: a last guard that the model Pinocchio built is what the checks above
-    validated (parsers disagree on odd files) and that its scales are usable (a 1e-300 kg
-    body on a prismatic joint is "positive" and still gives NaN accelerations)."""
+    configurations. This decides whether massless links are harmless, as the physics
+    does: a link without ``<inertial>`` is fine when the bodies it carries give its joint
+    inertia (a SCARA's massless middle link), and not when some joint direction moves
+    nothing (:func:`_singular` names it). It is also the last guard that the model
+    Pinocchio built is what the checks above validated (parsers disagree on odd files)
+    and that its scales are usable (a 1e-300 kg body on a prismatic joint is "positive"
+    and still gives NaN accelerations)."""
     rng = np.random.default_rng(0)
     ones = np.ones(robot.nv)
     for q in (np.zeros(robot.nv), robot.random_configuration(rng), robot.random_configuration(rng)):
@@ -474,14 +515,7 @@ def _check_mass_matrix(robot: Robot, path, *, max_condition: float = 1e12) -> No
             raise URDFError(f"the mass matrix D(q) is not finite at q = {q} (masses or lengths too large?)", path=path)
         lam, vec = np.linalg.eigh(D)
         if not lam[0] > lam[-1] / max_condition:
-            joint = robot.joint_names[int(np.argmax(np.abs(vec[:, 0])))]
-            raise URDFError(
-                f"the mass matrix D(q) is singular at q = {q} (eigenvalues {lam[0]:.3g} … {lam[-1]:.3g}, expected a "
-                f"condition number below {max_condition:.0e}): the joint moves (almost) no mass compared with the "
-                "others; check its axis and the masses and inertias of the links it carries",
-                path=path,
-                joint=joint,
-            )
+            _singular(robot, path, q, lam, vec[:, 0], max_condition)
         for dq, tau in ((0 * ones, 0 * ones), (ones, ones)):
             if not np.all(np.isfinite(robot.forward_dynamics(q, dq, tau))):
                 raise URDFError(
@@ -489,3 +523,50 @@ def _check_mass_matrix(robot: Robot, path, *, max_condition: float = 1e12) -> No
                     "too large or too small?)",
                     path=path,
                 )
+
+
+def _singular(robot: Robot, path, q, lam, null, max_condition: float) -> None:
+    """Raise the URDFError of a singular D(q): the joint whose direction carries no inertia
+    (the largest entry of D's null direction ``null``), the links it moves, and which of
+    them have no ``<inertial>`` tag (they carry no mass)."""
+    model = robot.model
+    without, weightless = links_without_inertial(path) if path is not None else (set(), set())
+
+    def moved(k: int) -> tuple[list[int], list[str], str]:
+        """(joints, links, note on the links without <inertial> or with zero mass) that
+        coordinate k moves."""
+        subtree = list(model.subtrees[k + 1])  # every joint is one coordinate: joint k + 1 is coordinate k
+        bodies = [f.name for f in model.frames if f.type == pin.FrameType.BODY and f.parentJoint in subtree]
+        notes = []
+        for missing, what in (([b for b in bodies if b in without], "no <inertial> tag"),
+                              ([b for b in bodies if b in weightless], "zero mass")):
+            names = ", ".join(f"'{b}'" for b in missing)
+            if missing:
+                notes.append((f"link {names} has " if len(missing) == 1 else f"links {names} have ") + what)
+        return subtree, bodies, ", ".join(notes)
+
+    for k, joint in enumerate(robot.joints):  # a joint that moves no mass at all: the plainest reason
+        subtree, bodies, note = moved(k)
+        if sum(float(model.inertias[j].mass) for j in subtree) == 0:
+            raise URDFError(
+                f"moving link is massless: nothing that joint '{joint.name}' moves has mass ({note or 'every mass is zero'}), "
+                "so its direction carries no inertia and the mass matrix D(q) is singular; give one of them an <inertial>",
+                path=path,
+                link=joint.link,
+                joint=joint.name,
+            )
+    k = int(np.argmax(np.abs(null)))
+    joint = robot.joints[k]
+    _, bodies, note = moved(k)
+    also = [robot.joint_names[i] for i in np.flatnonzero(np.abs(null) > 0.1) if i != k]
+    combined = f" (with joint{'s' if len(also) > 1 else ''} {', '.join(repr(j) for j in also)})" if also else ""
+    hint = f"; {note}" if note else ""
+    direction = ", ".join(f"{name} {x:+.3f}" for name, x in zip(robot.joint_names, null * np.sign(null[k])) if abs(x) > 5e-4)
+    raise URDFError(
+        f"the mass matrix D(q) is singular at q = {q} (eigenvalues {lam[0]:.3g} … {lam[-1]:.3g}, expected a "
+        f"condition number below {max_condition:.0e}): the direction of this joint{combined} carries (almost) no "
+        f"inertia: D(q) v ≈ 0 for v = ({direction}){hint}; check its axis and the masses and inertias of the links "
+        f"it moves ({', '.join(repr(b) for b in bodies)})",
+        path=path,
+        joint=joint.name,
+    )

@@ -1,6 +1,6 @@
 """URDF validation before Pinocchio sees the file.
 
-Pinocchio loads a massless moving link silently and returns NaN later; so every
+Pinocchio loads a massless arm silently and returns NaN later; so every
 URDF goes through yourdfpy (parsing, its own schema checks) and then mmac's
 physical checks. Each failure is a :class:`~mmac.errors.URDFError` naming the file
 and the link or joint at fault.
@@ -14,6 +14,16 @@ from pathlib import Path
 import numpy as np
 
 from .errors import URDFError, nearest, unknown_name
+
+#: The most moving joints mmac loads. Pinocchio's ``Data`` holds second-order derivative
+#: tensors of nv³ entries (about 64 nv³ bytes: 64 MB at nv = 100, 1.7 GB at nv = 300),
+#: and the regressor bases of the controller nv × nv × 10 nv floats (80 nv³ bytes); so
+#: the memory of a robot and its controller grows with the cube of its joint count, and
+#: more than a hundred joints are refused before any of it is allocated.
+MAX_JOINTS = 100
+#: The most links (moving or fixed) a URDF may have: Pinocchio's URDF parser recurses
+#: once per link of a chain, and a chain of 10 000 links overflows its stack.
+MAX_LINKS = 2000
 
 _MOVING = {"revolute", "continuous", "prismatic"}
 _SUPPORTED = _MOVING | {"fixed"}
@@ -124,7 +134,7 @@ def _check_elements(root, path: Path) -> None:
                 raise URDFError(f"joint limits: expected lower ≤ upper, got lower={lo:g} > upper={hi:g}", path=path, joint=name)
 
 
-def _parse(path: Path):
+def _parse(path: Path, locked_joints=()):
     import yourdfpy
     from lxml import etree
 
@@ -141,6 +151,7 @@ def _parse(path: Path):
         raise URDFError("malformed URDF: no XML element", path=path)
     if root.tag != "robot":
         raise URDFError(f"malformed URDF: the root element is <{root.tag}>, not <robot>", path=path)
+    _check_size(root, path, locked_joints)
     _check_elements(root, path)
     # yourdfpy logs schema problems and collects them in .errors
     logging.getLogger("yourdfpy").setLevel(logging.CRITICAL)
@@ -166,12 +177,13 @@ def validate_urdf(path, *, locked_joints=()) -> None:
     unknown parent/child); supported joint types (no floating base); finite, non-zero
     axes of moving joints; finite, non-negative masses and finite inertias; a positive
     definite inertia tensor meeting the triangle inequality for every link with mass;
-    and a positive mass on every body that a moving (not locked) joint carries.
-    :func:`mmac.load_robot` then checks the model Pinocchio built (merged bodies, a
-    well-conditioned mass matrix, finite forward dynamics).
+    at most :data:`MAX_LINKS` links and :data:`MAX_JOINTS` moving (not locked) joints.
+    :func:`mmac.load_robot` then checks the model Pinocchio built: its merged bodies and
+    its mass matrix, which decides whether massless links are harmless (a link without
+    ``<inertial>`` is fine when what it carries gives every joint direction inertia).
     """
     path = Path(path)
-    urdf = _parse(path)
+    urdf = _parse(path, locked_joints)
     robot = urdf.robot
     try:
         ok = urdf.validate()
@@ -252,34 +264,30 @@ def validate_urdf(path, *, locked_joints=()) -> None:
                 f"cannot lock unknown joint '{name}'{nearest(name, moving)}; moving joints are {moving}", path=path, joint=name
             )
 
-    # every body carried by a moving joint must have mass: sum over the links rigidly
-    # attached to the joint's child (through fixed or locked joints)
-    def rigid_mass(link_name: str) -> float:
-        total = _mass(links[link_name])
-        for j in children[link_name]:
-            if j.type == "fixed" or j.name in locked:
-                total += rigid_mass(j.child)
-        return total
 
-    for joint in robot.joints:
-        if joint.type in _MOVING and joint.name not in locked and not rigid_mass(joint.child) > 0:
-            raise URDFError(
-                f"moving link is massless (moved by joint '{joint.name}'); Pinocchio would give "
-                "a singular mass matrix",
-                path=path,
-                link=joint.child,
-            )
-
-
-def _mass(link) -> float:
-    if link.inertial is None or link.inertial.mass is None:
-        return 0.0
-    return float(link.inertial.mass)
+def _check_size(root, path: Path, locked_joints) -> None:
+    """At most :data:`MAX_LINKS` links and :data:`MAX_JOINTS` moving joints (not locked):
+    what Pinocchio and the controller can hold, checked before either allocates."""
+    links = len(root.findall("link"))
+    if links > MAX_LINKS:
+        raise URDFError(
+            f"{links} links: mmac loads at most {MAX_LINKS} (Pinocchio's URDF parser recurses once per link "
+            "of a chain and would overflow its stack)",
+            path=path,
+        )
+    locked = set(locked_joints)
+    moving = sum(1 for j in root.findall("joint") if j.get("type") in _MOVING and j.get("name") not in locked)
+    if moving > MAX_JOINTS:
+        raise URDFError(
+            f"{moving} moving joints: mmac handles arms of at most {MAX_JOINTS} (the memory of the dynamics and of the "
+            f"controller's regressors grows as nv³: Pinocchio's data alone would take about {64 * moving**3 / 1e9:.2g} GB "
+            f"and the regressor bases {80 * moving**3 / 1e9:.2g} GB); lock the joints you do not control "
+            "(locked_joints=...)",
+            path=path,
+        )
 
 
 def _check_link_inertial(link, path: Path) -> None:
-    from .robot import _check_inertia_tensor
-
     inertial = link.inertial
     if inertial is None:
         return
@@ -302,3 +310,51 @@ def _check_link_inertial(link, path: Path) -> None:
         _check_inertia_tensor(I, link.name, path, definite=False)
     elif np.abs(I).max() > 0:
         raise URDFError("link has inertia but zero mass", path=path, link=link.name)
+
+
+def _check_inertia_tensor(I_c: np.ndarray, link: str, path, *, rtol: float = 1e-9, definite: bool = True) -> None:
+    """Positive definite (semi-definite if not ``definite``: idealized rods and point
+    masses of single URDF links), and principal moments meeting the triangle inequality."""
+    if not np.all(np.isfinite(I_c)):
+        raise URDFError("inertia tensor has non-finite entries", path=path, link=link)
+    if np.abs(I_c - I_c.T).max() > 1e-12 * max(1.0, np.abs(I_c).max()):
+        raise URDFError("inertia tensor is not symmetric", path=path, link=link)
+    lam = np.linalg.eigvalsh(I_c)
+    scale = max(abs(lam).max(), 1e-300)
+    if lam[0] <= 0 if definite else lam[0] < -rtol * scale:
+        kind = "positive definite" if definite else "positive semi-definite"
+        raise URDFError(f"inertia tensor is not {kind} (principal moments {lam})", path=path, link=link)
+    if lam[0] + lam[1] < lam[2] * (1 - rtol) - rtol * scale:
+        raise URDFError(
+            f"inertia tensor breaks the triangle inequality: principal moments {lam} "
+            f"({lam[0]:.6g} + {lam[1]:.6g} < {lam[2]:.6g})",
+            path=path,
+            link=link,
+        )
+
+
+def links_without_inertial(path) -> tuple[set[str], set[str]]:
+    """The names of the URDF's links that carry no mass: (those without an ``<inertial>``
+    element, those whose ``<mass value>`` is 0), what a singular mass matrix is
+    explained by. Empty sets if the file cannot be read."""
+    from lxml import etree
+
+    try:
+        root = etree.parse(str(path), etree.XMLParser(resolve_entities=False, no_network=True)).getroot()
+    except (OSError, etree.XMLSyntaxError):
+        return set(), set()
+    without, zero = set(), set()
+    for el in root.findall("link"):
+        mass = el.find("inertial/mass")
+        if el.find("inertial") is None:
+            without.add(el.get("name"))
+        elif mass is not None and _float(mass.get("value")) == 0:
+            zero.add(el.get("name"))
+    return without, zero
+
+
+def _float(text) -> float | None:
+    try:
+        return float(text)
+    except (TypeError, ValueError):
+        return None

@@ -105,8 +105,16 @@ def test_moving_link_without_inertial(tmp_path):
 
 
 def test_moving_link_with_zero_mass(tmp_path):
-    err = expect_urdf_error(write(tmp_path, arm(link1=inertial(mass="0", ixx="0", iyy="0", izz="0"))), link="link1")
-    assert "massless" in str(err)
+    err = expect_urdf_error(write(tmp_path, arm(link2=inertial(mass="0", ixx="0", iyy="0", izz="0"))), link="link2")
+    assert "massless" in str(err) and err.joint == "elbow"
+    assert "link 'tool' has no <inertial> tag, link 'link2' has zero mass" in str(err)
+
+
+def test_zero_mass_link_whose_child_carries_mass_is_fine(tmp_path):
+    """link1 weighs nothing, but link2 (0.4 m from the shoulder's axis) gives the shoulder
+    inertia: the mass matrix is regular, so the arm is valid."""
+    robot = mmac.load_robot(write(tmp_path, arm(link1=inertial(mass="0", ixx="0", iyy="0", izz="0"))))
+    assert np.linalg.eigvalsh(robot.mass_matrix(np.zeros(2)))[0] > 1e-3
 
 
 def test_massless_link_with_massless_fixed_child(tmp_path):
