@@ -22,6 +22,8 @@ takes the simulated duration.
 from __future__ import annotations
 
 import base64
+import gzip
+import hashlib
 import html
 import json
 import os
@@ -30,7 +32,7 @@ import tempfile
 import threading
 import time
 import webbrowser
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import meshcat
@@ -140,31 +142,86 @@ def _source(urdf: Path):
     return urdf
 
 
+#: The highest frame rate a replay is sampled at (a screen shows no more).
+MAX_FPS = 120.0
+#: The most frames a replay holds (10 minutes at 30 fps): every frame costs one transform
+#: per moving mesh in the page, so a longer run is replayed at a lower ``fps``.
+MAX_FRAMES = 18_000
+
+
 def _frames(result: SimulationResult, fps: float):
     """Frame times t_k = t_0 + k/fps up to the last finite sample, with q, q_d (linearly
-    interpolated) and σ (held) there: (t (K,), q (K, nv), q_d (K, nv), sigma (K,))."""
+    interpolated) and σ (held) there: (t (K,), q (K, nv), q_d (K, nv), sigma (K,), fps).
+
+    The work is bounded by the result's real size, not by what its numbers claim: never
+    more frames than recorded samples (a run whose times were stretched a millionfold
+    is sampled at its own samples, spread over its span, and the returned fps is then
+    lower than asked), at most :data:`MAX_FPS` frames a second and :data:`MAX_FRAMES` in all.
+    Inconsistent arrays (:func:`_check_result`) raise :class:`MmacError`."""
     try:
         fps = float(fps)
     except (TypeError, ValueError):
         fps = float("nan")
-    if not (np.isfinite(fps) and fps > 0):
-        raise ConfigurationError(f"fps must be a positive number, got {fps}")
-    t, q, e = np.asarray(result.t, float), np.asarray(result.q, float), np.asarray(result.e, float)
-    if t.ndim != 1 or q.ndim != 2 or q.shape[0] != t.size or e.shape != q.shape or result.sigma.shape != t.shape:
-        raise ConfigurationError(f"result arrays t {t.shape}, q {q.shape}, e {e.shape}, sigma {result.sigma.shape} do not match")
-    finite = np.isfinite(t) & np.isfinite(q).all(axis=1) & np.isfinite(e).all(axis=1)
+    if not (np.isfinite(fps) and 0 < fps <= MAX_FPS):
+        raise ConfigurationError(f"fps must be a positive number of at most {MAX_FPS:g}, got {fps}")
+    t, q, e, sigma = _check_result(result)
+    finite = np.isfinite(q).all(axis=1) & np.isfinite(e).all(axis=1)
     n = int(np.argmin(finite)) if not finite.all() else t.size  # the finite prefix (a failed run's partial result)
     if n == 0:
         raise ConfigurationError("the result has no finite sample to replay")
-    t, q, q_d, sigma = t[:n], q[:n], q[:n] - e[:n], np.asarray(result.sigma[:n], int)
-    K = int(np.floor((t[-1] - t[0]) * fps + 1e-9)) + 1
-    tf = t[0] + np.arange(K) / fps
+    t, q, q_d, sigma = t[:n], q[:n], q[:n] - e[:n], sigma[:n]
+    span = float(t[-1] - t[0])
+    K = min(int(np.floor(span * fps + 1e-9)) + 1, n)
+    if K > MAX_FRAMES:
+        raise ConfigurationError(
+            f"the replay of {span:.6g} s at {fps:g} fps would have {K} frames, at most {MAX_FRAMES}: "
+            f"replay it at fps ≤ {max((MAX_FRAMES - 1) / span, 1e-3):.3g}"
+        )
+    if K < int(np.floor(span * fps + 1e-9)) + 1:  # fewer samples than frames: one frame per sample, evenly spread
+        fps = (K - 1) / span
+    tf = t[0] + np.arange(K) / fps if K > 1 else t[:1]
 
     def interp(x):
         return np.column_stack([np.interp(tf, t, x[:, j]) for j in range(x.shape[1])])
 
     held = sigma[np.searchsorted(t, tf + 1e-12, side="right") - 1]
-    return tf, interp(q), interp(q_d), held
+    return tf, interp(q), interp(q_d), held, fps
+
+
+def _check_result(result: SimulationResult):
+    """(t, q, e, σ) of ``result`` as arrays, checked against each other: one row per
+    sample, t finite and strictly increasing, σ integer model indices in [−1, N), N
+    (``info["N"]``) the number of models the arrays hold. Raises :class:`MmacError`
+    naming the field, so that a crafted file can neither crash nor stall the replay."""
+    try:
+        t, q, e = (np.asarray(getattr(result, n), float) for n in ("t", "q", "e"))
+        sigma_raw = np.asarray(result.sigma)
+    except (TypeError, ValueError, AttributeError) as exc:
+        raise MmacError(f"result: t, q, e and sigma must be numeric arrays ({exc})") from exc
+    if t.ndim != 1 or t.size == 0 or q.ndim != 2 or q.shape[0] != t.size or e.shape != q.shape or sigma_raw.shape != t.shape:
+        raise MmacError(f"result arrays t {t.shape}, q {q.shape}, e {e.shape}, sigma {sigma_raw.shape} do not match "
+                        "(expected t (T,), q and e (T, nv), sigma (T,))")
+    if not np.all(np.isfinite(t)) or (t.size > 1 and not np.all(np.diff(t) > 0)):
+        k = int(np.flatnonzero(~np.isfinite(t) | np.r_[False, np.diff(t) <= 0])[0]) if t.size > 1 else 0
+        raise MmacError(f"result: t must be finite and strictly increasing, got t[{k}] = {t[k]!r} after {t[max(k - 1, 0)]!r}")
+    if not np.issubdtype(sigma_raw.dtype, np.number) or not np.all(np.isfinite(sigma_raw)) or np.any(sigma_raw != np.round(sigma_raw)):
+        raise MmacError(f"result: sigma must hold integer model indices, got dtype {sigma_raw.dtype} with values like "
+                        f"{sigma_raw.flat[0]!r}")
+    sigma = sigma_raw.astype(np.int64)
+    J = np.asarray(getattr(result, "J", np.zeros((t.size, 0))))
+    held = J.shape[1] if J.ndim == 2 and J.shape[0] == t.size else None
+    N = result.info.get("N") if isinstance(result.info, dict) else None
+    if N is not None and (isinstance(N, bool) or not isinstance(N, (int, np.integer, float)) or N != int(N) or N < 0
+                          or (held is not None and held > 0 and int(N) != held)):
+        raise MmacError(f"result: info['N'] = {N!r} does not match the {held} models of its cost array J {J.shape}")
+    models = int(N) if N is not None else (held or 0)
+    limit = models or 64  # a result that holds no model count: indices of at most 64 models
+    bad = np.flatnonzero((sigma < -1) | (sigma >= limit))
+    if bad.size:
+        k = int(bad[0])
+        of = f"its N = {models} models (0 … {models - 1}" if models else f"a result without info['N'] (0 … {limit - 1}"
+        raise MmacError(f"result: sigma[{k}] = {sigma[k]} is not a model index of {of}, or −1 for a fixed controller)")
+    return t, q, e, sigma
 
 
 # ============================================================================ geometry
@@ -252,15 +309,43 @@ class _Visualizer(MeshcatVisualizer):
         return _MeshFile(obj.contents, obj.mesh_format) if isinstance(obj, mg.MeshGeometry) else obj
 
 
-def _tip_frame(model: pin.Model, frame: str | None) -> int:
-    """The end-effector frame: ``frame``, else the frame on the last joint farthest from it."""
+def _tip(model: pin.Model, geometry: pin.GeometryModel, frame: str | None) -> tuple[int, np.ndarray]:
+    """The tool tip whose path the replay draws, as (joint id, point in that joint's frame):
+    the frame ``frame`` if given, else the point of the last link farthest from its joint,
+    over its frames (a tool frame) and the vertices of its geometry (a gripper's finger
+    tips), so that the path follows the tool, not the last joint's origin."""
     if frame is not None:
         if not model.existFrame(frame):
             raise ConfigurationError(f"no frame {frame!r} in the model; frames are {[f.name for f in model.frames]}")
-        return model.getFrameId(frame)
+        f = model.frames[model.getFrameId(frame)]
+        return int(f.parentJoint), np.array(f.placement.translation)
     last = model.njoints - 1
-    ids = [i for i, f in enumerate(model.frames) if f.parentJoint == last]
-    return max(ids, key=lambda i: (np.linalg.norm(model.frames[i].placement.translation), i))
+    candidates = [np.array(f.placement.translation) for f in model.frames if f.parentJoint == last]
+    for obj in geometry.geometryObjects:
+        if obj.parentJoint == last:
+            local = _extreme_points(obj.geometry) * np.asarray(obj.meshScale, float)
+            candidates.extend(local @ obj.placement.rotation.T + obj.placement.translation)
+    points = np.array(candidates).reshape(-1, 3)
+    return last, points[int(np.argmax(np.linalg.norm(points, axis=1)))]
+
+
+def _extreme_points(shape) -> np.ndarray:
+    """Points of a collision shape in its own frame that contain its farthest point from
+    any origin: a mesh's vertices, a box's corners, a cylinder's or capsule's rims and
+    caps, a sphere's poles (empty for shapes without extent)."""
+    if hasattr(shape, "vertices"):
+        return np.asarray(shape.vertices(), float).reshape(-1, 3)
+    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+    if hasattr(shape, "halfSide"):
+        return signs * np.asarray(shape.halfSide, float)
+    if hasattr(shape, "halfLength") and hasattr(shape, "radius"):
+        ring = np.array([[np.cos(a), np.sin(a), 0.0] for a in np.linspace(0, 2 * np.pi, 16, endpoint=False)]) * shape.radius
+        caps = [ring + [0, 0, z * shape.halfLength] for z in (-1, 1)]
+        extra = [np.array([[0, 0, z * (shape.halfLength + shape.radius)] for z in (-1, 1)])] if "Capsule" in type(shape).__name__ else []
+        return np.vstack(caps + extra)
+    if hasattr(shape, "radius"):
+        return np.vstack([np.eye(3), -np.eye(3)]) * shape.radius
+    return np.zeros((0, 3))
 
 
 # ============================================================================ offline window
@@ -277,10 +362,26 @@ class _OfflineWindow:
         self.animation: bytes | None = None
         self.title = title
         self.overlay = overlay
+        self.meshes: dict[str, tuple[str, bytes]] = {}  # id -> (format, file contents), each mesh file once
+
+    def _share_meshes(self, data: dict) -> None:
+        """Replace the contents of every mesh file in a set_object command by a reference
+        into :attr:`meshes`: the arm, the ghost and links that use the same file then
+        carry it once in the page (the page puts the contents back before the viewer
+        parses the command)."""
+        for geometry in data.get("object", {}).get("geometries", []):
+            if geometry.get("type") != "_meshfile_geometry" or not isinstance(geometry.get("data"), (str, bytes)):
+                continue
+            raw = geometry["data"].encode("utf-8") if isinstance(geometry["data"], str) else geometry["data"]
+            key = hashlib.sha256(raw).hexdigest()[:16]
+            self.meshes.setdefault(key, (str(geometry.get("format", "")), raw))
+            geometry["data"] = "mmac-mesh:" + key
 
     def send(self, command) -> None:
         data = command.lower()
         kind = data["type"]
+        if kind == "set_object":
+            self._share_meshes(data)
         path = [p for p in data["path"].split("/") if p]
         packed = umsgpack.packb(data)
         if kind == "set_animation":
@@ -316,7 +417,11 @@ class _OfflineWindow:
     def get_scene(self) -> str:
         js = (Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js").read_text(encoding="utf-8")
         commands = ",\n".join(json.dumps(base64.b64encode(c).decode("ascii")) for c in self.commands())
-        return _PAGE.format(title=html.escape(self.title), meshcat_js=js, commands=commands, overlay=self.overlay)
+        meshes = ",\n".join(
+            f"{json.dumps(key)}: [{json.dumps(fmt)}, {json.dumps(base64.b64encode(gzip.compress(raw, 6, mtime=0)).decode('ascii'))}]"
+            for key, (fmt, raw) in self.meshes.items()
+        )
+        return _PAGE.format(title=html.escape(self.title), meshcat_js=js, commands=commands, meshes=meshes, overlay=self.overlay)
 
 
 _PAGE = """<!DOCTYPE html>
@@ -331,6 +436,7 @@ body {{ margin: 0; }}
   background: rgba(255, 255, 255, 0.8); border-radius: 4px; pointer-events: none; }}
 #mmac-status .swatch {{ display: inline-block; width: 10px; height: 10px; margin: 0 3px 0 8px; }}
 #mmac-status .active {{ font-weight: bold; text-decoration: underline; }}
+#mmac-status .line {{ display: inline-block; width: 16px; height: 2px; margin: 0 3px 3px 8px; }}
 </style>
 </head>
 <body>
@@ -347,10 +453,36 @@ var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
     for (var i = 0; i < s.length; i++) a[i] = s.charCodeAt(i);
     return a;
   }}
+  // every mesh file once, gzipped: [format, base64]; set_object commands refer to them as "mmac-mesh:<id>"
+  var meshes = {{
+{meshes}
+  }};
   var commands = [
 {commands}
   ];
-  for (var i = 0; i < commands.length; i++) viewer.handle_command_bytearray(bytes(commands[i]));
+  function inflate(b64) {{
+    var stream = new Blob([bytes(b64)]).stream().pipeThrough(new DecompressionStream("gzip"));
+    return new Response(stream).arrayBuffer().then(function (buffer) {{ return new Uint8Array(buffer); }});
+  }}
+  var files = {{}};
+  var handle = viewer.handle_command.bind(viewer);
+  viewer.handle_command = function (cmd) {{
+    var geometries = (cmd.type === "set_object" && cmd.object && cmd.object.geometries) || [];
+    for (var i = 0; i < geometries.length; i++) {{
+      var g = geometries[i];
+      if (typeof g.data === "string" && g.data.indexOf("mmac-mesh:") === 0) g.data = files[g.data.slice(10)];
+    }}
+    handle(cmd);
+  }};
+  Promise.all(Object.keys(meshes).map(function (key) {{
+    return inflate(meshes[key][1]).then(function (raw) {{
+      // text formats (dae, obj) go to their loaders as strings, stl as bytes
+      files[key] = meshes[key][0] === "stl" ? raw : new TextDecoder("utf-8").decode(raw);
+    }});
+  }})).then(function () {{
+    for (var i = 0; i < commands.length; i++) viewer.handle_command_bytearray(bytes(commands[i]));
+    window.mmacLoaded = true;
+  }});
 }})();
 {overlay}
 </script>
@@ -370,7 +502,9 @@ _OVERLAY = """(function () {{
     for (var k = 0; k < info.colors.length; k++)
       h += '<span class="swatch" style="background:' + info.colors[k] + '"></span><span'
         + (k === s ? ' class="active"' : "") + ">" + label(k) + "</span>";
-    h += '<span class="swatch" style="background:rgba(140,140,153,0.5)"></span>desired (ghost)';
+    h += '<span class="swatch" style="background:rgba(140,140,153,0.5)"></span>desired (ghost)'
+      + '<span class="line" style="background:' + info.desired + '"></span>desired tool path'
+      + '<span class="line" style="background:' + (s < 0 ? info.neutral : info.colors[s]) + '"></span>actual tool path';
     el.innerHTML = h;
     requestAnimationFrame(draw);
   }}
@@ -409,6 +543,9 @@ class Scene:
     fps: float
     animation: Animation
     switch_times: tuple
+    #: the camera's framing (see :func:`_set_camera`) and the tool tip (joint id, point in its frame)
+    framing: dict = field(default_factory=dict)
+    tip: tuple = ()
 
     def color_of(self, sigma: int) -> tuple[float, float, float]:
         """The colour of model ``sigma`` (NEUTRAL for −1, a fixed controller)."""
@@ -436,16 +573,16 @@ def build_scene(viewer: meshcat.Visualizer | None, result, robot: Robot | None =
     """
     result = _as_result(result)
     robot = robot_of(result, robot)
-    t, q, q_d, sigma = _frames(result, fps)
-    N = result.J.shape[1] if result.J.ndim == 2 else 0
-    N = max(int(result.info.get("N") or N), int(sigma.max()) + 1)
+    t, q, q_d, sigma, fps = _frames(result, fps)
+    J = np.asarray(getattr(result, "J", np.zeros((0, 0))))
+    N = max(int(result.info.get("N") or (J.shape[1] if J.ndim == 2 else 0)), int(sigma.max()) + 1)  # checked by _frames
     if viewer is None:
         viewer = meshcat.Visualizer(window=_OfflineWindow(title=f"mmac replay: {robot.name}"))
     model, visual, collision = _geometry(robot)
     moving = next((g for g in (_subset(visual, True), _subset(collision, True)) if g.ngeoms), None)
     moving = moving or _stick_figure(model)  # a URDF without geometry on its links
     ghost = _subset(collision, True)
-    tip = _tip_frame(model, frame)
+    tip_joint, tip_point = _tip(model, visual if visual.ngeoms else moving, frame)
 
     viewer[ROOT].delete()
     viewer["/Background"].set_property("top_color", BACKGROUND[0])
@@ -462,12 +599,12 @@ def build_scene(viewer: meshcat.Visualizer | None, result, robot: Robot | None =
 
     # the end-effector paths, and the camera framing every joint and both paths
     data = model.createData()
-    paths, points = {}, []
+    paths, points = {}, [np.zeros(3)]  # the base's origin is in view
     for name, qs in (("actual", q), ("desired", q_d)):
         path = np.empty((len(t), 3))
         for k, qk in enumerate(qs):
-            pin.framesForwardKinematics(model, data, robot.configuration(qk))
-            path[k] = data.oMf[tip].translation
+            pin.forwardKinematics(model, data, robot.configuration(qk))
+            path[k] = data.oMi[tip_joint].act(tip_point)
             points.extend(data.oMi[j].translation.copy() for j in range(model.njoints))
         paths[name] = path
         points.extend(path)
@@ -476,7 +613,8 @@ def build_scene(viewer: meshcat.Visualizer | None, result, robot: Robot | None =
         for name, path in paths.items():
             geom = mg.PointsGeometry(path.T.astype(np.float32), color=colors[name].T.astype(np.float32))
             viewer[f"{ROOT}/path/{name}"].set_object(mg.Line(geom, mg.LineBasicMaterial(vertexColors=True)))
-    _set_camera(viewer, np.array(points))
+    scene.framing.update(_set_camera(viewer, np.array(points)))
+    object.__setattr__(scene, "tip", (tip_joint, tip_point))
 
     scene.base.display(robot.configuration(q[0]))
     scene.show(0)
@@ -520,30 +658,78 @@ def _keyframes(scene: Scene, model: pin.Model) -> None:
             anim.at_frame(node, f).set_property("material.color", "color", list(scene.color_of(s)))
 
 
-def _set_camera(viewer: meshcat.Visualizer, points: np.ndarray) -> None:
-    """Frame every point: centre the scene (it is shifted so that its centre is the
-    camera's orbit target, the origin) and look along the normal of the motion's plane
-    for a planar motion, else from the front-right, above."""
+GRID = (0.55, 0.55, 0.6)
+
+
+def _floor_grid(viewer: meshcat.Visualizer, centre: np.ndarray, floor: float, cell: float, cells: int) -> None:
+    """A floor grid of ``cell``-sized squares at height ``floor``, 2 ``cells`` wide, under
+    the workspace's centre, in place of meshcat's 20 m grid (which would put lines at
+    arm height at the horizon and, drawn behind the camera, clip badly)."""
+    viewer["/Grid"].set_property("visible", False)
+    x0, y0 = np.round(centre[:2] / cell) * cell
+    ticks = np.arange(-cells, cells + 1) * cell
+    half = cells * cell
+    segments = []
+    for d in ticks:
+        segments += [[x0 + d, y0 - half, floor], [x0 + d, y0 + half, floor], [x0 - half, y0 + d, floor], [x0 + half, y0 + d, floor]]
+    geometry = mg.PointsGeometry(np.array(segments, np.float32).T, color=np.tile(GRID, (len(segments), 1)).T.astype(np.float32))
+    viewer[f"{ROOT}/floor"].set_object(mg.LineSegments(geometry, mg.LineBasicMaterial(vertexColors=True)))
+
+
+def _set_camera(viewer: meshcat.Visualizer, points: np.ndarray) -> dict:
+    """Frame the arm's workspace (``points``: joint origins and tool-tip paths over the
+    run, the base's origin among them) from above the horizon, and lay the floor grid at
+    the base, under everything drawn.
+
+    The scene is shifted so that the workspace's centre is the camera's orbit target
+    (meshcat orbits the origin). The camera looks across the motion's widest horizontal
+    spread, from the front (−y), 30° above the horizon; for a motion in one vertical
+    plane it faces that plane (20° above it), for a motion in a horizontal plane (a
+    SCARA) it looks down at 55°. Its distance fits the workspace's bounding sphere in
+    the vertical field of view. The grid lies at z = 0 (the base), or lower if the arm
+    reaches below its base, scaled to cells of about a fifth of the workspace.
+
+    Returns the framing (world coordinates): centre, radius, camera position, floor z,
+    grid cell size."""
     lo, hi = points.min(axis=0), points.max(axis=0)
+    size = max(float(np.linalg.norm(hi - lo)), 0.05)
+    floor = min(0.0, float(lo[2]) - 0.02 * size)
+    lo = np.minimum(lo, [lo[0], lo[1], floor])
     centre = (lo + hi) / 2
-    radius = max(float(np.linalg.norm(points - centre, axis=1).max()), 0.05) * 1.1
-    ref = np.array([0.5, -1.0, 0.35]) / np.linalg.norm([0.5, -1.0, 0.35])
-    _, s, Vt = np.linalg.svd(points - points.mean(axis=0), full_matrices=False)
-    direction = ref
-    if s[0] > 0 and s[-1] < 1e-6 * s[0]:  # a planar motion: face its plane
-        n = Vt[-1] * np.sign(Vt[-1] @ ref or 1.0)
-        direction = n + 0.25 * ref
-        if abs(n[2]) > 0.9:  # a horizontal plane: look down at it, tilted
-            direction = n + np.array([0.0, -0.5, 0.0])
-        direction /= np.linalg.norm(direction)
+    # 1.3: the meshes reach beyond the joint origins and the tool path
+    radius = max(float(np.linalg.norm(points - centre, axis=1).max()), 0.5 * (hi[2] - floor), 0.05) * 1.3
+    xy = points[:, :2] - points[:, :2].mean(axis=0)
+    _, sv, Vt = np.linalg.svd(xy, full_matrices=False)
+    spread = Vt[0] if sv[0] > 1e-9 else np.array([1.0, 0.0])
+    side = np.array([spread[1], -spread[0]])  # horizontal, across the widest spread
+    side = side if side @ [0.4, -1.0] >= 0 else -side  # from the front (−y), a little from the right
+    elevation = 30.0
+    _, s3, V3 = np.linalg.svd(points - points.mean(axis=0), full_matrices=False)
+    if s3[0] > 0 and s3[-1] < 1e-6 * s3[0]:  # a planar motion
+        normal = V3[-1]
+        if abs(normal[2]) > 0.9:  # a horizontal plane: look down at it
+            elevation = 55.0
+        elif abs(normal[2]) < 0.3:  # a vertical plane: face it, from a little above
+            n = normal[:2] / np.linalg.norm(normal[:2])
+            side, elevation = (n if n @ [0.4, -1.0] >= 0 else -n), 20.0
+    e = np.radians(elevation)
+    direction = np.array([side[0] * np.cos(e), side[1] * np.cos(e), np.sin(e)])
     distance = min(radius / np.sin(np.radians(_FOV / 2)), 0.5 * _FAR)
     w = distance * direction
     shift = np.eye(4)
     shift[:3, 3] = -centre
-    for node in (ROOT, "/Grid"):
-        viewer[node].set_transform(shift)
+    viewer[ROOT].set_transform(shift)
+    cell = _nice(size / 5)
+    _floor_grid(viewer, centre, floor, cell, cells=int(np.ceil(1.3 * radius / cell)))
     # the camera sits in meshcat's y-up "rotated" frame: local (x, y, z) = world (x, z, -y)
     viewer["/Cameras/default/rotated/<object>"].set_property("position", [float(w[0]), float(w[2]), float(-w[1])])
+    return {"centre": centre, "radius": radius, "camera": centre + w, "floor": floor, "cell": cell}
+
+
+def _nice(x: float) -> float:
+    """The 1, 2 or 5 × 10^k nearest below ``x``: a grid cell a reader can count in."""
+    k = np.floor(np.log10(x))
+    return float(max(m for m in (1.0, 2.0, 5.0) if m * 10**k <= x) * 10**k)
 
 
 # ============================================================================ outputs
@@ -562,6 +748,8 @@ def save_html(result, path, *, robot: Robot | None = None, fps: float = 30) -> P
         "t0": float(scene.t[0]),
         "sigma": [[ts - float(scene.t[0]), s] for ts, s in scene.switch_times],
         "colors": [_hex(c) for c in scene.colors],
+        "desired": _hex(DESIRED_PATH),
+        "neutral": _hex(NEUTRAL),
     }
     window.overlay = _OVERLAY.format(info=json.dumps(info))
     if len(scene.t) > 1:  # (a run of one sample is a still picture)
