@@ -1,757 +1,95 @@
 """Replay of a simulation result in a browser: a static HTML page, or a live viewer.
 
-The scene is drawn by Pinocchio's ``MeshcatVisualizer`` from the URDF's own visual
-geometry (meshes found through the robot's package dirs; locked joints reduced the
-same way as :func:`mmac.load_robot` does):
+The scene (:mod:`mmac.replay_scene`) is drawn by Pinocchio's ``MeshcatVisualizer`` from
+the URDF's own visual geometry (meshes found through the robot's package dirs, and only
+from the robot's own tree; locked joints reduced the same way as :func:`mmac.load_robot`
+does):
 
 - the arm at q(t), its moving links coloured by the applied model σ(t): one colour
   per model (tab10; a neutral grey for σ = −1, a fixed controller);
 - a translucent ghost at the desired configuration q_d(t) = q(t) − e(t) (drawn with
   the URDF's collision geometry when it has some: lighter than the visual meshes);
-- the end-effector paths, desired (grey) and actual (coloured by σ).
+- the tool-tip paths, desired (grey) and actual (coloured by σ), at the last link's
+  farthest point or a named frame;
+- a floor grid at the base, the camera framing the workspace from above the horizon.
 
-:func:`save_html` writes one self-contained page (meshcat's viewer and every command
-embedded, no server, works from ``file://``) that plays the run at real-time speed,
-looping; :func:`serve` plays it live on a local meshcat server.
+:func:`save_html` writes one self-contained page (meshcat's viewer, every command and
+each mesh file once embedded, no server, works from ``file://``) that plays the run at
+real-time speed, looping; :func:`serve` plays it live on a local server (loopback unless
+a host is given), with the same status overlay.
 
 Frames are sampled from ``result.t`` every 1/fps of simulated time (q linearly
 interpolated, σ held), and the animation plays at fps frames per second, so playback
-takes the simulated duration.
+takes the simulated duration; the frames are never more than the recorded samples.
 """
 
 from __future__ import annotations
 
-import base64
-import gzip
-import hashlib
+import atexit
+import contextlib
 import html
+import io
 import json
 import os
+import shutil
 import signal
 import tempfile
 import threading
 import time
 import webbrowser
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import meshcat
-import meshcat.geometry as mg
 import numpy as np
-import pinocchio as pin
-import umsgpack
-from meshcat.animation import Animation
-from meshcat.servers.tree import SceneTree, find_node, walk
-from pinocchio.visualize import MeshcatVisualizer
 
-from .errors import ConfigurationError, MmacError, URDFError
-from .results import SimulationResult, load_result
-from .robot import (
-    BUNDLED_ROBOTS,
-    EXAMPLE_ROBOTS,
-    Robot,
-    bundled_robot_path,
-    example_robot_data_dir,
-    load_robot,
+from .errors import ConfigurationError, MmacError
+from .replay_page import LIVE_OVERLAY, OVERLAY, OfflineWindow, hex_color
+from .replay_scene import (
+    BACKGROUND,
+    DESIRED_PATH,
+    GHOST,
+    MAX_FPS,
+    MAX_FRAMES,
+    NEUTRAL,
+    ROOT,
+    TAB10,
+    Scene,
+    _as_result,
+    build_scene,
+    model_colors,
+    robot_of,
 )
-
-#: Colours of the models (matplotlib's tab10), σ = 0, 1, ...; more models get evenly spaced hues.
-TAB10 = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf")
-#: Colour of the arm under a fixed controller (σ = −1).
-NEUTRAL = (0.45, 0.45, 0.5)
-GHOST = (0.3, 0.3, 0.35, 0.3)
-DESIRED_PATH = (0.3, 0.3, 0.3)
-#: Background gradient, top and bottom.
-BACKGROUND = ([0.98, 0.98, 0.98], [0.8, 0.8, 0.83])
-
-ROOT = "mmac"  # every node of the scene hangs under /meshcat/mmac
-_FOV = 75.0  # meshcat's default camera: vertical field of view (degrees)
-_FAR = 100.0  # and far plane (m)
-
-
-def model_colors(N: int) -> np.ndarray:
-    """(N, 3) RGB in [0, 1]: tab10 for N ≤ 10, else N evenly spaced hues."""
-    if N <= len(TAB10):
-        return np.array([[int(h[i : i + 2], 16) / 255 for i in (1, 3, 5)] for h in TAB10[:N]]).reshape(N, 3)
-    import colorsys
-
-    return np.array([colorsys.hsv_to_rgb(k / N, 0.75, 0.85) for k in range(N)])
-
-
-# ============================================================================ inputs
-def _as_result(result) -> SimulationResult:
-    if isinstance(result, SimulationResult):
-        return result
-    if isinstance(result, (str, os.PathLike)):
-        return load_result(result)  # MmacError naming the file if it is missing
-    raise ConfigurationError(f"result must be a SimulationResult or a result file path, got {type(result).__name__}")
-
-
-def robot_of(result, robot: Robot | None = None) -> Robot:
-    """The robot to draw ``result`` with: ``robot`` if given, else the one it was simulated
-    on, reloaded from ``result.info["robot"]`` (its URDF and locked joints).
-
-    Raises:
-        ConfigurationError: the result names no robot file (a run on an in-memory model,
-            an old result), its URDF no longer exists, or the robot's nv differs from the
-            result's (the message names the field or file).
-    """
-    result = _as_result(result)
-    if robot is None:
-        info = result.info.get("robot")
-        if not isinstance(info, dict):
-            raise ConfigurationError(
-                "the result has no info['robot'] (saved by an older mmac?): pass the robot to draw it with (robot=...)"
-            )
-        urdf = info.get("urdf")
-        if not urdf:
-            raise ConfigurationError(
-                f"the result was simulated on an in-memory model of {info.get('name', 'a robot')!r} "
-                "(info['robot']['urdf'] is null): pass the robot to draw it with (robot=...)"
-            )
-        robot = load_robot(_source(Path(urdf)), locked_joints=info.get("locked_joints") or ())
-    elif not isinstance(robot, Robot):
-        raise ConfigurationError(f"robot must be a mmac Robot, got {type(robot).__name__}")
-    nv = result.q.shape[1] if result.q.ndim == 2 else None
-    if nv != robot.nv:
-        raise ConfigurationError(
-            f"the result's q has shape {result.q.shape} but robot {robot.name!r} has nv = {robot.nv} "
-            f"(joints {robot.joint_names}): not the robot of this result"
-        )
-    return robot
-
-
-def _source(urdf: Path):
-    """What to reload a result's robot from: a robot shipped with mmac or example-robot-data
-    by its name when ``urdf`` is (or was, in another install) that robot's file, so that
-    its meshes are found; else the file itself."""
-    text = urdf.as_posix()
-    for name, rel in {**EXAMPLE_ROBOTS, **BUNDLED_ROBOTS}.items():
-        if text.endswith("/" + rel):
-            try:
-                known = bundled_robot_path(name) if name in BUNDLED_ROBOTS else example_robot_data_dir() / "robots" / rel
-            except MmacError:  # pragma: no cover - example-robot-data is a dependency
-                continue
-            if not urdf.exists() or (known.exists() and known.samefile(urdf)):
-                return name
-    if not urdf.is_file():
-        raise ConfigurationError(
-            f"info['robot']['urdf'] of the result is {urdf}, which no longer exists: "
-            "pass the robot to draw it with (robot=...)"
-        )
-    return urdf
-
-
-#: The highest frame rate a replay is sampled at (a screen shows no more).
-MAX_FPS = 120.0
-#: The most frames a replay holds (10 minutes at 30 fps): every frame costs one transform
-#: per moving mesh in the page, so a longer run is replayed at a lower ``fps``.
-MAX_FRAMES = 18_000
-
-
-def _frames(result: SimulationResult, fps: float):
-    """Frame times t_k = t_0 + k/fps up to the last finite sample, with q, q_d (linearly
-    interpolated) and σ (held) there: (t (K,), q (K, nv), q_d (K, nv), sigma (K,), fps).
-
-    The work is bounded by the result's real size, not by what its numbers claim: never
-    more frames than recorded samples (a run whose times were stretched a millionfold
-    is sampled at its own samples, spread over its span, and the returned fps is then
-    lower than asked), at most :data:`MAX_FPS` frames a second and :data:`MAX_FRAMES` in all.
-    Inconsistent arrays (:func:`_check_result`) raise :class:`MmacError`."""
-    try:
-        fps = float(fps)
-    except (TypeError, ValueError):
-        fps = float("nan")
-    if not (np.isfinite(fps) and 0 < fps <= MAX_FPS):
-        raise ConfigurationError(f"fps must be a positive number of at most {MAX_FPS:g}, got {fps}")
-    t, q, e, sigma = _check_result(result)
-    finite = np.isfinite(q).all(axis=1) & np.isfinite(e).all(axis=1)
-    n = int(np.argmin(finite)) if not finite.all() else t.size  # the finite prefix (a failed run's partial result)
-    if n == 0:
-        raise ConfigurationError("the result has no finite sample to replay")
-    t, q, q_d, sigma = t[:n], q[:n], q[:n] - e[:n], sigma[:n]
-    span = float(t[-1] - t[0])
-    K = min(int(np.floor(span * fps + 1e-9)) + 1, n)
-    if K > MAX_FRAMES:
-        raise ConfigurationError(
-            f"the replay of {span:.6g} s at {fps:g} fps would have {K} frames, at most {MAX_FRAMES}: "
-            f"replay it at fps ≤ {max((MAX_FRAMES - 1) / span, 1e-3):.3g}"
-        )
-    if K < int(np.floor(span * fps + 1e-9)) + 1:  # fewer samples than frames: one frame per sample, evenly spread
-        fps = (K - 1) / span
-    tf = t[0] + np.arange(K) / fps if K > 1 else t[:1]
-
-    def interp(x):
-        return np.column_stack([np.interp(tf, t, x[:, j]) for j in range(x.shape[1])])
-
-    held = sigma[np.searchsorted(t, tf + 1e-12, side="right") - 1]
-    return tf, interp(q), interp(q_d), held, fps
-
-
-def _check_result(result: SimulationResult):
-    """(t, q, e, σ) of ``result`` as arrays, checked against each other: one row per
-    sample, t finite and strictly increasing, σ integer model indices in [−1, N), N
-    (``info["N"]``) the number of models the arrays hold. Raises :class:`MmacError`
-    naming the field, so that a crafted file can neither crash nor stall the replay."""
-    try:
-        t, q, e = (np.asarray(getattr(result, n), float) for n in ("t", "q", "e"))
-        sigma_raw = np.asarray(result.sigma)
-    except (TypeError, ValueError, AttributeError) as exc:
-        raise MmacError(f"result: t, q, e and sigma must be numeric arrays ({exc})") from exc
-    if t.ndim != 1 or t.size == 0 or q.ndim != 2 or q.shape[0] != t.size or e.shape != q.shape or sigma_raw.shape != t.shape:
-        raise MmacError(f"result arrays t {t.shape}, q {q.shape}, e {e.shape}, sigma {sigma_raw.shape} do not match "
-                        "(expected t (T,), q and e (T, nv), sigma (T,))")
-    if not np.all(np.isfinite(t)) or (t.size > 1 and not np.all(np.diff(t) > 0)):
-        k = int(np.flatnonzero(~np.isfinite(t) | np.r_[False, np.diff(t) <= 0])[0]) if t.size > 1 else 0
-        raise MmacError(f"result: t must be finite and strictly increasing, got t[{k}] = {t[k]!r} after {t[max(k - 1, 0)]!r}")
-    if not np.issubdtype(sigma_raw.dtype, np.number) or not np.all(np.isfinite(sigma_raw)) or np.any(sigma_raw != np.round(sigma_raw)):
-        raise MmacError(f"result: sigma must hold integer model indices, got dtype {sigma_raw.dtype} with values like "
-                        f"{sigma_raw.flat[0]!r}")
-    sigma = sigma_raw.astype(np.int64)
-    J = np.asarray(getattr(result, "J", np.zeros((t.size, 0))))
-    held = J.shape[1] if J.ndim == 2 and J.shape[0] == t.size else None
-    N = result.info.get("N") if isinstance(result.info, dict) else None
-    if N is not None and (isinstance(N, bool) or not isinstance(N, (int, np.integer, float)) or N != int(N) or N < 0
-                          or (held is not None and held > 0 and int(N) != held)):
-        raise MmacError(f"result: info['N'] = {N!r} does not match the {held} models of its cost array J {J.shape}")
-    models = int(N) if N is not None else (held or 0)
-    limit = models or 64  # a result that holds no model count: indices of at most 64 models
-    bad = np.flatnonzero((sigma < -1) | (sigma >= limit))
-    if bad.size:
-        k = int(bad[0])
-        of = f"its N = {models} models (0 … {models - 1}" if models else f"a result without info['N'] (0 … {limit - 1}"
-        raise MmacError(f"result: sigma[{k}] = {sigma[k]} is not a model index of {of}, or −1 for a fixed controller)")
-    return t, q, e, sigma
-
-
-# ============================================================================ geometry
-def _geometry(robot: Robot) -> tuple[pin.Model, pin.GeometryModel, pin.GeometryModel]:
-    """(model, visual, collision) of the robot's URDF, reduced by its locked joints."""
-    if robot.urdf_path is None:
-        raise ConfigurationError(f"robot {robot.name!r} was built in memory: it has no URDF geometry to draw")
-    urdf = str(robot.urdf_path)
-    dirs = _package_dirs(robot)
-    try:
-        full = pin.buildModelFromUrdf(urdf)
-        geoms = [pin.buildGeomFromUrdf(full, urdf, kind, package_dirs=dirs)
-                 for kind in (pin.GeometryType.VISUAL, pin.GeometryType.COLLISION)]
-    except (ValueError, RuntimeError, OSError) as exc:  # e.g. a mesh file that cannot be found
-        raise URDFError(f"cannot load the geometry (package dirs {dirs}): {exc}", path=urdf) from exc
-    if robot.locked_joints:
-        ids = [full.getJointId(name) for name in robot.locked_joints]
-        model, geoms = pin.buildReducedModel(full, geoms, ids, pin.neutral(full))
-    else:
-        model = full
-    if model.nv != robot.nv or list(model.names) != list(robot.model.names):
-        raise URDFError(f"the file no longer matches robot {robot.name!r} (joints {list(model.names)[1:]})", path=urdf)
-    return model, geoms[0], geoms[1]
-
-
-def _package_dirs(robot: Robot) -> list[str]:
-    """Where ``package://`` meshes are looked for: the robot's package dirs, then the
-    URDF's ancestor folders (a ROS layout: ``<dir>/<package>/...``), then
-    example-robot-data's ``share`` (a URDF of it reloaded by path)."""
-    dirs = list(robot.package_dirs)
-    dirs += [str(p) for p in Path(robot.urdf_path).resolve().parents]
-    try:
-        dirs.append(str(example_robot_data_dir().parent))
-    except MmacError:  # pragma: no cover - a dependency
-        pass
-    return list(dict.fromkeys(dirs))
-
-
-def _subset(geom: pin.GeometryModel, moving: bool) -> pin.GeometryModel:
-    """The geometry objects on moving joints (``moving``) or on the fixed base (not)."""
-    out = pin.GeometryModel()
-    for obj in geom.geometryObjects:
-        if (obj.parentJoint > 0) == moving:
-            out.addGeometryObject(obj)
-    return out
-
-
-def _stick_figure(model: pin.Model) -> pin.GeometryModel:
-    """Spheres at the joints and cylinders along the links, for a URDF without geometry."""
-    import coal
-
-    data = model.createData()
-    pin.forwardKinematics(model, data, pin.neutral(model))
-    reach = max([np.linalg.norm(data.oMi[j].translation) for j in range(model.njoints)] + [0.1])
-    r = 0.03 * reach
-    out = pin.GeometryModel()
-    for j in range(1, model.njoints):
-        out.addGeometryObject(pin.GeometryObject(f"joint{j}", j, pin.SE3.Identity(), coal.Sphere(1.5 * r)))
-        for c in [c for c in range(j + 1, model.njoints) if model.parents[c] == j]:
-            p = model.jointPlacements[c].translation
-            length = float(np.linalg.norm(p))
-            if length > 1e-9:  # a cylinder (axis z) from joint j to its child
-                R = pin.Quaternion.FromTwoVectors(np.array([0.0, 0.0, 1.0]), p / length).toRotationMatrix()
-                out.addGeometryObject(pin.GeometryObject(f"link{j}_{c}", j, pin.SE3(R, p / 2), coal.Cylinder(r, length)))
-    return out
-
-
-class _MeshFile(mg.MeshGeometry):
-    """A mesh file's contents as a meshcat geometry, under its current type name
-    (``mg.MeshGeometry`` sends the deprecated "_meshfile", which the viewer warns about)."""
-
-    def lower(self, object_data):
-        return {**super().lower(object_data), "type": "_meshfile_geometry"}
-
-
-class _Visualizer(MeshcatVisualizer):
-    """Pinocchio's MeshcatVisualizer, with Collada meshes sent as plain geometry so that
-    each body is one mesh with one material whose colour the replay can set (meshcat's
-    viewer keeps the .dae file's own materials otherwise)."""
-
-    def loadMeshFromFile(self, geometry_object):
-        if Path(geometry_object.meshPath).suffix.lower() == ".dae":
-            return _MeshFile(Path(geometry_object.meshPath).read_text(encoding="utf-8", errors="replace"), "dae")
-        obj = super().loadMeshFromFile(geometry_object)
-        return _MeshFile(obj.contents, obj.mesh_format) if isinstance(obj, mg.MeshGeometry) else obj
-
-
-def _tip(model: pin.Model, geometry: pin.GeometryModel, frame: str | None) -> tuple[int, np.ndarray]:
-    """The tool tip whose path the replay draws, as (joint id, point in that joint's frame):
-    the frame ``frame`` if given, else the point of the last link farthest from its joint,
-    over its frames (a tool frame) and the vertices of its geometry (a gripper's finger
-    tips), so that the path follows the tool, not the last joint's origin."""
-    if frame is not None:
-        if not model.existFrame(frame):
-            raise ConfigurationError(f"no frame {frame!r} in the model; frames are {[f.name for f in model.frames]}")
-        f = model.frames[model.getFrameId(frame)]
-        return int(f.parentJoint), np.array(f.placement.translation)
-    last = model.njoints - 1
-    candidates = [np.array(f.placement.translation) for f in model.frames if f.parentJoint == last]
-    for obj in geometry.geometryObjects:
-        if obj.parentJoint == last:
-            local = _extreme_points(obj.geometry) * np.asarray(obj.meshScale, float)
-            candidates.extend(local @ obj.placement.rotation.T + obj.placement.translation)
-    points = np.array(candidates).reshape(-1, 3)
-    return last, points[int(np.argmax(np.linalg.norm(points, axis=1)))]
-
-
-def _extreme_points(shape) -> np.ndarray:
-    """Points of a collision shape in its own frame that contain its farthest point from
-    any origin: a mesh's vertices, a box's corners, a cylinder's or capsule's rims and
-    caps, a sphere's poles (empty for shapes without extent)."""
-    if hasattr(shape, "vertices"):
-        return np.asarray(shape.vertices(), float).reshape(-1, 3)
-    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
-    if hasattr(shape, "halfSide"):
-        return signs * np.asarray(shape.halfSide, float)
-    if hasattr(shape, "halfLength") and hasattr(shape, "radius"):
-        ring = np.array([[np.cos(a), np.sin(a), 0.0] for a in np.linspace(0, 2 * np.pi, 16, endpoint=False)]) * shape.radius
-        caps = [ring + [0, 0, z * shape.halfLength] for z in (-1, 1)]
-        extra = [np.array([[0, 0, z * (shape.halfLength + shape.radius)] for z in (-1, 1)])] if "Capsule" in type(shape).__name__ else []
-        return np.vstack(caps + extra)
-    if hasattr(shape, "radius"):
-        return np.vstack([np.eye(3), -np.eye(3)]) * shape.radius
-    return np.zeros((0, 3))
-
-
-# ============================================================================ offline window
-class _OfflineWindow:
-    """A meshcat window without a server: it keeps the scene tree the way meshcat's server
-    does and writes it as one static HTML page (``get_scene``, called by
-    ``meshcat.Visualizer.static_html``). Its commands run in order, synchronously, the
-    animation last, so animation tracks bind to the objects already loaded."""
-
-    web_url = None
-
-    def __init__(self, *, title: str = "mmac replay", overlay: str = ""):
-        self.tree = SceneTree()
-        self.animation: bytes | None = None
-        self.title = title
-        self.overlay = overlay
-        self.meshes: dict[str, tuple[str, bytes]] = {}  # id -> (format, file contents), each mesh file once
-
-    def _share_meshes(self, data: dict) -> None:
-        """Replace the contents of every mesh file in a set_object command by a reference
-        into :attr:`meshes`: the arm, the ghost and links that use the same file then
-        carry it once in the page (the page puts the contents back before the viewer
-        parses the command)."""
-        for geometry in data.get("object", {}).get("geometries", []):
-            if geometry.get("type") != "_meshfile_geometry" or not isinstance(geometry.get("data"), (str, bytes)):
-                continue
-            raw = geometry["data"].encode("utf-8") if isinstance(geometry["data"], str) else geometry["data"]
-            key = hashlib.sha256(raw).hexdigest()[:16]
-            self.meshes.setdefault(key, (str(geometry.get("format", "")), raw))
-            geometry["data"] = "mmac-mesh:" + key
-
-    def send(self, command) -> None:
-        data = command.lower()
-        kind = data["type"]
-        if kind == "set_object":
-            self._share_meshes(data)
-        path = [p for p in data["path"].split("/") if p]
-        packed = umsgpack.packb(data)
-        if kind == "set_animation":
-            self.animation = packed
-        elif kind == "set_object":
-            node = find_node(self.tree, path)
-            node.object, node.properties = packed, []
-        elif kind == "set_transform":
-            find_node(self.tree, path).transform = packed
-        elif kind == "set_property":
-            find_node(self.tree, path).properties.append(packed)
-        elif kind == "delete":
-            if path:
-                parent = find_node(self.tree, path[:-1])
-                parent.pop(path[-1], None)
-            else:
-                self.tree = SceneTree()
-        else:  # capture_image and the like need a browser
-            raise MmacError(f"a static scene cannot run the meshcat command {kind!r}")
-
-    def commands(self) -> list[bytes]:
-        out = []
-        for node in walk(self.tree):
-            if node.object is not None:
-                out.append(node.object)
-            out.extend(node.properties)
-            if node.transform is not None:
-                out.append(node.transform)
-        if self.animation is not None:
-            out.append(self.animation)
-        return out
-
-    def get_scene(self) -> str:
-        js = (Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js").read_text(encoding="utf-8")
-        commands = ",\n".join(json.dumps(base64.b64encode(c).decode("ascii")) for c in self.commands())
-        meshes = ",\n".join(
-            f"{json.dumps(key)}: [{json.dumps(fmt)}, {json.dumps(base64.b64encode(gzip.compress(raw, 6, mtime=0)).decode('ascii'))}]"
-            for key, (fmt, raw) in self.meshes.items()
-        )
-        return _PAGE.format(title=html.escape(self.title), meshcat_js=js, commands=commands, meshes=meshes, overlay=self.overlay)
-
-
-_PAGE = """<!DOCTYPE html>
-<html>
-<head>
-<meta charset="utf-8">
-<title>{title}</title>
-<style>
-body {{ margin: 0; }}
-#meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
-#mmac-status {{ position: absolute; left: 8px; top: 8px; padding: 4px 8px; font: 13px sans-serif;
-  background: rgba(255, 255, 255, 0.8); border-radius: 4px; pointer-events: none; }}
-#mmac-status .swatch {{ display: inline-block; width: 10px; height: 10px; margin: 0 3px 0 8px; }}
-#mmac-status .active {{ font-weight: bold; text-decoration: underline; }}
-#mmac-status .line {{ display: inline-block; width: 16px; height: 2px; margin: 0 3px 3px 8px; }}
-</style>
-</head>
-<body>
-<div id="meshcat-pane"></div>
-<div id="mmac-status"></div>
-<script>
-{meshcat_js}
-</script>
-<script>
-var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
-(function () {{
-  function bytes(b64) {{
-    var s = atob(b64), a = new Uint8Array(s.length);
-    for (var i = 0; i < s.length; i++) a[i] = s.charCodeAt(i);
-    return a;
-  }}
-  // every mesh file once, gzipped: [format, base64]; set_object commands refer to them as "mmac-mesh:<id>"
-  var meshes = {{
-{meshes}
-  }};
-  var commands = [
-{commands}
-  ];
-  function inflate(b64) {{
-    var stream = new Blob([bytes(b64)]).stream().pipeThrough(new DecompressionStream("gzip"));
-    return new Response(stream).arrayBuffer().then(function (buffer) {{ return new Uint8Array(buffer); }});
-  }}
-  var files = {{}};
-  var handle = viewer.handle_command.bind(viewer);
-  viewer.handle_command = function (cmd) {{
-    var geometries = (cmd.type === "set_object" && cmd.object && cmd.object.geometries) || [];
-    for (var i = 0; i < geometries.length; i++) {{
-      var g = geometries[i];
-      if (typeof g.data === "string" && g.data.indexOf("mmac-mesh:") === 0) g.data = files[g.data.slice(10)];
-    }}
-    handle(cmd);
-  }};
-  Promise.all(Object.keys(meshes).map(function (key) {{
-    return inflate(meshes[key][1]).then(function (raw) {{
-      // text formats (dae, obj) go to their loaders as strings, stl as bytes
-      files[key] = meshes[key][0] === "stl" ? raw : new TextDecoder("utf-8").decode(raw);
-    }});
-  }})).then(function () {{
-    for (var i = 0; i < commands.length; i++) viewer.handle_command_bytearray(bytes(commands[i]));
-    window.mmacLoaded = true;
-  }});
-}})();
-{overlay}
-</script>
-</body>
-</html>
-"""
-
-_OVERLAY = """(function () {{
-  var info = {info};
-  var el = document.getElementById("mmac-status");
-  function label(s) {{ return s < 0 ? "fixed controller" : "model " + (s + 1); }}
-  function draw() {{
-    var t = viewer.animator.actions.reduce(function (m, a) {{ return Math.max(m, a.time); }}, 0);
-    var s = info.sigma[0][1];
-    for (var i = 0; i < info.sigma.length; i++) if (info.sigma[i][0] <= t + 1e-9) s = info.sigma[i][1];
-    var h = info.title + " &nbsp; t = " + (info.t0 + t).toFixed(2) + " s &nbsp; applied: <b>" + label(s) + "</b><br>";
-    for (var k = 0; k < info.colors.length; k++)
-      h += '<span class="swatch" style="background:' + info.colors[k] + '"></span><span'
-        + (k === s ? ' class="active"' : "") + ">" + label(k) + "</span>";
-    h += '<span class="swatch" style="background:rgba(140,140,153,0.5)"></span>desired (ghost)'
-      + '<span class="line" style="background:' + info.desired + '"></span>desired tool path'
-      + '<span class="line" style="background:' + (s < 0 ? info.neutral : info.colors[s]) + '"></span>actual tool path';
-    el.innerHTML = h;
-    requestAnimationFrame(draw);
-  }}
-  draw();
-}})();"""
-
-
-# ============================================================================ scene
-def _hex(rgb) -> str:
-    return "#" + "".join(f"{round(255 * float(c)):02x}" for c in rgb[:3])
-
-
-@dataclass(frozen=True)
-class Scene:
-    """A replay loaded into a meshcat viewer.
-
-    viewer: the ``meshcat.Visualizer``;  arm, base, ghost: Pinocchio visualizers of the
-    moving links (coloured by σ), the fixed base (URDF colours) and the desired-motion
-    ghost;  t: (K,) frame times;  q, q_d: (K, nv) actual and desired configurations;
-    sigma: (K,) applied model;  colors: (N, 3) model colours;  fps: frames per simulated
-    second;  animation: the keyframes of the run (transforms of every moving body, colours
-    of the arm at the switches), not yet sent (``viewer.set_animation``);
-    switch_times: the sample times where σ changes, as (t, σ) pairs, σ(t_0) first.
-    """
-
-    viewer: meshcat.Visualizer
-    robot: Robot
-    arm: MeshcatVisualizer
-    base: MeshcatVisualizer
-    ghost: MeshcatVisualizer
-    t: np.ndarray
-    q: np.ndarray
-    q_d: np.ndarray
-    sigma: np.ndarray
-    colors: np.ndarray
-    fps: float
-    animation: Animation
-    switch_times: tuple
-    #: the camera's framing (see :func:`_set_camera`) and the tool tip (joint id, point in its frame)
-    framing: dict = field(default_factory=dict)
-    tip: tuple = ()
-
-    def color_of(self, sigma: int) -> tuple[float, float, float]:
-        """The colour of model ``sigma`` (NEUTRAL for −1, a fixed controller)."""
-        return tuple(NEUTRAL) if sigma < 0 or sigma >= len(self.colors) else tuple(self.colors[sigma])
-
-    def paint(self, sigma: int) -> None:
-        """Colour the moving links in the colour of model ``sigma`` (live playback; meshcat's
-        "color" property recolours every mesh under a node)."""
-        self.viewer[f"{ROOT}/arm"].set_property("color", [*self.color_of(sigma), 1.0])
-
-    def show(self, k: int) -> None:
-        """Display frame k (arm at q, ghost at q_d)."""
-        self.arm.display(self.robot.configuration(self.q[k]))
-        self.ghost.display(self.robot.configuration(self.q_d[k]))
-
-
-def build_scene(viewer: meshcat.Visualizer | None, result, robot: Robot | None = None, *, fps: float = 30,
-                frame: str | None = None) -> Scene:
-    """Load the replay of ``result`` into ``viewer`` (None: an offline viewer, no server),
-    at frame 0, and prepare its animation.
-
-    ``robot`` defaults to :func:`robot_of` (the result's own); ``frame`` names the
-    end-effector frame whose paths are drawn (default: the frame on the last joint
-    farthest from it).
-    """
-    result = _as_result(result)
-    robot = robot_of(result, robot)
-    t, q, q_d, sigma, fps = _frames(result, fps)
-    J = np.asarray(getattr(result, "J", np.zeros((0, 0))))
-    N = max(int(result.info.get("N") or (J.shape[1] if J.ndim == 2 else 0)), int(sigma.max()) + 1)  # checked by _frames
-    if viewer is None:
-        viewer = meshcat.Visualizer(window=_OfflineWindow(title=f"mmac replay: {robot.name}"))
-    model, visual, collision = _geometry(robot)
-    moving = next((g for g in (_subset(visual, True), _subset(collision, True)) if g.ngeoms), None)
-    moving = moving or _stick_figure(model)  # a URDF without geometry on its links
-    ghost = _subset(collision, True)
-    tip_joint, tip_point = _tip(model, visual if visual.ngeoms else moving, frame)
-
-    viewer[ROOT].delete()
-    viewer["/Background"].set_property("top_color", BACKGROUND[0])
-    viewer["/Background"].set_property("bottom_color", BACKGROUND[1])
-    viewer["/Axes"].set_property("visible", False)
-    # the base keeps its meshes' own materials (Pinocchio's loading); the moving links get one colour
-    scene = Scene(viewer, robot, _Visualizer(model, None, moving), MeshcatVisualizer(model, None, _subset(visual, False)),
-                  _Visualizer(model, None, ghost if ghost.ngeoms else moving), t, q, q_d, sigma, model_colors(N),
-                  float(fps), Animation(default_framerate=fps), _switches(result, t))
-    for viz, name, color in ((scene.base, "base", None), (scene.ghost, "ghost", list(GHOST)),
-                             (scene.arm, "arm", [*scene.color_of(sigma[0]), 1.0])):
-        viz.initViewer(viewer=viewer)
-        viz.loadViewerModel(rootNodeName=f"{ROOT}/{name}", visual_color=color)
-
-    # the end-effector paths, and the camera framing every joint and both paths
-    data = model.createData()
-    paths, points = {}, [np.zeros(3)]  # the base's origin is in view
-    for name, qs in (("actual", q), ("desired", q_d)):
-        path = np.empty((len(t), 3))
-        for k, qk in enumerate(qs):
-            pin.forwardKinematics(model, data, robot.configuration(qk))
-            path[k] = data.oMi[tip_joint].act(tip_point)
-            points.extend(data.oMi[j].translation.copy() for j in range(model.njoints))
-        paths[name] = path
-        points.extend(path)
-    colors = {"actual": np.array([scene.color_of(s) for s in sigma]), "desired": np.tile(DESIRED_PATH, (len(t), 1))}
-    if len(t) > 1:
-        for name, path in paths.items():
-            geom = mg.PointsGeometry(path.T.astype(np.float32), color=colors[name].T.astype(np.float32))
-            viewer[f"{ROOT}/path/{name}"].set_object(mg.Line(geom, mg.LineBasicMaterial(vertexColors=True)))
-    scene.framing.update(_set_camera(viewer, np.array(points)))
-    object.__setattr__(scene, "tip", (tip_joint, tip_point))
-
-    scene.base.display(robot.configuration(q[0]))
-    scene.show(0)
-    _keyframes(scene, model)
-    return scene
-
-
-def _switches(result: SimulationResult, t: np.ndarray) -> tuple:
-    """(t, σ) at the start and at every sample where σ changes, within the frames' span."""
-    ts, sig = np.asarray(result.t, float), np.asarray(result.sigma, int)
-    keep = ts <= t[-1] + 1e-12
-    ts, sig = ts[keep], sig[keep]
-    out = [(float(ts[0]), int(sig[0]))]
-    for k in np.flatnonzero(np.diff(sig)) + 1:
-        out.append((float(ts[k]), int(sig[k])))
-    return tuple(out)
-
-
-def _keyframes(scene: Scene, model: pin.Model) -> None:
-    """The animation: at frame k the transform of every moving body of the arm and the
-    ghost; the arm's colour stepping at each switch time (two keys 1/1000 frame apart)."""
-    anim, viewer = scene.animation, scene.viewer
-    for viz, qs in ((scene.arm, scene.q), (scene.ghost, scene.q_d)):
-        geom, gdata = viz.visual_model, viz.visual_data
-        names = [viz.getViewerNodeName(obj, pin.GeometryType.VISUAL) for obj in geom.geometryObjects]
-        for k, qk in enumerate(qs):
-            pin.forwardKinematics(model, viz.data, scene.robot.configuration(qk))
-            pin.updateGeometryPlacements(model, viz.data, geom, gdata)
-            for i, name in enumerate(names):
-                # rotation and translation only: the mesh scale stays from the first display
-                anim.at_frame(viewer[name], k).set_transform(gdata.oMg[i].homogeneous)
-    t0, last = scene.t[0], len(scene.t) - 1
-    keys = [(0.0, scene.switch_times[0][1])]
-    for ts, s in scene.switch_times[1:]:
-        f = (ts - t0) * scene.fps
-        keys += [(max(f - 1e-3, 0.0), keys[-1][1]), (f, s)]
-    keys.append((float(last), keys[-1][1]))  # every clip lasts the whole run
-    for obj in scene.arm.visual_model.geometryObjects:
-        node = viewer[scene.arm.getViewerNodeName(obj, pin.GeometryType.VISUAL) + "/<object>"]
-        for f, s in keys:
-            anim.at_frame(node, f).set_property("material.color", "color", list(scene.color_of(s)))
-
-
-GRID = (0.55, 0.55, 0.6)
-
-
-def _floor_grid(viewer: meshcat.Visualizer, centre: np.ndarray, floor: float, cell: float, cells: int) -> None:
-    """A floor grid of ``cell``-sized squares at height ``floor``, 2 ``cells`` wide, under
-    the workspace's centre, in place of meshcat's 20 m grid (which would put lines at
-    arm height at the horizon and, drawn behind the camera, clip badly)."""
-    viewer["/Grid"].set_property("visible", False)
-    x0, y0 = np.round(centre[:2] / cell) * cell
-    ticks = np.arange(-cells, cells + 1) * cell
-    half = cells * cell
-    segments = []
-    for d in ticks:
-        segments += [[x0 + d, y0 - half, floor], [x0 + d, y0 + half, floor], [x0 - half, y0 + d, floor], [x0 + half, y0 + d, floor]]
-    geometry = mg.PointsGeometry(np.array(segments, np.float32).T, color=np.tile(GRID, (len(segments), 1)).T.astype(np.float32))
-    viewer[f"{ROOT}/floor"].set_object(mg.LineSegments(geometry, mg.LineBasicMaterial(vertexColors=True)))
-
-
-def _set_camera(viewer: meshcat.Visualizer, points: np.ndarray) -> dict:
-    """Frame the arm's workspace (``points``: joint origins and tool-tip paths over the
-    run, the base's origin among them) from above the horizon, and lay the floor grid at
-    the base, under everything drawn.
-
-    The scene is shifted so that the workspace's centre is the camera's orbit target
-    (meshcat orbits the origin). The camera looks across the motion's widest horizontal
-    spread, from the front (−y), 30° above the horizon; for a motion in one vertical
-    plane it faces that plane (20° above it), for a motion in a horizontal plane (a
-    SCARA) it looks down at 55°. Its distance fits the workspace's bounding sphere in
-    the vertical field of view. The grid lies at z = 0 (the base), or lower if the arm
-    reaches below its base, scaled to cells of about a fifth of the workspace.
-
-    Returns the framing (world coordinates): centre, radius, camera position, floor z,
-    grid cell size."""
-    lo, hi = points.min(axis=0), points.max(axis=0)
-    size = max(float(np.linalg.norm(hi - lo)), 0.05)
-    floor = min(0.0, float(lo[2]) - 0.02 * size)
-    lo = np.minimum(lo, [lo[0], lo[1], floor])
-    centre = (lo + hi) / 2
-    # 1.3: the meshes reach beyond the joint origins and the tool path
-    radius = max(float(np.linalg.norm(points - centre, axis=1).max()), 0.5 * (hi[2] - floor), 0.05) * 1.3
-    xy = points[:, :2] - points[:, :2].mean(axis=0)
-    _, sv, Vt = np.linalg.svd(xy, full_matrices=False)
-    spread = Vt[0] if sv[0] > 1e-9 else np.array([1.0, 0.0])
-    side = np.array([spread[1], -spread[0]])  # horizontal, across the widest spread
-    side = side if side @ [0.4, -1.0] >= 0 else -side  # from the front (−y), a little from the right
-    elevation = 30.0
-    _, s3, V3 = np.linalg.svd(points - points.mean(axis=0), full_matrices=False)
-    if s3[0] > 0 and s3[-1] < 1e-6 * s3[0]:  # a planar motion
-        normal = V3[-1]
-        if abs(normal[2]) > 0.9:  # a horizontal plane: look down at it
-            elevation = 55.0
-        elif abs(normal[2]) < 0.3:  # a vertical plane: face it, from a little above
-            n = normal[:2] / np.linalg.norm(normal[:2])
-            side, elevation = (n if n @ [0.4, -1.0] >= 0 else -n), 20.0
-    e = np.radians(elevation)
-    direction = np.array([side[0] * np.cos(e), side[1] * np.cos(e), np.sin(e)])
-    distance = min(radius / np.sin(np.radians(_FOV / 2)), 0.5 * _FAR)
-    w = distance * direction
-    shift = np.eye(4)
-    shift[:3, 3] = -centre
-    viewer[ROOT].set_transform(shift)
-    cell = _nice(size / 5)
-    _floor_grid(viewer, centre, floor, cell, cells=int(np.ceil(1.3 * radius / cell)))
-    # the camera sits in meshcat's y-up "rotated" frame: local (x, y, z) = world (x, z, -y)
-    viewer["/Cameras/default/rotated/<object>"].set_property("position", [float(w[0]), float(w[2]), float(-w[1])])
-    return {"centre": centre, "radius": radius, "camera": centre + w, "floor": floor, "cell": cell}
-
-
-def _nice(x: float) -> float:
-    """The 1, 2 or 5 × 10^k nearest below ``x``: a grid cell a reader can count in."""
-    k = np.floor(np.log10(x))
-    return float(max(m for m in (1.0, 2.0, 5.0) if m * 10**k <= x) * 10**k)
+from .results import SimulationResult
+from .robot import Robot
+
+__all__ = ["BACKGROUND", "DESIRED_PATH", "GHOST", "hex_color", "MAX_FPS", "MAX_FRAMES", "NEUTRAL", "ROOT", "TAB10", "Scene",
+           "build_scene", "model_colors", "robot_of", "save_html", "serve"]
 
 
 # ============================================================================ outputs
-def save_html(result, path, *, robot: Robot | None = None, fps: float = 30) -> Path:
+def save_html(result, path, *, robot: Robot | None = None, fps: float = 30, allow_outside_meshes: bool = False) -> Path:
     """Write the replay of ``result`` (a result or its file) as one self-contained HTML
     page at ``path``: it plays the run at real-time speed when opened, looping, offline
     (meshcat's viewer is embedded; no server, no network). Written atomically.
 
+    Only meshes from the robot's own tree are embedded (the URDF's folder and the
+    packages it names that contain it); another mesh file raises :class:`URDFError`
+    naming it and its link, unless ``allow_outside_meshes``.
+
     Returns the path written.
     """
     result = _as_result(result)
-    scene = build_scene(None, result, robot, fps=fps)
+    scene = build_scene(None, result, robot, fps=fps, allow_outside_meshes=allow_outside_meshes)
     window = scene.viewer.window
     info = {
         "title": html.escape(f"{scene.robot.name}: {result.info.get('case', '')} {result.info.get('scheme', '')}".strip(" :")),
         "t0": float(scene.t[0]),
         "sigma": [[ts - float(scene.t[0]), s] for ts, s in scene.switch_times],
-        "colors": [_hex(c) for c in scene.colors],
-        "desired": _hex(DESIRED_PATH),
-        "neutral": _hex(NEUTRAL),
+        "colors": [hex_color(c) for c in scene.colors],
+        "desired": hex_color(DESIRED_PATH),
+        "neutral": hex_color(NEUTRAL),
     }
-    window.overlay = _OVERLAY.format(info=json.dumps(info))
+    window.overlay = OVERLAY.format(info=json.dumps(info))
     if len(scene.t) > 1:  # (a run of one sample is a still picture)
         scene.viewer.set_animation(scene.animation, play=True, repetitions=float("inf"))
     page = scene.viewer.static_html()
@@ -781,25 +119,36 @@ def _write_atomic(path: Path, text: str) -> Path:
 
 
 def serve(result, *, robot: Robot | None = None, fps: float = 30, loop: bool = False, open_browser: bool = False,
-          wait_for_browser: bool = True) -> str:
-    """Play the replay of ``result`` live on a local meshcat server (loopback only).
+          wait_for_browser: bool = True, host: str = "127.0.0.1", allow_outside_meshes: bool = False) -> str:
+    """Play the replay of ``result`` live on a local meshcat server.
 
-    Prints the viewer's URL, opens it if ``open_browser``, waits until a browser is
-    connected if ``wait_for_browser``, then plays the run in real time (wall-clock paced,
-    late frames dropped), once or, with ``loop``, until interrupted (Ctrl-C). The server
-    is shut down on return. Returns the URL.
+    The server listens on ``host``: loopback unless told otherwise (``"0.0.0.0"`` or a
+    machine's address opens it to the network, for a browser on another machine). Prints
+    the page's URL once, opens it if ``open_browser``, waits until a browser is connected
+    if ``wait_for_browser``, then plays the run in real time (wall-clock paced, late
+    frames dropped), once or, with ``loop``, until interrupted (Ctrl-C). The page shows
+    the status overlay of :func:`save_html` (time, applied model, legend), and says when
+    the replay has ended; so does the terminal. The server is shut down on return.
+    Returns the URL.
     """
     result = _as_result(result)
     robot = robot_of(result, robot)
+    if not isinstance(host, str) or not host or any(c.isspace() for c in host) or "/" in host:
+        raise ConfigurationError(f"host: expected a host name or address such as '127.0.0.1', got {host!r}")
     main = threading.current_thread() is threading.main_thread()
     if main:  # a SIGTERM, too, ends in the ``finally`` that shuts the server down
         previous = signal.signal(signal.SIGTERM, _terminate)
-    viewer = meshcat.Visualizer()
-    window = viewer.window
+    folder = tempfile.mkdtemp(prefix="mmac-live-")
+    page = Path(folder) / "live.html"
+    window = None
     try:
-        url = viewer.url()
-        scene = build_scene(viewer, result, robot, fps=fps)
-        print(f"mmac replay: {url}", flush=True)
+        page.write_text(_live_page(result, robot), encoding="utf-8")
+        viewer = _live_viewer(host, page)
+        window = viewer.window
+        url = window.web_url
+        scene = build_scene(viewer, result, robot, fps=fps, allow_outside_meshes=allow_outside_meshes)
+        where = " (open to the network)" if host not in ("127.0.0.1", "localhost", "::1") else ""
+        print(f"mmac replay: {url}{where}", flush=True)
         if open_browser:
             webbrowser.open(url, new=2)
         if wait_for_browser:
@@ -810,18 +159,79 @@ def serve(result, *, robot: Robot | None = None, fps: float = 30, loop: bool = F
             # itself reconnects after asking for the URL
             window.zmq_socket.close(linger=0)
             window.connect_zmq()
+        how = "played the run"
         try:
             while True:
                 _play(scene)
                 if not loop:
                     break
         except KeyboardInterrupt:
-            pass
+            how = "stopped (Ctrl-C)"
+        _status(scene, float(scene.t[-1] - scene.t[0]), int(scene.sigma[-1]), "ended")
+        print(f"mmac replay: {how} ({scene.t[-1] - scene.t[0]:.3g} s of simulated time); the server is stopped", flush=True)
         return url
     finally:
-        _shutdown(window)
+        if window is not None:
+            _shutdown(window)
+        shutil.rmtree(folder, ignore_errors=True)
         if main:
             signal.signal(signal.SIGTERM, previous)
+
+
+def _live_viewer(host: str, page: Path) -> meshcat.Visualizer:
+    """A meshcat Visualizer on a fresh :mod:`mmac.replay_server` listening on ``host``
+    and serving ``page`` (meshcat's own server would listen on every interface)."""
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen(
+        [sys.executable, "-u", "-m", "mmac.replay_server", "--host", host, "--page", str(page)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
+        env={**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).resolve().parent.parent),
+                                                          os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)},
+    )
+    lines = {}
+    while len(lines) < 2:
+        line = proc.stdout.readline().decode("utf-8", "replace").strip()
+        if not line and proc.poll() is not None:
+            err = proc.stderr.read().decode("utf-8", "replace").strip().splitlines()
+            proc.stdout.close()
+            proc.stderr.close()
+            raise MmacError(f"the live replay server could not start on host {host!r}: {err[-1] if err else 'it exited'}")
+        if "=" in line and line.split("=", 1)[0] in ("zmq_url", "web_url"):
+            key, value = line.split("=", 1)
+            lines[key] = value
+    with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints its own URL (the page without the overlay)
+        viewer = meshcat.Visualizer(zmq_url=lines["zmq_url"])
+    viewer.window.server_proc = proc
+    viewer.window.web_url = lines["web_url"]
+    atexit.register(_kill, proc)  # an interpreter that exits mid-replay leaves no server behind
+    return viewer
+
+
+def _kill(proc) -> None:
+    if proc.poll() is None:
+        proc.kill()
+        proc.wait()
+
+
+def _live_page(result: SimulationResult, robot: Robot) -> str:
+    """The page of the live replay: meshcat's viewer, connected back to the server, with
+    the overlay of :func:`save_html` fed by the status :func:`_status` sends."""
+    N = max(int(result.info.get("N") or 0), int(np.max(np.asarray(result.sigma, int), initial=0)) + 1)
+    info = {
+        "title": html.escape(f"{robot.name}: {result.info.get('case', '')} {result.info.get('scheme', '')}".strip(" :")),
+        "colors": [hex_color(c) for c in model_colors(N)],
+        "desired": hex_color(DESIRED_PATH),
+        "neutral": hex_color(NEUTRAL),
+    }
+    window = OfflineWindow(title=f"mmac replay (live): {robot.name}", overlay=LIVE_OVERLAY.format(info=json.dumps(info)))
+    return window.get_scene()
+
+
+def _status(scene: Scene, t: float, sigma: int, state: str) -> None:
+    """Tell the live page the replay's time, applied model and state ("playing", "ended")."""
+    scene.viewer[f"{ROOT}/status"].set_property("userData", {"t": t, "sigma": sigma, "state": state})
 
 
 def _terminate(signum, frame):
@@ -843,6 +253,7 @@ def _play(scene: Scene) -> None:
             scene.paint(int(scene.sigma[k]))
             shown = scene.sigma[k]
         scene.show(k)
+        _status(scene, float(scene.t[k] - scene.t[0]), int(scene.sigma[k]), "playing")
 
 
 def _shutdown(window) -> None:

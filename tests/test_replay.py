@@ -221,7 +221,7 @@ def test_switch_changes_the_arms_colour_at_the_switch_time(run, page):
         assert times[times < switch["t"] * FPS].max() > switch["t"] * FPS - 0.01  # a step, not a blend
     # the ghost keeps its colour; the legend names the models in the same colours
     assert not any(p.startswith("/meshcat/mmac/ghost") and p.endswith("<object>") for p in clips)
-    assert all(replay._hex(c) in page[1] for c in colors)
+    assert all(replay.hex_color(c) in page[1] for c in colors)
 
 
 def test_page_size_of_a_20s_thesis_run(thesis_robot, tmp_path):
@@ -329,8 +329,10 @@ def test_serve_plays_in_wall_clock_time_and_shuts_its_server_down(run, capsys, m
     start = time.monotonic()
     url = replay.serve(run[1], fps=10, open_browser=True, wait_for_browser=False)
     elapsed = time.monotonic() - start
-    assert re.fullmatch(r"http://127\.0\.0\.1:\d+/static/", url)  # loopback only
-    assert opened == [url] and f"mmac replay: {url}" in capsys.readouterr().out
+    assert re.fullmatch(r"http://127\.0\.0\.1:\d+/mmac/", url)  # loopback only
+    out = capsys.readouterr().out
+    assert opened == [url] and out.count(url) == 1 and f"mmac replay: {url}\n" in out  # the URL once
+    assert "mmac replay: played the run (1 s of simulated time); the server is stopped" in out
     assert T_FINAL * 0.95 <= elapsed < T_FINAL + 15  # paced by the wall clock, not as fast as possible
     assert _port_is_closed(url), "the meshcat server is still listening"
 
@@ -354,7 +356,7 @@ def test_serve_streams_the_run_to_a_connected_viewer(run, monkeypatch):
     assert url_seen.wait(30), "serve never gave its URL"
 
     async def listen():
-        ws = await websocket_connect(box["url"].replace("http://", "ws://").replace("/static/", "/"))
+        ws = await websocket_connect(box["url"].replace("http://", "ws://").replace("/mmac/", "/"))
         messages = []
         while (m := await asyncio.wait_for(ws.read_message(), 20)) is not None:
             messages.append(umsgpack.unpackb(m))
