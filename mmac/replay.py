@@ -231,7 +231,8 @@ def _live_page(result: SimulationResult, robot: Robot) -> str:
 
 def _status(scene: Scene, t: float, sigma: int, state: str) -> None:
     """Tell the live page the replay's time, applied model and state ("playing", "ended")."""
-    scene.viewer[f"{ROOT}/status"].set_property("userData", {"t": t, "sigma": sigma, "state": state})
+    # meshcat lower-cases property names: the page reads the object's "userdata"
+    scene.viewer[f"{ROOT}/status"].set_property("userdata", [t, sigma, state])
 
 
 def _terminate(signum, frame):

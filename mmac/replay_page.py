@@ -222,7 +222,8 @@ LIVE_OVERLAY = """(function () {{
   catch (e) {{ closed = true; }}
   function draw() {{
     var node = viewer.scene_tree.find(["meshcat", "mmac", "status"]);
-    var st = (node && node.object && node.object.userData && node.object.userData.state) ? node.object.userData : null;
+    var data = node && node.object && node.object.userdata;
+    var st = Array.isArray(data) && data.length === 3 ? {{t: data[0], sigma: data[1], state: data[2]}} : null;
     var h = info.title + " &nbsp; ";
     if (!st) h += closed ? "<b>not connected</b> (the server has stopped)" : "waiting for the replay ...";
     else {{

@@ -139,7 +139,7 @@ def _frames(result: SimulationResult, fps: float):
     except (TypeError, ValueError):
         fps = float("nan")
     if not (np.isfinite(fps) and 0 < fps <= MAX_FPS):
-        raise ConfigurationError(f"fps must be a positive number of at most {MAX_FPS:g}, got {fps}")
+        raise ConfigurationError(f"fps must be a positive number of at most {MAX_FPS:g}, got {fps:g}")
     t, q, e, sigma = _check_result(result)
     finite = np.isfinite(q).all(axis=1) & np.isfinite(e).all(axis=1)
     n = int(np.argmin(finite)) if not finite.all() else t.size  # the finite prefix (a failed run's partial result)
@@ -179,7 +179,7 @@ def _check_result(result: SimulationResult):
                         "(expected t (T,), q and e (T, nv), sigma (T,))")
     if not np.all(np.isfinite(t)) or (t.size > 1 and not np.all(np.diff(t) > 0)):
         k = int(np.flatnonzero(~np.isfinite(t) | np.r_[False, np.diff(t) <= 0])[0]) if t.size > 1 else 0
-        raise MmacError(f"result: t must be finite and strictly increasing, got t[{k}] = {t[k]!r} after {t[max(k - 1, 0)]!r}")
+        raise MmacError(f"result: t must be finite and strictly increasing, got t[{k}] = {t[k]:.6g} after {t[max(k - 1, 0)]:.6g}")
     if not np.issubdtype(sigma_raw.dtype, np.number) or not np.all(np.isfinite(sigma_raw)) or np.any(sigma_raw != np.round(sigma_raw)):
         raise MmacError(f"result: sigma must hold integer model indices, got dtype {sigma_raw.dtype} with values like "
                         f"{sigma_raw.flat[0]!r}")
