@@ -202,7 +202,7 @@ class Robot:
         if model.nv > MAX_JOINTS:
             raise ConfigurationError(
                 f"model: {model.nv} joint coordinates, mmac handles at most {MAX_JOINTS} (its dynamics data and the "
-                "controller's regressors grow as nv³; see mmac.validation.MAX_JOINTS)"
+                "controller's parametrization grow as nv³; see mmac.validation.MAX_JOINTS)"
             )
         self.model = model
         self.locked_joints = tuple(locked_joints)

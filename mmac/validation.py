@@ -15,12 +15,14 @@ import numpy as np
 
 from .errors import URDFError, nearest, unknown_name
 
-#: The most moving joints mmac loads. Pinocchio's ``Data`` holds second-order derivative
-#: tensors of nv³ entries (about 64 nv³ bytes: 64 MB at nv = 100, 1.7 GB at nv = 300),
-#: and the regressor bases of the controller nv × nv × 10 nv floats (80 nv³ bytes); so
-#: the memory of a robot and its controller grows with the cube of its joint count, and
-#: more than a hundred joints are refused before any of it is allocated.
-MAX_JOINTS = 100
+#: The most moving joints mmac loads. Memory grows with the cube of the joint count nv:
+#: Pinocchio's ``Data`` holds second-order derivative tensors of nv³ entries (about
+#: 64 nv³ bytes: 17 MB at nv = 64, 1.7 GB at nv = 300), and the controller's
+#: parametrization (the regressor bases, nv × nv × 10 nv floats per block, and their
+#: index tables) peaks at about 2.3 kB × nv³ (measured: 0.5 GB at nv = 60, 2.6 GB at
+#: nv = 100). 64 joints keep a robot and its controller within about 0.7 GB; larger
+#: arms are refused before any of it is allocated.
+MAX_JOINTS = 64
 #: The most links (moving or fixed) a URDF may have: Pinocchio's URDF parser recurses
 #: once per link of a chain, and a chain of 10 000 links overflows its stack.
 MAX_LINKS = 2000
@@ -280,8 +282,8 @@ def _check_size(root, path: Path, locked_joints) -> None:
     if moving > MAX_JOINTS:
         raise URDFError(
             f"{moving} moving joints: mmac handles arms of at most {MAX_JOINTS} (the memory of the dynamics and of the "
-            f"controller's regressors grows as nv³: Pinocchio's data alone would take about {64 * moving**3 / 1e9:.2g} GB "
-            f"and the regressor bases {80 * moving**3 / 1e9:.2g} GB); lock the joints you do not control "
+            f"controller's regressors grows as nv³: Pinocchio's data would take about {64 * moving**3 / 1e9:.2g} GB "
+            f"and the parametrization about {2300 * moving**3 / 1e9:.2g} GB); lock the joints you do not control "
             "(locked_joints=...)",
             path=path,
         )
