@@ -54,7 +54,7 @@ from .replay_scene import (
     ROOT,
     TAB10,
     Scene,
-    _as_result,
+    as_result,
     build_scene,
     model_colors,
     robot_of,
@@ -78,7 +78,7 @@ def save_html(result, path, *, robot: Robot | None = None, fps: float = 30, allo
 
     Returns the path written.
     """
-    result = _as_result(result)
+    result = as_result(result)
     scene = build_scene(None, result, robot, fps=fps, allow_outside_meshes=allow_outside_meshes)
     window = scene.viewer.window
     info = {
@@ -131,7 +131,7 @@ def serve(result, *, robot: Robot | None = None, fps: float = 30, loop: bool = F
     the replay has ended; so does the terminal. The server is shut down on return.
     Returns the URL.
     """
-    result = _as_result(result)
+    result = as_result(result)
     robot = robot_of(result, robot)
     if not isinstance(host, str) or not host or any(c.isspace() for c in host) or "/" in host:
         raise ConfigurationError(f"host: expected a host name or address such as '127.0.0.1', got {host!r}")

@@ -55,7 +55,8 @@ def model_colors(N: int) -> np.ndarray:
 
 
 # ============================================================================ inputs
-def _as_result(result) -> SimulationResult:
+def as_result(result) -> SimulationResult:
+    """``result`` itself, or the result saved at that path (:func:`mmac.load_result`)."""
     if isinstance(result, SimulationResult):
         return result
     if isinstance(result, (str, os.PathLike)):
@@ -72,7 +73,7 @@ def robot_of(result, robot: Robot | None = None) -> Robot:
             an old result), its URDF no longer exists, or the robot's nv differs from the
             result's (the message names the field or file).
     """
-    result = _as_result(result)
+    result = as_result(result)
     if robot is None:
         info = result.info.get("robot")
         if not isinstance(info, dict):
@@ -358,6 +359,7 @@ def _extreme_points(shape) -> np.ndarray:
         return np.vstack([np.eye(3), -np.eye(3)]) * shape.radius
     return np.zeros((0, 3))
 
+# ============================================================================ scene
 @dataclass(frozen=True)
 class Scene:
     """A replay loaded into a meshcat viewer.
@@ -413,7 +415,7 @@ def build_scene(viewer: meshcat.Visualizer | None, result, robot: Robot | None =
     farthest from it). Meshes outside the robot's own tree (its URDF's folder and its
     packages) are refused unless ``allow_outside_meshes`` (:func:`_check_meshes`).
     """
-    result = _as_result(result)
+    result = as_result(result)
     robot = robot_of(result, robot)
     t, q, q_d, sigma, fps = _frames(result, fps)
     J = np.asarray(getattr(result, "J", np.zeros((0, 0))))
@@ -500,6 +502,7 @@ def _keyframes(scene: Scene, model: pin.Model) -> None:
             anim.at_frame(node, f).set_property("material.color", "color", list(scene.color_of(s)))
 
 
+# ============================================================================ camera and floor
 GRID = (0.55, 0.55, 0.6)
 
 

@@ -73,6 +73,27 @@ def test_stretched_time_is_bounded_by_the_recorded_samples(thesis_robot, tmp_pat
     assert time.monotonic() - start < 20
 
 
+def test_crafted_result_files_neither_stall_nor_crash_mmac_replay(thesis_robot, tmp_path, capsys):
+    """Small files claiming huge sizes: ``mmac replay`` refuses N = 1e8 at once, and
+    replays a t × 1e7 run in bounded time."""
+    import json
+
+    from mmac.cli import main
+
+    npz, js = synthetic(thesis_robot, t_final=1.0, N=3).save(tmp_path / "n")
+    data = json.loads(js.read_text())
+    data["info"]["N"] = 10**8
+    js.write_text(json.dumps(data))
+    start = time.monotonic()
+    assert main(["replay", str(npz), "--html", str(tmp_path / "n.html")]) == 2
+    assert "info['N'] = 100000000 does not match the 3 models" in capsys.readouterr().err
+    stretched = synthetic(thesis_robot, t_final=0.5, N=3)
+    stretched.t[:] *= 1e7
+    npz, _ = stretched.save(tmp_path / "t")
+    assert main(["replay", str(npz), "--html", str(tmp_path / "t.html")]) == 0
+    assert time.monotonic() - start < 30
+
+
 def test_frame_rate_and_frame_count_are_capped(thesis_robot):
     result = synthetic(thesis_robot, t_final=1.0)
     with pytest.raises(ConfigurationError, match=r"fps must be a positive number of at most 120, got 1e\+09"):
