@@ -175,6 +175,11 @@ var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
     }}
     handle(cmd);
   }};
+  if (Object.keys(meshes).length && typeof DecompressionStream === "undefined") {{
+    document.getElementById("mmac-status").textContent = "This browser cannot unpack the page's meshes "
+      + "(it needs DecompressionStream: Chrome 80, Firefox 113, Safari 16.4 or later).";
+    return;
+  }}
   Promise.all(Object.keys(meshes).map(function (key) {{
     return inflate(meshes[key][1]).then(function (raw) {{
       // text formats (dae, obj) go to their loaders as strings, stl as bytes

@@ -457,8 +457,14 @@ def load_robot(source, *, locked_joints=()) -> Robot:
             ``("panda_finger_joint1", "panda_finger_joint2")``.
 
     Raises:
-        URDFError: the file is missing, malformed or physically invalid; the message
-            names the file and the link or joint at fault.
+        URDFError: the file is missing or not a regular file (a directory, a device, a
+            FIFO, a symlink loop: the message says which), malformed, physically invalid
+            (a singular mass matrix names the joint whose direction carries no inertia
+            and the links without ``<inertial>``), or too large (more than
+            :data:`mmac.validation.MAX_JOINTS` moving joints); the message names the
+            file and the link or joint at fault.
+        ConfigurationError: the path cannot name a file (a NUL byte, longer than the
+            system allows).
         UnknownRobotError: ``source`` is neither a file nor a known name.
     """
     path, package_dirs = _resolve(source)
