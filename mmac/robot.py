@@ -37,7 +37,7 @@ from .errors import (
     nearest,
     unknown_name,
 )
-from .validation import MAX_JOINTS, _check_inertia_tensor, links_without_inertial, validate_urdf
+from .validation import MAX_JOINTS, check_inertia_tensor, links_without_inertial, validate_urdf
 
 #: Pinocchio's order of the 10 dynamic parameters of one body (first moments and
 #: inertia about the joint frame origin): π_j = [m, m c_x, m c_y, m c_z, I_xx, I_xy,
@@ -321,7 +321,7 @@ class Robot:
             return self.with_parameters(self.dynamic_parameters())
         com = check_vector(com, 3, "payload com")
         inertia = np.zeros((3, 3)) if inertia is None else check_matrix(inertia, (3, 3), "payload inertia")
-        _check_inertia_tensor(inertia, link, self.urdf_path, definite=False)
+        check_inertia_tensor(inertia, link, self.urdf_path, definite=False)
         k = self.link_names.index(link)
         pi = self.dynamic_parameters()
         pi[10 * k : 10 * k + 10] += pin.Inertia(float(mass), com, inertia).toDynamicParameters()
@@ -416,7 +416,7 @@ def _check_body(p: np.ndarray, link: str, path) -> None:
     I_o = np.array([[p[4], p[5], p[7]], [p[5], p[6], p[8]], [p[7], p[8], p[9]]])
     S = np.array([[0, -c[2], c[1]], [c[2], 0, -c[0]], [-c[1], c[0], 0]])
     I_c = I_o - m * S.T @ S
-    _check_inertia_tensor(I_c, link, path)
+    check_inertia_tensor(I_c, link, path)
 
 
 def _upper_filled(A: np.ndarray) -> np.ndarray:
@@ -435,7 +435,7 @@ def _check_inertia(inertia: pin.Inertia, link: str, path) -> None:
         return
     if m <= 0:
         raise URDFError(f"moving body has non-positive mass {m}", path=path, link=link)
-    _check_inertia_tensor(I_c, link, path)
+    check_inertia_tensor(I_c, link, path)
 
 
 def _iterable(x, name: str):

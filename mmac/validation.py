@@ -309,12 +309,12 @@ def _check_link_inertial(link, path: Path) -> None:
     if m > 0:
         # a single link may be an idealized rod or point mass; the merged moving body
         # must be positive definite (checked on the Pinocchio model)
-        _check_inertia_tensor(I, link.name, path, definite=False)
+        check_inertia_tensor(I, link.name, path, definite=False)
     elif np.abs(I).max() > 0:
         raise URDFError("link has inertia but zero mass", path=path, link=link.name)
 
 
-def _check_inertia_tensor(I_c: np.ndarray, link: str, path, *, rtol: float = 1e-9, definite: bool = True) -> None:
+def check_inertia_tensor(I_c: np.ndarray, link: str, path, *, rtol: float = 1e-9, definite: bool = True) -> None:
     """Positive definite (semi-definite if not ``definite``: idealized rods and point
     masses of single URDF links), and principal moments meeting the triangle inequality."""
     if not np.all(np.isfinite(I_c)):
