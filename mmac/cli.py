@@ -467,6 +467,11 @@ def _configure_replay(p: argparse.ArgumentParser) -> None:
     p.add_argument("--loop", action="store_true", help="with --live: play in a loop")
     p.add_argument("--open", action="store_true", help="with --live: open the browser")
     p.add_argument("--force", action="store_true", help="overwrite an existing HTML file")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="with --live: the address the server listens on (default: %(default)s, this machine only; "
+                        "0.0.0.0 opens it to the network)")
+    p.add_argument("--allow-outside-meshes", action="store_true",
+                   help="embed mesh files from outside the robot's own folder and packages")
 
 
 def _run_replay(args: argparse.Namespace) -> int:
@@ -475,7 +480,8 @@ def _run_replay(args: argparse.Namespace) -> int:
 
     res = load_result(args.result)
     if args.live:  # serve() prints the URL, waits for a browser, plays, and stops the server
-        replay.serve(res, fps=args.fps, loop=args.loop, open_browser=args.open)
+        replay.serve(res, fps=args.fps, loop=args.loop, open_browser=args.open, host=args.host,
+                     allow_outside_meshes=args.allow_outside_meshes)
         return 0
     stem = Path(args.result)
     if stem.suffix in (".npz", ".json"):
@@ -483,7 +489,7 @@ def _run_replay(args: argparse.Namespace) -> int:
     path = Path(args.html) if args.html else stem.with_name(stem.name + ".html")
     _prepare_out(path.parent)
     artifacts.refuse_overwrite([path], force=args.force)
-    path = replay.save_html(res, path, fps=args.fps)
+    path = replay.save_html(res, path, fps=args.fps, allow_outside_meshes=args.allow_outside_meshes)
     print(f"wrote {path}")
     return 0
 
