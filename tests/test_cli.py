@@ -457,7 +457,11 @@ def test_replay_live_serves(saved_run, capsys, monkeypatch):
     monkeypatch.setattr(mmac.replay, "serve", lambda res, **kw: calls.append((res, kw)) or "http://127.0.0.1:7000/static/")
     assert main(["replay", str(saved_run), "--live", "--loop", "--fps", "20"]) == 0
     (res, kw), = calls
-    assert res.t[-1] == pytest.approx(0.3) and kw == {"fps": 20, "loop": True, "open_browser": False}
+    assert res.t[-1] == pytest.approx(0.3)
+    assert kw == {"fps": 20, "loop": True, "open_browser": False, "host": "127.0.0.1", "allow_outside_meshes": False}
+    calls.clear()
+    assert main(["replay", str(saved_run), "--live", "--host", "0.0.0.0", "--allow-outside-meshes"]) == 0
+    assert calls[0][1]["host"] == "0.0.0.0" and calls[0][1]["allow_outside_meshes"] is True
 
 
 def test_replay_missing_result(tmp_path, capsys):

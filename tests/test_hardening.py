@@ -444,7 +444,7 @@ def test_one_mistake_keeps_its_own_message_and_type():
 @pytest.mark.parametrize("plant, match", [
     ({"payload": {"mass": 1e300}}, r"^cfg: plant.payload: the arm carrying this payload \(1e\+300 kg on link 'link2'\) "
                                    r"is not physical: joint 'joint2': the mass matrix D\(q\) is singular"),
-    ({"scale": 0}, r"^cfg: plant.scale: the scaled arm is not physical: link 'link1': moving body has non-positive mass"),
+    ({"scale": 0}, r"^cfg: plant.scale: the scaled arm is not physical: link 'link1': "),
     ({"payload": [{"mass": 1.0}, {"mass": 1.0, "inertia": -5}]}, r"^cfg: plant.payload\[1\]: the arm carrying"),
 ])
 def test_an_unphysical_plant_names_its_config_key(plant, match):

@@ -86,7 +86,7 @@ def test_crafted_result_files_neither_stall_nor_crash_mmac_replay(thesis_robot, 
     js.write_text(json.dumps(data))
     start = time.monotonic()
     assert main(["replay", str(npz), "--html", str(tmp_path / "n.html")]) == 2
-    assert "info['N'] = 100000000 does not match the 3 models" in capsys.readouterr().err
+    assert "info N = 100000000 does not match its per-model signals (N = [3])" in capsys.readouterr().err  # load_result's check
     stretched = synthetic(thesis_robot, t_final=0.5, N=3)
     stretched.t[:] *= 1e7
     npz, _ = stretched.save(tmp_path / "t")
