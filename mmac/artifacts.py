@@ -63,13 +63,15 @@ def _result_paths(out_dir, name: str) -> tuple[Path, Path]:
     return Path(out_dir) / f"{name}.npz", Path(out_dir) / f"{name}.json"
 
 
-def run_paths(out_dir, name: str, n_models: int, *, figures: bool = True, replay: bool = True) -> list[Path]:
-    """Every file :func:`write_run` writes for a run of ``n_models`` models."""
+def run_paths(out_dir, name: str, n_models: int, *, figures: bool = True, replay: bool = True,
+              signal_names=()) -> list[Path]:
+    """Every file :func:`write_run` writes for a run of ``n_models`` models whose
+    controller records ``signal_names``."""
     from .plots import run_figure_paths
 
     out = list(_result_paths(out_dir, name))
     if figures:
-        out += list(run_figure_paths(out_dir, name, n_models).values())
+        out += list(run_figure_paths(out_dir, name, n_models, signal_names).values())
     if replay:
         out.append(Path(out_dir) / f"{name}.html")
     return out
@@ -137,7 +139,7 @@ def write_run(result: SimulationResult, out_dir, name: str, *, truth=None, robot
     from .plots import run_figures
 
     N = result.n_models
-    paths = run_paths(out_dir, name, N, figures=figures, replay=replay)
+    paths = run_paths(out_dir, name, N, figures=figures, replay=replay, signal_names=tuple(result.signals))
     refuse_overwrite(paths if save else paths[2:], force=force)
     npz, js = _result_paths(out_dir, name)
     try:

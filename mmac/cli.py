@@ -370,7 +370,7 @@ def _run_run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     replay = not args.no_replay
     c = cfg.controller
-    paths = artifacts.run_paths(out, cfg.name, c.N, replay=replay)
+    paths = artifacts.run_paths(out, cfg.name, c.N, replay=replay, signal_names=[s.name for s in c.signal_specs])
     _prepare_out(out)  # a bad folder is refused before the work
     with _lock(out, args):
         artifacts.refuse_overwrite(paths, force=args.force)  # again, now that no other run can write here

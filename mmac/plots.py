@@ -65,6 +65,7 @@ __all__ = [
     "overlay",
     "parameter_errors",
     "run_figure_paths",
+    "signals",
     "run_figures",
     "save_figure",
     "switching",
@@ -183,6 +184,57 @@ def torques(result: SimulationResult, *, title: str | None = None, robot=None) -
     ax.axhline(0.0, color="0.5", lw=0.6)
     ax.set_ylabel(f"u ({common_unit(joint_units(result, robot), FORCE_UNITS, 'N·m or N')})")
     return _finish(fig, _legend(ax))
+
+
+#: the signals the model figures (theta, theta_D_C, switching, costs) draw for a result with models
+MODEL_SIGNALS = ("J", "theta", "theta_D", "theta_C")
+
+
+def extra_signals(names, n_models: int) -> list[str]:
+    """The recorded signals that :func:`signals` draws: all of them for a law without
+    models, else those the model figures do not (the thesis scheme's s_hat, s_tilde and V
+    are the thesis's internals and are drawn only on request)."""
+    from .results import LEGACY_SIGNALS
+
+    return [n for n in names if n_models == 0 or n not in LEGACY_SIGNALS]
+
+
+def signals(result: SimulationResult, names=None, *, title: str | None = None) -> Figure:
+    """One panel per recorded signal (``names``, default :func:`extra_signals`), drawn as its
+    :class:`~mmac.Signal` spec says: "cost" on a log scale, "index" as steps, per-model
+    signals one colour per model; each component a line, labelled from the spec's label."""
+    names = extra_signals(result.signals, result.n_models) if names is None else list(names)
+    if not names:
+        raise ConfigurationError("signals: this result records no signal to draw")
+    fig, axes = _figure(len(names), title=title)
+    side = False
+    for ax, name in zip(axes[:, 0], names):
+        if name not in result.signals:
+            raise ConfigurationError(f"signals: the result records no signal {name!r} (it has {sorted(result.signals)})")
+        spec = result.specs.get(name, {})
+        a = np.asarray(result.signals[name], float).reshape(result.t.size, -1)
+        label, kind = spec.get("label", name), spec.get("kind", "state")
+        per_model = spec.get("per_model", False) and result.n_models > 0
+        width = a.shape[1] // result.n_models if per_model else a.shape[1]
+        for c in range(a.shape[1]):
+            style = {"where": "post"} if kind == "index" else {}
+            if per_model:  # one colour per model, its components in shades of it
+                i, k = divmod(c, width)
+                tag = f"{i + 1}" + (f",{k + 1}" if width > 1 else "")
+                style["color"] = colormaps["tab10"].colors[i % 10]
+                style["alpha"] = 1.0 - 0.6 * k / max(1, width - 1)
+            else:
+                tag = f"{c + 1}"
+            draw = ax.step if kind == "index" else ax.plot
+            draw(result.t, a[:, c], lw=1.0, label=f"{label} [{tag}]" if a.shape[1] > 1 else label, **style)
+        finite = a[np.isfinite(a)]
+        if kind == "cost" and finite.size and finite.min() >= 0 and finite.max() > 0:
+            ax.set_yscale("log", nonpositive="mask")  # a cost starts at J(0) = 0: masked
+        unit = spec.get("unit", "")
+        ax.set_ylabel(f"{name} ({unit})" if unit else name)
+        side = _legend(ax) or side
+    axes[-1, 0].set_xlabel("t (s)")
+    return _finish(fig, side)
 
 
 def _estimate_panels(ax, t, est, truth, symbol: str, latex: str, labels=None) -> None:
@@ -471,6 +523,7 @@ _DRAW = {
     "theta_D_C": lambda res, truth, title, par: inertia_parameter_errors(res, truth=truth, title=title, par=par),
     "switching": lambda res, truth, title, par: switching(res, title=title),
     "costs": lambda res, truth, title, par: costs(res, title=title),
+    "signals": lambda res, truth, title, par: signals(res, title=title),
 }
 
 
@@ -587,15 +640,17 @@ def thesis_figures(runs: dict, out_dir, *, dpi: int = DPI) -> dict[str, Path]:
 
 
 # ============================================================================ any run
-def _run_kinds(n_models: int) -> tuple[str, ...]:
-    if n_models == 0:  # a fixed controller: no estimates
-        return ("tracking", "joints", "torque")
-    return ("tracking", "joints", "torque", "theta", "theta_D_C") + (("switching", "costs") if n_models > 1 else ())
+def _run_kinds(n_models: int, signal_names=()) -> tuple[str, ...]:
+    extra = ("signals",) if extra_signals(signal_names, n_models) else ()
+    if n_models == 0:  # a law without models: no model estimates
+        return ("tracking", "joints", "torque") + extra
+    return ("tracking", "joints", "torque", "theta", "theta_D_C") + (("switching", "costs") if n_models > 1 else ()) + extra
 
 
-def run_figure_paths(out_dir, name: str, n_models: int) -> dict[str, Path]:
-    """{kind: path} :func:`run_figures` writes for a run of ``n_models`` models."""
-    return {k: Path(out_dir) / f"{name}_{k}.png" for k in _run_kinds(n_models)}
+def run_figure_paths(out_dir, name: str, n_models: int, signal_names=()) -> dict[str, Path]:
+    """{kind: path} :func:`run_figures` writes for a run of ``n_models`` models whose
+    controller records the signals ``signal_names``."""
+    return {k: Path(out_dir) / f"{name}_{k}.png" for k in _run_kinds(n_models, signal_names)}
 
 
 def run_figures(result: SimulationResult, out_dir, name: str, truth=None, *, par=None, dpi: int = DPI) -> dict[str, Path]:
@@ -605,7 +660,7 @@ def run_figures(result: SimulationResult, out_dir, name: str, truth=None, *, par
     and ``theta_D_C`` (parameter errors against ``truth`` = (θ*, θ_D*, θ_C*) of the plant,
     or the estimates when None; legends with the parameter names when ``par`` is given),
     and ``switching`` (σ(t) and J_i(t)) and ``costs`` (:func:`costs`) when there are
-    several models.
+    several models; ``signals`` (:func:`signals`) for what else the controller records.
     """
     N = result.n_models
     what = {"tracking": "tracking errors $e(t) = q(t) - q_d(t)$",
@@ -615,9 +670,10 @@ def run_figures(result: SimulationResult, out_dir, name: str, truth=None, *, par
             "theta_D_C": (r"parameter errors $\theta_{D(i)} - \theta_D^*$, $\theta_{C(i)} - \theta_C^*$" if truth is not None
                           else r"estimates $\theta_{D(i)}$, $\theta_{C(i)}$"),
             "switching": "switching index i and costs $J_i(t)$",
-            "costs": "costs $J_i(t)$, log scale and relative to the cheapest"}
+            "costs": "costs $J_i(t)$, log scale and relative to the cheapest",
+            "signals": "the controller's recorded signals"}
     out = {}
-    for kind, path in run_figure_paths(out_dir, name, N).items():
+    for kind, path in run_figure_paths(out_dir, name, N, tuple(result.signals)).items():
         title = f"{name}: {what[kind]}"
         out[kind] = save_figure(_DRAW[kind](result, truth, title, par), path, dpi=dpi)
     return out

@@ -194,3 +194,25 @@ def test_a_mixing_rule_applies_the_weighted_candidates(thesis_robot):
     u = c.evaluate(0.1, q, dq, x.copy())[0]
     each = np.array([c.rhs(0.1, q, dq, x.copy(), i)[0] for i in range(3)])
     np.testing.assert_allclose(u, w @ each, rtol=1e-12, atol=1e-12)
+
+
+def test_recorded_signals_are_drawn_and_their_figure_is_announced(thesis_robot, tmp_path):
+    """A law's own signals get the "signals" figure of run_figures (each panel drawn as its
+    spec says), and the overwrite check of `mmac run` knows that file before the run."""
+    import mmac.artifacts
+    import mmac.plots
+
+    c = FilteredPD(thesis_robot)
+    res = mmac.simulate(thesis_robot, c, th.trajectory("II"), th.Q0, th.DQ0, t_final=0.3, dt=1e-3)
+    figs = mmac.plots.run_figures(res, tmp_path, "f")
+    assert set(figs) == {"tracking", "joints", "torque", "signals"} and figs["signals"].stat().st_size > 1000
+    fig = mmac.plots.signals(res)
+    (ax,) = fig.axes[:1]
+    assert ax.get_ylabel() == "z (rad)" and len(ax.get_lines()) == thesis_robot.nv
+    paths = mmac.artifacts.run_paths(tmp_path, "f", 0, signal_names=[s.name for s in c.signal_specs])
+    assert figs["signals"] in paths
+    thesis = mmac.simulate(thesis_robot, _adaptive(thesis_robot, "multiple"), th.trajectory("II"), th.Q0, th.DQ0,
+                           t_final=0.1, dt=1e-3)
+    assert "signals" not in mmac.plots.run_figure_paths(tmp_path, "m", 3, tuple(thesis.signals))  # s_hat, s_tilde, V: internals
+    fig = mmac.plots.signals(thesis, ["J", "V"])
+    assert fig.axes[0].get_yscale() == "log"
