@@ -16,6 +16,9 @@ Prints a table and optionally writes JSON (``--json FILE``) with
   the same run at a quarter of its step (sampled at the coarse run's ticks);
 - ``thesis_mm_case1_floor_s``: the same run's Pinocchio calls (as the run makes them)
   and its RK4 stage arithmetic alone, without the controller's algebra;
+- ``latency``: every tick's latency over ``--latency-ticks`` (10 000) ticks of a freshly
+  built controller, thesis arm N = 3 and Panda N = 8: median, p99, max, the first tick
+  and the first switching decision (:func:`latency_figures`);
 - ``machine``: CPU, cores, Python, pin, numpy and numba versions.
 
 Figures only; nothing is asserted (no timed assertions live in the test suite).
@@ -145,6 +148,40 @@ def tick_figures(name: str, locks, N: int, ticks: int) -> tuple[float, float]:
     return tick, _median_us(samples[200:])
 
 
+def latency_figures(name: str, locks, N: int, ticks: int = 10_000) -> dict:
+    """Every tick's latency over ``ticks`` update() calls of a freshly built controller (its
+    constructor warms it up; nothing else is run before): median, p99 and max µs, the
+    first tick and the first switching decision (tick round(T_min / dt)), and max / median.
+    A hard real-time loop needs the max within a small multiple of the median."""
+    robot = mmac.load_robot(name, locked_joints=locks)
+    q0 = 0.5 * (robot.lower + robot.upper) if np.all(np.isfinite(robot.lower)) else np.zeros(robot.nv)
+    traj = mmac.Sinusoid(q0, 0.3, 1.5)
+    if name == "thesis_2link":
+        ctrl = _controller(name, robot, N)
+        ctrl.reset(trajectory=traj)
+        ctrl.warm_up()  # the bench binds its trajectory after construction: warm it for that kind
+    else:
+        par = mmac.parametrize(robot)
+        rng = np.random.default_rng(N)
+        models = [mmac.AdaptiveModel(par.theta * (1 + 0.1 * rng.standard_normal(par.m)), par.theta_D, par.theta_C,
+                                     s_hat=np.full(robot.nv, 0.05), Gamma=1.0, Gamma_D=0.01, Gamma_C=0.01) for _ in range(N)]
+        ctrl = mmac.AdaptiveController(par, models, T_min=0.5, dt=1e-3, trajectory=traj)
+    dt = ctrl.dt
+    samples = np.empty(ticks)
+    for k in range(ticks):
+        qd, dqd, _ = traj(k * dt)
+        q, dq = qd + 0.02 * np.sin(3.0 * k * dt), dqd + 0.06 * np.cos(3.0 * k * dt)
+        t0 = time.perf_counter()
+        ctrl.update(k * dt, q, dq)
+        samples[k] = time.perf_counter() - t0
+    us = 1e6 * samples
+    med = float(np.median(us))
+    switch_tick = ctrl.dwell_ticks
+    return {"median_us": round(med, 1), "p99_us": round(float(np.percentile(us, 99)), 1), "max_us": round(float(us.max()), 1),
+            "first_us": round(float(us[0]), 1), "first_decision_us": round(float(us[switch_tick]), 1),
+            "max_over_median": round(float(us.max()) / med, 2), "ticks": ticks}
+
+
 def simulation_floor_s(steps: int, dt: float) -> float:
     """Wall time of only the Pinocchio calls and the RK4 stage arithmetic of the thesis
     Case I multiple-model run (``steps`` RK4 steps, 4 evaluations each: the regressor
@@ -176,6 +213,7 @@ def main(argv=None) -> int:
     ap.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
     ap.add_argument("--ticks", type=int, default=2000, help="timed ticks per configuration (default %(default)s)")
     ap.add_argument("--skip-run", action="store_true", help="skip the thesis simulation figures")
+    ap.add_argument("--latency-ticks", type=int, default=10_000, help="ticks of the latency figures (default %(default)s)")
     ap.add_argument("--runs", type=int, default=3, help="timed thesis runs, the median is reported (default %(default)s)")
     ap.add_argument("--arm", action="append", default=[], metavar="ROBOT",
                     help="also measure this arm (a robot name or a URDF path; repeatable), default parametrization")
@@ -196,6 +234,13 @@ def main(argv=None) -> int:
             out["tick_us"][name][str(N)] = round(tick, 1)
             out["irreducible_us"][name][str(N)] = round(irr, 1)
             print(f"{name:14s} {N:3d} {tick:9.1f} {irr:13.1f} {tick / irr:6.2f}", flush=True)
+    out["latency"] = {}
+    print(f"{'latency':14s} {'N':>3s} {'median':>8s} {'p99':>8s} {'max':>9s} {'first':>8s} {'decision':>9s} {'max/med':>8s}")
+    for name, locks, N in (("thesis_2link", (), 3), ("panda", ARMS["panda"][0], 8)):
+        lat = latency_figures(name, locks, N, args.latency_ticks)
+        out["latency"][f"{name}/{N}"] = lat
+        print(f"{name:14s} {N:3d} {lat['median_us']:8.1f} {lat['p99_us']:8.1f} {lat['max_us']:9.1f} {lat['first_us']:8.1f} "
+              f"{lat['first_decision_us']:9.1f} {lat['max_over_median']:8.2f}", flush=True)
     if not args.skip_run:
         th.run("I", "multiple", t_final=0.5)  # warm-up (imports, first-call costs)
         walls = []
