@@ -41,3 +41,25 @@ def test_readme_controller_runs_saves_plots_and_replays(tmp_path, monkeypatch):
     assert abs(run.e[-1]).max() < 0.05  # the PD loop settles on the goal
     assert (tmp_path / "runs" / "pd_tracking.png").is_file() and (tmp_path / "runs" / "pd.html").stat().st_size > 1000
     assert ns["tau"].shape == (2,) and np.all(np.isfinite(ns["tau"]))
+
+
+def test_every_mmac_name_in_the_readme_resolves_after_a_plain_import():
+    """`mmac.replay.save_html(...)` failed unless `import mmac.replay` came first: every
+    dotted mmac name the README writes must resolve after `import mmac` alone (checked in
+    a fresh interpreter, so no earlier import helps)."""
+    import subprocess
+    import sys
+
+    names = sorted(set(re.findall(r"\bmmac(?:\.[A-Za-z_][A-Za-z0-9_]*)+", README.read_text())))
+    names = [n for n in names if not n.endswith((".py", ".toml", ".md", ".urdf"))]
+    assert len(names) > 10
+    code = ("import functools, mmac, sys\n"
+            "bad = []\n"
+            "for n in sys.argv[1:]:\n"
+            "    try:\n"
+            "        functools.reduce(getattr, n.split('.')[1:], mmac)\n"
+            "    except AttributeError:\n"
+            "        bad.append(n)\n"
+            "print(' '.join(bad))\n")
+    out = subprocess.run([sys.executable, "-c", code, *names], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "", f"README names that `import mmac` does not give: {out.stdout.strip()}"
