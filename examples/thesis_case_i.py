@@ -8,7 +8,7 @@ the tracking and parameter errors converge after about 6 s with an overshoot of 
 0.2; with three models, about 4 s and no overshoot, σ switching 1 → 3 once, J_3
 staying smallest. The example prints our numbers beside those, evaluates the claims
 that these two runs allow (``mmac.thesis.claims``), and with ``--out`` saves both runs
-and writes the seven figures (``figures/figure_3_1.png`` ... ``figure_4_4.png``).
+and writes the thesis figures of Case I (``figures/figure_3_1.png`` ... ``figure_4_4.png``) and the figures beside them.
 
     python examples/thesis_case_i.py [--t-final 20] [--dt 1e-3] [--out DIR] [--quick]
 
@@ -26,7 +26,7 @@ import numpy as np
 
 import mmac.thesis
 from mmac.artifacts import claims_text
-from mmac.plots import thesis_figures
+from mmac.thesis_figures import thesis_figures
 
 SCHEMES = ("single", "multiple")
 THESIS = {

@@ -16,6 +16,7 @@ The public API is what this module re-exports:
 - errors: :class:`MmacError` and its subclasses
 """
 
+from . import config, plots, replay, thesis  # noqa: E402  (need the names above)
 from .certificate import InertiaCertificate, certify_inertia_box
 from .control import (
     AdaptiveController,
@@ -32,12 +33,12 @@ from .control import (
 )
 from .errors import (
     ConfigurationError,
+    Diverged,
     MmacError,
     ParametrizationError,
+    RobotDescriptionError,
     ShapeError,
     SimulationError,
-    Diverged,
-    RobotDescriptionError,
     UnknownRobotError,
     URDFError,
 )
@@ -47,7 +48,6 @@ from .robot import Robot, available_robots, load_robot
 from .simulation import simulate
 from .trajectories import MinimumJerk, SetPoint, Sinusoid
 from .workspace import Workspace
-from . import config, plots, replay, thesis  # noqa: E402  (need the names above)
 
 __all__ = [
     "AdaptiveController",

@@ -84,7 +84,7 @@ def claims_paths(out_dir) -> tuple[Path, Path]:
 
 def thesis_paths(out_dir, keys, *, replay: bool = True) -> list[Path]:
     """Every file :func:`write_thesis` writes for the runs ``keys`` ((case, scheme) pairs)."""
-    from .plots import thesis_figure_paths
+    from .thesis_figures import thesis_figure_paths
 
     out = list(claims_paths(out_dir))
     for case, scheme in keys:
@@ -124,7 +124,7 @@ def write_replay(result: SimulationResult, path, *, robot=None) -> Path:
 
 
 def write_run(result: SimulationResult, out_dir, name: str, *, truth=None, robot=None, force: bool = False,
-              figures: bool = True, replay: bool = True, save: bool = True) -> RunArtifacts:
+              figures: bool = True, replay: bool = True, save: bool = True, par=None) -> RunArtifacts:
     """Write one run's artifacts into ``out_dir`` (see the module doc); returns their paths.
 
     Args:
@@ -148,7 +148,7 @@ def write_run(result: SimulationResult, out_dir, name: str, *, truth=None, robot
         raise MmacError(f"{out_dir}: cannot create the output folder ({exc.strerror or exc})") from exc
     if save:
         npz, js = result.save(Path(out_dir) / name)
-    figs = run_figures(result, out_dir, name, truth=truth) if figures else {}
+    figs = run_figures(result, out_dir, name, truth=truth, par=par) if figures else {}
     page = write_replay(result, Path(out_dir) / f"{name}.html", robot=robot) if replay else None
     return RunArtifacts(name, npz, js, figs, page)
 
@@ -200,7 +200,7 @@ def write_thesis(items, runs: dict, out_dir, *, force: bool = False, replay: boo
 
     Returns {"claims": (json, md), "figures": {number: path}, "runs": {(case, scheme): RunArtifacts}}.
     """
-    from .plots import thesis_figures
+    from .thesis_figures import thesis_figures
 
     paths = thesis_paths(out_dir, runs, replay=replay)
     refuse_overwrite(paths if save else [p for p in paths if p.suffix not in (".npz", ".json") or p.stem == "claims"],

@@ -394,9 +394,13 @@ def _run_locked(args, cfg, out: Path, replay: bool) -> int:
         notice.done()
         if bar is not None:
             bar.close()
-    written = artifacts.write_run(res, out, cfg.name, truth=cfg.truth, robot=cfg.plant, force=True, replay=replay, save=False)
+    written = artifacts.write_run(res, out, cfg.name, truth=cfg.truth, robot=cfg.plant, force=True, replay=replay, save=False,
+                                  par=cfg.par)
     err = np.abs(res.e).max(axis=1)
-    print(f"‖e‖∞: {err[0]:.4g} at t = 0, {err.max():.4g} at most, {err[-1]:.4g} at the end (rad or m)")
+    from .labels import POSITION_UNITS, common_unit, joint_units
+
+    unit = common_unit(joint_units(res, cfg.plant), POSITION_UNITS, "rad or m")
+    print(f"‖e‖∞: {err[0]:.4g} at t = 0, {err.max():.4g} at most, {err[-1]:.4g} at the end ({unit})")
     for tol in (0.02, 0.05):
         print(f"convergence time at ‖e‖∞ ≤ {tol:g}: {_fmt_time(res.convergence_time(tol))}")
     if c.N > 1:

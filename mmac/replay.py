@@ -43,6 +43,7 @@ import meshcat
 import numpy as np
 
 from .errors import ConfigurationError, MmacError
+from .files import write_text_atomic
 from .replay_page import LIVE_OVERLAY, OVERLAY, OfflineWindow, hex_color
 from .replay_scene import (
     BACKGROUND,
@@ -59,7 +60,6 @@ from .replay_scene import (
     model_colors,
     robot_of,
 )
-from .files import write_text_atomic
 from .results import SimulationResult
 from .robot import Robot
 

@@ -37,7 +37,12 @@ from .errors import (
     nearest,
     unknown_name,
 )
-from .validation import MAX_JOINTS, check_inertia_tensor, links_without_inertial, validate_urdf
+from .validation import (
+    MAX_JOINTS,
+    check_inertia_tensor,
+    links_without_inertial,
+    validate_urdf,
+)
 
 #: Pinocchio's order of the 10 dynamic parameters of one body (first moments and
 #: inertia about the joint frame origin): π_j = [m, m c_x, m c_y, m c_z, I_xx, I_xy,

@@ -20,7 +20,7 @@ import pytest
 import mmac
 import mmac.thesis as th
 from mmac.cli import COMMANDS, ProgressBar, main
-from mmac.plots import THESIS_FIGURES
+from mmac.thesis_figures import THESIS_FIGURES
 from mmac.results import CORE, LEGACY_SIGNALS
 
 ARRAYS = CORE + LEGACY_SIGNALS  # the arrays of a thesis-scheme result

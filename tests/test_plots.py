@@ -3,7 +3,7 @@ titles), not by comparing pixels.
 
 The thesis figures are drawn from short thesis runs (0.6 s at dt = 5 ms: enough for
 the switch at T_min = 0.5 s); their mapping to runs and signals is
-``mmac.plots.THESIS_FIGURES``, and their captions are checked against the thesis's
+``mmac.thesis_figures.THESIS_FIGURES``, and their captions are checked against the thesis's
 captions, shipped verbatim in ``tests/data/thesis_captions.txt`` (with their sections).
 """
 
@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 import mmac.thesis as th
-from mmac import plots
-from mmac.plots import THESIS_FIGURES
+from mmac import plots, thesis_figures
+from mmac.thesis_figures import THESIS_FIGURES
 
 THESIS_CAPTIONS = Path(__file__).resolve().parent / "data" / "thesis_captions.txt"
 T_FINAL, DT = 0.6, 5e-3
@@ -110,7 +110,7 @@ AXES = {"tracking": (1, 1), "theta": (1, 3), "theta_D_C": (2, 6), "switching": (
 
 @pytest.mark.parametrize("fig_def", THESIS_FIGURES, ids=lambda f: f.number)
 def test_each_thesis_figure(runs, fig_def):
-    fig = plots.thesis_figure(fig_def.number, runs)
+    fig = thesis_figures.thesis_figure(fig_def.number, runs)
     title = fig._suptitle.get_text()
     assert title.startswith(f"Figure {fig_def.number}: ")
     res = runs[fig_def.run]
@@ -144,8 +144,8 @@ EXTRAS_I = ["tracking_I_single", "torque_I_single", "tracking_I_multiple", "torq
 
 
 def test_thesis_figures_written_as_png(runs, tmp_path):
-    paths = plots.thesis_figures(runs, tmp_path)
-    extras = [x.key for x in plots.THESIS_EXTRAS]
+    paths = thesis_figures.thesis_figures(runs, tmp_path)
+    extras = [x.key for x in thesis_figures.THESIS_EXTRAS]
     assert list(paths) == [f.number for f in THESIS_FIGURES] + extras
     assert extras == EXTRAS_I + [k.replace("_I", "_II") for k in EXTRAS_I] + [
         "tracking_III_multiple", "torque_III_multiple", "costs_III"]
@@ -155,19 +155,19 @@ def test_thesis_figures_written_as_png(runs, tmp_path):
         assert path.read_bytes()[:8] == PNG
     # a subset of the runs: only their figures
     subset = {k: v for k, v in runs.items() if k[0] == "III"}
-    assert list(plots.thesis_figures(subset, tmp_path / "III")) == [
+    assert list(thesis_figures.thesis_figures(subset, tmp_path / "III")) == [
         "4.9", "4.10", "tracking_III_multiple", "torque_III_multiple", "costs_III"]
-    assert list(plots.thesis_figure_paths(tmp_path, [("I", "single"), ("I", "multiple")])) == [
+    assert list(thesis_figures.thesis_figure_paths(tmp_path, [("I", "single"), ("I", "multiple")])) == [
         "3.1", "3.2", "3.3", "4.1", "4.2", "4.3", "4.4"] + EXTRAS_I
     # an overlay needs both schemes of its case
-    assert "overlay_I" not in plots.thesis_figure_paths(tmp_path, [("I", "multiple")])
+    assert "overlay_I" not in thesis_figures.thesis_figure_paths(tmp_path, [("I", "multiple")])
 
 
 def test_thesis_figure_needs_its_run(runs):
     with pytest.raises(th.ConfigurationError, match="Figure 4.9 shows Case III multiple"):
-        plots.thesis_figure("4.9", {k: v for k, v in runs.items() if k[0] != "III"})
+        thesis_figures.thesis_figure("4.9", {k: v for k, v in runs.items() if k[0] != "III"})
     with pytest.raises(th.ConfigurationError, match="did you mean '4.1'"):
-        plots.thesis_figure("4.11", runs)
+        thesis_figures.thesis_figure("4.11", runs)
 
 
 def test_run_figures(runs, truth, tmp_path):

@@ -13,7 +13,7 @@ import pytest
 
 import mmac
 import mmac.thesis as th
-from mmac import plots
+from mmac import plots, thesis_figures
 from mmac.errors import ConfigurationError, ShapeError
 
 T_FINAL, DT = 0.6, 5e-3
@@ -209,7 +209,7 @@ def _legend_covers_data(fig) -> list[str]:
 
 @pytest.mark.parametrize("number", ["4.2", "4.3", "4.4", "3.1"])
 def test_thesis_legends_do_not_cover_traces(runs, number):
-    fig = plots.thesis_figure(number, runs)
+    fig = thesis_figures.thesis_figure(number, runs)
     assert any(ax.get_legend() is not None for ax in fig.axes)
     assert _legend_covers_data(fig) == []
 
@@ -227,11 +227,11 @@ def legend_texts(ax) -> list[str]:
 
 
 def test_thesis_figures_legends_carry_symbols_and_units(runs):
-    fig = plots.thesis_figure("4.2", runs)
+    fig = thesis_figures.thesis_figure("4.2", runs)
     assert legend_texts(fig.axes[1]) == [r"$\theta_{1}$ [kg·m²]", r"$\theta_{2}$ [kg·m²]", r"$\theta_{3}$ [SI]",
                                          r"$\theta_{4}$ [N·m]", r"$\theta_{5}$ [N·m]"]
     assert fig.axes[1].get_ylabel() == r"$\theta - \theta^*$ (units in legend)"
-    fig = plots.thesis_figure("4.3", runs)
+    fig = thesis_figures.thesis_figure("4.3", runs)
     assert legend_texts(fig.axes[3]) == [r"$\theta_{C}$ [SI]"]
     assert legend_texts(fig.axes[2])[0] == r"$\theta_{D1}$ [kg·m²]"
 
