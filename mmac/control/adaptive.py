@@ -278,19 +278,27 @@ class AdaptiveController(TrackingController):
     _rebound = ("_step_consts", "_hot_basis", "_hot_inertia")
 
     # ---- settings of the rule -------------------------------------------------------
-    def _rule_setting(name: str):
-        def get(self):
-            return getattr(self.rule, name, 0.0)
+    @property
+    def T_min(self) -> float:
+        """The dwell time of the switching rule (:class:`~mmac.control.switching.Switching`)."""
+        return getattr(self.rule, "T_min", 0.0)
 
-        def refuse(self, value):
-            raise ConfigurationError(f"{name} is fixed once the controller is built (its switching rule holds it): "
-                                     f"build a new {type(self).__name__} with the new {name}")
+    @T_min.setter
+    def T_min(self, value) -> None:
+        self._refuse("T_min")
 
-        return property(get, refuse, doc=f"The rule's {name} (:class:`~mmac.control.switching.Switching`).")
+    @property
+    def eps0(self) -> float:
+        """The ε0 stop of the switching rule."""
+        return getattr(self.rule, "eps0", 0.0)
 
-    T_min = _rule_setting("T_min")
-    eps0 = _rule_setting("eps0")
-    del _rule_setting
+    @eps0.setter
+    def eps0(self, value) -> None:
+        self._refuse("eps0")
+
+    def _refuse(self, name: str) -> None:
+        raise ConfigurationError(f"{name} is fixed once the controller is built (its switching rule holds it): "
+                                 f"build a new {type(self).__name__} with the new {name}")
 
     @property
     def dwell_ticks(self) -> int:
