@@ -22,23 +22,14 @@ import mmac.thesis as th
 from mmac.cli import COMMANDS, ProgressBar, main
 from mmac.thesis_figures import THESIS_FIGURES
 from mmac.results import CORE, LEGACY_SIGNALS
+from mmac.robot import bundled_robot_path
+from messages import one_line_error
 
 ARRAYS = CORE + LEGACY_SIGNALS  # the arrays of a thesis-scheme result
-from mmac.robot import bundled_robot_path
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 PNG = b"\x89PNG\r\n\x1a\n"
 pytestmark = pytest.mark.filterwarnings("ignore:.*outside its projection box")
-
-
-def one_line_error(capsys, *needles) -> str:
-    """The command's stderr: exactly one line ``mmac: error: ...`` containing every needle."""
-    err = capsys.readouterr().err
-    lines = [ln for ln in err.strip().splitlines() if ln.startswith("mmac: error: ")]
-    assert len(lines) == 1 and "Traceback" not in err, err
-    for needle in needles:
-        assert needle in lines[0], lines[0]
-    return lines[0]
 
 
 def test_demo_prints_thesis_parameters_and_robot_sizes(capsys):

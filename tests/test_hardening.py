@@ -47,6 +47,7 @@ from mmac.config import load_config, parse_config
 from mmac.errors import ConfigurationError
 from mmac.files import OutputLock, check_target, prepare_output_dir, write_atomic
 from mmac.plots import save_figure
+from messages import one_line_error as one_error
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -57,15 +58,6 @@ ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = ROOT / "examples"
 THESIS_ARGS = ["thesis", "--case", "I", "--scheme", "single", "--t-final", "0.05", "--no-progress", "--no-replay"]
 pytestmark = pytest.mark.filterwarnings("ignore:.*outside its projection box")
-
-
-def one_error(capsys, *needles) -> str:
-    err = capsys.readouterr().err
-    lines = [ln for ln in err.strip().splitlines() if ln.startswith("mmac: error: ")]
-    assert len(lines) == 1 and "Traceback" not in err, err
-    for needle in needles:
-        assert needle in lines[0], lines[0]
-    return lines[0]
 
 
 def leftovers(folder: Path) -> list[str]:
