@@ -68,8 +68,18 @@ def _nominal(robot):
     return mmac.NominalController(th.parametrization(robot), Lambda=1.0, Lambda1=0.8, trajectory=th.trajectory("II"))
 
 
+def _baseline(robot, cls, **kw):
+    return cls(th.parametrization(robot), trajectory=th.trajectory("II"), **kw)
+
+
 FACTORIES = {
     "nominal": _nominal,
+    "computed-torque": lambda r: _baseline(r, mmac.control.ComputedTorque, theta_D=0.9 * th.parametrization(r).theta_D),
+    "pd-gravity": lambda r: _baseline(r, mmac.control.PDPlusGravity),
+    "slotine-li": lambda r: _baseline(r, mmac.control.SlotineLi, theta=0.8 * th.parametrization(r).theta, Gamma=2.0, K_D=5.0,
+                                      theta_bounds=(0.5 * th.parametrization(r).theta, 1.5 * th.parametrization(r).theta)),
+    "composite": lambda r: _baseline(r, mmac.control.CompositeAdaptive, theta=0.8 * th.parametrization(r).theta, Gamma=2.0,
+                                     K_D=5.0, R=0.5),
     "adaptive-single": lambda r: _adaptive(r, "single"),
     "adaptive-multiple": lambda r: _adaptive(r, "multiple"),
     "adaptive-softmin": lambda r: _adaptive(r, "multiple", mmac.SoftMin(0.2)),

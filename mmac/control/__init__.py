@@ -16,7 +16,10 @@ Adding a controller is one new file here that subclasses :class:`Controller` (or
 
 from .adaptive import AdaptiveController, AdaptiveModel, ControllerState
 from .base import Controller, LoopState, Signal
+from .composite import CompositeAdaptive
+from .computed_torque import ComputedTorque, PDPlusGravity
 from .nominal import NominalController
+from .slotine_li import SlotineLi
 from .switching import SelectionRule, SoftMin, Switch, Switching
 from .tracking import TrackingController
 
@@ -34,3 +37,4 @@ __all__ = [
     "Switching",
     "TrackingController",
 ]
+__all__ += ["CompositeAdaptive", "ComputedTorque", "PDPlusGravity", "SlotineLi"]
