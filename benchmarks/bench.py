@@ -16,6 +16,10 @@ Prints a table and optionally writes JSON (``--json FILE``) with
   the same run at a quarter of its step (sampled at the coarse run's ticks);
 - ``thesis_mm_case1_floor_s``: the same run's Pinocchio calls (as the run makes them)
   and its RK4 stage arithmetic alone, without the controller's algebra;
+- ``slotine_li_tick_us``, ``slotine_li_irreducible_us``: the median µs of one
+  ``SlotineLi.update()`` on the Panda (fingers locked, default parametrization: m = 51)
+  along the same moving measurements, and of its 3 Pinocchio calls alone (Y(q, q̇, v, v̇)
+  by polarization: 2 zero-gravity regressors and W_g);
 - ``machine``: CPU, cores, Python, pin, numpy and numba versions.
 
 Figures only; nothing is asserted (no timed assertions live in the test suite).
@@ -145,6 +149,41 @@ def tick_figures(name: str, locks, N: int, ticks: int) -> tuple[float, float]:
     return tick, _median_us(samples[200:])
 
 
+def slotine_li_figures(ticks: int) -> tuple[float, float]:
+    """(median ``SlotineLi.update()`` µs, median µs of its 3 Pinocchio calls alone) on the Panda."""
+    robot = mmac.load_robot("panda", locked_joints=ARMS["panda"][0])
+    par = mmac.parametrize(robot)
+    rng = np.random.default_rng(0)
+    ctrl = mmac.control.SlotineLi(par, theta=par.theta * (1 + 0.1 * rng.standard_normal(par.m)), Gamma=1.0, K_D=10.0,
+                                  Lambda=5.0, theta_bounds=(par.theta - np.abs(par.theta) - 1.0, par.theta + np.abs(par.theta) + 1.0))
+    q0 = 0.5 * (robot.lower + robot.upper)
+    traj = mmac.Sinusoid(q0, 0.3, 1.5)
+    ctrl.reset(trajectory=traj)
+    dt = ctrl.dt
+    meas = []
+    for k in range(ticks + 200):
+        qd, dqd, _ = traj(k * dt)
+        meas.append((qd + 0.02 * np.sin(3.0 * k * dt), dqd + 0.06 * np.cos(3.0 * k * dt)))
+    samples = []
+    for k, (q, dq) in enumerate(meas):
+        t0 = time.perf_counter()
+        ctrl.update(k * dt, q, dq)
+        samples.append(time.perf_counter() - t0)
+    tick = _median_us(samples[200:])
+    # the same 3 calls, their arguments made beforehand
+    calls = ctrl.calls
+    call = pin.computeJointTorqueRegressor
+    samples = []
+    for q, dq in meas:
+        w, a = dq + 0.1, 0.2 * dq
+        t0 = time.perf_counter()
+        call(calls.model0, calls.data0[0], q, w, a)
+        call(calls.model0, calls.data0[1], q, dq, -a)
+        call(calls.model, calls.data, q, calls.zero, calls.zero)
+        samples.append(time.perf_counter() - t0)
+    return tick, _median_us(samples[200:])
+
+
 def simulation_floor_s(steps: int, dt: float) -> float:
     """Wall time of only the Pinocchio calls and the RK4 stage arithmetic of the thesis
     Case I multiple-model run (``steps`` RK4 steps, 4 evaluations each: the regressor
@@ -196,6 +235,10 @@ def main(argv=None) -> int:
             out["tick_us"][name][str(N)] = round(tick, 1)
             out["irreducible_us"][name][str(N)] = round(irr, 1)
             print(f"{name:14s} {N:3d} {tick:9.1f} {irr:13.1f} {tick / irr:6.2f}", flush=True)
+    sl_tick, sl_irr = slotine_li_figures(args.ticks)
+    out["slotine_li_tick_us"] = {"panda": round(sl_tick, 1)}
+    out["slotine_li_irreducible_us"] = {"panda": round(sl_irr, 1)}
+    print(f"{'panda':14s} {'SL':>3s} {sl_tick:9.1f} {sl_irr:13.1f} {sl_tick / sl_irr:6.2f}   (Slotine–Li, m = 51)", flush=True)
     if not args.skip_run:
         th.run("I", "multiple", t_final=0.5)  # warm-up (imports, first-call costs)
         walls = []

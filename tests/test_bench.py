@@ -26,3 +26,8 @@ def test_bench_writes_the_issue_layout(tmp_path, capsys):
 
 def test_simulation_floor_runs():
     assert bench.simulation_floor_s(5, 1e-3) > 0
+
+
+def test_bench_slotine_li_tick_runs():
+    tick, calls = bench.slotine_li_figures(20)
+    assert tick > 0 and calls > 0
