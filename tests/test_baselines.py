@@ -106,14 +106,18 @@ def _V_checks(res, V0_tol=1e-10):
     return np.diff(V).max() <= V0_tol * V[0], np.diff(V).max()
 
 
-def _energy_gap(res, K_D, R=None):
-    """|V(T) − V(0) + ∫ (sᵀ K_D s + εᵀ R ε) dt| / V(0) (Simpson's rule, error O(dt⁴): about
-    3e-8 at 1 ms on these runs, 16 times less at 0.5 ms): 0 for V̇ = −sᵀ K_D s − εᵀ R ε."""
+def _energy_residual(res, K_D, R=None):
+    """(V(T) − V(0) + ∫ (sᵀ K_D s + εᵀ R ε) dt) / V(0) (Simpson's rule, error O(dt⁴): about
+    4e-8 at 1 ms on these runs, 16 times less at 0.5 ms): 0 for V̇ = −sᵀ K_D s − εᵀ R ε,
+    negative where projection takes more energy out."""
     rate = np.einsum("ti,ij,tj->t", res.s, K_D, res.s)
     if R is not None:
         rate = rate + np.einsum("ti,ij,tj->t", res.epsilon, R, res.epsilon)
-    spent = simpson(rate, x=res.t)
-    return abs(res.V[-1] - res.V[0] + spent) / res.V[0]
+    return (res.V[-1] - res.V[0] + simpson(rate, x=res.t)) / res.V[0]
+
+
+def _energy_gap(res, K_D, R=None):
+    return abs(_energy_residual(res, K_D, R))
 
 
 @pytest.mark.parametrize("seed, boxed, traj", [(0, False, "II"), (1, True, "II"), (2, False, "I"), (3, True, "I"),
@@ -121,8 +125,9 @@ def _energy_gap(res, K_D, R=None):
 def test_slotine_li_V_never_increases(seed, boxed, traj, thesis_robot, thesis_par):
     """Slotine–Li's V = ½ sᵀ D s + ½ θ̃ᵀ Γ⁻¹ θ̃ never increases, with and without a box
     holding θ*, from random θ̂(0) (±40 %), on a set point and on sinusoids. Allowed increase
-    between samples: 1e-10 V(0) (RK4 at 1 ms; the observed maximum is negative or round-off).
-    Without a box V decreases by exactly ∫ sᵀ K_D s (to the quadrature's error: 1e-6 V(0))."""
+    between samples: 1e-10 V(0) (RK4 at 1 ms; the observed maximum is negative on every run).
+    Without a box V decreases by exactly ∫ sᵀ K_D s (to 1e-6 V(0): the quadrature's error),
+    with one by at least that much (projection only takes energy out)."""
     par = thesis_par
     rng = np.random.default_rng(seed)
     theta0 = par.theta * rng.uniform(0.6, 1.4, par.m)
@@ -134,9 +139,10 @@ def test_slotine_li_V_never_increases(seed, boxed, traj, thesis_robot, thesis_pa
     res = mmac.simulate(thesis_robot, c, trajectory, th.Q0, th.DQ0, t_final=10.0, dt=1e-3)
     ok, worst = _V_checks(res)
     assert ok, worst
-    if boxed:
+    if boxed:  # projection was active, kept θ̂ in the box, and only took energy out
         assert np.all(res.theta >= box[0]) and np.all(res.theta <= box[1])
-        assert res.V[-1] < res.V[0]
+        assert np.any((res.theta == box[0]) | (res.theta == box[1]))
+        assert _energy_residual(res, K_D) < 1e-6
     else:
         assert _energy_gap(res, K_D) < 1e-6
 
