@@ -213,6 +213,20 @@ def test_composite_filtered_torque_identity(thesis_robot, thesis_par):
     assert worst[0] < 1e-7 and worst[1] < worst[0] / 10, worst
 
 
+def test_composite_filter_sees_the_applied_torque(thesis_robot, thesis_par):
+    """Under a torque limit (simulate(saturate=True)) the filter takes the clipped torque, the
+    one the arm gets: with θ̂ = θ* and Γ = 0, ε stays at zero while the limit is active."""
+    import copy
+
+    plant = copy.deepcopy(thesis_robot)
+    plant.model.effortLimit = np.array([4.0, 1.5])
+    par, traj = thesis_par, th.trajectory("II")
+    c = CompositeAdaptive(par, theta=par.theta, Gamma=0.0, K_D=5.0, lambda_f=10.0, trajectory=traj)
+    res = mmac.simulate(plant, c, traj, th.Q0, th.DQ0, t_final=2.0, dt=1e-3, saturate=True)
+    assert res.info["saturation"]["ticks"] > 100
+    assert np.abs(res.epsilon).max() < 1e-7
+
+
 def test_composite_prediction_error_vanishes_and_V_never_increases(thesis_robot, thesis_par):
     """On a persistently exciting sinusoid the prediction error ε → 0 (its RMS over the last
     second below 1 % of the first second's) and V = ½ sᵀ D s + ½ θ̃ᵀ Γ⁻¹ θ̃ never increases
