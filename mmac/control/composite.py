@@ -187,9 +187,9 @@ class CompositeAdaptive(SlotineLi):
     def evaluate(self, t, q, dq, x, *, clip=False, out=None):
         """(u, ẋ) of the composite law (module doc) at (t, q, q̇, x): the workspace's bases
         (:meth:`~mmac.workspace.Workspace.evaluate`), then :func:`composite_law`."""
-        box = self.state_bounds()
-        if clip and box is not None:
-            np.clip(x, *box, out=x)
+        if clip and self.theta_bounds is not None:  # the filter states are free
+            theta = x[: self._mZ[0]]
+            np.clip(theta, *self.theta_bounds, out=theta)
         _, _, v, dv, s = self.signals(t, q, dq)
         WDC, Wg = self.workspace.evaluate(q, dq)
         u, dx = (np.empty(self.nv), np.empty(x.size)) if out is None else out
