@@ -7,7 +7,9 @@ The public API is what this module re-exports:
   :func:`certify_inertia_box` (Assumption 3.1)
 - control (:mod:`mmac.control`): :class:`Controller` (the interface of every law),
   :class:`AdaptiveController`, :class:`AdaptiveModel`, :class:`NominalController`,
-  the selection rules :class:`Switching` (4.17) and :class:`SoftMin`, :class:`Signal`
+  the selection rules :class:`Switching` (4.17) and :class:`SoftMin`, :class:`Signal`;
+  the baselines :class:`ComputedTorque`, :class:`PDPlusGravity`, :class:`SlotineLi`,
+  :class:`CompositeAdaptive`
 - workspaces: :class:`Workspace` (``par.create_workspace()``)
 - trajectories: :class:`SetPoint`, :class:`Sinusoid`, :class:`MinimumJerk`
 - simulation: :func:`simulate`, :class:`SimulationResult`, :func:`load_result`
@@ -21,11 +23,15 @@ from .certificate import InertiaCertificate, certify_inertia_box
 from .control import (
     AdaptiveController,
     AdaptiveModel,
+    CompositeAdaptive,
+    ComputedTorque,
     Controller,
     ControllerState,
     NominalController,
+    PDPlusGravity,
     SelectionRule,
     Signal,
+    SlotineLi,
     SoftMin,
     Switch,
     Switching,
@@ -52,6 +58,8 @@ from .workspace import Workspace
 __all__ = [
     "AdaptiveController",
     "AdaptiveModel",
+    "CompositeAdaptive",
+    "ComputedTorque",
     "ConfigurationError",
     "Controller",
     "ControllerState",
@@ -59,6 +67,7 @@ __all__ = [
     "MinimumJerk",
     "MmacError",
     "NominalController",
+    "PDPlusGravity",
     "ParametrizationError",
     "Parametrization",
     "Robot",
@@ -69,6 +78,7 @@ __all__ = [
     "RobotDescriptionError",
     "SelectionRule",
     "Signal",
+    "SlotineLi",
     "SimulationResult",
     "Sinusoid",
     "SoftMin",

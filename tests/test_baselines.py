@@ -328,7 +328,8 @@ def test_every_kind_runs_through_config_cli_figures_and_replay(kind, tmp_path, c
     assert set(res.signals) == specs
     if "V" in specs:
         assert np.all(np.isfinite(res.V)) and np.diff(res.V).max() <= 1e-10 * res.V[0]
-    assert sorted(p.name for p in out.glob("*.png")) == sorted(f"{name}_{k}.png" for k in ("tracking", "joints", "torque"))
+    kinds = ("tracking", "joints", "torque") + (("signals",) if specs else ())  # θ̂, V, ... drawn by plots.signals
+    assert sorted(p.name for p in out.glob("*.png")) == sorted(f"{name}_{k}.png" for k in kinds)
     figs = mmac.plots.run_figures(res, tmp_path / "figs", name)
     assert all(p.read_bytes()[:4] == b"\x89PNG" for p in figs.values())
     page = mmac.replay.save_html(res, tmp_path / f"{name}.html")

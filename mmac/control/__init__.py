@@ -4,6 +4,9 @@
 - tracking.py: :class:`TrackingController`, a law on a parametrization with the
   signals (3.1);
 - nominal.py: :class:`NominalController` (3.5);
+- computed_torque.py: :class:`ComputedTorque` (2.7)–(2.8) and :class:`PDPlusGravity`;
+- slotine_li.py: :class:`SlotineLi`; composite.py: :class:`CompositeAdaptive` (Slotine & Li
+  1989); baselines.py: what these baselines share (docs/baselines.md);
 - adaptive.py: :class:`AdaptiveController`, the thesis's N-model scheme (Ch. 3, 4);
 - switching.py: the selection rules (4.17) that make the applied torque of N models;
 - kernels.py, linalg.py, step.py: the compiled equations of the adaptive models and
@@ -26,15 +29,18 @@ from .tracking import TrackingController
 __all__ = [
     "AdaptiveController",
     "AdaptiveModel",
+    "CompositeAdaptive",
+    "ComputedTorque",
     "Controller",
     "ControllerState",
     "LoopState",
     "NominalController",
+    "PDPlusGravity",
     "SelectionRule",
     "Signal",
+    "SlotineLi",
     "SoftMin",
     "Switch",
     "Switching",
     "TrackingController",
 ]
-__all__ += ["CompositeAdaptive", "ComputedTorque", "PDPlusGravity", "SlotineLi"]
