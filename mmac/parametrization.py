@@ -61,7 +61,8 @@ class BlockMap:
     theta: (m,) true values for the loaded URDF.
     cols, H: the same regressor from fewer columns, ``W(x) G = W(x)[:, cols] H``
     (``H = None``: the identity). The block's regressor has rank m, so m link-parameter
-    columns of it carry all of it. For base parameters (``G = S A⁺``, S selecting the
+    columns of it carry all of it (except the D block of ``parametrize(D="links")``: all
+    ten columns of each adapted body, a rank-deficient selection). For base parameters (``G = S A⁺``, S selecting the
     free columns, ``W S = (W S)[:, idx] A`` with ``A[:, idx] = I``) these are the
     independent columns themselves and H is the identity: ``W G = (W S)[:, idx] A A⁺ =
     (W S)[:, idx]``. Every evaluation (:meth:`regressor`, the stacked gather, and the
@@ -178,6 +179,9 @@ class Parametrization:
         self.robot = robot
         self.blocks = dict(blocks)
         self.free = free
+        #: the bodies (link indices) whose ten link parameters θ_D is, in order, when built
+        #: with ``D="links"`` (docs/physical.md); None for combinations
+        self.theta_D_bodies: tuple[int, ...] | None = None
         bi, bg = self.blocks["inertial"], self.blocks["gravity"]
         self.inertial = slice(0, bi.m)
         self.gravity = slice(bi.m, bi.m + bg.m)
@@ -457,7 +461,7 @@ def parametrize(
     zero=(),
     inertial: Combinations | None = None,
     gravity: Combinations | None = None,
-    D: Combinations | None = None,
+    D: Combinations | str | None = None,
     C: Combinations | None = None,
     samples: int = 40,
     seed: int = 0,
@@ -475,6 +479,12 @@ def parametrize(
         inertial, gravity, D, C: optional declarations, per block, of named linear
             combinations of link parameters, ``{"theta1": {"link1.Izz": 1.0, ...}}``.
             A block left out gets identifiable base combinations computed numerically.
+            ``D="links"``: θ_D is instead every link parameter of each adapted body, ten
+            per body in Pinocchio's order, with no base reduction (Y_D is then rank
+            deficient, which the gradient laws tolerate): what a projection onto
+            physically consistent estimates needs (mmac.physical, docs/physical.md).
+            Parameters declared zero are adapted there too (their truth is 0); a body must
+            be wholly known or have no known parameter.
         samples: random states sampled per block for the rank-revealing decomposition.
         seed: seed of that sampling.
         rtol: relative rank tolerance on the column-normalized sample matrix.
@@ -513,8 +523,16 @@ def parametrize(
     rng = np.random.default_rng(seed)
     declared = {"inertial": inertial, "gravity": gravity, "D": D, "C": C}
     blocks = {}
+    links = isinstance(D, str)
+    if links:
+        if D != "links":
+            raise ParametrizationError(f"D: expected combinations or \"links\", got {D!r}")
+        D = None
     for block in BLOCKS:
-        W = sample_block(reg, block, rng, samples)
+        W = sample_block(reg, block, rng, samples)  # also for D="links": the C block's samples stay the same
+        if block == "D" and links:
+            blocks[block], bodies = _link_block(robot, set(known_idx), pi_fixed, pi)
+            continue
         Wn = W @ N
         combos = declared[block]
         if combos is None:
@@ -546,8 +564,30 @@ def parametrize(
         blocks[block] = BlockMap(tuple(bnames), beta, G, pi_fixed, beta @ pi, cols, H)
 
     par = Parametrization(robot, blocks, tuple(free_names))
+    if links:
+        par.theta_D_bodies = bodies
     _verify(par, np.random.default_rng(seed + 1))
     return par
+
+
+def _link_block(robot: Robot, known: set, pi_fixed: np.ndarray, pi: np.ndarray) -> tuple[BlockMap, tuple[int, ...]]:
+    """The D block of ``D="links"``: θ_D = π of every body with no known parameter (all ten,
+    zero-declared ones included), a plain column selection (H = I); and those bodies."""
+    p = 10 * robot.nv
+    bodies = []
+    for b, link in enumerate(robot.link_names):
+        k = sum(1 for c in range(10 * b, 10 * b + 10) if c in known)
+        if 0 < k < 10:
+            raise ParametrizationError(
+                f"D=\"links\": link {link} has {k} of its 10 parameters declared known; a body's parameters are "
+                "adapted (and kept physically consistent) together: declare the whole link known, or none of it"
+            )
+        if k == 0:
+            bodies.append(b)
+    cols = np.array([c for b in bodies for c in range(10 * b, 10 * b + 10)], dtype=np.intp)
+    sel = np.eye(p)[cols]
+    names = tuple(robot.parameter_names[c] for c in cols)
+    return BlockMap(names, sel, sel.T.copy(), pi_fixed, pi[cols].copy(), cols, None), tuple(bodies)
 
 
 def _verify(par: Parametrization, rng: np.random.Generator, count: int = 4) -> None:

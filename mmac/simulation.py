@@ -547,9 +547,13 @@ def _run_rk4(robot, controller, rec, guard, q, dq, steps, dt, info, limit, *, pr
     if events is not None:
         lo[2 * n :], hi[2 * n :] = events
 
+    project = controller.project_state  # beyond the box (docs/physical.md): in place, on x
+
     def clip(y):
         np.maximum(y, clip_lo, out=y)
-        return np.minimum(y, hi, out=y)
+        np.minimum(y, hi, out=y)
+        project(y[2 * n :])
+        return y
 
     model, data, configuration = robot.model, robot.data, robot.configuration
     aba, evaluate = pin.aba, controller.evaluate

@@ -35,13 +35,18 @@ def _arm_constants(robot: Robot) -> tuple[str, str, float, float]:
     return link1, link2, l1, g
 
 
-def parametrization(robot: Robot) -> Parametrization:
+def parametrization(robot: Robot, *, D: str = "thesis") -> Parametrization:
     """θ*, θ_D*, θ_C* of (3.46), (3.48), (3.49) and their regressors (3.47)–(3.49).
+
+    ``D="links"``: θ_D is instead the 20 link parameters of both links (mmac.parametrize's
+    ``D="links"``, for physically consistent estimates: docs/physical.md); θ and θ_C stay (3.46), (3.48).
 
     Declared: each link's centre of mass lies on its axis (``my``, ``mz`` zero); the
     other link parameters do not enter the planar dynamics. On the shipped URDF this
     gives θ* = [0.3353, 0.0127, 0.0122, 11.5078, 0.4596] (3.50).
     """
+    if D not in ("thesis", "links"):
+        raise ConfigurationError(unknown_name("D", D, ("thesis", "links")))
     a, b, l1, g = _arm_constants(robot)
     theta_D = {
         "theta1": {f"{a}.Izz": 1.0, f"{b}.m": l1**2, f"{b}.Izz": 1.0},
@@ -53,7 +58,7 @@ def parametrization(robot: Robot) -> Parametrization:
         zero=(f"{a}.my", f"{a}.mz", f"{b}.my", f"{b}.mz"),
         inertial=theta_D,
         gravity={"theta4": {f"{a}.mx": g, f"{b}.m": g * l1}, "theta5": {f"{b}.mx": g}},
-        D={f"theta_D{k + 1}": c for k, c in enumerate(theta_D.values())},
+        D="links" if D == "links" else {f"theta_D{k + 1}": c for k, c in enumerate(theta_D.values())},
         C={"theta_C": {f"{b}.mx": l1}},
     )
 

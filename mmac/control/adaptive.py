@@ -41,6 +41,7 @@ from ..errors import (
     fast_vector,
 )
 from ..parametrization import Parametrization
+from ..physical import EPS, body_gain, project_bodies, pseudo_inertia
 from .base import Signal
 from .gains import box, check_spd, check_stable, diagonals
 from .kernels import reference_velocity
@@ -138,6 +139,15 @@ class AdaptiveController(TrackingController):
         rule: the selection rule (:mod:`mmac.control.switching`), instead of T_min and eps0.
         dt: control period (one tick).
         trajectory: the desired trajectory (may also be bound by :meth:`reset`).
+        theta_D_physical: keep every adapted body's estimate physically consistent,
+            P ⪰ ε 1₄ for its pseudo-inertia P, instead of a box on θ_D (docs/physical.md):
+            True (ε = :data:`mmac.physical.EPS`) or ε > 0. Needs a parametrization with
+            θ_D in link parameters (``parametrize(robot, D="links")``) and no
+            theta_D_bounds. Each model's Γ_D is then read per body: a diagonal constant
+            over a body's ten entries, γ_b, is applied as γ_b Q⁻¹ (:func:`mmac.physical.body_gain`,
+            the metric that makes the projection the Γ_D one); a Γ_D already of that form
+            is kept; any other is refused. θ_D(0) outside the set is projected onto it
+            (with a warning, as a box clips it).
 
     The gains, boxes, Λ and λ are fixed at construction (the compiled step binds them
     once): assigning one later raises :class:`ConfigurationError`; build a new
@@ -156,6 +166,7 @@ class AdaptiveController(TrackingController):
         theta_D_bounds=None,
         theta_bounds=None,
         theta_C_bounds=None,
+        theta_D_physical=False,
         lam: float = 0.5,
         T_min: float = 0.0,
         eps0: float = 0.0,
@@ -199,6 +210,9 @@ class AdaptiveController(TrackingController):
         self.Gamma = stack("Gamma", (m, m), "Gamma")
         self.Gamma_D = stack("Gamma_D", (mD, mD), "Gamma_D")
         self.Gamma_C = stack("Gamma_C", (mC, mC), "Gamma_C")
+        self._physical_eps, bodies = self._physical_setting(theta_D_physical, par)
+        if bodies:  # Γ_D(i) per body as γ_b Q⁻¹ (docs/physical.md)
+            self.Gamma_D = np.stack([self._physical_gain(self.Gamma_D[i], len(bodies), i) for i in range(self.N)])
         for i in range(self.N):
             check_spd(self.K0[i], f"model {i + 1} K0")
             check_stable(self.Lambda1[i], f"model {i + 1} Lambda1")
@@ -228,6 +242,15 @@ class AdaptiveController(TrackingController):
                     stacklevel=2,
                 )
             arr[...] = clipped
+        if bodies:
+            for i in range(self.N):
+                before = thetaD0[i].copy()
+                if project_bodies(thetaD0[i], np.arange(0, 10 * len(bodies), 10), self._physical_eps):
+                    lam_min = np.linalg.eigvalsh(pseudo_inertia(before.reshape(-1, 10)))[:, 0]
+                    warnings.warn(
+                        f"model {i + 1}: theta_D(0) is not physically consistent (smallest pseudo-inertia eigenvalue "
+                        f"{lam_min.min():.3g}, body {int(np.argmin(lam_min)) + 1} of θ_D); projected onto P ⪰ "
+                        f"{self._physical_eps:g}·1 (docs/physical.md)", stacklevel=2)
 
         # flat continuous state, model by model: x.reshape(N, K) has rows
         # [s_hat (n) | theta (m) | theta_D (mD) | theta_C (mC) | J (1)], K = n + m + mD + mC + 1;
@@ -248,6 +271,12 @@ class AdaptiveController(TrackingController):
                           for i in range(self.N)]).reshape(self.N, m + mD + mC, m + mD + mC)
         d = diagonals(G_all)
         self._G_diag, self._G_full = (d, np.zeros((0, 0, 0))) if d is not None else (np.zeros((0, 0)), G_all)
+        if bodies and d is None and diagonals(self.Gamma) is not None and diagonals(self.Gamma_C) is not None:
+            # Γ_D by bodies of ten (adaptive_laws): the diagonals, and Γ_D's rows within their body's block
+            self._G_diag = np.ascontiguousarray(np.diagonal(G_all, axis1=1, axis2=2))
+            self._G_full = np.ascontiguousarray(np.stack([
+                np.concatenate([self.Gamma_D[i][10 * b : 10 * b + 10, 10 * b : 10 * b + 10] for b in range(len(bodies))])
+                for i in range(self.N)]))
         # the boxes of θ_all (±inf where a block is free), empty without any box
         boxes = (self.theta_bounds, self.theta_D_bounds, self.theta_C_bounds)
         self._theta_box = (np.zeros(0), np.zeros(0))  # no box: empty
@@ -272,6 +301,9 @@ class AdaptiveController(TrackingController):
         arrays = dict(Lambda=self.Lambda, K0=self.K0, L1=self.Lambda1, G_diag=self._G_diag, G_full=self._G_full,
                       lo=self._theta_box[0], hi=self._theta_box[1], lam=self.lam, D_hat=self._D_hat)
         self._bindings = {basis: StepBinding(self.workspace, basis, par.layout, arrays) for basis in (True, False)}
+        # where each adapted body's ten parameters start in the flat state (project_state)
+        self._physical_offsets = np.array([i * K + n + m + 10 * j for i in range(self.N) for j in range(len(bodies))],
+                                          dtype=np.intp)
         self.reset()
         self.warm_up()
 
@@ -321,6 +353,54 @@ class AdaptiveController(TrackingController):
         lo[self._J] = -np.inf
         return lo, self.state_upper
 
+    @property
+    def theta_D_physical(self) -> float | None:
+        """ε of the physically consistent θ_D (P ⪰ ε 1₄ for every adapted body), None if off."""
+        return self._physical_eps if self._physical_offsets.size else None
+
+    def project_state(self, x: np.ndarray) -> None:
+        """Every model's adapted bodies onto {P ⪰ ε 1₄} (:func:`mmac.physical.project_bodies`):
+        the projection in the metric of Γ_D⁻¹ (docs/physical.md); nothing if the option is off."""
+        if self._physical_offsets.size:
+            project_bodies(x, self._physical_offsets, self._physical_eps)
+
+    def _physical_setting(self, value, par):
+        """(ε, the adapted bodies) of ``theta_D_physical`` (``(EPS, ())`` when off), checked."""
+        if value is False or value is None:
+            return EPS, ()
+        eps = EPS if value is True else check_scalar(value, "theta_D_physical (ε of P ⪰ ε·1)", positive=True)
+        if par.theta_D_bodies is None:
+            raise ConfigurationError("theta_D_physical: θ_D must be link parameters, not combinations: build the "
+                                     "parametrization with mmac.parametrize(robot, D=\"links\") (docs/physical.md)")
+        if self.theta_D_bounds is not None:
+            raise ConfigurationError("theta_D_physical replaces the box on θ_D: give theta_D_bounds=None")
+        if not par.theta_D_bodies:
+            raise ConfigurationError("theta_D_physical: no body is adapted (every link is declared known)")
+        return eps, par.theta_D_bodies
+
+    @staticmethod
+    def _physical_gain(G, bodies: int, i: int) -> np.ndarray:
+        """Γ_D of model i as blockdiag(γ_b Q⁻¹) over its bodies, from per-body constant diagonals (or kept)."""
+        out = np.zeros_like(G)
+        for b in range(bodies):
+            sl = slice(10 * b, 10 * b + 10)
+            block, d = G[sl, sl], np.diag(G[sl, sl])
+            off = G[sl].copy()
+            off[:, sl] = 0.0
+            if np.any(off != 0.0):
+                raise ConfigurationError(f"model {i + 1} Gamma_D: couples body {b + 1} of θ_D with another body; "
+                                         "with theta_D_physical it is per body, γ_b Q⁻¹ (docs/physical.md)")
+            if np.all(block == np.diag(d)) and np.all(d == d[0]):
+                out[sl, sl] = body_gain(d[0])
+            else:
+                gamma = block[0, 0] / body_gain(1.0)[0, 0]
+                if not (gamma > 0 and np.allclose(block, body_gain(gamma), rtol=1e-12, atol=0.0)):
+                    raise ConfigurationError(
+                        f"model {i + 1} Gamma_D: body {b + 1} of θ_D: with theta_D_physical, expected a scalar γ_b times "
+                        "identity (applied as γ_b Q⁻¹) or mmac.physical.body_gain(γ_b) itself (docs/physical.md)")
+                out[sl, sl] = block
+        return out
+
     def state_entry(self, k: int):
         model, col = divmod(int(k), self._K)
         name = ("s_hat", "theta", "theta_D", "theta_C", "J")[next(i for i, sl in enumerate(self._cols) if sl.start <= col < sl.stop)]
@@ -347,6 +427,8 @@ class AdaptiveController(TrackingController):
             W_Cm = ws.coriolis_rows(q, dq, x.reshape(self.N, self._K)[:, : self.nv])
         u, dx = (np.empty(self.nv), np.empty(x.size)) if out is None else out
         x_lo, x_hi = (self.state_lower, self.state_upper) if clip else (_E1, _E1)
+        if clip and self._physical_offsets.size:  # RK stages: onto the consistent set, then (in the step) the box
+            project_bodies(x, self._physical_offsets, self._physical_eps)
         saturated = adaptive_step(
             q, dq, qd, dqd, ddqd, self._bindings[basis].constants, x, W_Cm, self.rule.weights if weights is None else weights,
             _E1 if u_applied is None else fast_vector(u_applied, self.nv, "u_applied"),

@@ -187,6 +187,14 @@ class Controller:
         bound inside a step (a projection event, :meth:`event_bounds`)."""
         return None
 
+    def project_state(self, x: np.ndarray) -> None:
+        """Project x (n_x,) in place onto the law's admissible set beyond the box of
+        :meth:`state_bounds` (e.g. physically consistent inertial estimates,
+        docs/physical.md); nothing by default. The loops call it wherever they clip x into
+        that box: after every :meth:`update` step, at every RK stage (:meth:`evaluate`
+        with ``clip=True``) and after every step of the continuous-time loop. It must be
+        idempotent, cheap (it runs at every stage), and leave x inside the box."""
+
     def event_bounds(self) -> tuple[np.ndarray, np.ndarray] | None:
         """The bounds whose crossing the continuous-time loop locates inside a step (a
         component whose derivative switches there); :meth:`state_bounds` by default."""
@@ -209,6 +217,7 @@ class Controller:
             box = self.state_bounds()
             if box is not None:
                 np.clip(x, box[0], box[1], out=x)
+            self.project_state(x)
         u = self.control(t, q, dq, x)
         if self.torque_limit is not None:
             u = self.saturate(u)
@@ -349,6 +358,7 @@ class Controller:
             if loop.x.size:
                 box = self.state_bounds() or (_NONE, _NONE)
                 adams_bashforth(loop.x, step, loop.dx, _NONE if loop.dx_prev is None else loop.dx_prev, *box)
+                self.project_state(loop.x)
             loop.dx_prev = loop.dx
         loop.tick += ticks
         loop.t = t

@@ -154,7 +154,9 @@ def adaptive_laws(s_tilde, ds_hat, s_hat, theta_all, Wcat, W_Dt, W_C, W_Cm, cols
     block from each model's W_C(q, q̇, ŝ_(i)) ``W_Cm`` (N, nv, p) when W_C (the basis)
     is empty. ``HT`` = Hᵀ of all four blocks (empty: H = I).
     Γ_all = blockdiag(Γ, Γ_D, Γ_C) per model, as its diagonals ``G_diag`` (N, M) or,
-    if that is empty, in full ``G_full`` (N, M, M). ``w``: the step's scratch arrays
+    if that is empty, in full ``G_full`` (N, M, M); with both, Γ_D is block diagonal by
+    bodies of ten (θ_D in link parameters, mmac.physical) and ``G_full`` (N, m_D, 10) holds
+    each row of Γ_D within its body's block (the θ_D entries of ``G_diag`` are then unused). ``w``: the step's scratch arrays
     (:class:`StepConstants`); returns its ``dtheta``."""
     N, n = s_tilde.shape
     p = W_Dt.shape[1]
@@ -196,6 +198,13 @@ def adaptive_laws(s_tilde, ds_hat, s_hat, theta_all, Wcat, W_Dt, W_C, W_Cm, cols
         if G_diag.shape[0] > 0:  # (3.35): −Γ_all times the gradient
             for c in range(M):
                 out[i, c] = -G_diag[i, c] * grad[c]
+            if G_full.shape[0] > 0:  # Γ_D by bodies of ten (mmac.physical): row r of θ_D within its body's block
+                for r in range(r2 - r1):
+                    base = r1 + 10 * (r // 10)
+                    acc = 0.0
+                    for d in range(10):
+                        acc -= G_full[i, r, d] * grad[base + d]
+                    out[i, r1 + r] = acc
         else:
             for c in range(M):
                 acc = 0.0
