@@ -101,6 +101,7 @@ from .errors import (
     nearest,
 )
 from .parametrization import Parametrization, parametrize
+from .physical import EPS
 from .robot import Robot, load_robot
 from .simulation import METHODS, check_horizon
 from .trajectories import MinimumJerk, SetPoint, Sinusoid
@@ -124,7 +125,7 @@ _TRAJECTORY_KEYS = {
     "sinusoid": ("kind", "offset", "amplitude", "omega", "phase"),
     "minimum-jerk": ("kind", "q_start", "q_goal", "duration", "t0"),
 }
-_BOX_KEYS = ("lower", "upper", "center", "relative", "absolute", "hull")
+_BOX_KEYS = ("lower", "upper", "center", "relative", "absolute", "hull", "physical")
 _D_DIAG = re.compile(r"^\s*(.+?)\s*\*\s*diag\(\s*D\(\s*q0\s*\)\s*\)\s*$")
 _TRUE = re.compile(r"^\s*true\s*(?:\*\s*(.+?))?\s*$")
 
@@ -390,6 +391,7 @@ class _Builder:
         t_final, dt = horizon
         models = [AdaptiveModel(e["theta"], e["theta_D"], e["theta_C"], s_hat=s, **g) for e, s, g in zip(estimates, s_hats, gains)]
         lam, T_min, eps0 = switching
+        boxes["theta_D_physical"] = self.physical()  # ε, or None (docs/physical.md)
         spec = BuildSpec(par=par, robot=robot, models=models, labels=tuple(labels), Lambda=Lambda, boxes=boxes, lam=lam,
                          T_min=T_min, eps0=eps0, dt=dt, trajectory=traj, q0=q0, options=options,
                          truth=(par.theta, par.theta_D, par.theta_C))
@@ -462,7 +464,7 @@ class _Builder:
             if extra:
                 raise ConfigurationError(f"{p.where(extra[0])}: the thesis preset declares every block itself; "
                                          "remove it or use preset = \"default\"")
-            return thesis.parametrization(robot)
+            return thesis.parametrization(robot, D="links" if self.physical() else "thesis")
         declared = {}
         for block in ("inertial", "gravity", "D", "C"):
             if p.has(block):
@@ -472,6 +474,11 @@ class _Builder:
                                              "{theta1 = {\"link1.Izz\" = 1.0}, ...}")
                 declared[block] = {name: {k: number(v, f"{p.where(block)}.{name}.{k}") for k, v in c.items()}
                                    for name, c in combos.items()}
+        if self.physical():
+            if "D" in declared:
+                raise ConfigurationError(f"{p.where('D')}: bounds.theta_D.physical adapts θ_D as link parameters; "
+                                         "remove the declared D combinations")
+            declared["D"] = "links"
         try:
             return parametrize(robot, known=p.strings("known"), zero=p.strings("zero"), **declared)
         except ParametrizationError as exc:
@@ -594,12 +601,35 @@ class _Builder:
                                      f"{{random = {{seed = .., within = \"bounds\"}}}}, got {value!r}")
         return vector(value, n, where, names=names)
 
+    def physical(self) -> float | None:
+        """ε of ``bounds.theta_D.physical`` (true: mmac.physical.EPS), None if not given or false."""
+        raw = self.top.get("bounds", {})
+        raw = raw.get("theta_D") if isinstance(raw, dict) else None
+        if not isinstance(raw, dict) or "physical" not in raw:
+            return None
+        value = raw["physical"]
+        if value is True or value is False:
+            return EPS if value else None
+        eps = number(value, "bounds.theta_D.physical")
+        if not eps > 0:
+            raise ConfigurationError(f"bounds.theta_D.physical: expected true, false or a margin ε > 0, got {value!r}")
+        return eps
+
     def box(self, bounds_t: Table, key: str, size, par: Parametrization, estimates):
         """(lower, upper) of bounds.<key>, or None; ``estimates``: the models' initial ones (for a hull)."""
         if not bounds_t.has(key):
             return None
         n, names = size
         b = Table(bounds_t.get(key), bounds_t.where(key), _BOX_KEYS)
+        if b.has("physical"):
+            if key != "theta_D":
+                raise ConfigurationError(f"{b.where('physical')}: only bounds.theta_D can be physical (link parameters)")
+            other = [k for k in b.data if k != "physical"]
+            if other:
+                raise ConfigurationError(f"{b.where(other[0])}: physical = true replaces the box of bounds.theta_D; "
+                                         "remove it")
+            self.physical()  # checks its value
+            return None
         given = [k for k in ("lower", "upper", "center", "hull") if b.has(k)]
         forms = {"lower": "lower/upper", "upper": "lower/upper", "center": "center", "hull": "hull"}
         if len({forms[k] for k in given}) != 1:

@@ -89,6 +89,61 @@ def lambda_min(theta_D, bodies: int | None = None) -> np.ndarray:
     return np.linalg.eigvalsh(P)[..., 0]
 
 
+def link_estimate(par, theta_D, combinations) -> np.ndarray:
+    """θ_D in link parameters (``par`` built with ``D="links"``) for an estimate ``theta_D`` given
+    in the D combinations of ``combinations`` (another parametrization of the same arm): the
+    URDF's link parameters changed least (Euclidean) so that the combinations take the
+    given values, π = π_URDF + B⁺ (θ_D − B π_URDF). Not necessarily consistent: the
+    controller projects it (docs/physical.md)."""
+    if par.theta_D_bodies is None:
+        raise ConfigurationError("link_estimate: par must have θ_D in link parameters (parametrize(robot, D=\"links\"))")
+    cols = par.blocks["D"].cols
+    B = combinations.blocks["D"].beta[:, cols]
+    theta_D = np.asarray(theta_D, dtype=float)
+    if theta_D.shape != (B.shape[0],):
+        raise ConfigurationError(f"theta_D: expected {B.shape[0]} combinations, got shape {theta_D.shape}")
+    pi = par.theta_D
+    return pi + np.linalg.pinv(B) @ (theta_D - B @ pi)
+
+
+def thesis_controller(case: str = "I", scheme: str = "multiple", *, robot=None, dt: float = 1e-3, eps: float = EPS):
+    """The thesis scenario's controller (:func:`mmac.thesis.controller`) with physically
+    consistent θ_D instead of the box (3.51): θ_D in link parameters, each model's θ_D(0)
+    from its thesis combinations by :func:`link_estimate` (then projected), Γ_D = 0.1 Q⁻¹ per
+    body (the thesis's Γ_D = 0.1 as γ_b); everything else the thesis's."""
+    import warnings
+
+    from . import thesis as th
+    from .control import AdaptiveController, AdaptiveModel
+    from .robot import load_robot
+
+    robot = load_robot("thesis_2link") if robot is None else robot
+    par, combos = th.parametrization(robot, D="links"), th.parametrization(robot)
+    models = [AdaptiveModel(mo.theta, link_estimate(par, mo.theta_D, combos), mo.theta_C, s_hat=mo.s_hat, K0=mo.K0,
+                            Lambda1=mo.Lambda1, Gamma=mo.Gamma, Gamma_D=mo.Gamma_D, Gamma_C=mo.Gamma_C)
+              for mo in th.models(case, scheme)]
+    with warnings.catch_warnings():  # θ_D(0) of models 1 and 2 is not consistent: projected, as the box clips it
+        warnings.filterwarnings("ignore", message="model .* not physically consistent")
+        return AdaptiveController(par, models, Lambda=th.LAMBDA, theta_D_physical=eps, lam=th.LAM, T_min=th.T_MIN, dt=dt,
+                                  trajectory=th.trajectory(case))
+
+
+def thesis_runs(*, t_final: float = 20.0, dt: float = 1e-3) -> dict:
+    """The runs :func:`mmac.thesis.claims` reads ({(case, scheme): result}), with
+    :func:`thesis_controller`: the thesis's claims under physically consistent θ_D."""
+    from . import thesis as th
+    from .robot import load_robot
+    from .simulation import simulate
+
+    robot = load_robot("thesis_2link")
+    runs = {}
+    for case, scheme in th.RUNS:
+        ctrl = thesis_controller(case, scheme, robot=robot, dt=dt)
+        runs[(case, scheme)] = simulate(robot, ctrl, ctrl.trajectory, th.Q0, th.DQ0, t_final=t_final, dt=dt,
+                                        info={"case": case, "scheme": scheme})
+    return runs
+
+
 @njit(cache=True, error_model="numpy")
 def _positive_definite(P, shift):
     """Whether P − shift·1₄ is positive definite: a 4×4 Cholesky, its pivots all > 0."""
@@ -147,4 +202,5 @@ def project_bodies(x, offsets, eps):
     return count
 
 
-__all__ = ["EPS", "body_gain", "lambda_min", "metric", "parameters_of", "project_bodies", "pseudo_inertia"]
+__all__ = ["EPS", "body_gain", "lambda_min", "link_estimate", "metric", "parameters_of", "project_bodies", "pseudo_inertia",
+           "thesis_controller", "thesis_runs"]

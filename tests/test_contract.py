@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import mmac
+import mmac.physical
 import mmac.thesis as th
 
 
@@ -73,6 +74,7 @@ FACTORIES = {
     "adaptive-single": lambda r: _adaptive(r, "single"),
     "adaptive-multiple": lambda r: _adaptive(r, "multiple"),
     "adaptive-softmin": lambda r: _adaptive(r, "multiple", mmac.SoftMin(0.2)),
+    "adaptive-physical": lambda r: mmac.physical.thesis_controller("II", "multiple", robot=r),
     "user-pd": PDGravity,
     "user-filtered-pd": FilteredPD,
 }

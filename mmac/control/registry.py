@@ -28,7 +28,8 @@ class BuildSpec:
     par: the parametrization;  robot: the controller's model (a Robot).
     models: the [[models]] tables as :class:`~mmac.AdaptiveModel` (initial estimates and gains),
     in order;  labels: their names.  Lambda: (nv, nv) Λ of (3.1).
-    boxes: {"theta", "theta_D", "theta_C"}: (lower, upper) or None each.
+    boxes: {"theta", "theta_D", "theta_C"}: (lower, upper) or None each; "theta_D_physical":
+        ε of ``bounds.theta_D.physical`` or None (docs/physical.md).
     lam, T_min, eps0: the [switching] settings;  dt: the control period.
     trajectory: the desired trajectory;  q0: (nv,) the initial joint positions.
     options: the [controller] table (``number``, ``string``, ``get``, ``has``, ``where``);
@@ -87,6 +88,7 @@ def _mmac(spec: BuildSpec) -> Controller:
     b = spec.boxes
     return AdaptiveController(spec.par, spec.models, Lambda=spec.Lambda, theta_D_bounds=b.get("theta_D"),
                               theta_bounds=b.get("theta"), theta_C_bounds=b.get("theta_C"), lam=spec.lam,
+                              theta_D_physical=b.get("theta_D_physical") or False,
                               T_min=spec.T_min, eps0=spec.eps0, dt=spec.dt, trajectory=spec.trajectory)
 
 
