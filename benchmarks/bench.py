@@ -4,7 +4,8 @@ Prints a table and optionally writes JSON (``--json FILE``) with
 
 - ``tick_us``: median µs of one ``AdaptiveController.update()`` over ``--ticks``
   ticks (after warm-up) along a moving trajectory, for ``thesis_2link`` at N ∈ {1, 3}
-  and ``panda`` (fingers locked) at N ∈ {1, 3, 8};
+  and ``panda`` (fingers locked) at N ∈ {1, 3, 8},
+  and ``panda_physical`` at N = 8 (θ_D physically consistent, docs/physical.md);
 - ``irreducible_us``: same layout; the median µs, measured in the same run, of just
   the Pinocchio calls one tick makes (:meth:`mmac.regressors.LinkRegressor.fill`):
   the 3 nv + 1 ``computeJointTorqueRegressor`` calls with the Coriolis basis (for
@@ -78,7 +79,7 @@ def _median_us(samples: list[float]) -> float:
     return 1e6 * statistics.median(samples)
 
 
-def _controller(name: str, robot, N: int):
+def _controller(name: str, robot, N: int, physical: bool = False):
     if name == "thesis_2link":
         par = th.parametrization(robot)
         base = th.models("I", "multiple")
@@ -87,18 +88,19 @@ def _controller(name: str, robot, N: int):
             warnings.filterwarnings("ignore", message="model .* outside its projection box")
             return mmac.AdaptiveController(par, models, Lambda=th.LAMBDA, theta_D_bounds=th.THETA_D_BOUNDS, lam=th.LAM,
                                            T_min=th.T_MIN, dt=1e-3)
-    par = mmac.parametrize(robot)
+    par = mmac.parametrize(robot, D="links" if physical else None)
     rng = np.random.default_rng(N)
     models = [mmac.AdaptiveModel(par.theta * (1 + 0.1 * rng.standard_normal(par.m)), par.theta_D, par.theta_C,
                                  s_hat=np.full(robot.nv, 0.05), Gamma=1.0, Gamma_D=0.01, Gamma_C=0.01)
               for _ in range(N)]
-    return mmac.AdaptiveController(par, models, dt=1e-3)
+    return mmac.AdaptiveController(par, models, dt=1e-3, theta_D_physical=physical)
 
 
-def tick_figures(name: str, locks, N: int, ticks: int) -> tuple[float, float]:
-    """(median update() µs, median µs of the tick's Pinocchio calls alone)."""
+def tick_figures(name: str, locks, N: int, ticks: int, physical: bool = False) -> tuple[float, float]:
+    """(median update() µs, median µs of the tick's Pinocchio calls alone); ``physical``:
+    θ_D in link parameters kept physically consistent (docs/physical.md)."""
     robot = mmac.load_robot(name, locked_joints=locks)
-    ctrl = _controller(name, robot, N)
+    ctrl = _controller(name, robot, N, physical)
     q0 = 0.5 * (robot.lower + robot.upper) if np.all(np.isfinite(robot.lower)) else np.zeros(robot.nv)
     traj = mmac.Sinusoid(q0, 0.3, 1.5)
     ctrl.reset(trajectory=traj)
@@ -234,6 +236,9 @@ def main(argv=None) -> int:
             out["tick_us"][name][str(N)] = round(tick, 1)
             out["irreducible_us"][name][str(N)] = round(irr, 1)
             print(f"{name:14s} {N:3d} {tick:9.1f} {irr:13.1f} {tick / irr:6.2f}", flush=True)
+    tick, irr = tick_figures("panda", ARMS["panda"][0], 8, args.ticks, physical=True)  # bounds.theta_D.physical
+    out["tick_us"]["panda_physical"], out["irreducible_us"]["panda_physical"] = {"8": round(tick, 1)}, {"8": round(irr, 1)}
+    print(f"{'panda physical':14s} {8:3d} {tick:9.1f} {irr:13.1f} {tick / irr:6.2f}", flush=True)
     out["latency"] = {}
     print(f"{'latency':14s} {'N':>3s} {'median':>8s} {'p99':>8s} {'max':>9s} {'first':>8s} {'decision':>9s} {'max/med':>8s}")
     for name, locks, N in (("thesis_2link", (), 3), ("panda", ARMS["panda"][0], 8)):
