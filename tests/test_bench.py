@@ -16,7 +16,7 @@ def test_bench_writes_the_issue_layout(tmp_path, capsys):
     out = tmp_path / "bench.json"
     assert bench.main(["--skip-run", "--ticks", "20", "--json", str(out), "--arm", "ur5", "--models", "1", "4"]) == 0
     data = json.loads(out.read_text())
-    layout = {"thesis_2link": {"1", "3"}, "panda": {"1", "3", "8"}, "ur5": {"1", "4"}}
+    layout = {"thesis_2link": {"1", "3"}, "panda": {"1", "3", "8"}, "ur5": {"1", "4"}, "panda_physical": {"8"}}
     for key in ("tick_us", "irreducible_us"):
         assert {arm: set(v) for arm, v in data[key].items()} == layout
         assert all(x > 0 for v in data[key].values() for x in v.values())

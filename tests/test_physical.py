@@ -243,3 +243,22 @@ def test_config_physical_key():
     with pytest.raises(ConfigurationError, match="margin"):
         parse_config(_ur5_config(theta_D={"physical": -1.0}), base_dir="examples")
     assert parse_config(_ur5_config(theta_D={"physical": False}), base_dir="examples").controller.theta_D_physical is None
+
+
+@pytest.mark.slow
+def test_thesis_claims_with_the_option_next_to_the_box(capsys):
+    """The thesis's claims (mmac.thesis.claims) with physically consistent θ_D next to the
+    box (3.51), printed (the numbers are in docs/physical.md); the Lyapunov claim holds
+    with both, and every physical run stays consistent."""
+    phys = ph.thesis_runs()
+    box = {k: th.run(*k) for k in th.RUNS}
+    cb, cp = th.claims(box), th.claims(phys)
+    assert [c.key for c in cb] == [c.key for c in cp]
+    with capsys.disabled():
+        print(f"\n{'claim':26s} | {'box (3.51)':48s} | physical")
+        for a, b in zip(cb, cp):
+            print(f"{a.key:26s} | {a.ours[:42]:42s} {'yes' if a.reproduced else 'no':>5s} | {b.ours[:42]:42s} "
+                  f"{'yes' if b.reproduced else 'no':>5s}")
+    assert {c.key: c.reproduced for c in cp}["bounded"] and {c.key: c.reproduced for c in cb}["bounded"]
+    for res in phys.values():
+        assert ph.lambda_min(res.theta_D).min() >= 0.5 * ph.EPS * (1 - 1e-9)
