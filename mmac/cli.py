@@ -434,6 +434,11 @@ def _run_check_bounds(args: argparse.Namespace) -> int:
         from .config import load_config
 
         cfg = load_config(args.config)
+        eps = getattr(cfg.controller, "theta_D_physical", None)
+        if cfg.theta_D_bounds is None and eps is not None:  # nothing to certify (docs/physical.md)
+            print(f"bounds.theta_D.physical: every adapted body's pseudo-inertia is kept ⪰ {eps:g}·1, so D̂(q) ≻ 0 at "
+                  "every q by construction; there is no box to certify (docs/physical.md)")
+            return 0
         if cfg.theta_D_bounds is None:
             raise ConfigurationError(f"{cfg.source}: no bounds.theta_D to check")
         par, (lo, hi) = cfg.par, cfg.theta_D_bounds

@@ -182,10 +182,13 @@ def _long_run(robot, par, N, spread, seed, t_final, physical, **gains):
 def _check_consistent(robot, c, res, par):
     lam = ph.lambda_min(res.theta_D)  # (T, N, bodies)
     assert lam.min() >= 0.5 * c.theta_D_physical * (1 - 1e-9), lam.min()
-    # D̂_(i)(q) ≻ 0 at every recorded step, from the recorded θ_D
-    for k in range(0, len(res.t), 25):
-        for i in range(c.N):
-            assert np.linalg.eigvalsh(par.D_hat(res.q[k], res.theta_D[k, i])).min() > 0
+    # D̂_(i)(q) ≻ 0 at every recorded step, from the recorded θ_D: D̂ = D0 + Σ_j θ_Dj D_j
+    worst = np.inf
+    for k in range(len(res.t)):
+        D0, terms = par.D_hat_terms(res.q[k])
+        D_hat = D0 + np.einsum("ij,jab->iab", res.theta_D[k], terms)
+        worst = min(worst, np.linalg.eigvalsh(D_hat)[:, 0].min())
+    assert worst > 0, worst
 
 
 @pytest.mark.parametrize("name", ["panda", "ur5"])
@@ -221,6 +224,40 @@ def test_real_time_loop_keeps_the_estimates_consistent(panda):
     assert projected > 0
 
 
+class _Halving(mmac.Controller):
+    """A law whose state is kept at most 1 in norm by project_state (not by a box): which
+    loops call the hook, and where."""
+
+    def __init__(self, nv):
+        super().__init__(nv, dt=1e-3)
+        self.calls = 0
+
+    def initial_state(self):
+        return np.full(3, 0.5)
+
+    def control(self, t, q, dq, x):
+        assert np.linalg.norm(x) <= 1 + 1e-12  # every evaluation the loops make sees a projected x
+        return -q - dq
+
+    def derivative(self, t, q, dq, x, u):
+        return np.full(3, 50.0)  # drives x out of the unit ball within a few ticks
+
+    def project_state(self, x):
+        self.calls += 1
+        r = np.linalg.norm(x)
+        if r > 1:
+            x /= r
+
+
+@pytest.mark.parametrize("method", ["rk4", "sampled"])
+def test_loops_call_project_state_wherever_they_clip(method, ur5):
+    c = _Halving(ur5.nv)
+    res = mmac.simulate(ur5, c, mmac.SetPoint(np.zeros(ur5.nv)), np.zeros(ur5.nv), np.zeros(ur5.nv), t_final=0.1, dt=1e-3,
+                        method=method)
+    X = c.loop.x
+    assert c.calls >= 100 and np.isclose(np.linalg.norm(X), 1.0) and np.all(np.isfinite(res.u))
+
+
 # ---------------------------------------------------------------- config
 def _ur5_config(**bounds):
     import tomllib
@@ -243,6 +280,18 @@ def test_config_physical_key():
     with pytest.raises(ConfigurationError, match="margin"):
         parse_config(_ur5_config(theta_D={"physical": -1.0}), base_dir="examples")
     assert parse_config(_ur5_config(theta_D={"physical": False}), base_dir="examples").controller.theta_D_physical is None
+
+
+def test_check_bounds_of_a_physical_config(tmp_path, capsys):
+    from mmac.cli import main
+
+    text = open("examples/ur5.toml", encoding="utf-8").read()
+    box = 'hull = "models"\nrelative = 0.1\nabsolute = 0.01\n'
+    assert box in text
+    path = tmp_path / "ur5_physical.toml"
+    path.write_text(text.replace(box, "physical = true\n"), encoding="utf-8")
+    assert main(["check-bounds", str(path)]) == 0
+    assert "no box to certify" in capsys.readouterr().out
 
 
 @pytest.mark.slow
