@@ -59,6 +59,9 @@ class StepConstants(structref.StructRefProxy):
 
 structref.define_boxing(StepConstantsType, StepConstants)
 _F1, _F2, _F3 = types.float64[::1], types.float64[:, ::1], types.float64[:, :, ::1]
+# Γ_all: G_diag (N, M) or G_full (N, M, M); both given, Γ_D by bodies of ten with G_full
+# (N, m_D, 10) (kernels.adaptive_laws, docs/physical.md). An edit there must reach this
+# file's numba cache too (kernels' module doc): this comment changed with it.
 STEP_CONSTANTS = StepConstantsType([
     ("Lambda", _F2), ("S", _F1), ("W_v", _F3), ("plus", _F3), ("minus", _F3), ("basis", types.boolean),
     ("cols", types.intp[::1]), ("HT", _F2), ("pf", _F1), ("K0", _F3), ("L1", _F3), ("G_diag", _F2),
