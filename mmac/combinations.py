@@ -99,6 +99,25 @@ def base_combinations(Wn: np.ndarray, free_names: list[str], rtol: float) -> tup
     return A, names, live[idx_l]
 
 
+def link_columns(robot: Robot, known) -> tuple[np.ndarray, tuple[int, ...]]:
+    """(cols, bodies) of ``parametrize(D="links")``: the link-parameter columns of every body
+    with no known parameter, all ten each (zero-declared ones included), and those bodies.
+    A body with some but not all of its parameters known is refused: its parameters are
+    adapted, and kept physically consistent, together (docs/physical.md)."""
+    known = set(known)
+    bodies = []
+    for b, link in enumerate(robot.link_names):
+        k = sum(1 for c in range(10 * b, 10 * b + 10) if c in known)
+        if 0 < k < 10:
+            raise ParametrizationError(
+                f"D=\"links\": link {link} has {k} of its 10 parameters declared known; a body's parameters are "
+                "adapted (and kept physically consistent) together: declare the whole link known, or none of it"
+            )
+        if k == 0:
+            bodies.append(b)
+    return np.array([c for b in bodies for c in range(10 * b, 10 * b + 10)], dtype=np.intp), tuple(bodies)
+
+
 def declared_combinations(robot: Robot, combos: Combinations, free: list[int], block: str) -> tuple[np.ndarray, list[str]]:
     index = {n: i for i, n in enumerate(robot.parameter_names)}
     pos = {k: i for i, k in enumerate(free)}
@@ -129,4 +148,4 @@ def declared_combinations(robot: Robot, combos: Combinations, free: list[int], b
     return A, list(combos)
 
 
-__all__ = ["Combinations", "base_combinations", "declared_combinations", "expand_names"]
+__all__ = ["Combinations", "base_combinations", "declared_combinations", "expand_names", "link_columns"]

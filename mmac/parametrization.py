@@ -37,6 +37,7 @@ from .combinations import (
     base_combinations,
     declared_combinations,
     expand_names,
+    link_columns,
 )
 from .errors import (
     ConfigurationError,
@@ -531,7 +532,10 @@ def parametrize(
     for block in BLOCKS:
         W = sample_block(reg, block, rng, samples)  # also for D="links": the C block's samples stay the same
         if block == "D" and links:
-            blocks[block], bodies = _link_block(robot, set(known_idx), pi_fixed, pi)
+            cols, bodies = link_columns(robot, known_idx)  # every parameter of each adapted body, H = I
+            sel = np.eye(p)[cols]
+            names = tuple(robot.parameter_names[c] for c in cols)
+            blocks[block] = BlockMap(names, sel, sel.T.copy(), pi_fixed, pi[cols].copy(), cols, None)
             continue
         Wn = W @ N
         combos = declared[block]
@@ -568,26 +572,6 @@ def parametrize(
         par.theta_D_bodies = bodies
     _verify(par, np.random.default_rng(seed + 1))
     return par
-
-
-def _link_block(robot: Robot, known: set, pi_fixed: np.ndarray, pi: np.ndarray) -> tuple[BlockMap, tuple[int, ...]]:
-    """The D block of ``D="links"``: θ_D = π of every body with no known parameter (all ten,
-    zero-declared ones included), a plain column selection (H = I); and those bodies."""
-    p = 10 * robot.nv
-    bodies = []
-    for b, link in enumerate(robot.link_names):
-        k = sum(1 for c in range(10 * b, 10 * b + 10) if c in known)
-        if 0 < k < 10:
-            raise ParametrizationError(
-                f"D=\"links\": link {link} has {k} of its 10 parameters declared known; a body's parameters are "
-                "adapted (and kept physically consistent) together: declare the whole link known, or none of it"
-            )
-        if k == 0:
-            bodies.append(b)
-    cols = np.array([c for b in bodies for c in range(10 * b, 10 * b + 10)], dtype=np.intp)
-    sel = np.eye(p)[cols]
-    names = tuple(robot.parameter_names[c] for c in cols)
-    return BlockMap(names, sel, sel.T.copy(), pi_fixed, pi[cols].copy(), cols, None), tuple(bodies)
 
 
 def _verify(par: Parametrization, rng: np.random.Generator, count: int = 4) -> None:

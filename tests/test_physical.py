@@ -140,8 +140,8 @@ def test_controller_checks_the_option(ur5):
         mmac.AdaptiveController(par, bad, theta_D_physical=True)
     kept = [mmac.AdaptiveModel(par.theta, par.theta_D, par.theta_C, Gamma_D=ph.body_gain(0.5))]
     assert np.array_equal(mmac.AdaptiveController(par, kept, theta_D_physical=1e-6).Gamma_D[0], ph.body_gain(0.5))
+    wrong = [mmac.AdaptiveModel(par.theta, -par.theta_D, par.theta_C)]
     with pytest.warns(UserWarning, match="not physically consistent"):
-        wrong = [mmac.AdaptiveModel(par.theta, -par.theta_D, par.theta_C)]
         c = mmac.AdaptiveController(par, wrong, theta_D_physical=True)
     assert ph.lambda_min(c.initial_state()[c._cols[2]]).min() >= ph.EPS * (1 - 1e-9)
 
@@ -285,7 +285,8 @@ def test_config_physical_key():
 def test_check_bounds_of_a_physical_config(tmp_path, capsys):
     from mmac.cli import main
 
-    text = open("examples/ur5.toml", encoding="utf-8").read()
+    with open("examples/ur5.toml", encoding="utf-8") as f:
+        text = f.read()
     box = 'hull = "models"\nrelative = 0.1\nabsolute = 0.01\n'
     assert box in text
     path = tmp_path / "ur5_physical.toml"
