@@ -15,6 +15,7 @@ Adding a controller is one new file here that subclasses :class:`Controller` (or
 """
 
 from .adaptive import AdaptiveController, AdaptiveModel, ControllerState
+from .ciliz_narendra import CilizNarendraController
 from .base import Controller, LoopState, Signal
 from .nominal import NominalController
 from .switching import SelectionRule, SoftMin, Switch, Switching
@@ -23,6 +24,7 @@ from .tracking import TrackingController
 __all__ = [
     "AdaptiveController",
     "AdaptiveModel",
+    "CilizNarendraController",
     "Controller",
     "ControllerState",
     "LoopState",
