@@ -7,7 +7,10 @@ The public API is what this module re-exports:
   :func:`certify_inertia_box` (Assumption 3.1)
 - control (:mod:`mmac.control`): :class:`Controller` (the interface of every law),
   :class:`AdaptiveController`, :class:`AdaptiveModel`, :class:`NominalController`,
-  the selection rules :class:`Switching` (4.17) and :class:`SoftMin`, :class:`Signal`
+  the selection rules :class:`Switching` (4.17) and :class:`SoftMin`, :class:`Signal`;
+  the comparison schemes :class:`CilizNarendraController` (Ciliz & Narendra 1996) and
+  :class:`SecondLevelController` (Han & Narendra 2012); :func:`model_grid` (a grid of
+  initial estimates × gains, :class:`ModelGrid`)
 - workspaces: :class:`Workspace` (``par.create_workspace()``)
 - trajectories: :class:`SetPoint`, :class:`Sinusoid`, :class:`MinimumJerk`
 - simulation: :func:`simulate`, :class:`SimulationResult`, :func:`load_result`
@@ -20,9 +23,11 @@ from .certificate import InertiaCertificate, certify_inertia_box
 from .control import (
     AdaptiveController,
     AdaptiveModel,
+    CilizNarendraController,
     Controller,
     ControllerState,
     NominalController,
+    SecondLevelController,
     SelectionRule,
     Signal,
     SoftMin,
@@ -41,6 +46,7 @@ from .errors import (
     UnknownRobotError,
     URDFError,
 )
+from .model_grid import ModelGrid, model_grid
 from .parametrization import Parametrization, StepRegressors, parametrize
 from .results import SimulationResult, load_result
 from .robot import Robot, available_robots, load_robot
@@ -52,13 +58,16 @@ from . import config, plots, replay, thesis  # noqa: E402  (need the names above
 __all__ = [
     "AdaptiveController",
     "AdaptiveModel",
+    "CilizNarendraController",
     "ConfigurationError",
     "Controller",
     "ControllerState",
     "InertiaCertificate",
     "MinimumJerk",
     "MmacError",
+    "ModelGrid",
     "NominalController",
+    "SecondLevelController",
     "ParametrizationError",
     "Parametrization",
     "Robot",
@@ -84,6 +93,7 @@ __all__ = [
     "config",
     "load_result",
     "load_robot",
+    "model_grid",
     "parametrize",
     "plots",
     "replay",

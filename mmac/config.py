@@ -60,6 +60,8 @@ characters and arithmetic strings of at most 200 (:mod:`mmac.config_values`).
     s_hat = [1.0, 1.0]                  # ŝ(0) (default zeros)
     payload = {mass = 1.0, com = [0, 0, 0.1]}  # optional: "true" means the arm carrying this guessed payload
     gains = {K0 = 2.0}                  # optional: overrides of [gains] for this model
+    grid = {theta = ["true*0.8", "true"], Gamma = [1, 10]}  # optional: this table is the product of the lists
+                                        # (4 models, labelled "theta=true*0.8, Gamma=1", ...; mmac.model_grid)
 
     [plant]                             # optional: how the simulated arm differs from the model
     payload = {mass = 1.8, com = [0, 0, 0.2], inertia = 0.001, link = "wrist_3_link"}  # or a list of them
@@ -100,6 +102,7 @@ from .errors import (
     check_matrix,
     nearest,
 )
+from .model_grid import expand_table
 from .parametrization import Parametrization, parametrize
 from .robot import Robot, load_robot
 from .simulation import METHODS, check_horizon
@@ -116,6 +119,9 @@ TRAJECTORIES = ("set-point", "sinusoid", "minimum-jerk")
 PRESETS = ("default", "thesis")
 GAIN_KEYS = ("K0", "Lambda1", "Gamma", "Gamma_D", "Gamma_C")
 ESTIMATES = ("theta", "theta_D", "theta_C")
+#: the keys of a [[models]] table, and of its grid (mmac.model_grid: the product of its lists)
+MODEL_KEYS = ("label", "theta", "theta_D", "theta_C", "s_hat", "payload", "gains", "grid")
+GRID_KEYS = (*ESTIMATES, "s_hat", "payload", *GAIN_KEYS)
 
 _TOP = ("name", "t_final", "dt", "method", "substeps", "arm", "parametrization", "initial", "trajectory", "gains",
         "switching", "bounds", "models", "plant", "controller")
@@ -298,14 +304,17 @@ class _Builder:
         else:
             models_raw = []  # a kind without models (e.g. "nominal")
         needed = kind is F or kind.needs_models
+        if isinstance(models_raw, dict):  # one [models] table (e.g. only [models.grid])
+            models_raw = [models_raw]
         if models_raw is not F and (needed or models_raw != []) and (
                 not isinstance(models_raw, list) or not models_raw or not all(isinstance(m, dict) for m in models_raw)):
             self.errors.append(ConfigurationError("models: expected one or more [[models]] tables"))
             models_raw = F
         model_tables = F
-        if models_raw is not F:
-            model_tables = [A(Table, m, f"models[{i}]", ("label", "theta", "theta_D", "theta_C", "s_hat", "payload", "gains"),
-                              context=f"models[{i}] (model {i + 1})", sink=self.errors) for i, m in enumerate(models_raw)]
+        entries = F if models_raw is F else A(self.model_entries, models_raw)
+        if entries is not F:
+            model_tables = [A(Table, m, path, MODEL_KEYS, context=f"{path} (model {i + 1})", sink=self.errors)
+                            for i, (m, path) in enumerate(entries)]
             model_tables = F if F in model_tables else model_tables
         if robot is F:
             raise self.failure()
@@ -413,6 +422,20 @@ class _Builder:
         kind_t = Table({"kind": raw["kind"]} if isinstance(raw, dict) and "kind" in raw else {}, "controller", ("kind",))
         kind = registry.kind(kind_t.string("kind", tuple(registry.KINDS), default=registry.DEFAULT))
         return kind, self.top.table("controller", ("kind", *kind.options))
+
+    def model_entries(self, models_raw: list) -> list[tuple[dict, str]]:
+        """(model table, its path) of every model: a table with a ``grid`` stands for the
+        product of the grid's lists, one table per cell, labelled with its cell
+        (:func:`mmac.model_grid.expand_table`)."""
+        out = []
+        for i, m in enumerate(models_raw):
+            if "grid" not in m:
+                out.append((m, f"models[{i}]"))
+                continue
+            grid = Table(m["grid"], f"models[{i}].grid", GRID_KEYS)
+            cells = expand_table(m, grid.data, grid.path)
+            out += [(t, f"models[{i}] (grid cell {c + 1} of {len(cells)}: {label})") for c, (t, label) in enumerate(cells)]
+        return out
 
     def run_name(self, default_name: str) -> str:
         name = self.top.string("name", default=default_name)

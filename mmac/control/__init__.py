@@ -4,6 +4,8 @@
 - tracking.py: :class:`TrackingController`, a law on a parametrization with the
   signals (3.1);
 - nominal.py: :class:`NominalController` (3.5);
+- ciliz_narendra.py: :class:`CilizNarendraController` (Ciliz & Narendra 1996, thesis Ch. 2.4.2);
+- second_level.py: :class:`SecondLevelController` (Han & Narendra 2012) over the thesis's models;
 - adaptive.py: :class:`AdaptiveController`, the thesis's N-model scheme (Ch. 3, 4);
 - switching.py: the selection rules (4.17) that make the applied torque of N models;
 - kernels.py, linalg.py, step.py: the compiled equations of the adaptive models and
@@ -18,6 +20,7 @@ from .adaptive import AdaptiveController, AdaptiveModel, ControllerState
 from .ciliz_narendra import CilizNarendraController
 from .base import Controller, LoopState, Signal
 from .nominal import NominalController
+from .second_level import SecondLevelController
 from .switching import SelectionRule, SoftMin, Switch, Switching
 from .tracking import TrackingController
 
@@ -29,6 +32,7 @@ __all__ = [
     "ControllerState",
     "LoopState",
     "NominalController",
+    "SecondLevelController",
     "SelectionRule",
     "Signal",
     "SoftMin",
