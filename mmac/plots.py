@@ -587,15 +587,22 @@ def thesis_figures(runs: dict, out_dir, *, dpi: int = DPI) -> dict[str, Path]:
 
 
 # ============================================================================ any run
-def _run_kinds(n_models: int) -> tuple[str, ...]:
+#: the signals each estimate figure draws (a law that records fewer has not the figure)
+_NEEDS = {"theta": ("theta",), "theta_D_C": ("theta_D", "theta_C"), "switching": ("J",), "costs": ("J",)}
+
+
+def _run_kinds(n_models: int, signals=None) -> tuple[str, ...]:
     if n_models == 0:  # a fixed controller: no estimates
         return ("tracking", "joints", "torque")
-    return ("tracking", "joints", "torque", "theta", "theta_D_C") + (("switching", "costs") if n_models > 1 else ())
+    kinds = ("tracking", "joints", "torque", "theta", "theta_D_C") + (("switching", "costs") if n_models > 1 else ())
+    return kinds if signals is None else tuple(k for k in kinds if all(s in signals for s in _NEEDS.get(k, ())))
 
 
-def run_figure_paths(out_dir, name: str, n_models: int) -> dict[str, Path]:
-    """{kind: path} :func:`run_figures` writes for a run of ``n_models`` models."""
-    return {k: Path(out_dir) / f"{name}_{k}.png" for k in _run_kinds(n_models)}
+def run_figure_paths(out_dir, name: str, n_models: int, signals=None) -> dict[str, Path]:
+    """{kind: path} :func:`run_figures` writes for a run of ``n_models`` models (given the
+    names of its recorded ``signals``, only the figures they allow: a law without θ_D, θ_C
+    has no ``theta_D_C``)."""
+    return {k: Path(out_dir) / f"{name}_{k}.png" for k in _run_kinds(n_models, signals)}
 
 
 def run_figures(result: SimulationResult, out_dir, name: str, truth=None, *, par=None, dpi: int = DPI) -> dict[str, Path]:
@@ -617,7 +624,7 @@ def run_figures(result: SimulationResult, out_dir, name: str, truth=None, *, par
             "switching": "switching index i and costs $J_i(t)$",
             "costs": "costs $J_i(t)$, log scale and relative to the cheapest"}
     out = {}
-    for kind, path in run_figure_paths(out_dir, name, N).items():
+    for kind, path in run_figure_paths(out_dir, name, N, set(result.signals)).items():
         title = f"{name}: {what[kind]}"
         out[kind] = save_figure(_DRAW[kind](result, truth, title, par), path, dpi=dpi)
     return out

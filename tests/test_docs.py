@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import ast
 import contextlib
+import math
 import re
 import sys
 from pathlib import Path
@@ -219,7 +220,8 @@ def test_config_doc_complete_examples_load(index, tmp_path):
     with pytest.warns(UserWarning, match="clipped") if clipped else contextlib.nullcontext():
         run = mmac.config.load_config(path)
     assert run.t_final == data["t_final"]
-    assert len(run.labels) == len(data["models"])
+    tables = data["models"] if isinstance(data["models"], list) else [data["models"]]
+    assert len(run.labels) == sum(math.prod(len(v) for v in t.get("grid", {}).values()) for t in tables)  # a grid: its cells
     with pytest.warns(UserWarning, match="clipped") if clipped else contextlib.nullcontext():
         again = mmac.config.parse_config(data, base_dir=tmp_path)
     assert again.t_final == run.t_final and again.labels == run.labels
