@@ -16,11 +16,16 @@ Prints a table and optionally writes JSON (``--json FILE``) with
   the same run at a quarter of its step (sampled at the coarse run's ticks);
 - ``thesis_mm_case1_floor_s``: the same run's Pinocchio calls (as the run makes them)
   and its RK4 stage arithmetic alone, without the controller's algebra;
+- ``grid27_tick_us``: the Panda's median tick with the two-layer grid of Ch. 5.2, 3 initial
+  estimates × 3 K0 × 3 Γ = 27 models (``mmac.model_grid``);
+- ``per_model_slope``: the Panda's median tick at N in ``--slope-models`` (1 4 16 32 64)
+  and the fitted line, µs per model and intercept;
 - ``machine``: CPU, cores, Python, pin, numpy and numba versions.
 
 Figures only; nothing is asserted (no timed assertions live in the test suite).
 
-    python benchmarks/bench.py [--json FILE] [--ticks 2000] [--skip-run] [--runs 3]
+    python benchmarks/bench.py [--json FILE] [--ticks 2000] [--skip-run] [--runs 3] [--skip-grid]
+                               [--slope-models N ...]
                                [--arm ROBOT ... [--lock JOINT ...] [--models N ...]]
 
 ``--arm`` adds your arm (a robot name or a URDF path, default parametrization, N
@@ -145,6 +150,44 @@ def tick_figures(name: str, locks, N: int, ticks: int) -> tuple[float, float]:
     return tick, _median_us(samples[200:])
 
 
+def _timed_ticks(ctrl, robot, ticks: int) -> float:
+    """Median µs of ``ctrl.update()`` along a moving trajectory (after 200 warm-up ticks)."""
+    q0 = 0.5 * (robot.lower + robot.upper) if np.all(np.isfinite(robot.lower)) else np.zeros(robot.nv)
+    traj = mmac.Sinusoid(q0, 0.3, 1.5)
+    ctrl.reset(trajectory=traj)
+    ctrl.warm_up()
+    samples = []
+    for k in range(ticks + 200):
+        qd, dqd, _ = traj(k * ctrl.dt)
+        q, dq = qd + 0.02 * np.sin(3.0 * k * ctrl.dt), dqd + 0.06 * np.cos(3.0 * k * ctrl.dt)
+        t0 = time.perf_counter()
+        ctrl.update(k * ctrl.dt, q, dq)
+        samples.append(time.perf_counter() - t0)
+    return _median_us(samples[200:])
+
+
+def grid_tick_us(ticks: int) -> float:
+    """The Panda's tick with the two-layer grid of Ch. 5.2 (:func:`mmac.model_grid`): 3 initial
+    estimates θ(0) × 3 K0 × 3 Γ, 27 models (target of the issue: ≤ 200 µs)."""
+    robot = mmac.load_robot("panda", locked_joints=ARMS["panda"][0])
+    par = mmac.parametrize(robot)
+    base = mmac.AdaptiveModel(par.theta, par.theta_D, par.theta_C, s_hat=np.full(robot.nv, 0.05), Gamma_D=0.01,
+                              Gamma_C=0.01)
+    models = mmac.model_grid(par, base=base, theta=[0.8, 1.0, 1.2], K0=[1.0, 3.0, 10.0], Gamma=[0.1, 1.0, 10.0])
+    return _timed_ticks(mmac.AdaptiveController(par, models, T_min=0.05, dt=1e-3), robot, ticks)
+
+
+def model_slope(ticks: int, Ns) -> dict:
+    """The Panda's tick at each N of ``Ns`` and the least-squares line through them: the
+    per-model cost (µs per model) and the intercept (µs)."""
+    robot = mmac.load_robot("panda", locked_joints=ARMS["panda"][0])
+    Ns = sorted(set(int(n) for n in Ns))
+    us = [_timed_ticks(_controller("panda", robot, N), robot, ticks) for N in Ns]
+    slope, intercept = np.polyfit(Ns, us, 1) if len(Ns) > 1 else (float("nan"), us[0])
+    return {"N": Ns, "tick_us": [round(u, 1) for u in us], "slope_us_per_model": round(float(slope), 2),
+            "intercept_us": round(float(intercept), 1)}
+
+
 def simulation_floor_s(steps: int, dt: float) -> float:
     """Wall time of only the Pinocchio calls and the RK4 stage arithmetic of the thesis
     Case I multiple-model run (``steps`` RK4 steps, 4 evaluations each: the regressor
@@ -181,6 +224,9 @@ def main(argv=None) -> int:
                     help="also measure this arm (a robot name or a URDF path; repeatable), default parametrization")
     ap.add_argument("--lock", action="append", default=[], metavar="JOINT", help="joints to lock on every --arm")
     ap.add_argument("--models", type=int, nargs="+", default=[1, 3, 8], metavar="N", help="N for every --arm (default 1 3 8)")
+    ap.add_argument("--slope-models", type=int, nargs="+", default=[1, 4, 16, 32, 64], metavar="N",
+                    help="N of the Panda's per-model slope (default 1 4 16 32 64)")
+    ap.add_argument("--skip-grid", action="store_true", help="skip the 27-model grid and the per-model slope")
     args = ap.parse_args(argv)
     arms = dict(ARMS)
     for name in args.arm:
@@ -196,6 +242,14 @@ def main(argv=None) -> int:
             out["tick_us"][name][str(N)] = round(tick, 1)
             out["irreducible_us"][name][str(N)] = round(irr, 1)
             print(f"{name:14s} {N:3d} {tick:9.1f} {irr:13.1f} {tick / irr:6.2f}", flush=True)
+    if not args.skip_grid:
+        grid = grid_tick_us(args.ticks)
+        out["grid27_tick_us"] = {"panda": round(grid, 1)}
+        print(f"panda, two-layer grid 3 θ(0) × 3 K0 × 3 Γ (27 models): tick {grid:.1f} us (target ≤ 200)", flush=True)
+        slope = model_slope(args.ticks, args.slope_models)
+        out["per_model_slope"] = {"panda": slope}
+        print(f"panda, tick against N: {dict(zip(slope['N'], slope['tick_us']))} us; fitted line "
+              f"{slope['intercept_us']:.1f} us + {slope['slope_us_per_model']:.2f} us × N", flush=True)
     if not args.skip_run:
         th.run("I", "multiple", t_final=0.5)  # warm-up (imports, first-call costs)
         walls = []

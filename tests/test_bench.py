@@ -14,8 +14,12 @@ import bench
 
 def test_bench_writes_the_issue_layout(tmp_path, capsys):
     out = tmp_path / "bench.json"
-    assert bench.main(["--skip-run", "--ticks", "20", "--json", str(out), "--arm", "ur5", "--models", "1", "4"]) == 0
+    assert bench.main(["--skip-run", "--ticks", "20", "--json", str(out), "--arm", "ur5", "--models", "1", "4",
+                       "--slope-models", "1", "4", "8"]) == 0
     data = json.loads(out.read_text())
+    assert data["grid27_tick_us"]["panda"] > 0
+    slope = data["per_model_slope"]["panda"]
+    assert slope["N"] == [1, 4, 8] and len(slope["tick_us"]) == 3 and set(slope) >= {"slope_us_per_model", "intercept_us"}
     layout = {"thesis_2link": {"1", "3"}, "panda": {"1", "3", "8"}, "ur5": {"1", "4"}}
     for key in ("tick_us", "irreducible_us"):
         assert {arm: set(v) for arm, v in data[key].items()} == layout

@@ -68,8 +68,22 @@ def _nominal(robot):
     return mmac.NominalController(th.parametrization(robot), Lambda=1.0, Lambda1=0.8, trajectory=th.trajectory("II"))
 
 
+def _ciliz_narendra(robot):
+    par = th.parametrization(robot)
+    lo, hi = th.THETA_D_BOUNDS
+    models = [mmac.AdaptiveModel(par.theta * f, par.theta_D, par.theta_C) for f in (0.7, 1.05)]
+    return mmac.CilizNarendraController(par, models, Kp=25.0, Kv=10.0, theta_bounds=(np.r_[lo, 0, 0], np.r_[hi, 100, 100]),
+                                        T_min=0.5, trajectory=th.trajectory("II"))
+
+
+def _second_level(robot):
+    return mmac.SecondLevelController(_adaptive(robot, "multiple", mmac.Switching(0.5)), gamma=5.0, forgetting=1.0)
+
+
 FACTORIES = {
     "nominal": _nominal,
+    "ciliz-narendra": _ciliz_narendra,
+    "second-level": _second_level,
     "adaptive-single": lambda r: _adaptive(r, "single"),
     "adaptive-multiple": lambda r: _adaptive(r, "multiple"),
     "adaptive-softmin": lambda r: _adaptive(r, "multiple", mmac.SoftMin(0.2)),
