@@ -8,7 +8,7 @@ the control is at Σ α*_i θ_(i)(t), θ* while the invariance holds; γ = 1, 10
 max_t |Σ α*_i θ_(i),j(t) − θ*_j| / |θ*_j| over the entries j of θ, θ_D, θ_C, without and with a projection box on
 θ_D (the models' own predictors ŝ_(i) differ in both). docs/second_level.md reports it.
 
-    python benchmarks/hull_invariance.py [--t-final 5]
+    python benchmarks/hull_invariance.py [--t-final 5] [--thesis-s-hat] [--gammas 0 1 10]
 """
 
 from __future__ import annotations
@@ -37,13 +37,13 @@ def hull_models(par, s0, spread: float = 0.3, seed: int = 0):
     return models, np.full(3, 1.0 / 3.0), true, np.array(rows)
 
 
-def drift(t_final: float, bounds, gamma: float, method: str = "rk4") -> dict:
+def drift(t_final: float, bounds, gamma: float, method: str = "rk4", s_hat0=None) -> dict:
     robot = mmac.load_robot("thesis_2link")
     par = th.parametrization(robot)
     traj = th.trajectory("II")
     qd, dqd, _ = traj(0.0)
     s0 = th.DQ0 - dqd + th.LAMBDA * (th.Q0 - qd)  # s(0) of (3.1)
-    models, alpha_star, true, rows = hull_models(par, s0)
+    models, alpha_star, true, rows = hull_models(par, s0 if s_hat0 is None else np.asarray(s_hat0, float))
     assert np.abs(alpha_star @ rows - true).max() < 1e-12 * np.abs(true).max()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -74,13 +74,16 @@ def drift(t_final: float, bounds, gamma: float, method: str = "rk4") -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--t-final", type=float, default=5.0)
+    ap.add_argument("--thesis-s-hat", action="store_true",
+                    help="start every predictor at the thesis's ŝ(0) = [1, 1] instead of s(0) (ε_i(0) ≠ 0)")
+    ap.add_argument("--gammas", type=float, nargs="+", default=[0.0, 1.0, 10.0])
     args = ap.parse_args(argv)
     robot = mmac.load_robot("thesis_2link")
     par = th.parametrization(robot)
     lo, hi = par.theta_D * 0.65, par.theta_D * 1.35  # holds every θ_D(i)(0); the estimates reach it
     for (label, bounds), gamma in itertools.product((("no projection", None), ("projection, θ_D ∈ θ_D* (1 ± 0.35)", (lo, hi))),
-                                                    (0.0, 1.0, 10.0)):
-        r = drift(args.t_final, bounds, gamma)
+                                                    args.gammas):
+        r = drift(args.t_final, bounds, gamma, s_hat0=[1.0, 1.0] if args.thesis_s_hat else None)
         end = f"diverged at t = {r['stopped']:.3g} s" if r["stopped"] is not None else f"ran to t = {r['t_end']:g} s"
         if bounds is not None:
             end += f", some θ_D(i) on its bound at {100 * r['projected']:.0f}% of instants (first t = {r['first_projected']})"
