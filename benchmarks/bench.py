@@ -181,7 +181,7 @@ def model_slope(ticks: int, Ns) -> dict:
     """The Panda's tick at each N of ``Ns`` and the least-squares line through them: the
     per-model cost (µs per model) and the intercept (µs)."""
     robot = mmac.load_robot("panda", locked_joints=ARMS["panda"][0])
-    Ns = sorted(set(int(n) for n in Ns))
+    Ns = sorted({int(n) for n in Ns})
     us = [_timed_ticks(_controller("panda", robot, N), robot, ticks) for N in Ns]
     slope, intercept = np.polyfit(Ns, us, 1) if len(Ns) > 1 else (float("nan"), us[0])
     return {"N": Ns, "tick_us": [round(u, 1) for u in us], "slope_us_per_model": round(float(slope), 2),

@@ -129,8 +129,8 @@ def model_grid(par, *, base: AdaptiveModel | None = None, theta=None, theta_D=No
     Returns a :class:`ModelGrid`: the product of the given lists, ``theta`` varying
     slowest, with ``labels`` such as ``"theta=true*0.8, Gamma=10"``.
     """
-    given = dict(theta=theta, theta_D=theta_D, theta_C=theta_C, s_hat=s_hat, K0=K0, Lambda1=Lambda1, Gamma=Gamma,
-                 Gamma_D=Gamma_D, Gamma_C=Gamma_C)
+    given = {"theta": theta, "theta_D": theta_D, "theta_C": theta_C, "s_hat": s_hat, "K0": K0, "Lambda1": Lambda1,
+             "Gamma": Gamma, "Gamma_D": Gamma_D, "Gamma_C": Gamma_C}
     axes = {}
     for key, values in given.items():
         if values is None:

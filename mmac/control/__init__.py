@@ -17,8 +17,8 @@ Adding a controller is one new file here that subclasses :class:`Controller` (or
 """
 
 from .adaptive import AdaptiveController, AdaptiveModel, ControllerState
-from .ciliz_narendra import CilizNarendraController
 from .base import Controller, LoopState, Signal
+from .ciliz_narendra import CilizNarendraController
 from .nominal import NominalController
 from .second_level import SecondLevelController
 from .switching import SelectionRule, SoftMin, Switch, Switching

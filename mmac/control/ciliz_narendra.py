@@ -33,7 +33,14 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ..errors import ConfigurationError, MmacError, ParametrizationError, check_matrix, check_scalar, check_vector
+from ..errors import (
+    ConfigurationError,
+    MmacError,
+    ParametrizationError,
+    check_matrix,
+    check_scalar,
+    check_vector,
+)
 from ..parametrization import Parametrization
 from . import registry
 from .adaptive import AdaptiveModel
@@ -166,7 +173,7 @@ class CilizNarendraController(Controller):
         taken here, before the torque (class doc)."""
         if clip:
             np.clip(x, self._lo, self._hi, out=x)
-        n, m, N, a = self.nv, self.par.m, self.N, self.alpha
+        n, m, a = self.nv, self.par.m, self.alpha
         qd, dqd, ddqd = self._desired(t)
         W, Wg = self.workspace.evaluate(q, dq)
         W_D, W_C = W[:n], W[n:]
