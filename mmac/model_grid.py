@@ -27,6 +27,9 @@ from .errors import ConfigurationError, check_vector
 ESTIMATE_KEYS = ("theta", "theta_D", "theta_C", "s_hat", "payload")
 GAIN_KEYS = ("K0", "Lambda1", "Gamma", "Gamma_D", "Gamma_C")
 GRID_KEYS = ESTIMATE_KEYS + GAIN_KEYS
+#: at most this many models in one grid (a tick costs about 2 µs a model on the Panda,
+#: and the state grows with N: a larger product is a mistake more likely than a design)
+MAX_GRID_MODELS = 1024
 
 
 def format_value(value) -> str:
@@ -49,6 +52,10 @@ def cells(axes: dict[str, Sequence]) -> list[tuple[dict, str]]:
     """The product of ``axes`` ({key: list of values}, keys in :data:`GRID_KEYS` order):
     ({key: value}, label) per cell, the first key varying slowest."""
     keys = [k for k in GRID_KEYS if k in axes]
+    count = math.prod(len(axes[k]) for k in keys)
+    if count > MAX_GRID_MODELS:
+        raise ConfigurationError(f"the grid {' × '.join(f'{len(axes[k])} {k}' for k in keys)} has {count} cells, more than "
+                                 f"{MAX_GRID_MODELS} models")
     out = []
     for combo in itertools.product(*(axes[k] for k in keys)):
         cell = dict(zip(keys, combo))
@@ -73,7 +80,11 @@ def expand_table(table: dict, grid: dict, path: str) -> list[tuple[dict, str]]:
     base = {k: v for k, v in table.items() if k != "grid"}
     prefix = base.pop("label", None)
     out = []
-    for cell, label in cells(grid):
+    try:
+        product = cells(grid)
+    except ConfigurationError as exc:
+        raise ConfigurationError(f"{path}: {exc}") from None
+    for cell, label in product:
         t = dict(base)
         gains = dict(t.get("gains", {})) if isinstance(t.get("gains", {}), dict) else t.get("gains")
         for key, value in cell.items():
@@ -165,4 +176,4 @@ def model_grid(par, *, base: AdaptiveModel | None = None, theta=None, theta_D=No
     return ModelGrid(models, labels, cell_list)
 
 
-__all__ = ["GRID_KEYS", "ModelGrid", "cells", "expand_table", "format_value", "model_grid"]
+__all__ = ["GRID_KEYS", "MAX_GRID_MODELS", "ModelGrid", "cells", "expand_table", "format_value", "model_grid"]

@@ -158,6 +158,8 @@ def test_grid_mistakes_are_named():
         _config([{}, {"theta": "true", "grid": {"theta": ["true*0.5"]}}])
     with pytest.raises(mmac.ShapeError, match=r"grid cell 2 of 2: theta=\[1, 2\]\)\.theta: expected shape \(5,\)"):
         _config([{"grid": {"theta": ["true", [1, 2]]}}])
+    with pytest.raises(mmac.ConfigurationError, match=r"models\[0\]\.grid: the grid 100 theta × 100 Gamma has 10000 cells"):
+        _config([{"grid": {"theta": ["true"] * 100, "Gamma": list(range(1, 101))}}])
     with pytest.raises(mmac.ConfigurationError, match="non-empty list"):
         mmac.model_grid(th.parametrization(mmac.load_robot("thesis_2link")), Gamma=10.0)
 
