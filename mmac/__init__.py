@@ -10,6 +10,9 @@ The public API is what this module re-exports:
   the selection rules :class:`Switching` (4.17) and :class:`SoftMin`, :class:`Signal`;
   the baselines :class:`ComputedTorque`, :class:`PDPlusGravity`, :class:`SlotineLi`,
   :class:`CompositeAdaptive`
+  the comparison schemes :class:`CilizNarendraController` (Ciliz & Narendra 1996) and
+  :class:`SecondLevelController` (Han & Narendra 2012); :func:`model_grid` (a grid of
+  initial estimates × gains, :class:`ModelGrid`)
 - workspaces: :class:`Workspace` (``par.create_workspace()``)
 - trajectories: :class:`SetPoint`, :class:`Sinusoid`, :class:`MinimumJerk`
 - simulation: :func:`simulate`, :class:`SimulationResult`, :func:`load_result`
@@ -23,12 +26,14 @@ from .certificate import InertiaCertificate, certify_inertia_box
 from .control import (
     AdaptiveController,
     AdaptiveModel,
+    CilizNarendraController,
     CompositeAdaptive,
     ComputedTorque,
     Controller,
     ControllerState,
     NominalController,
     PDPlusGravity,
+    SecondLevelController,
     SelectionRule,
     Signal,
     SlotineLi,
@@ -48,6 +53,7 @@ from .errors import (
     UnknownRobotError,
     URDFError,
 )
+from .model_grid import ModelGrid, model_grid
 from .parametrization import Parametrization, StepRegressors, parametrize
 from .results import SimulationResult, load_result
 from .robot import Robot, available_robots, load_robot
@@ -60,14 +66,17 @@ __all__ = [
     "AdaptiveModel",
     "CompositeAdaptive",
     "ComputedTorque",
+    "CilizNarendraController",
     "ConfigurationError",
     "Controller",
     "ControllerState",
     "InertiaCertificate",
     "MinimumJerk",
     "MmacError",
+    "ModelGrid",
     "NominalController",
     "PDPlusGravity",
+    "SecondLevelController",
     "ParametrizationError",
     "Parametrization",
     "Robot",
@@ -94,6 +103,7 @@ __all__ = [
     "config",
     "load_result",
     "load_robot",
+    "model_grid",
     "parametrize",
     "plots",
     "replay",

@@ -64,7 +64,7 @@ def _result_paths(out_dir, name: str) -> tuple[Path, Path]:
 
 
 def run_paths(out_dir, name: str, n_models: int, *, figures: bool = True, replay: bool = True,
-              signal_names=()) -> list[Path]:
+              signal_names=None) -> list[Path]:
     """Every file :func:`write_run` writes for a run of ``n_models`` models whose
     controller records ``signal_names``."""
     from .plots import run_figure_paths

@@ -450,16 +450,24 @@ DRAWINGS = {
 
 
 # ============================================================================ any run
-def _run_kinds(n_models: int, signal_names=()) -> tuple[str, ...]:
-    extra = ("signals",) if extra_signals(signal_names, n_models) else ()
+#: the signals each estimate figure draws (a law that records fewer has not the figure)
+_NEEDS = {"theta": ("theta",), "theta_D_C": ("theta_D", "theta_C"), "switching": ("J",), "costs": ("J",)}
+
+
+def _run_kinds(n_models: int, signal_names=None) -> tuple[str, ...]:
+    names = () if signal_names is None else tuple(signal_names)
+    extra = ("signals",) if extra_signals(names, n_models) else ()
     if n_models == 0:  # a law without models: no model estimates
         return ("tracking", "joints", "torque") + extra
-    return ("tracking", "joints", "torque", "theta", "theta_D_C") + (("switching", "costs") if n_models > 1 else ()) + extra
+    kinds = ("tracking", "joints", "torque", "theta", "theta_D_C") + (("switching", "costs") if n_models > 1 else ())
+    if signal_names is not None:  # only the figures the recorded signals allow (no θ_D, θ_C: no theta_D_C)
+        kinds = tuple(k for k in kinds if all(s in names for s in _NEEDS.get(k, ())))
+    return kinds + extra
 
 
-def run_figure_paths(out_dir, name: str, n_models: int, signal_names=()) -> dict[str, Path]:
+def run_figure_paths(out_dir, name: str, n_models: int, signal_names=None) -> dict[str, Path]:
     """{kind: path} :func:`run_figures` writes for a run of ``n_models`` models whose
-    controller records the signals ``signal_names``."""
+    controller records the signals ``signal_names`` (None: those of the thesis scheme)."""
     return {k: Path(out_dir) / f"{name}_{k}.png" for k in _run_kinds(n_models, signal_names)}
 
 

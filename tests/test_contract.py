@@ -71,6 +71,16 @@ def _nominal(robot):
 
 def _baseline(robot, cls, **kw):
     return cls(th.parametrization(robot), trajectory=th.trajectory("II"), **kw)
+def _ciliz_narendra(robot):
+    par = th.parametrization(robot)
+    lo, hi = th.THETA_D_BOUNDS
+    models = [mmac.AdaptiveModel(par.theta * f, par.theta_D, par.theta_C) for f in (0.7, 1.05)]
+    return mmac.CilizNarendraController(par, models, Kp=25.0, Kv=10.0, theta_bounds=(np.r_[lo, 0, 0], np.r_[hi, 100, 100]),
+                                        T_min=0.5, trajectory=th.trajectory("II"))
+
+
+def _second_level(robot):
+    return mmac.SecondLevelController(_adaptive(robot, "multiple", mmac.Switching(0.5)), gamma=5.0, forgetting=1.0)
 
 
 FACTORIES = {
@@ -81,6 +91,8 @@ FACTORIES = {
                                       theta_bounds=(0.5 * th.parametrization(r).theta, 1.5 * th.parametrization(r).theta)),
     "composite": lambda r: _baseline(r, mmac.control.CompositeAdaptive, theta=0.8 * th.parametrization(r).theta, Gamma=2.0,
                                      K_D=5.0, R=0.5),
+    "ciliz-narendra": _ciliz_narendra,
+    "second-level": _second_level,
     "adaptive-single": lambda r: _adaptive(r, "single"),
     "adaptive-multiple": lambda r: _adaptive(r, "multiple"),
     "adaptive-softmin": lambda r: _adaptive(r, "multiple", mmac.SoftMin(0.2)),

@@ -7,6 +7,8 @@
 - computed_torque.py: :class:`ComputedTorque` (2.7)–(2.8) and :class:`PDPlusGravity`;
 - slotine_li.py: :class:`SlotineLi`; composite.py: :class:`CompositeAdaptive` (Slotine & Li
   1989); baselines.py: what these baselines share (docs/baselines.md);
+- ciliz_narendra.py: :class:`CilizNarendraController` (Ciliz & Narendra 1996, thesis Ch. 2.4.2);
+- second_level.py: :class:`SecondLevelController` (Han & Narendra 2012) over the thesis's models;
 - adaptive.py: :class:`AdaptiveController`, the thesis's N-model scheme (Ch. 3, 4);
 - switching.py: the selection rules (4.17) that make the applied torque of N models;
 - kernels.py, linalg.py, step.py: the compiled equations of the adaptive models and
@@ -19,9 +21,11 @@ Adding a controller is one new file here that subclasses :class:`Controller` (or
 
 from .adaptive import AdaptiveController, AdaptiveModel, ControllerState
 from .base import Controller, LoopState, Signal
+from .ciliz_narendra import CilizNarendraController
 from .composite import CompositeAdaptive
 from .computed_torque import ComputedTorque, PDPlusGravity
 from .nominal import NominalController
+from .second_level import SecondLevelController
 from .slotine_li import SlotineLi
 from .switching import SelectionRule, SoftMin, Switch, Switching
 from .tracking import TrackingController
@@ -31,11 +35,13 @@ __all__ = [
     "AdaptiveModel",
     "CompositeAdaptive",
     "ComputedTorque",
+    "CilizNarendraController",
     "Controller",
     "ControllerState",
     "LoopState",
     "NominalController",
     "PDPlusGravity",
+    "SecondLevelController",
     "SelectionRule",
     "Signal",
     "SlotineLi",
