@@ -42,6 +42,7 @@ from .errors import (
     URDFError,
 )
 from .parametrization import Parametrization, StepRegressors, parametrize
+from .plant import Friction, Noise, Payload, PlantEvent
 from .results import SimulationResult, load_result
 from .robot import Robot, available_robots, load_robot
 from .simulation import simulate
@@ -66,6 +67,10 @@ __all__ = [
     "ShapeError",
     "SimulationError",
     "Diverged",
+    "Friction",
+    "Noise",
+    "Payload",
+    "PlantEvent",
     "RobotDescriptionError",
     "SelectionRule",
     "Signal",

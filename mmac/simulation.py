@@ -31,7 +31,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from .control.base import Controller
+from .control.base import Controller, Signal
 from .errors import (
     ConfigurationError,
     Diverged,
@@ -40,10 +40,13 @@ from .errors import (
     check_vector,
     unknown_name,
 )
+from .plant import PlantPhases, Sensor, friction_of
 from .results import SimulationResult
 from .robot import Robot
 
 METHODS = ("rk4", "sampled")
+#: Plant engines of :func:`simulate`: Pinocchio's ABA with RK4, or MuJoCo (mmac.mujoco_plant).
+ENGINES = ("pinocchio", "mujoco")
 
 
 class _Recorder:
@@ -51,18 +54,23 @@ class _Recorder:
     controller's state parts, its Lyapunov functions with the plant's truth) are
     computed at the end, batched over the instants (:meth:`Controller.signal_values`)."""
 
-    def __init__(self, plant: Robot, controller: Controller, every: int = 1, steps: int = 0):
-        self.plant = plant
+    def __init__(self, plant: Robot, controller: Controller, every: int = 1, steps: int = 0, phases: PlantPhases | None = None):
+        self.plant = plant if phases is None else phases.robots[0]
         self.c = controller
         self.every, self.steps = every, steps
-        self.rows: dict[str, list] = {k: [] for k in ("t", "q", "dq", "u", "sigma", "x", "extra")}
+        self.phases = phases
+        self.rows: dict[str, list] = {k: [] for k in ("t", "q", "dq", "u", "sigma", "x", "extra", "tick", "measured")}
 
     def due(self, k: int) -> bool:
         """Whether control instant k is recorded (every ``every``-th, and the last)."""
         return k % self.every == 0 or k == self.steps
 
-    def record(self, t, q, dq, u, sigma, x, extra):
+    def record(self, t, q, dq, u, sigma, x, extra, tick=None, measured=None):
         r = self.rows
+        if tick is not None:
+            r["tick"].append(tick)
+        if measured is not None:
+            r["measured"].append(np.concatenate(measured))
         r["t"].append(t)
         r["q"].append(q)
         r["dq"].append(dq)
@@ -85,17 +93,33 @@ class _Recorder:
         e = np.array([q[k] - c.trajectory(t[k])[0] for k in range(T)]).reshape(T, nv)
         X = arr("x", (c.state_size,))
         specs = c.signal_specs
-        if T:
+        phases = self.phases
+        if T and (phases is None or len(phases) == 1):
             values = c.signal_values(t, q, dq, X, r["extra"], self.plant)
+        elif T:  # each phase's instants with that phase's plant (its truth and D(q))
+            parts = [(c.signal_values(t[s], q[s], dq[s], X[s], r["extra"][s], phases.robots[i]))
+                     for i, s in phases.segments(np.array(r["tick"], dtype=np.int64))]
+            values = {spec.name: np.concatenate([p[spec.name] for p in parts]) for spec in specs}
         else:  # nothing recorded (a run that failed at its first instant)
             values = {spec.name: np.zeros((0, *spec.shape)) for spec in specs}
         notes = c.notes(self.plant)
+        if phases is not None and len(phases) > 1:
+            for i, robot in enumerate(phases.robots[1:], start=1):
+                for key, val in c.notes(robot).items():
+                    notes[key] = f"{notes[key]}; " if key in notes else ""
+                    notes[key] += f"phase {i} (from t={phases.ticks[i] * info.get('dt', 0.0):g}): {val}"
         if notes:
             info = dict(info, **notes)
+        signals = {spec.name: values[spec.name] for spec in specs}
+        spec_dicts = {spec.name: spec.as_dict() for spec in specs}
+        if len(r["measured"]) == T and T:  # what the controller saw (noise, delay): beside the true q, q̇
+            M = np.array(r["measured"], dtype=float).reshape(T, 2 * nv)
+            for name, part, label in (("q_measured", M[:, :nv], "measured $q$"), ("dq_measured", M[:, nv:], r"measured $\dot q$")):
+                signals[name] = part.copy()
+                spec_dicts[name] = Signal(name, (nv,), label, kind="state").as_dict()
         return SimulationResult(
             t=t, q=q, dq=dq, e=e, u=arr("u", (nv,)), sigma=np.array(r["sigma"], dtype=int),
-            signals={spec.name: values[spec.name] for spec in specs}, specs={spec.name: spec.as_dict() for spec in specs},
-            switches=[dict(s) for s in c.log], info=info,
+            signals=signals, specs=spec_dicts, switches=[dict(s) for s in c.log], info=info,
         )
 
 
@@ -223,19 +247,48 @@ except ImportError:  # pragma: no cover - other numpy versions
         return np.linalg.eigvalsh(A) if np.isfinite(A).all() else np.full(A.shape[:-1], np.nan)
 
 
-def _rk4_plant(plant: Robot, q, dq, u, h: float, substeps: int):
-    """RK4 (:func:`_rk4`) of the plant q̈ = FD(q, q̇, u) with u held, ``substeps`` steps over h."""
+def _rk4_plant(plant: Robot, q, dq, u, h: float, substeps: int, friction=None):
+    """RK4 (:func:`_rk4`) of the plant q̈ = FD(q, q̇, u − τ_f(q̇)) with u held, ``substeps``
+    steps over h (``friction``: τ_f, or None)."""
     n, hs = plant.nv, h / substeps
 
     model, data = plant.model, plant.data
 
     def F(t, y):  # unchecked ABA: a NaN is named by the guard at the next tick
-        return (np.concatenate((y[n:], pin.aba(model, data, plant.configuration(y[:n]), y[n:], u))),)
+        tau = u if friction is None else u - friction(y[n:])
+        return (np.concatenate((y[n:], pin.aba(model, data, plant.configuration(y[:n]), y[n:], tau))),)
 
     y = np.concatenate((q, dq))
     for _ in range(substeps):
         y = _rk4(F, 0.0, y, hs, F(0.0, y)[0])
     return y[:n], y[n:]
+
+
+class _PinocchioPlant:
+    """The sampled loop's plant: Pinocchio's ABA, RK4 with the torque held over dt."""
+
+    def __init__(self, robot: Robot, dt: float, substeps: int, friction):
+        self.robot, self.dt, self.substeps, self.friction = robot, dt, substeps, friction
+
+    def set_plant(self, robot: Robot) -> None:
+        """From now on the plant is ``robot`` (a plant event)."""
+        self.robot = robot
+
+    def acceleration(self, q, dq, u):
+        r = self.robot
+        tau = u if self.friction is None else u - self.friction(dq)
+        return pin.aba(r.model, r.data, r.configuration(q), dq, tau)
+
+    def step(self, q, dq, u):
+        return _rk4_plant(self.robot, q, dq, u, self.dt, self.substeps, self.friction)
+
+
+def _engine(name: str, robot: Robot, dt: float, substeps: int, tau_f, friction):
+    if name == "mujoco":
+        from .mujoco_plant import MujocoPlant
+
+        return MujocoPlant(robot, dt=dt, substeps=substeps, friction=friction)
+    return _PinocchioPlant(robot, dt, substeps, tau_f)
 
 
 def simulate(
@@ -254,6 +307,11 @@ def simulate(
     saturate: bool = False,
     info: dict | None = None,
     record_every: int = 1,
+    events=None,
+    friction=None,
+    noise=None,
+    delay: int = 0,
+    plant: str = "pinocchio",
 ) -> SimulationResult:
     """Run ``controller`` on the plant ``robot`` along ``trajectory``.
 
@@ -284,6 +342,19 @@ def simulate(
             memory is proportional to the instants it records (:func:`recording_bytes`),
             and the run is refused up front if that exceeds the memory available. The
             loop, its checks and its decisions still run at every instant.
+        events: :class:`~mmac.PlantEvent` list: the plant's parameters jump at the tick
+            round(t / dt) (a payload picked up or put down, link parameters scaled;
+            :mod:`mmac.plant`). The result's ``info["events"]`` lists them (t, tick, what),
+            and each recorded instant's signals (the Lyapunov V) use that instant's plant.
+        friction: joint friction of the plant, None (none), ``"urdf"`` (the URDF's
+            ``<dynamics damping friction>``) or a :class:`~mmac.Friction`.
+        noise, delay: what the controller measures (``method="sampled"`` only): the true
+            q, q̇ ``delay`` ticks late plus seeded Gaussian :class:`~mmac.Noise` (or a dict
+            q, dq, seed). The result records the true state; the measured one is the
+            signals ``q_measured``, ``dq_measured``.
+        plant: the engine integrating the plant, ``"pinocchio"`` or ``"mujoco"`` (the same
+            URDF in MuJoCo, ``pip install "mmac[mujoco]"``; ``method="sampled"`` only;
+            docs/mujoco.md).
 
     Raises:
         Diverged: a non-finite or exploding state, a near-singular D̂_(i) or an
@@ -300,7 +371,18 @@ def simulate(
         raise ConfigurationError(f"plant has nv={robot.nv} but the controller was built for nv={controller.nv}")
     if method not in METHODS:
         raise ConfigurationError(unknown_name("method", method, METHODS))
+    if plant not in ENGINES:
+        raise ConfigurationError(unknown_name("plant (engine)", plant, ENGINES))
     t_final, dt, steps = check_horizon(t_final, dt)
+    phases = PlantPhases(robot, events, dt, steps) if events else None
+    friction = friction_of(friction, robot)
+    tau_f = None if friction is None else friction.torque(robot.nv)
+    sensor = Sensor(noise, delay, robot.nv) if (noise is not None or delay) else None
+    if method == "rk4" and sensor is not None:
+        raise ConfigurationError("noise and delay act on the measurements of a sampled loop: use method=\"sampled\" "
+                                 "(the rk4 method evaluates the law on the plant's own state inside each step)")
+    if method == "rk4" and plant != "pinocchio":
+        raise ConfigurationError(f"plant={plant!r} is driven through the controller's update() at dt: use method=\"sampled\"")
     if abs(dt - controller.dt) > 1e-12 * dt:
         raise ConfigurationError(f"dt={dt:g} differs from the controller's control period dt={controller.dt:g}")
     substeps = check_scalar(substeps, "substeps", positive=True, integer=True)
@@ -314,7 +396,7 @@ def simulate(
     controller.reset(trajectory=trajectory)
     if controller.trajectory is None:
         raise ConfigurationError("trajectory: expected a callable t -> (q_d, dq_d, ddq_d), got None (and the controller has none bound)")
-    rec = _Recorder(robot, controller, record_every, steps)
+    rec = _Recorder(robot, controller, record_every, steps, phases)
     extra = info
     if extra is not None and not isinstance(extra, dict):
         raise ConfigurationError(f"info: expected a dict of extra result entries, got {type(extra).__name__}")
@@ -324,6 +406,14 @@ def simulate(
             "controller": type(controller).__name__, "N": int(controller.N)}
     if record_every > 1:
         info["record_every"] = int(record_every)
+    if phases is not None:
+        info["events"] = [dict(e) for e in phases.records]
+    if friction is not None:
+        info["friction"] = friction.describe(robot.nv)
+    if sensor is not None:
+        info["sensor"] = sensor.describe()
+    if plant != "pinocchio":
+        info["engine"] = plant
     if extra:
         info.update(dict(extra))
 
@@ -353,27 +443,36 @@ def simulate(
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
             if method == "sampled":
                 controller.torque_limit = limit
+                engine = _engine(plant, robot, dt, int(substeps), tau_f, friction)
+                starts = {} if phases is None else dict(zip(phases.ticks[1:], phases.robots[1:]))
+                if phases is not None and phases.robots[0] is not robot:  # an event at t = 0
+                    engine.set_plant(phases.robots[0])
                 for k in range(steps + 1):
                     t = k * dt
+                    if k in starts:
+                        engine.set_plant(starts[k])
                     if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
                         fail(f"non-finite plant state q = {q}, dq = {dq}", signal="q", t=t)
+                    mq, mdq = (q, dq) if sensor is None else sensor.measure(q, dq)
                     try:
-                        u = controller.update(t, q, dq)
+                        u = controller.update(t, mq, mdq)
                     except Diverged as exc:  # a non-finite torque: stopped with the partial result
                         fail(str(exc), exc, signal=exc.signal, model=exc.model, t=t)
-                    ddq = pin.aba(robot.model, robot.data, robot.configuration(q), dq, u)  # unchecked: NaN -> the guard
+                    ddq = engine.acceleration(q, dq, u)  # unchecked: NaN -> the guard
                     x = controller.loop.x
                     guard.check(t, q, dq, u, x, ddq)
                     if rec.due(k):
-                        rec.record(t, q, dq, u, controller.active_model, x.copy(), controller.record())
+                        rec.record(t, q, dq, u, controller.active_model, x.copy(), controller.record(), k,
+                                   None if sensor is None else (mq, mdq))
                     _count_saturation(info, limit, controller, t, (k - 1) * dt)
                     if progress is not None and (k % every == 0 or k == steps):
                         progress(t, steps * dt)
                     if k < steps:
-                        q, dq = _rk4_plant(robot, q, dq, u, dt, int(substeps))
+                        q, dq = engine.step(q, dq, u)
             else:
                 controller.torque_limit = limit
-                _run_rk4(robot, controller, rec, guard, q, dq, steps, dt, info, limit, progress=progress, every=every)
+                _run_rk4(robot, controller, rec, guard, q, dq, steps, dt, info, limit, progress=progress, every=every,
+                         phases=phases, friction=tau_f)
     except SimulationError:
         raise
     except (np.linalg.LinAlgError, FloatingPointError, ValueError, RuntimeError) as exc:
@@ -533,9 +632,11 @@ def _step_with_events(F, t, y, h, k1, lo, hi, clip):
     return clip(yn)
 
 
-def _run_rk4(robot, controller, rec, guard, q, dq, steps, dt, info, limit, *, progress=None, every=1):
+def _run_rk4(robot, controller, rec, guard, q, dq, steps, dt, info, limit, *, progress=None, every=1, phases=None,
+             friction=None):
     """Joint RK4 of plant and controller states, the decisions held over each step,
-    projection events located inside steps (see module doc)."""
+    projection events located inside steps (see module doc). A plant event swaps the
+    plant at its tick, between two steps; ``friction`` is τ_f(q̇) or None."""
     n = robot.nv
     x = controller.initial_state()
     # bounds of the joint state y = [q, q̇, x]: the clip box and the event bounds
@@ -562,20 +663,27 @@ def _run_rk4(robot, controller, rec, guard, q, dq, steps, dt, info, limit, *, pr
         u, _ = evaluate(t, y[:n], y[n : 2 * n], y[2 * n :], clip=True, out=(np.empty(n), dy[2 * n :]))
         dy[:n] = y[n : 2 * n]
         q = y[:n]
-        dy[n : 2 * n] = aba(model, data, q if plain_q else configuration(q), y[n : 2 * n], u)
+        tau = u if friction is None else u - friction(y[n : 2 * n])
+        dy[n : 2 * n] = aba(model, data, q if plain_q else configuration(q), y[n : 2 * n], tau)
         return dy, u
+
+    starts = {} if phases is None else dict(zip(phases.ticks[1:], phases.robots[1:]))
+    if phases is not None:
+        model, data = phases.robots[0].model, phases.robots[0].data
 
     y = np.concatenate((q, dq, x))
     dx = dx_prev = None
     for k in range(steps + 1):
         t = k * dt
+        if k in starts:  # a plant event: the new plant from this tick on
+            model, data = starts[k].model, starts[k].data
         q, dq, x = y[:n], y[n : 2 * n], y[2 * n :]
         controller.decide(k, t, x)
         k1, u = F(t, y)
         dx_prev, dx = dx, k1[2 * n :]
         guard.check(t, q, dq, u, x, k1[n : 2 * n])
         if rec.due(k):
-            rec.record(t, q, dq, u, controller.active_model, x, controller.record())
+            rec.record(t, q, dq, u, controller.active_model, x, controller.record(), k)
         _count_saturation(info, limit, controller, t, (k - 1) * dt)
         if progress is not None and (k % every == 0 or k == steps):
             progress(t, steps * dt)
@@ -586,4 +694,4 @@ def _run_rk4(robot, controller, rec, guard, q, dq, steps, dt, info, limit, *, pr
     controller.resume(t=steps * dt, tick=steps, x=y[2 * n :], u=u, dx=dx, dx_prev=dx_prev)
 
 
-__all__ = ["LIMITS", "METHODS", "simulate"]
+__all__ = ["ENGINES", "LIMITS", "METHODS", "simulate"]
