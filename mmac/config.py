@@ -75,11 +75,12 @@ from __future__ import annotations
 import re
 import sys
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from .config_plant import plant_options
 from .config_values import (
     MAX_DEPTH,
     MAX_FILE_BYTES,
@@ -119,6 +120,8 @@ ESTIMATES = ("theta", "theta_D", "theta_C")
 
 _TOP = ("name", "t_final", "dt", "method", "substeps", "arm", "parametrization", "initial", "trajectory", "gains",
         "switching", "bounds", "models", "plant", "controller")
+#: The keys of [plant] (those that act while the run goes are read by mmac.config_plant).
+_PLANT_KEYS = ("payload", "scale", "events", "friction", "noise", "delay", "engine")
 _TRAJECTORY_KEYS = {
     "set-point": ("kind", "q_d"),
     "sinusoid": ("kind", "offset", "amplitude", "omega", "phase"),
@@ -158,6 +161,7 @@ class RunConfig:
     truth: tuple | None
     theta_D_bounds: tuple | None
     labels: tuple[str, ...]
+    plant_options: dict = field(default_factory=dict)
 
     @property
     def trajectory(self):
@@ -169,7 +173,8 @@ class RunConfig:
         from .simulation import simulate
 
         result = simulate(self.plant, self.controller, self.controller.trajectory, self.q0, self.dq0, t_final=self.t_final,
-                          dt=self.dt, method=self.method, substeps=self.substeps, save_path=save_path, progress=progress)
+                          dt=self.dt, method=self.method, substeps=self.substeps, save_path=save_path, progress=progress,
+                          **self.plant_options)
         result.info.update(config=self.source, name=self.name, models=list(self.labels))
         if save_path is not None:  # again, with the run's name and model labels in the .json
             result.save(save_path)
@@ -268,7 +273,7 @@ class _Builder:
         for key, allowed in (("arm", ("robot", "locked_joints")), ("initial", ("q", "dq")),
                              ("parametrization", ("preset", "known", "zero", "inertial", "gravity", "D", "C")),
                              ("gains", ("Lambda", *GAIN_KEYS)), ("switching", ("lam", "T_min", "eps0")),
-                             ("plant", ("payload", "scale"))):
+                             ("plant", _PLANT_KEYS)):
             if top.has(key):
                 A(top.table, key, allowed)
         bounds = A(top.table, "bounds", ESTIMATES)
@@ -328,6 +333,8 @@ class _Builder:
         if traj is None and q0 is not F:  # minimum-jerk from the initial q
             traj = A(self.minimum_jerk, nv, q0)
         plant = A(self.plant, robot)
+        running = F if F in (plant, horizon, method) else A(plant_options, self.top, plant, method=method, dt=horizon[1],
+                                                            t_final=horizon[0])
         truth = None
         if par is not F and plant is not F:
             try:
@@ -403,7 +410,7 @@ class _Builder:
         for w in caught:
             warnings.warn(f"{self.source}: {w.message}", UserWarning, stacklevel=3)
         return RunConfig(self.source, name, robot, plant, par, controller, q0, dq0, t_final, dt, method, int(substeps),
-                         truth, boxes["theta_D"], tuple(labels))
+                         truth, boxes["theta_D"], tuple(labels), running)
 
     # ---------------------------------------------------------------- top-level values
     def controller_kind(self):
@@ -533,7 +540,7 @@ class _Builder:
         return robot
 
     def plant(self, robot: Robot) -> Robot:
-        p = self.top.table("plant", ("payload", "scale"))
+        p = self.top.table("plant", _PLANT_KEYS)
         plant = robot
         if p.has("scale"):
             scale = p.get("scale")

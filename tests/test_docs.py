@@ -32,7 +32,7 @@ CONFIG_DOC = ROOT / "docs" / "config.md"
 CONVENTIONS = ROOT / "docs" / "conventions.md"
 CONFIG_SRC = Path(mmac.config.__file__)
 #: the parser's sources: config.py and the value checks it imports (config_values.py)
-CONFIG_SOURCES = (CONFIG_SRC, CONFIG_SRC.with_name("config_values.py"))
+CONFIG_SOURCES = (CONFIG_SRC, CONFIG_SRC.with_name("config_values.py"), CONFIG_SRC.with_name("config_plant.py"))
 
 
 # ---------------------------------------------------------------- the parser's keys
