@@ -32,10 +32,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import ConfigurationError, MmacError, check_matrix, check_scalar, check_vector, nearest
+from .errors import (
+    ConfigurationError,
+    MmacError,
+    URDFError,
+    check_scalar,
+    check_vector,
+    nearest,
+)
 from .robot import Robot
 
-__all__ = ["Friction", "Noise", "Payload", "PlantEvent", "PlantPhases", "Sensor", "friction_of", "payload_of", "scaled"]
+__all__ = ["Friction", "Noise", "Payload", "PlantEvent", "PlantPhases", "Sensor", "friction_of", "scaled"]
 
 
 @dataclass(frozen=True)
@@ -127,7 +134,7 @@ class PlantPhases:
         arm, carried = robot, []
         for e in sorted(events, key=lambda e: float(e.t)):
             t = check_scalar(e.t, "PlantEvent.t", nonnegative=True)
-            tick = int(round(t / dt))
+            tick = round(t / dt)
             if tick > steps:
                 raise ConfigurationError(f"PlantEvent at t={t:g} lies after the run's end t_final={steps * dt:g}")
             where = f"PlantEvent(t={t:g})"
@@ -147,8 +154,13 @@ class PlantPhases:
                 plant = arm
                 for p in carried:
                     plant = p.on(plant)
-            except MmacError as exc:
-                raise type(exc)(str(exc) if str(exc).startswith(where) else f"{where}: {exc}") from exc
+            except MmacError as exc:  # the event is at fault, not the URDF: named without the file
+                text = str(exc)
+                prefix = f"{robot.urdf_path}: "
+                text = text[len(prefix):] if robot.urdf_path is not None and text.startswith(prefix) else text
+                physical = e.payload is not None and isinstance(exc, URDFError) and "unknown" not in text
+                what = "the arm carrying this payload is not physical: " if physical else ""
+                raise ConfigurationError(text if text.startswith(where) else f"{where}: {what}{text}") from exc
             if tick == self.ticks[-1] and len(self.ticks) > 1:  # two events at one tick: one phase
                 self.robots[-1] = plant
             elif tick == 0:
@@ -288,21 +300,3 @@ def _sigma(val, nv: int, name: str) -> np.ndarray:
     if not np.all(v >= 0):
         raise ConfigurationError(f"{name}: expected non-negative standard deviations, got {v}")
     return v
-
-
-def payload_of(value, robot: Robot, where: str) -> Payload:
-    """A :class:`Payload` from a config table {mass, com, inertia, link} (a number, a
-    diagonal of 3 or a 3×3 matrix for ``inertia``)."""
-    from .config_values import Table, number, vector
-
-    p = Table(value, where, ("mass", "com", "inertia", "link"))
-    mass = p.number("mass", nonnegative=True)
-    com = tuple(vector(p.get("com", [0.0, 0.0, 0.0]), 3, p.where("com")))
-    inertia = None
-    if p.has("inertia"):
-        raw = p.get("inertia")
-        vals = ([[number(x, p.where("inertia")) for x in row] if isinstance(row, list) else number(row, p.where("inertia"))
-                 for row in raw] if isinstance(raw, list) else number(raw, p.where("inertia")))
-        inertia = check_matrix(vals, (3, 3), p.where("inertia"))
-    link = p.string("link", robot.link_names, default=robot.link_names[-1])
-    return Payload(mass, com, inertia, link)

@@ -1,0 +1,251 @@
+"""The plant beyond the rigid arm: events (payloads picked up and put down, scaled links),
+friction, sensor noise and delay (mmac/plant.py), from Python and from TOML."""
+
+import numpy as np
+import pytest
+
+import mmac
+import mmac.thesis as th
+from mmac.config import parse_config
+from mmac.plant import Friction, PlantPhases
+
+DT = 1e-3
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return mmac.load_robot("thesis_2link")
+
+
+def _fd_rk4(plant, q, dq, u, h, friction=None):
+    """One RK4 step of q̈ = FD(q, q̇, u − τ_f(q̇)) with u held, written out by hand."""
+    def f(q, dq):
+        tau = u if friction is None else u - friction(dq)
+        return plant.forward_dynamics(q, dq, tau)
+
+    a1 = f(q, dq)
+    a2 = f(q + h / 2 * dq, dq + h / 2 * a1)
+    a3 = f(q + h / 2 * (dq + h / 2 * a1), dq + h / 2 * a2)
+    a4 = f(q + h * (dq + h / 2 * a2), dq + h * a3)
+    v2, v3, v4 = dq + h / 2 * a1, dq + h / 2 * a2, dq + h * a3
+    return q + h / 6 * (dq + 2 * v2 + 2 * v3 + v4), dq + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+
+
+def _run(robot, method="sampled", t_final=0.6, **kw):
+    c = th.controller("I", "multiple", robot=robot, dt=DT)
+    return mmac.simulate(robot, c, c.trajectory, th.Q0, th.DQ0, t_final=t_final, dt=DT, method=method, **kw), c
+
+
+PAYLOAD = mmac.Payload(1.5, com=(0.1, 0.02, 0.0), inertia=np.diag([1e-3, 2e-3, 3e-3]), link="link2")
+
+
+def _step_error(plant, res, k):
+    """|Δ| between the recorded state at tick k + 1 and one RK4 step of ``plant`` from tick k."""
+    q1, dq1 = _fd_rk4(plant, res.q[k], res.dq[k], res.u[k], DT)
+    return max(np.abs(q1 - res.q[k + 1]).max(), np.abs(dq1 - res.dq[k + 1]).max())
+
+
+def test_pick_up_and_put_down_change_the_plant_at_exactly_their_ticks(robot):
+    """Sampled loop: every step from tick k is one RK4 step of the plant of phase k (the
+    arm before the pick-up tick, Robot.with_payload's arm from it until the put-down
+    tick, the arm again after), and not of the other plant: D, C and φ jump at the tick."""
+    carrying = PAYLOAD.on(robot)
+    res, _ = _run(robot, events=[mmac.PlantEvent(0.2004, payload=PAYLOAD), mmac.PlantEvent(0.4, drop=True)])
+    up, down = 200, 400
+    assert [(e["tick"], e["what"]) for e in res.info["events"]] == [(up, "pick-up"), (down, "put-down")]
+    assert res.info["events"][0]["mass"] == 1.5 and res.info["events"][0]["link"] == "link2"
+    for k in (0, up - 2, up - 1, down, down + 5):
+        assert _step_error(robot, res, k) < 1e-12, k
+        assert _step_error(carrying, res, k) > 1e-9, k
+    for k in (up, up + 1, down - 1):
+        assert _step_error(carrying, res, k) < 1e-12, k
+        assert _step_error(robot, res, k) > 1e-9, k
+
+
+def test_payload_event_matches_a_plant_that_carries_it(robot):
+    """The mass matrix, Coriolis and gravity of the phase after a pick-up are those of
+    Robot.with_payload, and different from the arm's."""
+    phases = PlantPhases(robot, [mmac.PlantEvent(0.1, payload=PAYLOAD)], DT, 1000)
+    assert phases.ticks == [0, 100]
+    after, ref = phases.robots[1], robot.with_payload(1.5, PAYLOAD.com, PAYLOAD.inertia, link="link2")
+    q, dq = np.array([0.3, -0.7]), np.array([0.5, 1.1])
+    for f in (lambda r: r.mass_matrix(q), lambda r: r.coriolis(q, dq), lambda r: r.gravity(q)):
+        np.testing.assert_array_equal(f(after), f(ref))
+        assert np.abs(f(after) - f(robot)).max() > 1e-3
+
+
+def test_rk4_loop_switches_the_plant_at_the_event_tick(robot):
+    """Continuous loop: the run with an event equals the run without one up to the event
+    tick (bit for bit) and departs from it right after."""
+    base, _ = _run(robot, method="rk4", t_final=0.3)
+    ev, _ = _run(robot, method="rk4", t_final=0.3, events=[mmac.PlantEvent(0.15, payload=PAYLOAD)])
+    np.testing.assert_array_equal(ev.q[:151], base.q[:151])
+    np.testing.assert_array_equal(ev.dq[:151], base.dq[:151])
+    assert np.abs(ev.dq[151] - base.dq[151]).max() > 1e-8
+
+
+def test_scale_event_and_lyapunov_use_the_plant_of_each_instant(robot):
+    """A scale event scales the link parameters from its tick on, and the recorded V of
+    every instant is the controller's Lyapunov function with that instant's plant."""
+    ev = mmac.PlantEvent(0.2, scale={"link2": 1.2, "link1.m": 0.9})
+    res, c = _run(robot, method="rk4", t_final=0.4, events=[ev])
+    scaled = PlantPhases(robot, [ev], DT, 400).robots[1]
+    pi, names = robot.dynamic_parameters(), robot.parameter_names
+    want = pi.copy()
+    want[10:20] *= 1.2
+    want[names.index("link1.m")] *= 0.9
+    np.testing.assert_allclose(scaled.dynamic_parameters(), want, rtol=1e-14)
+    par = c.par
+    for lo, hi, plant in ((0, 200, robot), (200, 401, scaled)):
+        V = c.lyapunov(plant, res.q[lo:hi], res.s_tilde[lo:hi], res.theta[lo:hi], res.theta_D[lo:hi], res.theta_C[lo:hi])
+        np.testing.assert_allclose(res.V[lo:hi], V, rtol=1e-13)
+    other = c.lyapunov(robot, res.q[200:], res.s_tilde[200:], res.theta[200:], res.theta_D[200:], res.theta_C[200:])
+    assert np.abs(other - res.V[200:]).max() > 1e-6
+    assert par.thetas_of(scaled.dynamic_parameters())[1][0] != par.thetas_of(robot.dynamic_parameters())[1][0]
+
+
+def test_bad_events_are_named(robot):
+    with pytest.raises(mmac.ConfigurationError, match="no payload was picked up"):
+        _run(robot, events=[mmac.PlantEvent(0.1, drop=True)])
+    with pytest.raises(mmac.ConfigurationError, match="after the run's end"):
+        _run(robot, events=[mmac.PlantEvent(5.0, payload=PAYLOAD)])
+    with pytest.raises(mmac.ConfigurationError, match="exactly one of"):
+        mmac.PlantEvent(0.1, payload=PAYLOAD, drop=True)
+    with pytest.raises(mmac.ConfigurationError, match="PlantEvent.*link9"):
+        _run(robot, events=[mmac.PlantEvent(0.1, payload=mmac.Payload(1.0, link="link9"))])
+    with pytest.raises(mmac.ConfigurationError, match="expected mmac.PlantEvent"):
+        _run(robot, events=[(0.1, "payload")])
+    with pytest.raises(mmac.ConfigurationError, match="PlantEvent\\(t=0.1\\): the arm carrying this payload is not physical: "
+                       "link 'link2': inertia tensor breaks the triangle inequality"):
+        _run(robot, events=[mmac.PlantEvent(0.1, payload=mmac.Payload(1.0, inertia=np.diag([1e-3, 2e-3, 4e-3])))])
+
+
+# ------------------------------------------------------------------ friction
+def _urdf_with_dynamics(robot, tmp_path, damping, friction):
+    text = robot.urdf_path.read_text()
+    for j, (d, f) in enumerate(zip(damping, friction), start=1):
+        marker = f'<joint name="joint{j}" type="revolute">'
+        assert marker in text
+        text = text.replace(marker, marker + f'\n    <dynamics damping="{d}" friction="{f}"/>')
+    path = tmp_path / "arm_with_friction.urdf"
+    path.write_text(text)
+    return mmac.load_robot(path)
+
+
+def test_friction_is_read_from_the_urdf(robot, tmp_path, panda):
+    arm = _urdf_with_dynamics(robot, tmp_path, [0.7, 0.25], [0.3, 0.15])
+    f = Friction.from_urdf(arm)
+    np.testing.assert_array_equal(f.viscous, [0.7, 0.25])
+    np.testing.assert_array_equal(f.coulomb, [0.3, 0.15])
+    np.testing.assert_array_equal(Friction.from_urdf(panda).viscous, np.full(7, 0.003))  # panda.urdf's damping="0.003"
+    assert not Friction.from_urdf(robot).torque(2)  # the thesis arm has none: no friction term at all
+
+
+def test_friction_enters_the_plant(robot, tmp_path):
+    """With friction="urdf" every step is RK4 of D q̈ + C q̇ + φ + F_v q̇ + F_c tanh(q̇/ε) = u."""
+    arm = _urdf_with_dynamics(robot, tmp_path, [0.7, 0.25], [0.3, 0.15])
+    res, _ = _run(arm, t_final=0.1, friction="urdf")
+    assert res.info["friction"]["viscous"] == [0.7, 0.25]
+    tau_f = Friction([0.7, 0.25], [0.3, 0.15]).torque(2)
+    for k in (0, 50, 99):
+        _q1, dq1 = _fd_rk4(arm, res.q[k], res.dq[k], res.u[k], DT, tau_f)
+        np.testing.assert_allclose(res.dq[k + 1], dq1, atol=1e-12)
+        _q0, dq0 = _fd_rk4(arm, res.q[k], res.dq[k], res.u[k], DT)
+        assert np.abs(dq0 - res.dq[k + 1]).max() > 1e-5  # the friction is felt
+    rk, _ = _run(arm, method="rk4", t_final=0.1, friction="urdf")
+    free, _ = _run(arm, method="rk4", t_final=0.1)
+    assert np.abs(rk.dq - free.dq).max() > 1e-3
+
+
+def test_friction_values_are_checked(robot):
+    with pytest.raises(mmac.ConfigurationError, match="non-negative"):
+        _run(robot, friction=Friction([-1.0, 0.0]))
+    with pytest.raises(mmac.ShapeError, match="friction.coulomb"):
+        _run(robot, friction=Friction(0.0, [1.0, 2.0, 3.0]))
+    with pytest.raises(mmac.ConfigurationError, match="urdf"):
+        _run(robot, friction="pinocchio")
+
+
+# ------------------------------------------------------------------ sensors
+def test_noise_is_reproducible_from_its_seed(robot):
+    noise = mmac.Noise(q=1e-3, dq=1e-2, seed=7)
+    a, _ = _run(robot, noise=noise, t_final=0.5)
+    b, _ = _run(robot, noise=mmac.Noise(q=1e-3, dq=1e-2, seed=7), t_final=0.5)
+    c, _ = _run(robot, noise=mmac.Noise(q=1e-3, dq=1e-2, seed=8), t_final=0.5)
+    np.testing.assert_array_equal(a.q_measured, b.q_measured)
+    np.testing.assert_array_equal(a.q, b.q)
+    assert np.abs(a.q_measured - c.q_measured).max() > 1e-4
+    # the measurement is the true state plus noise of the stated size (501 samples per joint)
+    r_q, r_dq = a.q_measured - a.q, a.dq_measured - a.dq
+    assert np.all(np.abs(r_q.std(axis=0) / 1e-3 - 1) < 0.15) and np.all(np.abs(r_dq.std(axis=0) / 1e-2 - 1) < 0.15)
+    assert a.info["sensor"] == {"q": [1e-3, 1e-3], "dq": [1e-2, 1e-2], "seed": 7, "delay": 0}
+
+
+def test_delay_shifts_the_measurement_by_exactly_k_ticks(robot):
+    k = 3
+    res, _ = _run(robot, delay=k, t_final=0.3)
+    np.testing.assert_array_equal(res.q_measured[k:], res.q[:-k])
+    np.testing.assert_array_equal(res.dq_measured[k:], res.dq[:-k])
+    np.testing.assert_array_equal(res.q_measured[:k], np.repeat(res.q[:1], k, axis=0))
+    base, _ = _run(robot, t_final=0.3)
+    assert np.abs(base.u[k:] - res.u[k:]).max() > 1e-6  # the controller acted on the late state
+
+
+def test_sensors_need_the_sampled_loop(robot):
+    with pytest.raises(mmac.ConfigurationError, match="sampled"):
+        _run(robot, method="rk4", delay=2)
+    with pytest.raises(mmac.ConfigurationError, match="noise.q"):
+        _run(robot, noise=mmac.Noise(q=-1.0))
+
+
+def test_plain_runs_are_unchanged(robot):
+    """No events, no friction, no sensor: the same run as before, bit for bit, and no
+    measured signals."""
+    a, _ = _run(robot, t_final=0.2)
+    b, _ = _run(robot, t_final=0.2, events=[], friction=None, noise=None, delay=0)
+    np.testing.assert_array_equal(a.q, b.q)
+    assert "q_measured" not in a.signals and "events" not in a.info
+
+
+# ------------------------------------------------------------------ TOML
+CONFIG = {
+    "t_final": 0.4, "dt": DT, "method": "sampled", "arm": {"robot": "thesis_2link"},
+    "trajectory": {"kind": "set-point", "q_d": ["pi", "pi/2"]},
+    "models": [{"theta": "true"}],
+}
+
+
+def _config(plant):
+    return parse_config(dict(CONFIG, plant=plant))
+
+
+def test_toml_events_friction_noise_delay():
+    cfg = _config({"friction": {"viscous": [0.5, 0.2], "coulomb": 0.1}, "noise": {"q": 1e-4, "seed": 3}, "delay": 2,
+                   "events": [{"t": 0.1, "payload": {"mass": 1.0, "com": [0.05, 0, 0]}}, {"t": 0.3, "drop": True},
+                              {"t": 0.35, "scale": {"link1": 1.1}}]})
+    o = cfg.plant_options
+    assert [e.what for e in o["events"]] == ["pick-up", "put-down", "scale"] and o["delay"] == 2
+    assert o["friction"].vectors(2)[1].tolist() == [0.1, 0.1] and o["noise"].seed == 3
+    res = cfg.simulate()
+    assert [e["tick"] for e in res.info["events"]] == [100, 300, 350]
+    assert res.info["sensor"]["delay"] == 2 and "q_measured" in res.signals
+
+
+@pytest.mark.parametrize("plant, message", [
+    ({"events": [{"t": 0.1, "drop": True}]}, "no payload was picked up"),
+    ({"events": [{"t": 0.1}]}, "exactly one of"),
+    ({"events": [{"t": 0.1, "drop": False}]}, "expected true"),
+    ({"events": [{"t": 0.1, "payload": {"mass": 1.0, "lnk": "x"}}]}, "plant.events\\[0\\].payload.lnk"),
+    ({"friction": "coulomb"}, "plant.friction"),
+    ({"noise": {"q": 1e-3, "sed": 1}}, "plant.noise.sed"),
+    ({"delay": 1.5}, "whole number"),
+    ({"engine": "bullet"}, "plant.engine"),
+])
+def test_toml_plant_mistakes_are_named(plant, message):
+    with pytest.raises(mmac.ConfigurationError, match=message):
+        _config(plant)
+
+
+def test_toml_sensors_need_the_sampled_loop():
+    with pytest.raises(mmac.ConfigurationError, match="sampled"):
+        parse_config(dict(CONFIG, method="rk4", plant={"delay": 1}))
