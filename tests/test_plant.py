@@ -249,3 +249,27 @@ def test_toml_plant_mistakes_are_named(plant, message):
 def test_toml_sensors_need_the_sampled_loop():
     with pytest.raises(mmac.ConfigurationError, match="sampled"):
         parse_config(dict(CONFIG, method="rk4", plant={"delay": 1}))
+
+
+# ------------------------------------------------------------------ figures
+def test_every_run_figure_marks_the_events(robot, tmp_path, monkeypatch):
+    """Each axes of each figure run_figures writes has a vertical line at every event."""
+    from mmac import plots
+
+    res, _ = _run(robot, t_final=0.4, events=[mmac.PlantEvent(0.1, payload=PAYLOAD), mmac.PlantEvent(0.3, drop=True)])
+    drawn = []
+    save = plots.save_figure
+
+    def keep(fig, path, **kw):
+        drawn.append(fig)
+        return save(fig, path, **kw)
+
+    monkeypatch.setattr(plots, "save_figure", keep)
+    paths = plots.run_figures(res, tmp_path, "events")
+    assert len(drawn) == len(paths) == 7 and all(p.is_file() for p in paths.values())
+    figures = drawn + [plots.overlay({"a": res, "b": res}, signals=("e", "u"))]
+    for fig in figures:
+        for ax in fig.axes:
+            xs = sorted({float(ln.get_xdata()[0]) for ln in ax.get_lines() if ln.get_label() == "_event"})
+            assert xs == [0.1, 0.3], (fig.texts, ax.get_ylabel())
+    assert plots.plant_events(res)[1]["what"] == "put-down"
