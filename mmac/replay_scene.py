@@ -21,6 +21,7 @@ from pinocchio.visualize import MeshcatVisualizer
 
 from .errors import ConfigurationError, MmacError, URDFError
 from .replay_page import MeshVisualizer, OfflineWindow
+from .replay_payload import add_payloads, show_payloads
 from .results import SimulationResult, load_result
 from .robot import (
     BUNDLED_ROBOTS,
@@ -389,6 +390,8 @@ class Scene:
     #: the camera's framing (see :func:`_set_camera`) and the tool tip (joint id, point in its frame)
     framing: dict = field(default_factory=dict)
     tip: tuple = ()
+    #: payloads picked up by plant events (:mod:`mmac.replay_payload`)
+    payloads: tuple = ()
 
     def color_of(self, sigma: int) -> tuple[float, float, float]:
         """The colour of model ``sigma`` (NEUTRAL for −1, a fixed controller)."""
@@ -403,6 +406,8 @@ class Scene:
         """Display frame k (arm at q, ghost at q_d)."""
         self.arm.display(self.robot.configuration(self.q[k]))
         self.ghost.display(self.robot.configuration(self.q_d[k]))
+        if self.payloads:
+            show_payloads(self.viewer, self.payloads, self.arm.data, float(self.t[k]))
 
 
 def build_scene(viewer: meshcat.Visualizer | None, result, robot: Robot | None = None, *, fps: float = 30,
@@ -463,6 +468,9 @@ def build_scene(viewer: meshcat.Visualizer | None, result, robot: Robot | None =
     scene.base.display(robot.configuration(q[0]))
     scene.show(0)
     _keyframes(scene, model)
+    shapes = add_payloads(viewer, model, [robot.configuration(qk) for qk in q], t, scene.animation,
+                          result.info.get("events"), robot.link_names)
+    object.__setattr__(scene, "payloads", tuple(shapes))
     return scene
 
 

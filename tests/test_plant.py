@@ -273,3 +273,30 @@ def test_every_run_figure_marks_the_events(robot, tmp_path, monkeypatch):
             xs = sorted({float(ln.get_xdata()[0]) for ln in ax.get_lines() if ln.get_label() == "_event"})
             assert xs == [0.1, 0.3], (fig.texts, ax.get_ylabel())
     assert plots.plant_events(res)[1]["what"] == "put-down"
+
+
+# ------------------------------------------------------------------ replay
+def test_replay_page_shows_the_payload_only_while_carried(robot, tmp_path):
+    """The page's animation has a payload sphere placed at its centre of mass on its link
+    at every frame (Pinocchio's forward kinematics), visible from the pick-up frame to the
+    put-down frame and hidden before and after."""
+    import base64
+    import json
+    import re
+
+    import pinocchio as pin
+    import umsgpack
+
+    res, _ = _run(robot, t_final=0.6, events=[mmac.PlantEvent(0.2, payload=PAYLOAD), mmac.PlantEvent(0.4, drop=True)])
+    html = mmac.replay.save_html(res, tmp_path / "events.html", fps=30).read_text()
+    block = re.search(r"var commands = \[\n(.*?)\n  \];", html, re.DOTALL).group(1)
+    cmd = [umsgpack.unpackb(base64.b64decode(s)) for s in json.loads("[" + block + "]")][-1]
+    clip = {a["path"]: a["clip"] for a in cmd["animations"]}["/meshcat/mmac/payload/0"]
+    tracks = {tr["name"]: tr["keys"] for tr in clip["tracks"]}
+    assert [(k["time"], k["value"]) for k in tracks[".visible"]] == [(0, False), (6, True), (12, False)]
+    data = robot.model.createData()
+    for k in (0, 9, 18):
+        qk = np.array([np.interp(k / 30, res.t, res.q[:, j]) for j in range(2)])  # the frame's q (interpolated)
+        pin.forwardKinematics(robot.model, data, robot.configuration(qk))
+        want = data.oMi[2].act(np.asarray(PAYLOAD.com))
+        np.testing.assert_allclose(tracks[".position"][k]["value"], want, atol=1e-9)
