@@ -126,6 +126,8 @@ class PlantPhases:
     """
 
     def __init__(self, robot: Robot, events, dt: float, steps: int):
+        if isinstance(events, PlantEvent) or not isinstance(events, (list, tuple, type(None))):
+            raise ConfigurationError(f"events: expected a list of mmac.PlantEvent, got {type(events).__name__} {events!r}")
         events = [] if events is None else list(events)
         for e in events:
             if not isinstance(e, PlantEvent):

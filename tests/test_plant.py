@@ -115,6 +115,8 @@ def test_bad_events_are_named(robot):
         _run(robot, events=[mmac.PlantEvent(0.1, payload=mmac.Payload(1.0, link="link9"))])
     with pytest.raises(mmac.ConfigurationError, match="expected mmac.PlantEvent"):
         _run(robot, events=[(0.1, "payload")])
+    with pytest.raises(mmac.ConfigurationError, match="a list of mmac.PlantEvent"):
+        _run(robot, events=mmac.PlantEvent(0.1, payload=PAYLOAD))
     with pytest.raises(mmac.ConfigurationError, match="PlantEvent\\(t=0.1\\): the arm carrying this payload is not physical: "
                        "link 'link2': inertia tensor breaks the triangle inequality"):
         _run(robot, events=[mmac.PlantEvent(0.1, payload=mmac.Payload(1.0, inertia=np.diag([1e-3, 2e-3, 4e-3])))])
@@ -179,6 +181,14 @@ def test_noise_is_reproducible_from_its_seed(robot):
     r_q, r_dq = a.q_measured - a.q, a.dq_measured - a.dq
     assert np.all(np.abs(r_q.std(axis=0) / 1e-3 - 1) < 0.15) and np.all(np.abs(r_dq.std(axis=0) / 1e-2 - 1) < 0.15)
     assert a.info["sensor"] == {"q": [1e-3, 1e-3], "dq": [1e-2, 1e-2], "seed": 7, "delay": 0}
+
+
+def test_measured_signals_and_events_are_saved(robot, tmp_path):
+    res, _ = _run(robot, t_final=0.2, noise=mmac.Noise(q=1e-4, seed=2), events=[mmac.PlantEvent(0.1, payload=PAYLOAD)])
+    res.save(tmp_path / "noisy")
+    back = mmac.load_result(tmp_path / "noisy")
+    np.testing.assert_array_equal(back.q_measured, res.q_measured)
+    assert back.info["events"] == res.info["events"] and back.specs["dq_measured"]["label"] == res.specs["dq_measured"]["label"]
 
 
 def test_delay_shifts_the_measurement_by_exactly_k_ticks(robot):
