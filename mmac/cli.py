@@ -383,7 +383,7 @@ def _run_locked(args, cfg, out: Path, replay: bool) -> int:
     c = cfg.controller
     par = cfg.par
     print(f"{cfg.source}: {cfg.robot!r}; θ: {par.m}, θ_D: {par.m_D}, θ_C: {par.m_C} parameters; N = {c.N} model(s) "
-          f"({', '.join(cfg.labels)}); plant{' = model' if cfg.plant is cfg.robot else ' differs from the model'}"
+          f"({', '.join(cfg.labels)}); {cfg.plant_summary()}"
           f"{'' if cfg.truth is not None else ' (outside the parametrization: no parameter errors)'}; "
           f"{cfg.t_final:g} s at dt = {cfg.dt:g} s ({cfg.method})", flush=True)
     bar = _progress(args, "simulating")

@@ -163,6 +163,17 @@ class RunConfig:
     labels: tuple[str, ...]
     plant_options: dict = field(default_factory=dict)
 
+    def plant_summary(self) -> str:
+        """One phrase on the plant for the run's summary line: "plant = model" or "plant
+        differs from the model", then what [plant] adds while it runs."""
+        o = self.plant_options
+        extras = [f"{len(o['events'])} event(s) at t = {', '.join(f'{e.t:g}' for e in o['events'])} s"] if o.get("events") else []
+        extras += [k for k in ("friction", "noise") if o.get(k) is not None]
+        extras += [f"delay {o['delay']} tick(s)"] if o.get("delay") else []
+        extras += [f"engine {o['plant']}"] if o.get("plant") else []
+        same = "plant = model" if self.plant is self.robot else "plant differs from the model"
+        return same + (f" ({', '.join(extras)})" if extras else "")
+
     @property
     def trajectory(self):
         return self.controller.trajectory

@@ -6,7 +6,7 @@ What is measured: max |Δq| over every recorded tick of a 2 s run between
 Both integrate the same ODE (2.3) with RK4 at the same step and the torque held, so
 they differ by round-off only: measured 2.7e-15 rad (thesis arm, Case I, two models,
 with a switch), 2.2e-16 rad (Panda, nominal controller), about 1e-15 with friction and
-with a payload picked up and put down. The bound asserted is 1e-10 rad.
+with a payload picked up and put down. The bound asserted is 1e-12 rad.
 """
 
 import numpy as np
@@ -22,7 +22,7 @@ except ImportError as exc:  # pragma: no cover - CI installs it (.ci/run)
                 allow_module_level=True)
 
 DT = 1e-3
-TOL = 1e-10  # rad: round-off of two RK4 integrations of the same ODE over 2000 steps
+TOL = 1e-12  # rad: round-off of two RK4 integrations of the same ODE over 2000 steps (measured ≤ 3e-15)
 
 
 def _thesis(robot, engine, **kw):
@@ -41,6 +41,16 @@ def test_thesis_arm_agrees_with_pinocchio(robot):
     assert np.abs(a.dq - b.dq).max() < 1e-8
     assert [s["tick"] for s in a.switches] == [s["tick"] for s in b.switches] and a.switches
     assert b.info["engine"] == "mujoco"
+
+
+def test_substeps_agree(robot):
+    """MuJoCo's timestep is dt / substeps: three substeps per tick agree with Pinocchio's
+    three RK4 substeps."""
+    a, b = _thesis(robot, "pinocchio", substeps=3), _thesis(robot, "mujoco", substeps=3)
+    # RK4 at dt = 1 ms is so accurate that three substeps move q by only 3.8e-11 rad: the
+    # engines must agree far closer than that (measured: round-off, about 3e-15 rad)
+    assert np.abs(a.q - b.q).max() < 1e-13
+    assert np.abs(a.q - _thesis(robot, "pinocchio").q).max() > 1e-11
 
 
 def test_panda_agrees_with_pinocchio(panda):

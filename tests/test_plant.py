@@ -236,6 +236,7 @@ def test_toml_events_friction_noise_delay():
     o = cfg.plant_options
     assert [e.what for e in o["events"]] == ["pick-up", "put-down", "scale"] and o["delay"] == 2
     assert o["friction"].vectors(2)[1].tolist() == [0.1, 0.1] and o["noise"].seed == 3
+    assert cfg.plant_summary() == "plant = model (3 event(s) at t = 0.1, 0.3, 0.35 s, friction, noise, delay 2 tick(s))"
     res = cfg.simulate()
     assert [e["tick"] for e in res.info["events"]] == [100, 300, 350]
     assert res.info["sensor"]["delay"] == 2 and "q_measured" in res.signals
