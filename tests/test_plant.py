@@ -311,3 +311,30 @@ def test_replay_page_shows_the_payload_only_while_carried(robot, tmp_path):
         pin.forwardKinematics(robot.model, data, robot.configuration(qk))
         want = data.oMi[2].act(np.asarray(PAYLOAD.com))
         np.testing.assert_allclose(tracks[".position"][k]["value"], want, atol=1e-9)
+
+
+# ------------------------------------------------------------------ every controller
+@pytest.mark.parametrize("method", ["rk4", "sampled"])
+def test_events_work_for_every_controller(robot, method):
+    """For every controller of the contract tests: an event that leaves the plant as it is
+    (scale 1) changes nothing: the run bit for bit, the signals (each phase's computed on
+    its own instants with its plant, then joined) to round-off, since the plant rebuilt
+    from its link parameters carries the URDF's inertia to within an ulp (which moves the
+    truth θ* in V); a real pick-up changes the run after its tick."""
+    from test_contract import FACTORIES
+
+    def run(make, events):
+        c = make(robot)
+        traj = c.trajectory or th.trajectory("II")
+        return mmac.simulate(robot, c, traj, th.Q0, th.DQ0, t_final=0.3, dt=DT, method=method, events=events)
+
+    for name, make in FACTORIES.items():
+        plain = run(make, None)
+        same = run(make, [mmac.PlantEvent(0.1, scale=1.0), mmac.PlantEvent(0.2, scale={"link2": 1.0})])
+        np.testing.assert_array_equal(same.q, plain.q, err_msg=name)
+        assert set(same.signals) == set(plain.signals), name
+        for key, val in plain.signals.items():
+            np.testing.assert_allclose(same.signals[key], val, rtol=1e-14, atol=1e-300, err_msg=f"{name}: {key}")
+        moved = run(make, [mmac.PlantEvent(0.1, payload=PAYLOAD)])
+        np.testing.assert_array_equal(moved.q[:101], plain.q[:101], err_msg=name)
+        assert np.abs(moved.q[-1] - plain.q[-1]).max() > 1e-6, name
