@@ -134,11 +134,12 @@ class MujocoPlant:
     def _run(self, fn, *args):
         if self.coulomb is None:
             return fn(*args)
+        previous = self.mujoco.get_mjcb_passive()  # (a callback of the user's is put back)
         self.mujoco.set_mjcb_passive(self._passive)
         try:
             return fn(*args)
         finally:
-            self.mujoco.set_mjcb_passive(None)
+            self.mujoco.set_mjcb_passive(previous)
 
     def acceleration(self, q, dq, u) -> np.ndarray:
         """q̈ at (q, q̇) under the torque u (friction included)."""

@@ -152,7 +152,8 @@ class PlantPhases:
                     carried = []
                 else:
                     arm = scaled(arm, e.scale, f"{where}.scale")
-                    detail = {"scale": e.scale if isinstance(e.scale, dict) else float(e.scale)}
+                    detail = {"scale": {str(k): float(v) for k, v in e.scale.items()} if isinstance(e.scale, dict)
+                              else float(e.scale)}
                 plant = arm
                 for p in carried:
                     plant = p.on(plant)
