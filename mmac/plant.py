@@ -132,10 +132,10 @@ class PlantPhases:
         for e in events:
             if not isinstance(e, PlantEvent):
                 raise ConfigurationError(f"events: expected mmac.PlantEvent items, got {type(e).__name__} {e!r}")
+        times = [check_scalar(e.t, "PlantEvent.t", nonnegative=True) for e in events]
         self.ticks, self.robots, self.records = [0], [robot], []
         arm, carried = robot, []
-        for e in sorted(events, key=lambda e: float(e.t)):
-            t = check_scalar(e.t, "PlantEvent.t", nonnegative=True)
+        for t, e in sorted(zip(times, events), key=lambda te: te[0]):
             tick = round(t / dt)
             if tick > steps:
                 raise ConfigurationError(f"PlantEvent at t={t:g} lies after the run's end t_final={steps * dt:g}")
@@ -175,10 +175,6 @@ class PlantPhases:
 
     def __len__(self) -> int:
         return len(self.robots)
-
-    def at(self, tick: int) -> int:
-        """The phase index of control tick ``tick``."""
-        return int(np.searchsorted(self.ticks, tick, side="right") - 1)
 
     def segments(self, ticks: np.ndarray):
         """(phase, index slice) of recorded ``ticks`` (ascending): the rows in each phase."""

@@ -115,6 +115,8 @@ def test_bad_events_are_named(robot):
         _run(robot, events=[mmac.PlantEvent(0.1, payload=mmac.Payload(1.0, link="link9"))])
     with pytest.raises(mmac.ConfigurationError, match="expected mmac.PlantEvent"):
         _run(robot, events=[(0.1, "payload")])
+    with pytest.raises(mmac.ConfigurationError, match="PlantEvent.t: expected a number"):
+        _run(robot, events=[mmac.PlantEvent("soon", drop=True)])
     with pytest.raises(mmac.ConfigurationError, match="a list of mmac.PlantEvent"):
         _run(robot, events=mmac.PlantEvent(0.1, payload=PAYLOAD))
     with pytest.raises(mmac.ConfigurationError, match="PlantEvent\\(t=0.1\\): the arm carrying this payload is not physical: "
