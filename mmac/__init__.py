@@ -55,6 +55,7 @@ from .errors import (
 )
 from .model_grid import ModelGrid, model_grid
 from .parametrization import Parametrization, StepRegressors, parametrize
+from .plant import Friction, Noise, Payload, PlantEvent
 from .results import SimulationResult, load_result
 from .robot import Robot, available_robots, load_robot
 from .simulation import simulate
@@ -84,6 +85,10 @@ __all__ = [
     "ShapeError",
     "SimulationError",
     "Diverged",
+    "Friction",
+    "Noise",
+    "Payload",
+    "PlantEvent",
     "RobotDescriptionError",
     "SelectionRule",
     "Signal",

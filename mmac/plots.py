@@ -51,6 +51,7 @@ from .labels import (
     parameter_unit_label,
     robot_of,
 )
+from .plot_events import mark_events, plant_events
 from .results import SimulationResult
 
 __all__ = [
@@ -58,8 +59,10 @@ __all__ = [
     "costs",
     "inertia_parameter_errors",
     "joint_tracking",
+    "mark_events",
     "overlay",
     "parameter_errors",
+    "plant_events",
     "run_figure_paths",
     "signals",
     "run_figures",
@@ -418,7 +421,7 @@ def overlay(results: dict, *, signals=("e",), title: str | None = None, robot=No
             handles.setdefault(label, h)
     axes[0, -1].legend(list(handles.values()), list(handles), loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=8,
                        handlelength=1.2, borderaxespad=0.0)
-    return _finish(fig, True)
+    return mark_events(_finish(fig, True), list(results.values()))
 
 
 def save_figure(fig: Figure, path, *, dpi: int = DPI) -> Path:
@@ -479,6 +482,8 @@ def run_figures(result: SimulationResult, out_dir, name: str, truth=None, *, par
     or the estimates when None; legends with the parameter names when ``par`` is given),
     and ``switching`` (σ(t) and J_i(t)) and ``costs`` (:func:`costs`) when there are
     several models; ``signals`` (:func:`signals`) for what else the controller records.
+    Plant events (``result.info["events"]``) are dotted vertical lines in every panel
+    (:func:`mark_events`).
     """
     N = result.n_models
     what = {"tracking": "tracking errors $e(t) = q(t) - q_d(t)$",
@@ -493,5 +498,5 @@ def run_figures(result: SimulationResult, out_dir, name: str, truth=None, *, par
     out = {}
     for kind, path in run_figure_paths(out_dir, name, N, tuple(result.signals)).items():
         title = f"{name}: {what[kind]}"
-        out[kind] = save_figure(DRAWINGS[kind](result, truth, title, par), path, dpi=dpi)
+        out[kind] = save_figure(mark_events(DRAWINGS[kind](result, truth, title, par), result), path, dpi=dpi)
     return out
