@@ -53,7 +53,9 @@ indefinite by passing through a singular matrix.
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import scipy.optimize
@@ -61,7 +63,7 @@ import scipy.optimize
 from .errors import ConfigurationError, check_vector
 from .parametrization import Parametrization
 
-__all__ = ["InertiaCertificate", "certify_inertia_box"]
+__all__ = ["CacheInfo", "InertiaCertificate", "cache_clear", "cache_info", "certify_inertia_box"]
 
 _METHODS = ("auto", "vertices", "hybrid", "weyl")
 _CHUNK_FLOATS = 1 << 22  # entries of one batch of matrices handed to eigvalsh (32 MB)
@@ -421,6 +423,33 @@ def _distinct_worst(Q: np.ndarray, values: np.ndarray, count: int, h: np.ndarray
     return Q[picked]
 
 
+# ---------------------------------------------------------------------- cache
+class CacheInfo(NamedTuple):
+    """Counts of :func:`certify_inertia_box`'s result cache: ``misses`` is the number of
+    certificates actually computed, ``hits`` the number answered from the cache."""
+
+    hits: int
+    misses: int
+    size: int
+
+
+#: per parametrization (held weakly: a parametrization's entries go with it), the
+#: certificates by (box bytes, settings); a certificate is frozen, so it is shared
+_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+_COUNTS = {"hits": 0, "misses": 0}
+
+
+def cache_info() -> CacheInfo:
+    """How many certificates were computed (misses) and answered from the cache (hits)."""
+    return CacheInfo(_COUNTS["hits"], _COUNTS["misses"], sum(len(v) for v in _CACHE.values()))
+
+
+def cache_clear() -> None:
+    """Forget every cached certificate and reset the counts."""
+    _CACHE.clear()
+    _COUNTS.update(hits=0, misses=0)
+
+
 # ---------------------------------------------------------------------- API
 def certify_inertia_box(
     par: Parametrization,
@@ -488,7 +517,10 @@ def certify_inertia_box(
         refine: locally refine the worst sampled configurations.
 
     Returns:
-        an :class:`InertiaCertificate`; ``str()`` of it is a one-paragraph report.
+        an :class:`InertiaCertificate`; ``str()`` of it is a one-paragraph report. The
+        result is cached per parametrization (by identity) and box and settings (by
+        value): asking again returns the same certificate without recomputing it
+        (:func:`cache_info` counts both).
 
     Raises:
         ShapeError: ``lower`` or ``upper`` not of shape (m_D,), or not finite.
@@ -523,6 +555,19 @@ def certify_inertia_box(
     if not np.isfinite(margin):
         raise ConfigurationError(f"margin must be finite, got {margin!r}")
 
+    key = (lower.tobytes(), upper.tobytes(), int(samples), int(seed), method, int(max_vertices), margin, bool(refine))
+    done = _CACHE.setdefault(par, {})
+    if key in done:
+        _COUNTS["hits"] += 1
+        return done[key]
+    _COUNTS["misses"] += 1
+    done[key] = cert = _certify(par, lower, upper, names, int(samples), int(seed), method, int(max_vertices), margin,
+                                bool(refine))
+    return cert
+
+
+def _certify(par, lower, upper, names, samples, seed, method, max_vertices, margin, refine) -> InertiaCertificate:
+    """The certificate of :func:`certify_inertia_box`, computed (arguments checked)."""
     free = np.flatnonzero(upper > lower)
     k = free.size
     n_vertices = 2**k

@@ -40,6 +40,7 @@ from ..errors import (
     check_vector,
     fast_vector,
 )
+from ..certificate import certify_inertia_box
 from ..parametrization import Parametrization
 from .base import Signal
 from .gains import box, check_spd, check_stable, diagonals
@@ -138,6 +139,10 @@ class AdaptiveController(TrackingController):
         rule: the selection rule (:mod:`mmac.control.switching`), instead of T_min and eps0.
         dt: control period (one tick).
         trajectory: the desired trajectory (may also be bound by :meth:`reset`).
+        certify: check Assumption 3.1 on ``theta_D_bounds``
+            (:func:`mmac.certificate.certify_inertia_box`, default settings, cached per
+            parametrization and box) and refuse a box that fails it; ``False`` builds the
+            controller without the check.
 
     The gains, boxes, Λ and λ are fixed at construction (the compiled step binds them
     once): assigning one later raises :class:`ConfigurationError`; build a new
@@ -162,6 +167,7 @@ class AdaptiveController(TrackingController):
         rule: SelectionRule | None = None,
         dt: float = 1e-3,
         trajectory=None,
+        certify: bool = True,
     ):
         super().__init__(par, Lambda=Lambda, dt=dt, trajectory=trajectory)
         super().__init__(par, Lambda=Lambda, dt=dt, trajectory=trajectory)
@@ -190,6 +196,19 @@ class AdaptiveController(TrackingController):
         self.theta_D_bounds = box(theta_D_bounds, mD, "theta_D_bounds")
         self.theta_bounds = box(theta_bounds, m, "theta_bounds")
         self.theta_C_bounds = box(theta_C_bounds, mC, "theta_C_bounds")
+        if not isinstance(certify, (bool, np.bool_)):
+            raise ConfigurationError(f"certify: expected True or False, got {certify!r}")
+        if certify and self.theta_D_bounds is not None:
+            cert = certify_inertia_box(par, *self.theta_D_bounds)
+            if not cert.passed:
+                fmt = lambda a: "[" + ", ".join(f"{x:.4g}" for x in a) + "]"
+                raise ConfigurationError(
+                    f"theta_D_bounds fail Assumption 3.1 ({cert.verdict}): the smallest λ_min(D̂(q, θ_D)) found is "
+                    f"{cert.min_eigenvalue:.4g} ≤ {cert.margin:g}, at q = {fmt(cert.q_worst)} and θ_D = "
+                    f"{fmt(cert.theta_D_worst)}" + (f" (a lower bound; {cert.attained_min:.4g} at an actual box point)"
+                                                    if cert.conservative else "")
+                    + ": D̂ may turn singular under projection. Narrow the box (mmac check-bounds), or pass "
+                    "certify=False to build the controller anyway")
 
         def stack(attr, shape, label):
             return np.stack([check_matrix(getattr(mo, attr), shape, f"model {i + 1} {label}") for i, mo in enumerate(models)])
