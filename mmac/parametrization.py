@@ -41,12 +41,13 @@ from .combinations import (
 from .errors import (
     ConfigurationError,
     ParametrizationError,
+    check_matrix,
     check_scalar,
     check_vector,
     fast_vector,
 )
 from .regressors import BLOCKS, LinkBases, LinkRegressor, sample_block
-from .robot import Robot
+from .robot import PARAMETER_SUFFIXES, Robot
 from .workspace import Workspace, inertial_regressor
 
 
@@ -174,10 +175,14 @@ class Parametrization:
         free: names of the link parameters that are adapted (neither known nor zero).
     """
 
-    def __init__(self, robot: Robot, blocks: Mapping[str, BlockMap], free: tuple[str, ...]):
+    def __init__(self, robot: Robot, blocks: Mapping[str, BlockMap], free: tuple[str, ...], free_map=None):
         self.robot = robot
         self.blocks = dict(blocks)
         self.free = free
+        #: (10 nv, f): the free parameters ψ (named ``free``) enter the link parameters as
+        #: π = π_fixed + free_map ψ (a column selection unless a payload is adapted)
+        self.free_map = (np.eye(10 * robot.nv)[:, [robot.parameter_names.index(n) for n in free]]
+                         if free_map is None else np.asarray(free_map, float))
         bi, bg = self.blocks["inertial"], self.blocks["gravity"]
         self.inertial = slice(0, bi.m)
         self.gravity = slice(bi.m, bi.m + bg.m)
@@ -317,9 +322,9 @@ class Parametrization:
         parameter declared known or zero: such a plant is outside the model class.
         """
         pi = check_vector(pi, 10 * self.nv, "pi (link parameters)")
-        fixed = np.ones(pi.size, bool)
-        fixed[[self.robot.parameter_names.index(n) for n in self.free]] = False
-        diff = np.where(fixed, pi - self.blocks["D"].pi_fixed, 0.0)
+        Nf = self.free_map
+        delta = pi - self.blocks["D"].pi_fixed
+        diff = delta - Nf @ (np.linalg.pinv(Nf) @ delta)  # the part no free parameter ψ can take
         W = self._check_samples()
         if np.abs(W @ diff).max() > 1e-9 * max(1.0, np.abs(W @ pi).max()):
             k = int(np.argmax(np.abs(diff) * np.abs(W).max(axis=0)))
@@ -328,10 +333,11 @@ class Parametrization:
                 f"known/zero value {self.blocks['D'].pi_fixed[k]:.6g}: the plant is outside this parametrization"
             )
         bi, bg = self.blocks["inertial"], self.blocks["gravity"]
+        # θ = β (π − π_fixed): β = A N⁺ vanishes on π_fixed for a column selection N, not for a payload map
         return (
-            np.concatenate([bi.beta @ pi, bg.beta @ pi]),
-            self.blocks["D"].beta @ pi,
-            self.blocks["C"].beta @ pi,
+            np.concatenate([bi.beta @ delta, bg.beta @ delta]),
+            self.blocks["D"].beta @ delta,
+            self.blocks["C"].beta @ delta,
         )
 
     def _check_samples(self) -> np.ndarray:
@@ -462,6 +468,7 @@ def parametrize(
     samples: int = 40,
     seed: int = 0,
     rtol: float = 1e-9,
+    payload: tuple | None = None,
 ) -> Parametrization:
     """Parameter vectors θ, θ_D, θ_C and regressors Y, Y_D, Y_C for ``robot``.
 
@@ -478,6 +485,13 @@ def parametrize(
         samples: random states sampled per block for the rank-revealing decomposition.
         seed: seed of that sampling.
         rtol: relative rank tolerance on the column-normalized sample matrix.
+        payload: ``(link, T)``: also adapt a payload's 10 inertial parameters ψ (named
+            ``payload.m`` … ``payload.Izz``, Pinocchio's order, in the payload's own grasp
+            frame), which add to that link's parameters as π_link += T ψ (T (10, 10):
+            a rigid body's parameters in another frame are a fixed linear map of them,
+            :func:`mmac.payload.transport_map`). The link itself must be declared known
+            (its URDF part is then the known remainder); see
+            :func:`mmac.payload.payload_parametrization`.
 
     Raises:
         ParametrizationError: an unknown name, a "zero" parameter that the URDF sets,
@@ -508,6 +522,12 @@ def parametrize(
     pi_fixed[known_idx] = pi[known_idx]
     N = np.eye(p)[:, free]
     free_names = [names[k] for k in free]
+    support = np.asarray(free, dtype=np.intp)  # the link-parameter columns W N is made of
+    if payload is not None:
+        if any(c is not None for c in (inertial, gravity, D, C)):
+            raise ParametrizationError("payload: declared combinations are not supported with an adapted payload "
+                                       "(its blocks get base combinations of ψ)")
+        N, free_names, support = _payload_columns(robot, payload, N, free_names, set(known_idx))
 
     reg = LinkRegressor(robot)
     rng = np.random.default_rng(seed)
@@ -534,20 +554,43 @@ def parametrize(
                     f"{np.linalg.norm(resid) / ref:.3g}; the link parameter '{free_names[worst]}' is "
                     "not covered). Declare it known or zero, or add it to a combination."
                 )
-        A_pinv = np.linalg.pinv(A) if A.shape[0] else np.zeros((len(free), 0))
+        A_pinv = np.linalg.pinv(A) if A.shape[0] else np.zeros((len(free_names), 0))
         G = N @ A_pinv
-        beta = A @ N.T
-        if combos is None:  # W N = W N[:, idx] A and A A⁺ = I: W G = W[:, free[idx]]
+        beta = A @ np.linalg.pinv(N) if payload is not None else A @ N.T
+        if payload is not None:  # W N = W[:, S] M, W[:, S] = W[:, S[idx]] B: W G = W[:, S[idx]] (B M A⁺)
+            B, _, idx = base_combinations(W[:, support], [names[k] for k in support], rtol)
+            H = B @ N[support] @ A_pinv
+        elif combos is None:  # W N = W N[:, idx] A and A A⁺ = I: W G = W[:, free[idx]]
             H = None
         else:  # W N = W N[:, idx] B over the independent columns idx: W G = W[:, free[idx]] (B A⁺)
             B, _, idx = base_combinations(Wn, free_names, rtol)
             H = B @ A_pinv
-        cols = np.asarray(free, dtype=np.intp)[idx]
-        blocks[block] = BlockMap(tuple(bnames), beta, G, pi_fixed, beta @ pi, cols, H)
+        cols = support[idx]
+        blocks[block] = BlockMap(tuple(bnames), beta, G, pi_fixed, beta @ (pi - pi_fixed), cols, H)
 
-    par = Parametrization(robot, blocks, tuple(free_names))
+    par = Parametrization(robot, blocks, tuple(free_names), N if payload is not None else None)
     _verify(par, np.random.default_rng(seed + 1))
     return par
+
+
+def _payload_columns(robot: Robot, payload, N, free_names, known: set):
+    """N, the free names and the support columns with a payload's ψ appended: π = π_fixed + N [π_free; ψ]."""
+    try:
+        link, T = payload
+    except (TypeError, ValueError) as exc:
+        raise ConfigurationError(f"payload: expected (link, T), got {payload!r}") from exc
+    if link not in robot.link_names:
+        raise ParametrizationError(f"payload: unknown link {link!r}; links: {', '.join(robot.link_names)}")
+    T = check_matrix(T, (10, 10), "payload map T")
+    k = robot.link_names.index(link)
+    rows = list(range(10 * k, 10 * k + 10))
+    if not set(rows) <= known:
+        raise ParametrizationError(f"payload on {link!r}: declare the link known (its URDF part is the known remainder; "
+                                   "the payload is what is adapted)")
+    Np = np.zeros((N.shape[0], 10))
+    Np[rows] = T
+    support = np.asarray(sorted({*np.flatnonzero(np.abs(N).sum(axis=1)), *rows}), dtype=np.intp)
+    return np.hstack([N, Np]), [*free_names, *(f"payload.{s}" for s in PARAMETER_SUFFIXES)], support
 
 
 def _verify(par: Parametrization, rng: np.random.Generator, count: int = 4) -> None:

@@ -112,6 +112,7 @@ def test_box_forms():
     np.testing.assert_allclose(lo, [0.36, 0.017, 0.009])
     np.testing.assert_allclose(hi, [0.44, 0.023, 0.011])
     data["bounds"]["theta_D"] = {"hull": "models", "relative": 0.5}
+    data["controller"] = {"certify": False}  # this wide hull fails Assumption 3.1 (refused by default)
     lo, hi = build(data).theta_D_bounds
     D0 = np.array([m["theta_D"] for m in data["models"]], float)
     w = D0.max(0) - D0.min(0)

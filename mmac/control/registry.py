@@ -87,7 +87,8 @@ def _mmac(spec: BuildSpec) -> Controller:
     b = spec.boxes
     return AdaptiveController(spec.par, spec.models, Lambda=spec.Lambda, theta_D_bounds=b.get("theta_D"),
                               theta_bounds=b.get("theta"), theta_C_bounds=b.get("theta_C"), lam=spec.lam,
-                              T_min=spec.T_min, eps0=spec.eps0, dt=spec.dt, trajectory=spec.trajectory)
+                              T_min=spec.T_min, eps0=spec.eps0, dt=spec.dt, trajectory=spec.trajectory,
+                              certify=spec.options.get("certify", True))
 
 
 def _nominal(spec: BuildSpec) -> Controller:
@@ -97,7 +98,7 @@ def _nominal(spec: BuildSpec) -> Controller:
     return NominalController(spec.par, Lambda=spec.Lambda, Lambda1=Lambda1, dt=spec.dt, trajectory=spec.trajectory)
 
 
-register(DEFAULT, _mmac, summary="the thesis's scheme: N adaptive models, projection (3.34)–(3.36), switching (4.17)")
+register(DEFAULT, _mmac, options=("certify",), summary="the thesis's scheme: N adaptive models, projection (3.34)–(3.36), switching (4.17)")
 register("nominal", _nominal, needs_models=False, summary="the known-parameter controller (3.5) with the URDF's θ*")
 
 __all__ = ["DEFAULT", "KINDS", "BuildSpec", "Kind", "kind", "register"]
