@@ -24,6 +24,7 @@ characters and arithmetic strings of at most 200 (:mod:`mmac.config_values`).
     [parametrization]
     preset = "default"                  # "default" (numeric base parameters) or "thesis" ((3.46)-(3.49), 2-link)
     known = ["link1"]                   # link parameters or whole links at their URDF values (default only)
+    payload = {link = "wrist_3_link", grasp = [0, 0, 0.1]}  # adapt a payload held there (mmac.payload), the arm known
     zero = []
     # inertial / gravity / D / C = {theta1 = {"link1.Izz" = 1.0, ...}, ...}: declared combinations
 
@@ -51,6 +52,7 @@ characters and arithmetic strings of at most 200 (:mod:`mmac.config_values`).
     [bounds.theta_D]                    # also [bounds.theta], [bounds.theta_C] (optional)
     lower = [0.28, 0.0125, 0.0085]      # or center = "true", relative = 0.2, absolute = 1e-3
     upper = [0.55, 0.0410, 0.0125]      # or hull = "models" (of the models' initial estimates), relative, absolute
+    # or payload = {mass = [0.5, 4], com = [0, 0, 0], inertia = [2e-3, 3e-3]}: hypotheses (mmac.payload.payload_box)
 
     [[models]]                          # one table per model, in order (model 1 first)
     label = "light"                     # optional: its name in messages and figures
@@ -124,7 +126,8 @@ _TRAJECTORY_KEYS = {
     "sinusoid": ("kind", "offset", "amplitude", "omega", "phase"),
     "minimum-jerk": ("kind", "q_start", "q_goal", "duration", "t0"),
 }
-_BOX_KEYS = ("lower", "upper", "center", "relative", "absolute", "hull")
+_BOX_KEYS = ("lower", "upper", "center", "relative", "absolute", "hull", "payload")
+_PAR_KEYS = ("preset", "known", "zero", "inertial", "gravity", "D", "C", "payload")
 _D_DIAG = re.compile(r"^\s*(.+?)\s*\*\s*diag\(\s*D\(\s*q0\s*\)\s*\)\s*$")
 _TRUE = re.compile(r"^\s*true\s*(?:\*\s*(.+?))?\s*$")
 
@@ -266,7 +269,7 @@ class _Builder:
         """The unknown keys of the tables whose keys do not depend on other values."""
         top, A = self.top, self.attempt
         for key, allowed in (("arm", ("robot", "locked_joints")), ("initial", ("q", "dq")),
-                             ("parametrization", ("preset", "known", "zero", "inertial", "gravity", "D", "C")),
+                             ("parametrization", _PAR_KEYS),
                              ("gains", ("Lambda", *GAIN_KEYS)), ("switching", ("lam", "T_min", "eps0")),
                              ("plant", ("payload", "scale"))):
             if top.has(key):
@@ -455,7 +458,7 @@ class _Builder:
     def parametrization(self, robot: Robot) -> Parametrization:
         from . import thesis
 
-        p = self.top.table("parametrization", ("preset", "known", "zero", "inertial", "gravity", "D", "C"))
+        p = self.top.table("parametrization", _PAR_KEYS)
         preset = p.string("preset", PRESETS, default="default")
         if preset == "thesis":
             extra = [k for k in p.data if k != "preset"]
@@ -473,6 +476,14 @@ class _Builder:
                 declared[block] = {name: {k: number(v, f"{p.where(block)}.{name}.{k}") for k, v in c.items()}
                                    for name, c in combos.items()}
         try:
+            if p.has("payload"):
+                from .payload import payload_parametrization
+
+                g = Table(p.get("payload"), p.where("payload"), ("link", "grasp"))
+                link = g.string("link", robot.link_names, default=robot.link_names[-1])
+                grasp = vector(g.get("grasp", [0.0, 0.0, 0.0]), 3, g.where("grasp"))
+                return payload_parametrization(robot, link=link, grasp=grasp, known=p.strings("known") or robot.link_names,
+                                               zero=p.strings("zero"), **declared)
             return parametrize(robot, known=p.strings("known"), zero=p.strings("zero"), **declared)
         except ParametrizationError as exc:
             raise ParametrizationError(f"parametrization: {exc}") from exc
@@ -600,8 +611,8 @@ class _Builder:
             return None
         n, names = size
         b = Table(bounds_t.get(key), bounds_t.where(key), _BOX_KEYS)
-        given = [k for k in ("lower", "upper", "center", "hull") if b.has(k)]
-        forms = {"lower": "lower/upper", "upper": "lower/upper", "center": "center", "hull": "hull"}
+        given = [k for k in ("lower", "upper", "center", "hull", "payload") if b.has(k)]
+        forms = {"lower": "lower/upper", "upper": "lower/upper", "center": "center", "hull": "hull", "payload": "payload"}
         if len({forms[k] for k in given}) != 1:
             raise ConfigurationError(f"{b.path}: give lower and upper, or center (with relative/absolute), "
                                      f"or hull = \"models\" (with relative/absolute); got {', '.join(given) or 'none'}")
@@ -614,6 +625,8 @@ class _Builder:
                 return true * (1.0 if f is None else number(f, b.where(k)))
             return vector(v, n, b.where(k), names=names, broadcast=True)
 
+        if "payload" in given:  # a box from payload hypotheses (mmac.payload.payload_box), theta_D's image
+            return self.payload_box(b, key, par)
         if "lower" in given:
             for k in ("relative", "absolute"):
                 if b.has(k):
@@ -640,6 +653,21 @@ class _Builder:
             j = bad[0]
             raise ConfigurationError(f"{b.path}: lower > upper for {names[j]} (index {j}): {lo[j]:.6g} > {hi[j]:.6g}")
         return lo, hi
+
+    def payload_box(self, b: Table, key: str, par: Parametrization):
+        from .payload import payload_box
+
+        h = Table(b.get("payload"), b.where("payload"), ("mass", "com", "com_lower", "com_upper", "inertia"))
+        mass = vector(h.require("mass"), 2, h.where("mass"))
+        com = ((vector(h.require("com_lower"), 3, h.where("com_lower")), vector(h.require("com_upper"), 3, h.where("com_upper")))
+               if h.has("com_lower") or h.has("com_upper") else vector(h.get("com", [0.0, 0.0, 0.0]), 3, h.where("com")))
+        inertia = h.get("inertia", 0.0)
+        inertia = vector(inertia, 2, h.where("inertia")) if isinstance(inertia, list) else h.number("inertia", 0.0)
+        try:
+            box = payload_box(par, mass=mass, com=com, inertia=inertia)
+        except ConfigurationError as exc:
+            raise ConfigurationError(f"{h.path}: {exc}") from exc
+        return {"theta": box.theta, "theta_D": box.theta_D, "theta_C": box.theta_C}[key]
 
     def gain(self, table: Table, key: str, n: int, robot: Robot, q0, default):
         value = table.get(key, default)

@@ -170,3 +170,26 @@ def test_toml_certify_option(tmp_path):
         parse_config(data)
     data["controller"] = {"certify": False}
     assert parse_config(data).controller.N == 1
+
+
+def test_toml_payload_parametrization_and_box():
+    from mmac.config import parse_config
+
+    data = {"t_final": 0.01, "arm": {"robot": "ur5"},
+            "parametrization": {"payload": {"link": "wrist_3_link", "grasp": [0, 0, 0.1]}},
+            "trajectory": {"kind": "set-point", "q_d": [0.1, -1.0, 1.0, -1.5, -1.5, 0.0]},
+            "plant": {"payload": {"mass": 3.0, "com": [0, 0, 0.1], "inertia": 2.5e-3, "link": "wrist_3_link"}},
+            "models": [{"payload": {"mass": 1.0, "com": [0, 0, 0.1], "inertia": 2.5e-3, "link": "wrist_3_link"}}],
+            "bounds": {"theta_D": {"payload": {"mass": [0.5, 4.0], "inertia": [2e-3, 3e-3]}}}}
+    cfg = parse_config(data)
+    par = cfg.par
+    assert par.free[-10:] == tuple(f"payload.{s}" for s in ("m", "mx", "my", "mz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz"))
+    assert payload.payload_mass(par, cfg.truth[0]) == pytest.approx(3.0)
+    assert payload.payload_mass(par, cfg.controller.state.theta[0]) == pytest.approx(1.0)
+    direct = payload.payload_box(payload.payload_parametrization(cfg.robot, link="wrist_3_link", grasp=[0, 0, 0.1]),
+                                 mass=[0.5, 4.0], com=[0, 0, 0], inertia=[2e-3, 3e-3])
+    np.testing.assert_allclose(cfg.theta_D_bounds[0], direct.theta_D[0])
+    np.testing.assert_allclose(cfg.theta_D_bounds[1], direct.theta_D[1])
+    data["bounds"]["theta_D"]["payload"]["mass"] = [4.0, 0.5]
+    with pytest.raises(ConfigurationError, match=r"bounds.theta_D.payload.*mass"):
+        parse_config(data)
