@@ -408,6 +408,41 @@ def _run_locked(args, cfg, out: Path, replay: bool) -> int:
     return 0
 
 
+# ====================================================================== mmac compare
+def _configure_compare(p: argparse.ArgumentParser) -> None:
+    p.add_argument("config", metavar="CONFIG.toml", help="the scenario (a run configuration, see mmac.config)")
+    p.add_argument("--controllers", default=None, metavar="A,B,...",
+                   help="single, multiple and registered kinds (default: every one the configuration can build)")
+    p.add_argument("--t-final", type=float, default=None, help="override the configuration's horizon t_final (s)")
+    p.add_argument("--dt", type=float, default=None, help="override the configuration's control period dt (s)")
+    p.add_argument("--tol", type=float, default=0.02, help="‖e‖∞ tolerance of the recovery time (default: %(default)s)")
+    _add_output_options(p, "mmac-compare")
+
+
+def _run_compare(args: argparse.Namespace) -> int:
+    from . import compare
+
+    names = None if args.controllers is None else [n.strip() for n in args.controllers.split(",") if n.strip()]
+    out = Path(args.out)
+    _prepare_out(out)
+    with _lock(out, args):
+        bar = _progress(args, "simulating")
+        notice = CompileNotice()
+        hook = notice.wrap(bar)
+        try:
+            c = compare.compare(args.config, controllers=names, t_final=args.t_final, dt=args.dt, tol=args.tol,
+                                progress=lambda n, d, t: hook(d, t))
+        finally:
+            notice.done()
+            if bar is not None:
+                bar.close()
+        written = compare.write_comparison(c, out, force=args.force, replay=not args.no_replay)
+    print(compare.markdown(c), end="")
+    print(f"wrote {len(written)} file(s) in {out}: compare.json, compare.md, overlay figures"
+          + (", replay pages" if not args.no_replay else ""))
+    return 0
+
+
 # ====================================================================== mmac check-bounds
 def _configure_check_bounds(p: argparse.ArgumentParser) -> None:
     p.add_argument("config", nargs="?", metavar="CONFIG.toml", help="a run configuration: its arm, parametrization and bounds.theta_D")
@@ -502,6 +537,8 @@ COMMANDS: dict[str, Command] = {
     "run": Command("run the configuration CONFIG.toml (any arm) and write its results, figures and replay page",
                    _configure_run, _run_run),
     "replay": Command("replay a saved result: a self-contained HTML page, or live meshcat", _configure_replay, _run_replay),
+    "compare": Command("run one scenario with each controller: per-phase metrics (compare.json, compare.md), overlay figures",
+                       _configure_compare, _run_compare),
     "check-bounds": Command("check Assumption 3.1 (D-hat positive definite on the θ_D box) for a config or a robot",
                             _configure_check_bounds, _run_check_bounds),
     "demo": Command("a short demo: the thesis arm's parameters and a robot's parametrization sizes", _configure_demo, _run_demo),

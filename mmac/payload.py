@@ -18,7 +18,7 @@ Boxes from hypotheses (:func:`payload_box`): a mass range, a COM region and a ra
 principal moments give every ψ they allow; their interval hull, shrunk towards the
 nominal payload by a factor α, is the ψ box. Its corners must be physical (every
 corner's pseudo-inertia J(ψ) = [[½ tr(I) 1 − I, h], [hᵀ, m]] positive semidefinite,
-Wensing, Kim & Slotine 2017, which forbids negative inertia and broken triangle
+Wensing, Kim & Slotine, RA-L 2018, which forbids negative inertia and broken triangle
 inequalities; the set of such ψ is convex, so the whole box is then physical), and its
 image θ_D box must pass Assumption 3.1 (:func:`mmac.certify_inertia_box`). Both only
 get harder as α grows (the boxes are nested), so the largest α that passes is found by
@@ -83,7 +83,7 @@ def payload_parametrization(robot: Robot, *, link: str | None = None, grasp=(0.0
 
 def pseudo_inertia(psi) -> np.ndarray:
     """J (4, 4) of parameters ψ = (m, h, I_O) (Pinocchio's order, I_O about the frame origin):
-    [[½ tr(I_O) 1 − I_O, h], [hᵀ, m]]; ψ is physical iff J ⪰ 0 (Wensing, Kim & Slotine 2017)."""
+    [[½ tr(I_O) 1 − I_O, h], [hᵀ, m]]; ψ is physical iff J ⪰ 0 (Wensing, Kim & Slotine, RA-L 2018)."""
     m, hx, hy, hz, ixx, ixy, iyy, ixz, iyz, izz = check_vector(psi, 10, "psi (payload parameters)")
     I = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
     J = np.zeros((4, 4))
