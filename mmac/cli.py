@@ -426,6 +426,9 @@ def _run_compare(args: argparse.Namespace) -> int:
     out = Path(args.out)
     _prepare_out(out)
     with _lock(out, args):
+        from . import artifacts
+
+        artifacts.refuse_overwrite(compare.planned_paths(args.config, out, names, replay=not args.no_replay), force=args.force)
         bar = _progress(args, "simulating")
         notice = CompileNotice()
         hook = notice.wrap(bar)

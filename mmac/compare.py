@@ -11,7 +11,7 @@ calls per run:
 
 - :func:`phase_bounds` (result, events) → [(t0, t1), ...]: the phases, which lie between
   the plant's events (``result.info["events"]``, each with a time ``t``); one phase
-  without events.
+  without events. A phase holds the samples t0 ≤ t < t1 (the last one also t1).
 - :func:`phase_metrics` (result, *, events, tol, mass, mass_truth) → one dict per phase:
   ``phase`` (0-based), ``t0``, ``t1``, ``rms_e`` = sqrt(mean ‖e(t)‖²) and ``peak_e`` =
   max ‖e(t)‖ over the phase's samples (‖·‖ Euclidean over the joints, rad or m),
@@ -43,8 +43,8 @@ import numpy as np
 from .errors import ConfigurationError, MmacError, unknown_name
 from .results import SimulationResult
 
-__all__ = ["Comparison", "available_controllers", "compare", "event_times", "payload_mass_estimate", "period_rms",
-           "phase_bounds", "phase_metrics", "write_comparison"]
+__all__ = ["Comparison", "available_controllers", "compare", "comparison_paths", "event_times", "markdown",
+           "payload_mass_estimate", "period_rms", "phase_bounds", "phase_metrics", "planned_paths", "write_comparison"]
 
 SCHEMES = ("single", "multiple")
 
@@ -93,7 +93,7 @@ def phase_metrics(result: SimulationResult, *, events=None, tol: float = 0.02, m
     t, e, u = result.t, result.e, result.u
     out = []
     for k, (t0, t1) in enumerate(phases):
-        sel = (t >= t0) & (t <= t1) if k == 0 else (t > t0) & (t <= t1)
+        sel = (t >= t0) & ((t < t1) if k + 1 < len(phases) else (t <= t1))  # an event's own sample opens its phase
         idx = np.flatnonzero(sel)
         err = np.abs(e[idx]).max(axis=1)
         above = np.flatnonzero(err > tol)
@@ -228,21 +228,9 @@ def compare(source, *, controllers=None, t_final=None, dt=None, tol: float = 0.0
     ``progress(controller, done, total)`` optional;
     where a default one that cannot be built from this configuration is skipped (its reason
     kept in ``skipped``) and a named one that cannot is an error."""
-    from .config import load_config, parse_config
+    from .config import parse_config
 
-    if isinstance(source, dict):
-        data, base, label = source, ".", "<config>"
-    else:
-        if sys.version_info >= (3, 11):
-            import tomllib
-        else:  # pragma: no cover - Python 3.10
-            import tomli as tomllib
-
-        path = Path(source)
-        with warnings.catch_warnings():  # the file's own checks first (its warnings come again with each controller)
-            warnings.simplefilter("ignore")
-            load_config(path, t_final=t_final, dt=dt)
-        data, base, label = tomllib.loads(path.read_text(encoding="utf-8")), path.parent, str(path)
+    data, base, label = (source, ".", "<config>") if isinstance(source, dict) else _read(source)
     valid = available_controllers(data)
     asked = controllers is not None
     names = list(valid) if controllers is None else list(dict.fromkeys(controllers))
@@ -290,6 +278,29 @@ def _fmt(x, unit="") -> str:
     if x is None:
         return "—"
     return f"{x:.4g}{unit}"
+
+
+def planned_paths(source, out_dir, controllers=None, *, replay: bool = True) -> list[Path]:
+    """Every file :func:`write_comparison` may write for ``source`` (checked before the runs)."""
+    data = _read(source)[0] if not isinstance(source, dict) else source
+    names = available_controllers(data) if controllers is None else list(controllers)
+    par = data.get("parametrization", {})
+    return comparison_paths(out_dir, names, payload=isinstance(par, dict) and "payload" in par, replay=replay)
+
+
+def _read(source):
+    """(data, base folder, label) of a TOML path, after the file's own checks."""
+    from .config import load_config
+
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover - Python 3.10
+        import tomli as tomllib
+    path = Path(source)
+    with warnings.catch_warnings():  # its warnings come again with each controller
+        warnings.simplefilter("ignore")
+        load_config(path)
+    return tomllib.loads(path.read_text(encoding="utf-8")), path.parent, str(path)
 
 
 def comparison_paths(out_dir, names, *, payload: bool, replay: bool) -> list[Path]:

@@ -108,8 +108,12 @@ def _physical(lo, hi, tol=1e-12):
 
 
 def _interval_image(A: np.ndarray, lo: np.ndarray, hi: np.ndarray):
-    """The smallest box holding {A ψ : lo ≤ ψ ≤ hi} (interval arithmetic, exact per row)."""
-    return np.minimum(A * lo, A * hi).sum(axis=1), np.maximum(A * lo, A * hi).sum(axis=1)
+    """The smallest box holding {A ψ : lo ≤ ψ ≤ hi} (interval arithmetic, exact per row), each side
+    moved out by 1e-12 of its scale: a payload's θ computed from its link parameters (thetas_of)
+    carries round-off of that size, and is still inside."""
+    a, b = np.minimum(A * lo, A * hi).sum(axis=1), np.maximum(A * lo, A * hi).sum(axis=1)
+    pad = 1e-12 * np.maximum(1.0, np.maximum(np.abs(a), np.abs(b)))
+    return a - pad, b + pad
 
 
 def _range(x, name: str) -> tuple[float, float]:

@@ -1,0 +1,124 @@
+"""mmac compare: the per-phase metrics, the scenarios, and the command's artifacts."""
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import mmac
+from mmac import compare
+from mmac.cli import main
+from mmac.errors import ConfigurationError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+SCENARIOS = Path(__file__).resolve().parents[1] / "examples" / "compare"
+
+
+def _result(t, e, u=None):
+    n = e.shape[1]
+    u = np.ones_like(e) if u is None else u
+    return mmac.SimulationResult(t=t, q=np.zeros_like(e), dq=np.zeros_like(e), e=e, u=u, sigma=np.zeros(t.size, int))
+
+
+def test_phase_metrics_definitions():
+    t = np.linspace(0.0, 2.0, 2001)
+    e = np.zeros((t.size, 2))
+    e[:, 0] = np.where(t < 1.0, 0.5 * np.exp(-5 * t), 0.3 * np.exp(-5 * (t - 1.0)))  # a jump at the event t = 1
+    e[:, 1] = 0.01
+    u = np.column_stack([np.full(t.size, 3.0), np.full(t.size, 4.0)])
+    res = _result(t, e, u)
+    rows = compare.phase_metrics(res, events=[{"t": 1.0}], tol=0.05, mass=np.where(t < 1.0, 1.0, 2.5), mass_truth=[0.0, 1.5])
+    assert [(r["t0"], r["t1"]) for r in rows] == [(0.0, 1.0), (1.0, 2.0)]
+    first = t < 1.0
+    assert rows[0]["rms_e"] == pytest.approx(np.sqrt(np.mean(np.sum(e[first] ** 2, axis=1))))
+    assert rows[0]["peak_e"] == pytest.approx(np.linalg.norm(e[0]))
+    assert rows[1]["peak_e"] == pytest.approx(np.hypot(0.3, 0.01), rel=1e-9)
+    # recovery: from the phase start until max |e_j| ≤ tol to its end: 0.3 e^{-5 s} = 0.05 at s = ln(6)/5
+    assert rows[1]["recovery_time"] == pytest.approx(np.log(6) / 5, abs=2e-3)
+    assert rows[0]["recovery_time"] == pytest.approx(np.log(10) / 5, abs=2e-3)
+    assert all(r["rms_u"] == pytest.approx(5.0) for r in rows)
+    assert rows[0]["mass_error_end"] == pytest.approx(1.0) and rows[1]["mass_error_end"] == pytest.approx(1.0)
+    # without events: one phase; an error never below tol: no recovery within the run
+    (only,) = compare.phase_metrics(_result(t, np.ones((t.size, 2))), tol=0.05)
+    assert only["recovery_time"] is None and only["mass_error_end"] is None
+    # the events the result recorded itself are used when none are given
+    res.info["events"] = [{"t": 0.5}, {"t": 1.5}]
+    assert len(compare.phase_metrics(res)) == 3
+    with pytest.raises(ConfigurationError, match="mass_truth"):
+        compare.phase_metrics(res, mass=np.zeros(t.size), mass_truth=[1.0])
+
+
+def test_period_rms_of_a_sinusoid():
+    t = np.arange(0.0, 10.0 + 1e-9, 1e-3)
+    e = np.column_stack([0.2 * np.sin(2 * np.pi * t / 5), 0.1 * np.cos(2 * np.pi * t / 5)])
+    v = compare.period_rms(_result(t, e), 5.0)
+    assert v.shape == (2, 2)
+    np.testing.assert_allclose(v, [[0.2 / np.sqrt(2), 0.1 / np.sqrt(2)]] * 2, rtol=1e-3)
+
+
+def test_case_ii_scenario_is_the_thesis_run():
+    data = tomllib.loads((SCENARIOS / "thesis_case_ii.toml").read_text())
+    c = compare.compare(data, controllers=["multiple", "single"], t_final=0.3)
+    for scheme in ("multiple", "single"):
+        ref = mmac.thesis.run("II", scheme, t_final=0.3)
+        np.testing.assert_allclose(c.results[scheme].q, ref.q, rtol=0, atol=1e-12)
+    assert list(c.results) == ["multiple", "single"]
+
+
+def test_unknown_or_unmet_controller_is_named():
+    data = tomllib.loads((SCENARIOS / "thesis_case_i.toml").read_text())
+    with pytest.raises(ConfigurationError, match="nominal"):
+        compare.compare(data, controllers=["nominall"], t_final=0.01)
+    data["models"] = data["models"][:1]
+    assert "multiple" not in compare.available_controllers(data)
+    with pytest.raises(ConfigurationError, match="two or more"):
+        compare.compare(data, controllers=["multiple"], t_final=0.01)
+
+
+def test_payload_scenario_reports_the_mass_estimate(tmp_path):
+    """The UR5 pick-and-place without its events (until plant events exist, the payload is held from 0)."""
+    data = tomllib.loads((SCENARIOS / "ur5_pick_place.toml").read_text())
+    events = data["plant"].pop("events")
+    data["plant"]["payload"] = events[0]["payload"]
+    c = compare.compare(data, t_final=0.05)
+    assert {"single", "multiple", "nominal"} <= set(c.results)
+    assert c.mass_truth == [1.5]
+    for n in ("single", "multiple"):
+        m = compare.payload_mass_estimate(c.results[n], c.runs[n].par)
+        assert m[0] == pytest.approx({"single": 0.0, "multiple": 0.0}[n], abs=1e-9) or c.results[n].sigma[0] == 1
+        assert c.metrics[n][0]["mass_error_end"] == pytest.approx(m[-1] - 1.5)
+    assert c.metrics["nominal"][0]["mass_error_end"] is None
+    written = compare.write_comparison(c, tmp_path, replay=False)
+    assert (tmp_path / "compare_payload.png") in written
+
+
+def test_mmac_compare_writes_every_artifact(tmp_path, capsys):
+    out = tmp_path / "cmp"
+    code = main(["compare", str(SCENARIOS / "thesis_case_i.toml"), "--t-final", "0.2", "--controllers", "single,multiple,nominal",
+                 "--out", str(out), "--no-progress"])
+    assert code == 0
+    names = ("single", "multiple", "nominal")
+    expected = {"compare.json", "compare.md", "compare_e.png", "compare_u.png", "compare_q.png",
+                *(f"{n}{ext}" for n in names for ext in (".npz", ".json", ".html"))}
+    assert expected <= {p.name for p in out.iterdir()}
+    for p in out.iterdir():
+        assert p.stat().st_size > 0
+    doc = json.loads((out / "compare.json").read_text())
+    assert doc["controllers"] == list(names)
+    assert all(len(doc["metrics"][n]) == 1 for n in names)
+    md = (out / "compare.md").read_text()
+    assert all(f"| {n} | 1 |" in md for n in names)
+    back = mmac.load_result(out / "multiple")
+    assert back.n_models == 3
+    # a second run into the same folder is refused without --force, before any run
+    capsys.readouterr()
+    assert main(["compare", str(SCENARIOS / "thesis_case_i.toml"), "--t-final", "0.2", "--controllers", "single",
+                 "--out", str(out), "--no-progress"]) != 0
+    captured = capsys.readouterr()
+    assert "exists" in captured.err and "| single |" not in captured.out
