@@ -12,7 +12,9 @@ The public API is what this module re-exports:
 - trajectories: :class:`SetPoint`, :class:`Sinusoid`, :class:`MinimumJerk`
 - simulation: :func:`simulate`, :class:`SimulationResult`, :func:`load_result`
 - the thesis: :mod:`mmac.thesis` (parametrization, scenarios, claims)
-- files and views: :mod:`mmac.config` (TOML runs), :mod:`mmac.plots`, :mod:`mmac.replay`
+- payloads: :func:`payload_parametrization`, :func:`payload_box` (:mod:`mmac.payload`)
+- files and views: :mod:`mmac.config` (TOML runs), :mod:`mmac.compare` (``mmac compare``), :mod:`mmac.plots`,
+  :mod:`mmac.replay`
 - errors: :class:`MmacError` and its subclasses
 """
 
@@ -47,7 +49,8 @@ from .robot import Robot, available_robots, load_robot
 from .simulation import simulate
 from .trajectories import MinimumJerk, SetPoint, Sinusoid
 from .workspace import Workspace
-from . import config, plots, replay, thesis  # noqa: E402  (need the names above)
+from .payload import payload_box, payload_parametrization
+from . import compare, config, payload, plots, replay, thesis  # noqa: E402  (need the names above)
 
 __all__ = [
     "AdaptiveController",
@@ -81,10 +84,14 @@ __all__ = [
     "Workspace",
     "available_robots",
     "certify_inertia_box",
+    "compare",
     "config",
     "load_result",
     "load_robot",
     "parametrize",
+    "payload",
+    "payload_box",
+    "payload_parametrization",
     "plots",
     "replay",
     "simulate",
