@@ -31,6 +31,7 @@ calls per run:
 from __future__ import annotations
 
 import copy
+import itertools
 import json
 import math
 import sys
@@ -71,7 +72,7 @@ def phase_bounds(result: SimulationResult, events=None) -> list[tuple[float, flo
     if result.t.size == 0:
         return []
     edges = [float(result.t[0]), *event_times(result, events), float(result.t[-1])]
-    return list(zip(edges[:-1], edges[1:]))
+    return list(itertools.pairwise(edges))
 
 
 def _rms(x: np.ndarray) -> float:
@@ -119,7 +120,7 @@ def period_rms(result: SimulationResult, period: float, *, t0: float = 0.0) -> n
     if not period > 0:
         raise ConfigurationError(f"period: expected > 0, got {period!r}")
     t = result.t
-    P = int(math.floor((t[-1] - t0) / period + 1e-9)) if t.size else 0
+    P = math.floor((t[-1] - t0) / period + 1e-9) if t.size else 0
     rows = []
     for p in range(P):
         sel = (t >= t0 + p * period - 1e-12) & (t < t0 + (p + 1) * period - 1e-12)
@@ -316,9 +317,9 @@ def comparison_paths(out_dir, names, *, payload: bool, replay: bool) -> list[Pat
 def markdown(c: Comparison) -> str:
     """compare.md: one row per controller and phase; the per-period table for a periodic trajectory."""
     lines = [f"# {c.name}: controllers compared", "",
-             f"Phases lie between the plant's events. RMS and peak of ‖e‖ (rad or m), recovery: the time from the "
-             f"phase's start until ‖e‖∞ stays ≤ {c.tol:g} (— : not within the phase), RMS of ‖u‖ (N·m or N), the "
-             "payload-mass estimate's error at the phase's end (kg; — : no payload adapted).", "",
+             (f"Phases lie between the plant's events. RMS and peak of ‖e‖ (rad or m), recovery: the time from the "
+              f"phase's start until ‖e‖∞ stays ≤ {c.tol:g} (— : not within the phase), RMS of ‖u‖ (N·m or N), the "
+              "payload-mass estimate's error at the phase's end (kg; — : no payload adapted)."), "",
              "| controller | phase | t (s) | RMS ‖e‖ | peak ‖e‖ | recovery (s) | RMS ‖u‖ | mass error (kg) |",
              "|---|---|---|---|---|---|---|---|"]
     for n, rows in c.metrics.items():
@@ -327,8 +328,8 @@ def markdown(c: Comparison) -> str:
                          f"{_fmt(r['recovery_time'])} | {_fmt(r['rms_u'])} | {_fmt(r['mass_error_end'])} |")
     if c.periods:
         P = max(v.shape[0] for v in c.periods.values())
-        lines += ["", f"Mean over the joints of each joint's RMS error over period p (T = {c.period:.4g} s; Lee, Kwon & Park "
-                  "2018's metric), rad:", "", "| controller | " + " | ".join(f"p = {p + 1}" for p in range(P)) + " |",
+        lines += ["", (f"Mean over the joints of each joint's RMS error over period p (T = {c.period:.4g} s; Lee, Kwon & "
+                       "Park 2018's metric), rad:"), "", "| controller | " + " | ".join(f"p = {p + 1}" for p in range(P)) + " |",
                   "|---|" + "---|" * P]
         for n, v in c.periods.items():
             lines.append(f"| {n} | " + " | ".join(f"{x:.4g}" for x in v.mean(axis=1)) + " |")

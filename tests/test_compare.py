@@ -21,7 +21,6 @@ SCENARIOS = Path(__file__).resolve().parents[1] / "examples" / "compare"
 
 
 def _result(t, e, u=None):
-    n = e.shape[1]
     u = np.ones_like(e) if u is None else u
     return mmac.SimulationResult(t=t, q=np.zeros_like(e), dq=np.zeros_like(e), e=e, u=u, sigma=np.zeros(t.size, int))
 

@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg
 
+from ..certificate import certify_inertia_box
 from ..errors import (
     ConfigurationError,
     MmacError,
@@ -40,7 +41,6 @@ from ..errors import (
     check_vector,
     fast_vector,
 )
-from ..certificate import certify_inertia_box
 from ..parametrization import Parametrization
 from .base import Signal
 from .gains import box, check_spd, check_stable, diagonals
