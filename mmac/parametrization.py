@@ -41,13 +41,12 @@ from .combinations import (
 from .errors import (
     ConfigurationError,
     ParametrizationError,
-    check_matrix,
     check_scalar,
     check_vector,
     fast_vector,
 )
 from .regressors import BLOCKS, LinkBases, LinkRegressor, sample_block
-from .robot import PARAMETER_SUFFIXES, Robot
+from .robot import Robot
 from .workspace import Workspace, inertial_regressor
 
 
@@ -527,7 +526,9 @@ def parametrize(
         if any(c is not None for c in (inertial, gravity, D, C)):
             raise ParametrizationError("payload: declared combinations are not supported with an adapted payload "
                                        "(its blocks get base combinations of ψ)")
-        N, free_names, support = _payload_columns(robot, payload, N, free_names, set(known_idx))
+        from .payload import payload_columns  # (mmac.payload builds on this module)
+
+        N, free_names, support = payload_columns(robot, payload, N, free_names, set(known_idx))
 
     reg = LinkRegressor(robot)
     rng = np.random.default_rng(seed)
@@ -571,26 +572,6 @@ def parametrize(
     par = Parametrization(robot, blocks, tuple(free_names), N if payload is not None else None)
     _verify(par, np.random.default_rng(seed + 1))
     return par
-
-
-def _payload_columns(robot: Robot, payload, N, free_names, known: set):
-    """N, the free names and the support columns with a payload's ψ appended: π = π_fixed + N [π_free; ψ]."""
-    try:
-        link, T = payload
-    except (TypeError, ValueError) as exc:
-        raise ConfigurationError(f"payload: expected (link, T), got {payload!r}") from exc
-    if link not in robot.link_names:
-        raise ParametrizationError(f"payload: unknown link {link!r}; links: {', '.join(robot.link_names)}")
-    T = check_matrix(T, (10, 10), "payload map T")
-    k = robot.link_names.index(link)
-    rows = list(range(10 * k, 10 * k + 10))
-    if not set(rows) <= known:
-        raise ParametrizationError(f"payload on {link!r}: declare the link known (its URDF part is the known remainder; "
-                                   "the payload is what is adapted)")
-    Np = np.zeros((N.shape[0], 10))
-    Np[rows] = T
-    support = np.asarray(sorted({*np.flatnonzero(np.abs(N).sum(axis=1)), *rows}), dtype=np.intp)
-    return np.hstack([N, Np]), [*free_names, *(f"payload.{s}" for s in PARAMETER_SUFFIXES)], support
 
 
 def _verify(par: Parametrization, rng: np.random.Generator, count: int = 4) -> None:
