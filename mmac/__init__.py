@@ -17,11 +17,13 @@ The public API is what this module re-exports:
 - trajectories: :class:`SetPoint`, :class:`Sinusoid`, :class:`MinimumJerk`
 - simulation: :func:`simulate`, :class:`SimulationResult`, :func:`load_result`
 - the thesis: :mod:`mmac.thesis` (parametrization, scenarios, claims)
-- files and views: :mod:`mmac.config` (TOML runs), :mod:`mmac.plots`, :mod:`mmac.replay`
+- payloads: :func:`payload_parametrization`, :func:`payload_box` (:mod:`mmac.payload`)
+- files and views: :mod:`mmac.config` (TOML runs), :mod:`mmac.compare` (``mmac compare``), :mod:`mmac.plots`,
+  :mod:`mmac.replay`
 - errors: :class:`MmacError` and its subclasses
 """
 
-from . import config, plots, replay, thesis  # noqa: E402  (need the names above)
+from . import compare, config, payload, plots, replay, thesis
 from .certificate import InertiaCertificate, certify_inertia_box
 from .control import (
     AdaptiveController,
@@ -55,6 +57,7 @@ from .errors import (
 )
 from .model_grid import ModelGrid, model_grid
 from .parametrization import Parametrization, StepRegressors, parametrize
+from .payload import payload_box, payload_parametrization
 from .plant import Friction, Noise, Payload, PlantEvent
 from .results import SimulationResult, load_result
 from .robot import Robot, available_robots, load_robot
@@ -105,11 +108,15 @@ __all__ = [
     "Workspace",
     "available_robots",
     "certify_inertia_box",
+    "compare",
     "config",
     "load_result",
     "load_robot",
     "model_grid",
     "parametrize",
+    "payload",
+    "payload_box",
+    "payload_parametrization",
     "plots",
     "replay",
     "simulate",
