@@ -16,7 +16,13 @@ from collections.abc import Mapping
 import numpy as np
 import scipy.linalg
 
-from .errors import ConfigurationError, ParametrizationError, check_scalar, nearest
+from .errors import (
+    ConfigurationError,
+    ParametrizationError,
+    check_matrix,
+    check_scalar,
+    nearest,
+)
 from .robot import PARAMETER_SUFFIXES, Robot
 
 Combinations = Mapping[str, Mapping[str, float]]
@@ -148,4 +154,25 @@ def declared_combinations(robot: Robot, combos: Combinations, free: list[int], b
     return A, list(combos)
 
 
-__all__ = ["Combinations", "base_combinations", "declared_combinations", "expand_names", "link_columns"]
+def payload_columns(robot: Robot, payload, N, free_names, known: set):
+    """For :func:`mmac.parametrize`'s ``payload=(link, T)``: the free-parameter map N (10 nv, f + 10), the free
+    names and the link-parameter columns W N is made of, with the payload's ψ appended: π = π_fixed + N [π_free; ψ]."""
+    try:
+        link, T = payload
+    except (TypeError, ValueError) as exc:
+        raise ConfigurationError(f"payload: expected (link, T), got {payload!r}") from exc
+    if link not in robot.link_names:
+        raise ParametrizationError(f"payload: unknown link {link!r}; links: {', '.join(robot.link_names)}")
+    T = check_matrix(T, (10, 10), "payload map T")
+    k = robot.link_names.index(link)
+    rows = list(range(10 * k, 10 * k + 10))
+    if not set(rows) <= known:
+        raise ParametrizationError(f"payload on {link!r}: declare the link known (its URDF part is the known remainder; "
+                                   "the payload is what is adapted)")
+    Np = np.zeros((N.shape[0], 10))
+    Np[rows] = T
+    support = np.asarray(sorted({*np.flatnonzero(np.abs(N).sum(axis=1)), *rows}), dtype=np.intp)
+    return np.hstack([N, Np]), [*free_names, *(f"payload.{s}" for s in PARAMETER_SUFFIXES)], support
+
+
+__all__ = ["Combinations", "base_combinations", "declared_combinations", "expand_names", "link_columns", "payload_columns"]

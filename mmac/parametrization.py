@@ -38,6 +38,7 @@ from .combinations import (
     declared_combinations,
     expand_names,
     link_columns,
+    payload_columns,
 )
 from .errors import (
     ConfigurationError,
@@ -537,7 +538,6 @@ def parametrize(
         if any(c is not None for c in (inertial, gravity, D, C)):
             raise ParametrizationError("payload: declared combinations are not supported with an adapted payload "
                                        "(its blocks get base combinations of ψ)")
-        from .payload import payload_columns  # (mmac.payload builds on this module)
 
         N, free_names, support = payload_columns(robot, payload, N, free_names, set(known_idx))
 
@@ -591,10 +591,9 @@ def parametrize(
         cols = support[idx]
         blocks[block] = BlockMap(tuple(bnames), beta, G, pi_fixed, beta @ (pi - pi_fixed), cols, H)
 
-    par = Parametrization(robot, blocks, tuple(free_names))
+    par = Parametrization(robot, blocks, tuple(free_names), N if payload is not None else None)
     if links:
         par.theta_D_bodies = bodies
-    par = Parametrization(robot, blocks, tuple(free_names), N if payload is not None else None)
     _verify(par, np.random.default_rng(seed + 1))
     return par
 

@@ -36,15 +36,13 @@ import pinocchio as pin
 from .certificate import InertiaCertificate, certify_inertia_box
 from .errors import (
     ConfigurationError,
-    ParametrizationError,
-    check_matrix,
     check_scalar,
     check_vector,
 )
 from .parametrization import Parametrization, parametrize
 from .robot import PARAMETER_SUFFIXES, Robot
 
-__all__ = ["PayloadBox", "hull_box", "payload_box", "payload_columns", "payload_mass", "payload_parametrization",
+__all__ = ["PayloadBox", "hull_box", "payload_box", "payload_mass", "payload_parametrization",
            "pseudo_inertia", "transport_map"]
 
 
@@ -85,27 +83,6 @@ def payload_parametrization(robot: Robot, *, link: str | None = None, grasp=(0.0
         raise ConfigurationError(f"link: unknown link {link!r}; links: {', '.join(robot.link_names)}")
     known = options.pop("known", robot.link_names)
     return parametrize(robot, known=known, payload=(link, transport_map(grasp)), **options)
-
-
-def payload_columns(robot: Robot, payload, N, free_names, known: set):
-    """For :func:`mmac.parametrize`'s ``payload=(link, T)``: the free-parameter map N (10 nv, f + 10), the free
-    names and the link-parameter columns W N is made of, with the payload's ψ appended: π = π_fixed + N [π_free; ψ]."""
-    try:
-        link, T = payload
-    except (TypeError, ValueError) as exc:
-        raise ConfigurationError(f"payload: expected (link, T), got {payload!r}") from exc
-    if link not in robot.link_names:
-        raise ParametrizationError(f"payload: unknown link {link!r}; links: {', '.join(robot.link_names)}")
-    T = check_matrix(T, (10, 10), "payload map T")
-    k = robot.link_names.index(link)
-    rows = list(range(10 * k, 10 * k + 10))
-    if not set(rows) <= known:
-        raise ParametrizationError(f"payload on {link!r}: declare the link known (its URDF part is the known remainder; "
-                                   "the payload is what is adapted)")
-    Np = np.zeros((N.shape[0], 10))
-    Np[rows] = T
-    support = np.asarray(sorted({*np.flatnonzero(np.abs(N).sum(axis=1)), *rows}), dtype=np.intp)
-    return np.hstack([N, Np]), [*free_names, *(f"payload.{s}" for s in PARAMETER_SUFFIXES)], support
 
 
 def pseudo_inertia(psi) -> np.ndarray:

@@ -207,20 +207,6 @@ class AdaptiveController(TrackingController):
         self.theta_D_bounds = box(theta_D_bounds, mD, "theta_D_bounds")
         self.theta_bounds = box(theta_bounds, m, "theta_bounds")
         self.theta_C_bounds = box(theta_C_bounds, mC, "theta_C_bounds")
-        if not isinstance(certify, (bool, np.bool_)):
-            raise ConfigurationError(f"certify: expected True or False, got {certify!r}")
-        if certify and self.theta_D_bounds is not None:
-            cert = certify_inertia_box(par, *self.theta_D_bounds)
-            if not cert.passed:
-                fmt = lambda a: "[" + ", ".join(f"{x:.4g}" for x in a) + "]"
-                raise ConfigurationError(
-                    f"theta_D_bounds fail Assumption 3.1 ({cert.verdict}): the smallest λ_min(D̂(q, θ_D)) found is "
-                    f"{cert.min_eigenvalue:.4g} ≤ {cert.margin:g}, at q = {fmt(cert.q_worst)} and θ_D = "
-                    f"{fmt(cert.theta_D_worst)}" + (f" (a lower bound; {cert.attained_min:.4g} at an actual box point)"
-                                                    if cert.conservative else "")
-                    + ": D̂ may turn singular under projection. Narrow the box (mmac check-bounds), or pass "
-                    "certify=False to build the controller anyway")
-
         def stack(attr, shape, label):
             return np.stack([check_matrix(getattr(mo, attr), shape, f"model {i + 1} {label}") for i, mo in enumerate(models)])
 
@@ -230,6 +216,7 @@ class AdaptiveController(TrackingController):
         self.Gamma_D = stack("Gamma_D", (mD, mD), "Gamma_D")
         self.Gamma_C = stack("Gamma_C", (mC, mC), "Gamma_C")
         self._physical_eps, bodies = self._physical_setting(theta_D_physical, par)
+        self._certify(par, certify)
         if bodies:  # Γ_D(i) per body as γ_b Q⁻¹ (docs/physical.md)
             self.Gamma_D = np.stack([self._physical_gain(self.Gamma_D[i], len(bodies), i) for i in range(self.N)])
         for i in range(self.N):
@@ -390,6 +377,24 @@ class AdaptiveController(TrackingController):
         the projection in the metric of Γ_D⁻¹ (docs/physical.md); nothing if the option is off."""
         if self._physical_offsets.size:
             project_bodies(x, self._physical_offsets, self._physical_eps)
+
+    def _certify(self, par: Parametrization, certify) -> None:
+        """Refuse a θ_D box that fails Assumption 3.1 (:func:`~mmac.certificate.certify_inertia_box`,
+        cached per parametrization and box), unless ``certify`` is False."""
+        if not isinstance(certify, (bool, np.bool_)):
+            raise ConfigurationError(f"certify: expected True or False, got {certify!r}")
+        if certify and self.theta_D_bounds is not None:
+            cert = certify_inertia_box(par, *self.theta_D_bounds)
+            if not cert.passed:
+                fmt = lambda a: "[" + ", ".join(f"{x:.4g}" for x in a) + "]"
+                raise ConfigurationError(
+                    f"theta_D_bounds fail Assumption 3.1 ({cert.verdict}): the smallest λ_min(D̂(q, θ_D)) found is "
+                    f"{cert.min_eigenvalue:.4g} ≤ {cert.margin:g}, at q = {fmt(cert.q_worst)} and θ_D = "
+                    f"{fmt(cert.theta_D_worst)}" + (f" (a lower bound; {cert.attained_min:.4g} at an actual box point)"
+                                                    if cert.conservative else "")
+                    + ": D̂ may turn singular under projection. Narrow the box (mmac check-bounds), or pass "
+                    "certify=False to build the controller anyway")
+
 
     def _physical_setting(self, value, par):
         """(ε, the adapted bodies) of ``theta_D_physical`` (``(EPS, ())`` when off), checked."""
