@@ -48,6 +48,7 @@ from .simulation import simulate
 from .trajectories import MinimumJerk, SetPoint, Sinusoid
 from .workspace import Workspace
 from . import config, plots, replay, thesis  # noqa: E402  (need the names above)
+from .sweep import sweep  # noqa: E402  (mmac.sweep(...): the function; the module is mmac.sweep in sys.modules)
 
 __all__ = [
     "AdaptiveController",
@@ -88,5 +89,6 @@ __all__ = [
     "plots",
     "replay",
     "simulate",
+    "sweep",
     "thesis",
 ]

@@ -5,6 +5,7 @@
     mmac run CONFIG.toml [--out DIR] [--force]                 one run of any arm (mmac.config), same artifacts
     mmac replay RESULT.npz [--html FILE | --live]              a replay page, or live meshcat
     mmac check-bounds CONFIG.toml | --robot NAME --lo .. --hi ..   the Assumption 3.1 certificate (exit 1 if not)
+    mmac sweep SWEEP.toml [--workers N] [--scheduler ADDRESS] [--out DIR]   many runs on Dask: rows, win rates
     mmac demo [--robot NAME|URDF] [--lock JOINT ...]           a short tour of the library
     mmac robots                                                the robot names mmac knows
 
@@ -494,6 +495,59 @@ def _run_replay(args: argparse.Namespace) -> int:
     return 0
 
 
+# ====================================================================== mmac sweep
+def _configure_sweep(p: argparse.ArgumentParser) -> None:
+    p.add_argument("sweep", metavar="SWEEP.toml", help="the sweep: a base run config and what varies (docs/sweeps.md)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="worker processes of the local Dask cluster (default: the CPU count)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run on an existing Dask cluster, e.g. tcp://10.0.0.5:8786, instead of a local one")
+    p.add_argument("--out", default=None, metavar="DIR", help="output folder (default: sweep-out/NAME, NAME the sweep's name)")
+    p.add_argument("--keep-results", action="store_true", help="also keep every run's result (DIR/results/*.npz + .json)")
+    p.add_argument("--force", action="store_true", help="discard the rows of another sweep in DIR (refused otherwise)")
+    p.add_argument("--no-report", action="store_true", help="do not write summary.json, summary.md and the figures")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+
+
+def _run_sweep(args: argparse.Namespace) -> int:
+    from . import sweep_report
+    from .errors import ConfigurationError
+    from .sweep import sweep
+    from .sweep_spec import load_sweep
+
+    if args.workers is not None and args.workers < 1:
+        raise ConfigurationError(f"--workers: expected an integer ≥ 1, got {args.workers}")
+    if args.workers is not None and args.scheduler:
+        raise ConfigurationError("give --workers (a local cluster) or --scheduler (an existing one), not both")
+    spec = load_sweep(args.sweep)
+    out = Path(args.out) if args.out else Path("sweep-out") / spec.name
+    print(f"{spec.source}: {spec.samples} sample(s) ({spec.points} grid point(s) × {spec.draws} draw(s)) × "
+          f"{len(spec.schemes)} scheme(s) ({', '.join(s.name for s in spec.schemes)}); rows in {out}/runs.parquet",
+          flush=True)
+    bar = None if args.no_progress else ProgressBar("sweep", unit="runs", delay=0.0)
+
+    def progress(done, failed, total):
+        if bar is not None:
+            bar.unit = f"runs ({failed} diverged or failed)"
+            bar(done, total)
+
+    def started(link):
+        print(f"Dask dashboard: {link or 'not available (install bokeh for it)'}", file=sys.stderr, flush=True)
+
+    try:
+        outcome = sweep(spec, out=out, workers=args.workers, scheduler=args.scheduler, keep_results=args.keep_results,
+                        force=args.force, progress=progress, on_start=started)
+    finally:
+        if bar is not None:
+            bar.close()
+    print(f"{outcome.computed} run(s) computed, {outcome.skipped} already in {out / 'runs.parquet'}; "
+          f"{outcome.diverged} diverged, {outcome.failed} failed")
+    if not args.no_report:
+        summary = sweep_report.report(out, spec)
+        print(f"wrote {out / 'summary.md'} (+ summary.json, {len(summary['figures'])} figure(s) in {out / 'figures'})")
+    return 0
+
+
 # ====================================================================== registry
 #: Every subcommand, by name, in the order ``mmac --help`` lists them.
 COMMANDS: dict[str, Command] = {
@@ -504,6 +558,8 @@ COMMANDS: dict[str, Command] = {
     "replay": Command("replay a saved result: a self-contained HTML page, or live meshcat", _configure_replay, _run_replay),
     "check-bounds": Command("check Assumption 3.1 (D-hat positive definite on the θ_D box) for a config or a robot",
                             _configure_check_bounds, _run_check_bounds),
+    "sweep": Command("run a Monte Carlo or sensitivity sweep on Dask: a Parquet dataset of runs and a win-rate report",
+                     _configure_sweep, _run_sweep),
     "demo": Command("a short demo: the thesis arm's parameters and a robot's parametrization sizes", _configure_demo, _run_demo),
     "robots": Command("list the robot names mmac can load", _configure_robots, _run_robots),
 }

@@ -1,0 +1,270 @@
+"""mmac sweep: sweep files, runs on dask.distributed, the Parquet rows, resuming, the report."""
+
+from __future__ import annotations
+
+import copy
+import json
+import warnings
+
+import numpy as np
+import pytest
+
+pytest.importorskip("dask.distributed")
+pytest.importorskip("pyarrow")
+
+from mmac.cli import main  # noqa: E402
+from mmac.config import parse_config  # noqa: E402
+from mmac.errors import ConfigurationError, MmacError  # noqa: E402
+from mmac.sweep import METRICS, read_rows, run_metrics, sweep  # noqa: E402
+from mmac.sweep_report import compare_pair, report, wilson_interval  # noqa: E402
+from mmac.sweep_spec import parse_sweep  # noqa: E402
+
+BASE = {
+    "t_final": 0.3,
+    "arm": {"robot": "thesis_2link"},
+    "parametrization": {"preset": "thesis"},
+    "initial": {"q": ["pi/6", "pi/3"], "dq": ["pi/4", "pi/4"]},
+    "trajectory": {"kind": "set-point", "q_d": ["pi", "pi/2"]},
+    "gains": {"Lambda": 1.0, "K0": 1.0, "Lambda1": 0.8, "Gamma": 10.0, "Gamma_D": 0.1, "Gamma_C": 0.1},
+    "switching": {"lam": 0.5, "T_min": 0.1},
+    "bounds": {"theta_D": {"lower": [0.28, 0.0125, 0.0085], "upper": [0.55, 0.0410, 0.0125]}},
+    "models": [{"theta": "true", "theta_D": "true", "s_hat": [1, 1]}, {"theta": "true"}, {"theta": "true"}],
+}
+SWEEP = {
+    "name": "small",
+    "base": BASE,
+    "seed": 11,
+    "draws": 4,
+    "random": {"models[*].theta": {"scale": [0.5, 1.5]},
+               "models[*].theta_D": {"scale": [0.5, 1.5], "clip": "bounds"}},
+    "schemes": {"single": {"models": [0]}, "multiple": {}},
+}
+VALUE_COLUMNS = None  # every column but the wall time
+
+
+def _sweep(**changes) -> dict:
+    data = copy.deepcopy(SWEEP)
+    data.update(changes)
+    return data
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """A LocalCluster of two in-process workers: its address is passed as --scheduler / scheduler=."""
+    from dask.distributed import LocalCluster
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        c = LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=":0", silence_logs=40)
+    yield c.scheduler_address
+    c.close()
+
+
+def _values(rows: dict) -> dict:
+    return {k: v for k, v in rows.items() if k != "elapsed_s"}
+
+
+def _assert_same_rows(a: dict, b: dict) -> None:
+    a, b = _values(a), _values(b)
+    assert sorted(a) == sorted(b)
+    for k in a:
+        if a[k].dtype == object:
+            assert list(a[k]) == list(b[k]), k
+        else:
+            np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
+def _pairs(rows: dict) -> list:
+    return list(zip(rows["sample"].tolist(), rows["scheme"].tolist()))
+
+
+# ============================================================================ the sweep file
+def test_sample_inputs_depend_only_on_seed_and_k():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        four, eight = parse_sweep(_sweep(draws=4)), parse_sweep(_sweep(draws=8))
+        other = parse_sweep(_sweep(seed=12))
+    for k in range(4):
+        assert json.dumps(four.inputs(k)) == json.dumps(eight.inputs(k))
+    assert json.dumps(four.inputs(0)) != json.dumps(other.inputs(0))
+    # scale: θ* · U(0.5, 1.5) entry by entry; clip: inside the θ_D box
+    theta = np.array(four.inputs(1)["models[2].theta"])
+    ratio = theta / four.truth["theta"]
+    assert np.all((ratio >= 0.5) & (ratio <= 1.5))
+    lo, hi = four.truth["bounds"]
+    for k in range(4):
+        d = np.array(four.inputs(k)["models[1].theta_D"])
+        assert np.all((d >= lo) & (d <= hi))
+    # a scheme keeps its models; model 0's draw is the same in both schemes (paired)
+    single, multiple = (four.config(2, s) for s in four.schemes)
+    assert len(single["models"]) == 1 and len(multiple["models"]) == 3
+    assert single["models"][0] == multiple["models"][0]
+
+
+def test_grid_points_vary_last_axis_fastest():
+    spec = parse_sweep(_sweep(draws=2, random={}, grid={"switching.T_min": [0.1, 0.2], "switching.lam": [0.5, 1.0, 2.0]}))
+    assert spec.samples == 12 and spec.points == 6
+    got = [(spec.inputs(k)["switching.T_min"], spec.inputs(k)["switching.lam"]) for k in range(0, 12, 2)]
+    assert got == [(t, lam) for t in (0.1, 0.2) for lam in (0.5, 1.0, 2.0)]
+    assert spec.inputs(3) == spec.inputs(2)  # two draws of one grid point (no [random]): the same inputs
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"seeds": 1}, "unknown key 'seeds' (did you mean 'seed'?)"),
+    ({"random": {"models[0].theta": {"uniforn": [0, 1]}}}, "unknown key 'uniforn' (did you mean 'uniform'?)"),
+    ({"random": {"switching.lam": {"scale": [0.5, 1.5]}}}, "applies to a model's initial estimate"),
+    ({"random": {"models[0].theta": {"within": "bounds"}}}, "models[i].theta_D only"),
+    ({"random": {"models[0].theta": {"uniform": [2, 1]}}}, "low > high"),
+    ({"grid": {"models[5].theta": [[1, 1, 1, 1, 1]]}}, "index [5] is beyond the 3 entries"),
+    ({"grid": {"switching.lamb": [0.5]}}, "unknown key"),
+    ({"schemes": {"one": {"models": [3]}}}, "model indices in [0, 2]"),
+    ({"schemes": {"one": {"keep": [0]}}}, "unknown key 'keep'"),
+    ({"grid": {"controller.kind": ["mmac", "bogus"]}}, "controller.kind: unknown value 'bogus'"),
+])
+def test_bad_sweeps_are_refused_naming_the_key(change, message):
+    with warnings.catch_warnings(), pytest.raises(ConfigurationError) as err:
+        warnings.simplefilter("ignore")
+        parse_sweep(_sweep(**change), source="s.toml")
+    assert message in str(err.value) and str(err.value).startswith("s.toml")
+
+
+def test_wilson_interval_and_pairs():
+    lo, hi = wilson_interval(8, 10)
+    assert lo < 0.8 < hi and 0 < lo and hi < 1
+    assert wilson_interval(0, 0) == (0.0, 1.0)
+    lo0, hi0 = wilson_interval(0, 20)
+    assert lo0 == 0.0 and 0 < hi0 < 0.2  # no win in 20: the interval still allows a small rate
+    # the interval narrows with n at the same rate, and the two sides' rates add up with the ties
+    assert np.diff(wilson_interval(80, 100)) < np.diff(wilson_interval(8, 10))
+    c = compare_pair([1.0, 2.0, np.inf, 3.0], [2.0, 2.0, np.inf, 1.0])
+    assert (c["wins"], c["losses"], c["ties"]) == (1, 1, 2)
+    assert c["difference"]["n"] == 3 and c["ratio"]["n"] == 3
+
+
+# ============================================================================ running
+def test_small_sweep_on_a_local_cluster(tmp_path):
+    """8 runs on a LocalCluster of 2 worker processes: every (sample, scheme) once, the inputs
+    of the spec, and each row's metrics those of the same run made here."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        spec = parse_sweep(_sweep())
+    seen = []
+    out = sweep(spec, out=tmp_path, workers=2, progress=lambda d, f, t: seen.append((d, f, t)))
+    assert (out.total, out.computed, out.skipped, out.failed, out.diverged) == (8, 8, 0, 0, 0)
+    assert seen[-1] == (8, 0, 8) and [d for d, _, _ in seen] == list(range(9))
+    rows = read_rows(tmp_path)
+    assert sorted(_pairs(rows)) == sorted((k, s) for k in range(4) for s in ("single", "multiple"))
+    assert set(rows["status"]) == {"ok"}
+    i = _pairs(rows).index((2, "multiple"))
+    assert rows["in.models[1].theta[3]"][i] == spec.inputs(2)["models[1].theta"][3]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        here = run_metrics(parse_config(spec.config(2, spec.schemes[1])).simulate())
+    for m in METRICS:
+        assert rows[m][i] == here[m], m
+    summary = report(tmp_path, spec)
+    assert summary["rows"] == 8 and summary["status"] == {"ok": 8}
+    c = summary["comparisons"]["single vs multiple"]["overshoot"]
+    back = summary["comparisons"]["multiple vs single"]["overshoot"]
+    assert c["wins"] == back["losses"] and c["ties"] == back["ties"] and c["n"] == 4
+    assert (tmp_path / "summary.md").read_text().startswith("# Sweep small")
+    assert (tmp_path / "figures" / "overshoot.png").is_file()
+
+
+def test_interrupted_sweep_resumes_without_loss_or_repeat(tmp_path, cluster):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        spec = parse_sweep(_sweep())
+    whole = tmp_path / "whole"
+    sweep(spec, out=whole, scheduler=cluster)
+
+    class Stop(Exception):
+        pass
+
+    count = []
+
+    def stop_after_three(row):
+        count.append(row)
+        if len(count) == 3:
+            raise Stop()
+
+    part = tmp_path / "part"
+    with pytest.raises(Stop):
+        sweep(spec, out=part, scheduler=cluster, on_row=stop_after_three)
+    kept = read_rows(part)
+    assert len(kept["sample"]) == 3 and len(set(_pairs(kept))) == 3  # every finished row kept
+    again = sweep(spec, out=part, scheduler=cluster)
+    assert (again.skipped, again.computed) == (3, 5)
+    _assert_same_rows(read_rows(part), read_rows(whole))
+    assert sweep(spec, out=part, scheduler=cluster).computed == 0  # nothing left to do
+
+
+def test_same_seed_same_rows(tmp_path, cluster):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        spec = parse_sweep(_sweep(draws=2))
+    sweep(spec, out=tmp_path / "a", scheduler=cluster)
+    sweep(copy.deepcopy(_sweep(draws=2)), out=tmp_path / "b", scheduler=cluster)
+    _assert_same_rows(read_rows(tmp_path / "a"), read_rows(tmp_path / "b"))
+
+
+def test_a_folder_holds_one_sweep(tmp_path, cluster):
+    sweep(_sweep(draws=1), out=tmp_path, scheduler=cluster)
+    with pytest.raises(MmacError, match="holds the rows of another sweep"):
+        sweep(_sweep(draws=1, seed=99), out=tmp_path, scheduler=cluster)
+    out = sweep(_sweep(draws=1, seed=99), out=tmp_path, scheduler=cluster, force=True)
+    assert out.computed == 2 and len(read_rows(tmp_path)["sample"]) == 2
+
+
+def test_diverging_sample_is_a_row_and_the_sweep_goes_on(tmp_path, cluster):
+    data = _sweep(draws=1, random={}, grid={"gains.K0": [1.0, 1e6, 2.0]})
+    out = sweep(data, out=tmp_path, scheduler=cluster)
+    assert (out.computed, out.diverged, out.failed) == (6, 2, 0)
+    rows = read_rows(tmp_path)
+    bad = rows["status"] == "diverged"
+    assert set(rows["sample"][bad]) == {1} and set(rows["sample"][~bad]) == {0, 2}
+    assert all("implausible plant acceleration" in m for m in rows["message"][bad])
+    assert np.all(np.isnan(rows["ise"][bad])) and np.all(np.isfinite(rows["ise"][~bad]))
+    summary = report(tmp_path, figures=False)
+    assert {(r["sample"], r["status"]) for r in summary["not_ok"]} == {(1, "diverged")}
+    assert summary["comparisons"]["multiple vs single"]["ise"]["n"] == 2  # pairs with a diverged run left out
+
+
+def test_cli_sweep_on_a_scheduler(tmp_path, cluster, capsys):
+    path = tmp_path / "s.toml"
+    path.write_text("""
+name = "cli"
+seed = 1
+draws = 1
+t_final = 0.2
+base = "base.toml"
+[random]
+"models[0].theta" = {scale = [0.8, 1.2]}
+[schemes.a]
+[schemes.b]
+set = {"switching.T_min" = 0.05}
+""")
+    (tmp_path / "base.toml").write_text("""
+t_final = 1.0
+[arm]
+robot = "thesis_2link"
+[parametrization]
+preset = "thesis"
+[trajectory]
+kind = "set-point"
+q_d = ["pi", "pi/2"]
+[initial]
+q = [0.5, 1.0]
+[[models]]
+theta = "true"
+[[models]]
+theta = "true*1.3"
+""")
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--scheduler", cluster, "--out", str(out), "--no-progress"]) == 0
+    text = capsys.readouterr()
+    assert "Dask dashboard:" in text.err and "2 run(s) computed" in text.out
+    rows = read_rows(out)
+    assert sorted(rows["scheme"]) == ["a", "b"] and np.all(rows["t_end"] == pytest.approx(0.2))
+    assert main(["sweep", str(path), "--workers", "0"]) == 2
+    assert "--workers" in capsys.readouterr().err
