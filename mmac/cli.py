@@ -503,6 +503,8 @@ def _configure_sweep(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="run on an existing Dask cluster, e.g. tcp://10.0.0.5:8786, instead of a local one")
     p.add_argument("--out", default=None, metavar="DIR", help="output folder (default: sweep-out/NAME, NAME the sweep's name)")
+    p.add_argument("--draws", type=int, default=None, metavar="N",
+                   help="instead of the file's draws: the first N draws of each grid point (the same inputs)")
     p.add_argument("--keep-results", action="store_true", help="also keep every run's result (DIR/results/*.npz + .json)")
     p.add_argument("--force", action="store_true", help="discard the rows of another sweep in DIR (refused otherwise)")
     p.add_argument("--no-report", action="store_true", help="do not write summary.json, summary.md and the figures")
@@ -513,13 +515,15 @@ def _run_sweep(args: argparse.Namespace) -> int:
     from . import sweep_report
     from .errors import ConfigurationError
     from .sweep import sweep
-    from .sweep_spec import load_sweep
+    from .sweep_spec import load_sweep, with_draws
 
     if args.workers is not None and args.workers < 1:
         raise ConfigurationError(f"--workers: expected an integer ≥ 1, got {args.workers}")
     if args.workers is not None and args.scheduler:
         raise ConfigurationError("give --workers (a local cluster) or --scheduler (an existing one), not both")
     spec = load_sweep(args.sweep)
+    if args.draws is not None:
+        spec = with_draws(spec, args.draws)
     out = Path(args.out) if args.out else Path("sweep-out") / spec.name
     print(f"{spec.source}: {spec.samples} sample(s) ({spec.points} grid point(s) × {spec.draws} draw(s)) × "
           f"{len(spec.schemes)} scheme(s) ({', '.join(s.name for s in spec.schemes)}); rows in {out}/runs.parquet",

@@ -244,8 +244,12 @@ def _client(workers: int | None, scheduler: str | None, processes: bool):
     n = workers or os.cpu_count() or 1
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # (a dashboard port in use: dask takes another one)
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=processes, dashboard_address=":0",
-                               silence_logs=40)
+        try:
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=processes, dashboard_address=":0",
+                                   silence_logs=40)
+        except (RuntimeError, OSError) as exc:
+            raise MmacError(f"cannot start a local Dask cluster of {n} worker(s) ({exc}); a script that calls "
+                            "mmac.sweep() with processes needs the `if __name__ == \"__main__\":` guard") from exc
     return Client(cluster), cluster
 
 

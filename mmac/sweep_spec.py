@@ -18,6 +18,7 @@ builds the robot and the controller from it with :func:`mmac.config.parse_config
 
     [grid]                              # every combination is a grid point (optional)
     "switching.T_min" = [0.25, 0.5, 1.0]
+    "models[*].s_hat" = [[0, 0], [1, 1]]  # [*]: the same value for every model
 
     [random]                            # one draw per sample and key path (optional)
     "models[*].theta" = {scale = [0.5, 1.5]}                    # θ* · U(0.5, 1.5), entry by entry
@@ -33,6 +34,7 @@ builds the robot and the controller from it with :func:`mmac.config.parse_config
 from __future__ import annotations
 
 import copy
+import dataclasses
 import hashlib
 import itertools
 import json
@@ -259,8 +261,9 @@ class SweepSpec:
 
     @property
     def fingerprint(self) -> str:
-        """A hash of everything that decides the rows' inputs (not the name): a folder holds one sweep."""
-        desc = {"base": self.base, "seed": self.seed, "draws": self.draws,
+        """A hash of everything that decides the rows' inputs (not the name): a folder holds one sweep.
+        Without a grid, sample k does not depend on ``draws``: more draws extend the same sweep."""
+        desc = {"base": self.base, "seed": self.seed, "draws": self.draws if self.grid else None,
                 "grid": [(p, v) for p, _, v in self.grid],
                 "random": [(d.path, d.kind, plain(np.asarray(d.args)) if d.kind not in ("choice", "within") else d.args,
                             d.clip) for d in self.random],
@@ -287,7 +290,8 @@ class SweepSpec:
         data = copy.deepcopy(self.base)
         parts = {p: q for p, q, _ in self.grid} | {d.path: list(d.parts) for d in self.random}
         for path, value in self.inputs(k).items():
-            set_path(data, list(parts[path]), copy.deepcopy(value), f"{self.source}: {path}")
+            for target in expand(list(parts[path]), data, f"{self.source}: {path}"):
+                set_path(data, target, copy.deepcopy(value), f"{self.source}: {path}")
         if scheme.models is not None:
             data["models"] = [data["models"][i] for i in scheme.models]
         for path, value in scheme.overrides:
@@ -370,8 +374,7 @@ def parse_sweep(data: dict, *, base_dir=".", source: str = "<sweep>", default_na
     for path, values in grid_t.items():
         where = f"{source}: grid.{path}"
         parts = parse_path(path, where)
-        if "*" in parts:
-            raise ConfigurationError(f"{where}: [*] is for [random] (one draw per model); name the index in a grid")
+        expand(parts, base, where)  # ([*]: the value is set at every index, e.g. every model's s_hat)
         if not isinstance(values, list) or not values:
             raise ConfigurationError(f"{where}: expected a non-empty list of values")
         grid.append((path, parts, values))
@@ -433,6 +436,13 @@ def parse_sweep(data: dict, *, base_dir=".", source: str = "<sweep>", default_na
                 warnings.simplefilter("ignore")
                 parse_config(spec.config(k, scheme), base_dir=base_dir, source=f"{source}: sample {k} ({scheme.name})")
     return spec
+
+
+def with_draws(spec: SweepSpec, draws: int) -> SweepSpec:
+    """The sweep with ``draws`` draws per grid point (the first ``draws`` of each, same inputs)."""
+    if isinstance(draws, bool) or not isinstance(draws, int) or draws < 1:
+        raise ConfigurationError(f"draws: expected an integer ≥ 1, got {draws!r}")
+    return dataclasses.replace(spec, draws=draws)
 
 
 def grid_points(spec: SweepSpec) -> list[dict]:

@@ -268,3 +268,25 @@ theta = "true*1.3"
     assert sorted(rows["scheme"]) == ["a", "b"] and np.all(rows["t_end"] == pytest.approx(0.2))
     assert main(["sweep", str(path), "--workers", "0"]) == 2
     assert "--workers" in capsys.readouterr().err
+
+
+def test_sensitivity_sweep_reproduces_the_thesis_runs(tmp_path, cluster):
+    """At the faithful reading, the claims evaluated on a sensitivity sweep's kept results are
+    those of mmac.thesis.run's five runs (same settings, short horizon)."""
+    import dataclasses
+    from pathlib import Path
+
+    from mmac import thesis
+    from mmac.sweep_claims import claims_by_point, claims_markdown
+    from mmac.sweep_spec import load_sweep
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        spec = load_sweep(Path(__file__).parent.parent / "examples" / "sweeps" / "sensitivity_model2.toml")
+        spec = dataclasses.replace(spec, base=dict(spec.base, t_final=1.0), grid=((*spec.grid[0][:2], spec.grid[0][2][:1]),))
+        out = sweep(spec, out=tmp_path, scheduler=cluster, keep_results=True)
+        assert (out.computed, out.failed, out.diverged) == (5, 0, 0)
+        here = thesis.claims({key: thesis.run(*key, t_final=1.0) for key in thesis.RUNS})
+    (point,) = claims_by_point(tmp_path, spec)
+    assert [(c.key, c.ours, c.reproduced) for c in point["claims"]] == [(c.key, c.ours, c.reproduced) for c in here]
+    assert "ch4_III_model2" in claims_markdown([point], ["ch4_III_model2"])
