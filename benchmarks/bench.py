@@ -16,12 +16,14 @@ Prints a table and optionally writes JSON (``--json FILE``) with
   the same run at a quarter of its step (sampled at the coarse run's ticks);
 - ``thesis_mm_case1_floor_s``: the same run's Pinocchio calls (as the run makes them)
   and its RK4 stage arithmetic alone, without the controller's algebra;
+- ``sweep`` (with ``--sweep RUNS``): :func:`sweep_scale`, mmac sweep's runs per minute on
+  1 and 2 workers, the parallel efficiency, the scheduler's cost per task and the Panda estimate;
 - ``machine``: CPU, cores, Python, pin, numpy and numba versions.
 
 Figures only; nothing is asserted (no timed assertions live in the test suite).
 
     python benchmarks/bench.py [--json FILE] [--ticks 2000] [--skip-run] [--runs 3]
-                               [--arm ROBOT ... [--lock JOINT ...] [--models N ...]]
+                               [--arm ROBOT ... [--lock JOINT ...] [--models N ...]] [--sweep RUNS]
 
 ``--arm`` adds your arm (a robot name or a URDF path, default parametrization, N
 models with perturbed estimates) to the table and the JSON.
@@ -171,6 +173,68 @@ def simulation_floor_s(steps: int, dt: float) -> float:
     return time.perf_counter() - t0
 
 
+def _noop(x):
+    return x
+
+
+def sweep_scale(runs: int, workers=(1, 2), *, panda_t_final: float | None = None) -> dict:
+    """Thesis Case I multiple-model runs per minute on a LocalCluster of 1 and 2 workers
+    (``runs`` runs each, random initial estimates as in examples/sweeps/thesis_case_I_mc.toml;
+    the rate is counted from the cluster being up to the last row), the parallel efficiency
+    rate(n) / (n · rate(1)), the scheduler's cost per task (no-op tasks), the wall time of one
+    Panda run (examples/panda.toml: a heavier hand than the model; its own t_final unless ``panda_t_final``), and from these what a
+    100-worker cluster would take for 1000 Panda runs × 3 schemes."""
+    import tempfile
+    from pathlib import Path
+
+    from dask.distributed import Client, LocalCluster
+
+    from mmac.config import load_config
+    from mmac.sweep import sweep
+    from mmac.sweep_spec import load_sweep, with_draws
+
+    root = Path(__file__).resolve().parent.parent
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        spec = load_sweep(root / "examples" / "sweeps" / "thesis_case_I_mc.toml")
+    import dataclasses
+
+    spec = dataclasses.replace(with_draws(spec, runs), schemes=spec.schemes[1:])  # the multiple scheme only
+    out = {"runs": runs, "rate_per_min": {}, "wall_s": {}}
+    for n in workers:
+        with tempfile.TemporaryDirectory() as tmp:
+            up = []
+            t0 = time.perf_counter()
+            sweep(spec, out=tmp, workers=n, on_start=lambda link: up.append(time.perf_counter()))
+            t1 = time.perf_counter()
+        out["wall_s"][str(n)] = round(t1 - t0, 2)
+        out["rate_per_min"][str(n)] = round(60 * runs / (t1 - up[0]), 2)
+    if len(workers) > 1:
+        n = workers[-1]
+        out["efficiency"] = round(out["rate_per_min"][str(n)] / (n * out["rate_per_min"][str(workers[0])]), 3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0", silence_logs=40)
+    with Client(cluster) as client:
+        client.gather(client.map(_noop, range(50), pure=False))  # warm-up
+        t0 = time.perf_counter()
+        client.gather(client.map(_noop, range(2000), pure=False))
+        out["scheduler_s_per_task"] = round((time.perf_counter() - t0) / 2000, 6)
+    cluster.close()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cfg = load_config(root / "examples" / "panda.toml", t_final=panda_t_final)
+        cfg.simulate()  # (first-call costs)
+        t0 = time.perf_counter()
+        load_config(root / "examples" / "panda.toml", t_final=panda_t_final).simulate()
+    per_run = time.perf_counter() - t0
+    out["panda_run_s"] = round(per_run, 3)
+    out["panda_t_final"] = cfg.t_final
+    tasks = 3000
+    out["panda_1000x3_on_100_workers_s"] = round(max(tasks * per_run / 100, tasks * out["scheduler_s_per_task"]), 1)
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
@@ -181,6 +245,8 @@ def main(argv=None) -> int:
                     help="also measure this arm (a robot name or a URDF path; repeatable), default parametrization")
     ap.add_argument("--lock", action="append", default=[], metavar="JOINT", help="joints to lock on every --arm")
     ap.add_argument("--models", type=int, nargs="+", default=[1, 3, 8], metavar="N", help="N for every --arm (default 1 3 8)")
+    ap.add_argument("--sweep", type=int, default=0, metavar="RUNS",
+                    help="also measure mmac sweep: RUNS thesis runs on 1 and on 2 workers (minutes; default: skipped)")
     args = ap.parse_args(argv)
     arms = dict(ARMS)
     for name in args.arm:
@@ -217,6 +283,12 @@ def main(argv=None) -> int:
               f"(median of {', '.join(f'{w:.2f}' for w in walls)}); "
               f"max |Δq| against dt/4: {err:.2e} rad")
         print(f"  the same run's Pinocchio calls and RK4 stage arithmetic alone (no controller algebra): {floor:.2f} s")
+    if args.sweep:
+        sw = out["sweep"] = sweep_scale(args.sweep)
+        print(f"mmac sweep, thesis Case I multiple: {sw['rate_per_min']['1']:.1f} runs/min on 1 worker, "
+              f"{sw['rate_per_min']['2']:.1f} on 2 (efficiency {sw['efficiency']:.2f}); scheduler "
+              f"{1e3 * sw['scheduler_s_per_task']:.2f} ms per task; a Panda run of {sw['panda_t_final']:g} s: "
+              f"{sw['panda_run_s']:.2f} s, so 1000 draws x 3 schemes on 100 workers: ~{sw['panda_1000x3_on_100_workers_s']:.0f} s")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(out, f, indent=2)

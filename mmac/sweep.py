@@ -138,7 +138,7 @@ def read_rows(out, *, columns=None) -> dict:
 class RunStore:
     """The Parquet dataset of a sweep's rows: which runs are done, and appending more."""
 
-    def __init__(self, out: Path, spec: SweepSpec, *, flush_rows: int = 64, flush_s: float = 5.0):
+    def __init__(self, out: Path, spec: SweepSpec, *, flush_rows: int = 256, flush_s: float = 15.0):
         self.dir = out / RUNS_DIR
         self.spec, self.schema = spec, _schema(spec)
         self.flush_rows, self.flush_s = flush_rows, flush_s

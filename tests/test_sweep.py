@@ -290,3 +290,18 @@ def test_sensitivity_sweep_reproduces_the_thesis_runs(tmp_path, cluster):
     (point,) = claims_by_point(tmp_path, spec)
     assert [(c.key, c.ours, c.reproduced) for c in point["claims"]] == [(c.key, c.ours, c.reproduced) for c in here]
     assert "ch4_III_model2" in claims_markdown([point], ["ch4_III_model2"])
+
+
+@pytest.mark.parametrize("name", ["thesis_case_I_mc", "thesis_case_II_mc", "sensitivity_switching", "sensitivity_dt",
+                                  "sensitivity_s_hat", "sensitivity_box", "sensitivity_model2"])
+def test_shipped_sweeps_load(name):
+    from pathlib import Path
+
+    from mmac.sweep_spec import load_sweep
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        spec = load_sweep(Path(__file__).parent.parent / "examples" / "sweeps" / f"{name}.toml")
+    assert spec.samples >= 1 and spec.name == name
+    if name.startswith("thesis_case"):
+        assert spec.draws >= 1000 and [s.name for s in spec.schemes] == ["single", "multiple"]
