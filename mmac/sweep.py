@@ -22,6 +22,7 @@ from __future__ import annotations
 import json
 import os
 import secrets
+import threading
 import time
 import warnings
 from dataclasses import dataclass
@@ -40,6 +41,7 @@ TOLERANCES = (0.02, 0.05)
 #: The metric columns of a row (lower is better for each): convergence times (inf: not
 #: within the run), overshoot, ISE, peak |u|, RMS and peak ‖e‖, RMS ‖u‖, switches.
 METRICS = ("conv_time_0.02", "conv_time_0.05", "overshoot", "ise", "peak_u", "rms_e", "peak_e", "rms_u", "switches")
+_ONE_RUN = threading.Lock()
 _FIXED = (("sample", "int64"), ("point", "int64"), ("draw", "int64"), ("scheme", "string"), ("status", "string"),
           ("message", "string"), ("warnings", "string"), ("t_end", "float64"), ("final_sigma", "int64"),
           ("elapsed_s", "float64"))
@@ -68,6 +70,8 @@ def run_task(task: dict) -> dict:
     """Run one sample under one scheme and return its row. Runs on a worker: it builds
     the run from ``task["config"]`` (a run-config dict), so nothing but plain data crosses.
 
+    Runs in one process take turns (their warnings are recorded per run): parallel runs
+    need worker processes, as the LocalCluster of :func:`sweep` has (one thread each).
     A :class:`~mmac.Diverged` run gives status ``diverged`` with its message and the time
     it stopped; any other error status ``failed`` with ``Type: message``.
     """
@@ -78,7 +82,9 @@ def run_task(task: dict) -> dict:
     row.update(task["inputs"])
     row.update({m: np.nan for m in METRICS}, status="ok", message="", warnings="", t_end=np.nan, final_sigma=None)
     t0 = time.perf_counter()
-    with warnings.catch_warnings(record=True) as caught:
+    # warnings are process-wide state: runs that share a process (threaded workers) take turns,
+    # so each row holds its own run's warnings and no other's
+    with _ONE_RUN, warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
             cfg = parse_config(task["config"], base_dir=task["base_dir"], source=f"sample {task['sample']} ({task['scheme']})")

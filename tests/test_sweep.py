@@ -50,12 +50,14 @@ def _sweep(**changes) -> dict:
 
 @pytest.fixture(scope="module")
 def cluster():
-    """A LocalCluster of two in-process workers: its address is passed as --scheduler / scheduler=."""
+    """A LocalCluster of two in-process workers listening on TCP: its address is passed as
+    --scheduler / scheduler= (also from another process)."""
     from dask.distributed import LocalCluster
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        c = LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=":0", silence_logs=40)
+        c = LocalCluster(n_workers=2, threads_per_worker=1, processes=False, protocol="tcp://", dashboard_address=":0",
+                         silence_logs=40)
     yield c.scheduler_address
     c.close()
 
@@ -305,3 +307,60 @@ def test_shipped_sweeps_load(name):
     assert spec.samples >= 1 and spec.name == name
     if name.startswith("thesis_case"):
         assert spec.draws >= 1000 and [s.name for s in spec.schemes] == ["single", "multiple"]
+
+
+def _finished_runs(dask_scheduler) -> int:
+    """Runs of the sweep under test that have finished (reached "memory"), from the scheduler's log."""
+    return sum(1 for entry in dask_scheduler.transition_log
+               if str(entry[0]).startswith("mmac-sweep-") and entry[2] == "memory")
+
+
+def test_ctrl_c_keeps_the_rows_and_a_rerun_completes_them(tmp_path, cluster):
+    """SIGINT to a `mmac sweep` process after some runs: exit code 130, and running it again
+    gives every row exactly once, with the values of an uninterrupted sweep."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+
+    path = tmp_path / "s.toml"
+    path.write_text(f"""
+name = "ctrl_c"
+seed = 5
+draws = 4
+t_final = 0.8
+base = {json.dumps(str(Path(__file__).parent.parent / "examples" / "thesis_2link.toml"))}
+[random]
+"models[*].theta" = {{scale = [0.5, 1.5]}}
+[schemes.single]
+models = [0]
+[schemes.multiple]
+""")
+    from dask.distributed import Client
+
+    env = dict(os.environ, PYTHONPATH=str(Path(__file__).parent.parent))
+    with Client(cluster) as client:
+        before = client.run_on_scheduler(_finished_runs)
+    args = [sys.executable, "-m", "mmac.cli", "sweep", str(path), "--scheduler", cluster, "--no-progress", "--no-report"]
+    proc = subprocess.Popen(args + ["--out", str(tmp_path / "part")], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    with Client(cluster) as client:  # wait until the scheduler has seen 3 runs finish
+        deadline = time.monotonic() + 120
+        while client.run_on_scheduler(_finished_runs) < before + 3:
+            assert time.monotonic() < deadline and proc.poll() is None, "no run finished"
+            time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "interrupted by Ctrl-C" in err
+    kept = read_rows(tmp_path / "part")
+    n_kept = len(kept["sample"]) if kept else 0
+    assert n_kept < 8 and (not kept or len(set(_pairs(kept))) == n_kept)
+    assert subprocess.run(args + ["--out", str(tmp_path / "part")], env=env, capture_output=True).returncode == 0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sweep(path, out=tmp_path / "whole", scheduler=cluster)
+    _assert_same_rows(read_rows(tmp_path / "part"), read_rows(tmp_path / "whole"))
