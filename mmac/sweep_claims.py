@@ -15,7 +15,7 @@ from pathlib import Path
 
 from .errors import MmacError
 
-__all__ = ["SCHEME_RUNS", "claims_by_point", "claims_markdown"]
+__all__ = ["NOT_REPRODUCED", "SCHEME_RUNS", "claims_by_point", "claims_markdown"]
 
 #: The scheme names of a sensitivity sweep and the thesis run each one is.
 SCHEME_RUNS = {"I_single": ("I", "single"), "I_multiple": ("I", "multiple"), "II_single": ("II", "single"),
@@ -47,14 +47,20 @@ def claims_by_point(out, spec) -> list[dict]:
     return points
 
 
-def claims_markdown(points: list[dict], keys=None) -> str:
+#: The claims of the table that the faithful reading does not reproduce (README's claims table).
+NOT_REPRODUCED = ("ch3_II_convergence", "ch3_I_parameters", "ch3_II_parameters", "ch4_I_single_10s", "ch4_II_faster",
+                  "ch4_I_overshoot_avoided", "ch4_II_overshoot_smaller", "ch4_III_model2", "ch4_III_no_better")
+
+
+def claims_markdown(points: list[dict], keys=None, *, numbers: bool = True) -> str:
     """A table: one row per grid point, one column per claim (``keys``: those claims only),
-    each cell the verdict and our number."""
-    keys = keys or [c.key for c in points[0]["claims"]] if points else []
+    each cell the verdict and (``numbers``) our number."""
+    keys = keys or ([c.key for c in points[0]["claims"]] if points else [])
     lines = ["| reading | " + " | ".join(keys) + " |", "|---" * (len(keys) + 1) + "|"]
     for p in points:
         by = {c.key: c for c in p["claims"]}
-        cells = [("**yes**" if by[k].reproduced else "no") + f": {by[k].ours}" if k in by else "—" for k in keys]
+        cells = [("**yes**" if by[k].reproduced else "no") + (f": {by[k].ours}" if numbers else "") if k in by else "—"
+                 for k in keys]
         reading = ", ".join(f"{name} = {value}" for name, value in p["grid"].items())
         lines.append(f"| {reading} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
