@@ -23,8 +23,10 @@ SCHEME_RUNS = {"I_single": ("I", "single"), "I_multiple": ("I", "multiple"), "II
 
 
 def claims_by_point(out, spec) -> list[dict]:
-    """For every grid point (its first draw): ``{"point", "grid", "claims": [Claim, ...]}`` from
-    the results the sweep kept in ``out/results`` (a missing run leaves its claims out)."""
+    """For every grid point (its first draw): ``{"point", "grid", "claims": [Claim, ...], "left_out"}``
+    from the results the sweep kept in ``out/results``. A run that is missing or did not
+    complete (a diverged run's partial result) is left out, with its claims; ``left_out``
+    says which and why."""
     from . import thesis
     from .results import load_result
     from .sweep import RESULTS_DIR
@@ -38,12 +40,18 @@ def claims_by_point(out, spec) -> list[dict]:
     points = []
     for p, grid in enumerate(grid_points(spec)):
         k = p * spec.draws
-        runs = {}
+        runs, left_out = {}, {}
         for name in names:
             path = out / RESULTS_DIR / f"sample{k:06d}_{name}.npz"
-            if path.is_file():
-                runs[SCHEME_RUNS[name]] = load_result(path)
-        points.append({"point": p, "grid": grid, "claims": thesis.claims(runs)})
+            if not path.is_file():
+                left_out[name] = "no result kept"
+                continue
+            res = load_result(path)
+            if res.info.get("status") != "complete":  # a diverged run's partial result: no claim from it
+                left_out[name] = str(res.info.get("status"))
+                continue
+            runs[SCHEME_RUNS[name]] = res
+        points.append({"point": p, "grid": grid, "claims": thesis.claims(runs), "left_out": left_out})
     return points
 
 
