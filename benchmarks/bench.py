@@ -205,7 +205,7 @@ def sweep_scale(runs: int, workers=(1, 2), *, panda_t_final: float | None = None
         with tempfile.TemporaryDirectory() as tmp:
             up = []
             t0 = time.perf_counter()
-            sweep(spec, out=tmp, workers=n, on_start=lambda link: up.append(time.perf_counter()))
+            sweep(spec, out=tmp, workers=n, on_start=lambda link, up=up: up.append(time.perf_counter()))
             t1 = time.perf_counter()
         out["wall_s"][str(n)] = round(t1 - t0, 2)
         out["rate_per_min"][str(n)] = round(60 * runs / (t1 - up[0]), 2)

@@ -92,7 +92,7 @@ def run_task(task: dict) -> dict:
             row.update(run_metrics(res))
         except Diverged as exc:
             row.update(status="diverged", message=" ".join(str(exc).split()), t_end=getattr(exc, "t", np.nan))
-        except Exception as exc:  # a failed run is a row, not the end of the sweep
+        except Exception as exc:  # noqa: BLE001  (a failed run is a row, not the end of the sweep)
             row.update(status="failed", message=f"{type(exc).__name__}: {' '.join(str(exc).split())}")
     row["warnings"] = " | ".join(dict.fromkeys(" ".join(str(w.message).split()) for w in caught))
     row["elapsed_s"] = time.perf_counter() - t0

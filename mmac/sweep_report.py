@@ -145,9 +145,9 @@ def _markdown(summary: dict) -> str:
              f"{summary['rows']} runs ({summary['samples']} samples × {len(summary['schemes'])} schemes: "
              f"{', '.join(summary['schemes'])}); status: "
              + ", ".join(f"{k} {v}" for k, v in summary["status"].items()), "",
-             "Win rate of the first scheme over the second (lower is better; Wilson 95% interval), and the median "
-             "paired difference and ratio, over the samples where both runs are ok. `inf` convergence time: not "
-             "within the run.", ""]
+             ("Win rate of the first scheme over the second (lower is better; Wilson 95% interval), and the median "
+              "paired difference and ratio, over the samples where both runs are ok. `inf` convergence time: not "
+              "within the run."), ""]
     for pair, metrics in summary["comparisons"].items():
         a, b = pair.split(" vs ")
         if summary["schemes"].index(a) > summary["schemes"].index(b):

@@ -387,9 +387,8 @@ def parse_sweep(data: dict, *, base_dir=".", source: str = "<sweep>", default_na
         where = f"{source}: random.{path}"
         for parts in expand(parse_path(path, where), base, where):
             d = _distribution(path_text(parts), parts, table, where)
-            if d.kind in ("within",) or d.clip:
-                if truth["bounds"] is None:
-                    raise ConfigurationError(f"{where}: 'within'/'clip' need bounds.theta_D in the base configuration")
+            if (d.kind == "within" or d.clip) and truth["bounds"] is None:
+                raise ConfigurationError(f"{where}: 'within'/'clip' need bounds.theta_D in the base configuration")
             dists.append(d)
     seen = [p for p, _, _ in grid] + [d.path for d in dists]
     dup = sorted({p for p in seen if seen.count(p) > 1})

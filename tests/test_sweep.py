@@ -12,12 +12,12 @@ import pytest
 pytest.importorskip("dask.distributed")
 pytest.importorskip("pyarrow")
 
-from mmac.cli import main  # noqa: E402
-from mmac.config import parse_config  # noqa: E402
-from mmac.errors import ConfigurationError, MmacError  # noqa: E402
-from mmac.sweep import METRICS, read_rows, run_metrics, sweep  # noqa: E402
-from mmac.sweep_report import compare_pair, report, wilson_interval  # noqa: E402
-from mmac.sweep_spec import parse_sweep  # noqa: E402
+from mmac.cli import main
+from mmac.config import parse_config
+from mmac.errors import ConfigurationError, MmacError
+from mmac.sweep import METRICS, read_rows, run_metrics, sweep
+from mmac.sweep_report import compare_pair, report, wilson_interval
+from mmac.sweep_spec import parse_sweep
 
 BASE = {
     "t_final": 0.3,
@@ -359,8 +359,24 @@ models = [0]
     kept = read_rows(tmp_path / "part")
     n_kept = len(kept["sample"]) if kept else 0
     assert n_kept < 8 and (not kept or len(set(_pairs(kept))) == n_kept)
-    assert subprocess.run(args + ["--out", str(tmp_path / "part")], env=env, capture_output=True).returncode == 0
+    assert subprocess.run(args + ["--out", str(tmp_path / "part")], check=False, env=env, capture_output=True).returncode == 0
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         sweep(path, out=tmp_path / "whole", scheduler=cluster)
     _assert_same_rows(read_rows(tmp_path / "part"), read_rows(tmp_path / "whole"))
+
+
+def test_claims_leave_a_diverged_run_out(tmp_path, cluster):
+    """A diverged run's partial result (kept with --keep-results) gives no claim."""
+    from mmac.sweep_claims import claims_by_point
+
+    data = _sweep(draws=1, random={}, grid={"gains.K0": [1.0, 1e6]},
+                  schemes={"I_single": {"models": [0]}, "I_multiple": {}})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        spec = parse_sweep(data)
+    sweep(spec, out=tmp_path, scheduler=cluster, keep_results=True)
+    ok, bad = claims_by_point(tmp_path, spec)
+    assert ok["left_out"] == {} and {c.key for c in ok["claims"]} >= {"ch3_I_convergence", "ch4_I_faster"}
+    assert set(bad["left_out"]) == {"I_single", "I_multiple"} and bad["claims"] == []
+    assert all(status.startswith("failed") for status in bad["left_out"].values())
