@@ -299,7 +299,12 @@ def sweep(source, *, out, workers: int | None = None, scheduler: str | None = No
             keys = [f"mmac-sweep-{spec.fingerprint}-{t['sample']}-{t['scheme']}-{secrets.token_hex(3)}" for t in todo]
             futures = client.map(run_task, todo, key=keys, pure=False)
             for fut in as_completed(futures):
-                row = fut.result()
+                try:
+                    row = fut.result()
+                except Exception as exc:  # noqa: BLE001  (the cluster's failure, e.g. a worker killed too often)
+                    raise MmacError(f"the Dask cluster could not run {fut.key}: {type(exc).__name__}: {exc}; the "
+                                    f"{outcome.computed} row(s) finished are kept in {store.dir}: run the sweep again "
+                                    "to compute the rest") from exc
                 store.add(row)
                 outcome.computed += 1
                 outcome.diverged += row["status"] == "diverged"
