@@ -265,7 +265,7 @@ class SweepSpec:
         Without a grid, sample k does not depend on ``draws``: more draws extend the same sweep."""
         desc = {"base": self.base, "seed": self.seed, "draws": self.draws if self.grid else None,
                 "grid": [(p, v) for p, _, v in self.grid],
-                "random": [(d.path, d.kind, plain(np.asarray(d.args)) if d.kind not in ("choice", "within") else d.args,
+                "random": [(d.path, d.kind, d.args if d.kind in ("choice", "within") else [np.asarray(a).tolist() for a in d.args],
                             d.clip) for d in self.random],
                 "schemes": [(s.name, s.models, s.overrides) for s in self.schemes]}
         return hashlib.sha256(json.dumps(desc, sort_keys=True, default=str).encode()).hexdigest()[:16]

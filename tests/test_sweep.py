@@ -103,6 +103,20 @@ def test_sample_inputs_depend_only_on_seed_and_k():
     assert single["models"][0] == multiple["models"][0]
 
 
+def test_vector_draws_and_payloads():
+    data = _sweep(random={"plant.payload.com": {"uniform": [[-0.01, 0.0, 0.0], [0.01, 0.02, 0.05]]},
+                          "plant.payload.mass": {"loguniform": [0.1, 2.0]},
+                          "controller.kind": {"choice": ["mmac", "nominal"]}})
+    spec = parse_sweep(data)
+    other = parse_sweep(_sweep(random={**data["random"], "plant.payload.mass": {"loguniform": [0.1, 3.0]}}))
+    assert spec.fingerprint != other.fingerprint  # a changed range is another sweep
+    for k in range(spec.samples):
+        x = spec.inputs(k)
+        assert np.all(np.array(x["plant.payload.com"]) >= [-0.01, 0, 0]) and np.all(np.array(x["plant.payload.com"]) <= [0.01, 0.02, 0.05])
+        assert 0.1 <= x["plant.payload.mass"] <= 2.0 and x["controller.kind"] in ("mmac", "nominal")
+        assert spec.config(k, spec.schemes[0])["plant"]["payload"]["mass"] == x["plant.payload.mass"]
+
+
 def test_grid_points_vary_last_axis_fastest():
     spec = parse_sweep(_sweep(draws=2, random={}, grid={"switching.T_min": [0.1, 0.2], "switching.lam": [0.5, 1.0, 2.0]}))
     assert spec.samples == 12 and spec.points == 6
@@ -295,7 +309,8 @@ def test_sensitivity_sweep_reproduces_the_thesis_runs(tmp_path, cluster):
 
 
 @pytest.mark.parametrize("name", ["thesis_case_I_mc", "thesis_case_II_mc", "sensitivity_switching", "sensitivity_dt",
-                                  "sensitivity_s_hat", "sensitivity_box", "sensitivity_model2"])
+                                  "sensitivity_s_hat", "sensitivity_box", "sensitivity_model2",
+                                  pytest.param("panda_payload_mc", marks=pytest.mark.slow)])
 def test_shipped_sweeps_load(name):
     from pathlib import Path
 
@@ -304,7 +319,7 @@ def test_shipped_sweeps_load(name):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         spec = load_sweep(Path(__file__).parent.parent / "examples" / "sweeps" / f"{name}.toml")
-    assert spec.samples >= 1 and spec.name == name
+    assert spec.samples >= 1 and spec.name == name and len(spec.fingerprint) == 16
     if name.startswith("thesis_case"):
         assert spec.draws >= 1000 and [s.name for s in spec.schemes] == ["single", "multiple"]
 
