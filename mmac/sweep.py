@@ -19,6 +19,7 @@ holds the rows of one sweep only.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import secrets
@@ -165,7 +166,7 @@ class RunStore:
             self.flush()
 
     def flush(self) -> None:
-        """Write the buffered rows as one new part file (atomically: a part is whole or absent)."""
+        """Write the buffered rows as one part file (atomically: a part is whole or absent)."""
         import pyarrow as pa
         import pyarrow.parquet as pq
 
@@ -175,7 +176,10 @@ class RunStore:
         if not self.buffer:
             return
         table = pa.Table.from_pylist(self.buffer, schema=self.schema)
-        name = f"part-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}-{secrets.token_hex(4)}.parquet"
+        # named by the runs it holds: writing the same rows again (an interrupt between the
+        # rename and clearing the buffer) replaces that part instead of adding a duplicate
+        keys = ",".join(f"{r['sample']}:{r['scheme']}" for r in self.buffer)
+        name = f"part-{hashlib.sha256(keys.encode()).hexdigest()[:20]}.parquet"
         write_atomic({self.dir / name: lambda f: pq.write_table(table, f)}, what="sweep rows")
         self.buffer = []
 
@@ -301,7 +305,7 @@ def sweep(source, *, out, workers: int | None = None, scheduler: str | None = No
             for fut in as_completed(futures):
                 try:
                     row = fut.result()
-                except Exception as exc:  # noqa: BLE001  (the cluster's failure, e.g. a worker killed too often)
+                except Exception as exc:
                     raise MmacError(f"the Dask cluster could not run {fut.key}: {type(exc).__name__}: {exc}; the "
                                     f"{outcome.computed} row(s) finished are kept in {store.dir}: run the sweep again "
                                     "to compute the rest") from exc

@@ -395,3 +395,19 @@ def test_claims_leave_a_diverged_run_out(tmp_path, cluster):
     assert ok["left_out"] == {} and {c.key for c in ok["claims"]} >= {"ch3_I_convergence", "ch4_I_faster"}
     assert set(bad["left_out"]) == {"I_single", "I_multiple"} and bad["claims"] == []
     assert all(status.startswith("failed") for status in bad["left_out"].values())
+
+
+def test_writing_the_same_rows_twice_adds_no_duplicate(tmp_path):
+    """A part is named by the runs it holds: a flush repeated after an interrupt replaces it."""
+    from mmac.sweep import RunStore, run_task, tasks
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        spec = parse_sweep(_sweep(draws=1, t_final=0.05))
+        rows = [run_task(t) for t in tasks(spec)]
+    store = RunStore(tmp_path, spec)
+    for _ in range(2):
+        store.buffer = list(rows)
+        store.flush()
+    assert sorted(_pairs(read_rows(tmp_path))) == [(0, "multiple"), (0, "single")]
+    assert store.done() == {(0, "multiple"), (0, "single")}
