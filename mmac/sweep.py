@@ -305,7 +305,7 @@ def sweep(source, *, out, workers: int | None = None, scheduler: str | None = No
             for fut in as_completed(futures):
                 try:
                     row = fut.result()
-                except Exception as exc:
+                except Exception as exc:  # the cluster's failure (e.g. a worker killed too often), not the run's
                     raise MmacError(f"the Dask cluster could not run {fut.key}: {type(exc).__name__}: {exc}; the "
                                     f"{outcome.computed} row(s) finished are kept in {store.dir}: run the sweep again "
                                     "to compute the rest") from exc
