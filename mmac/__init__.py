@@ -62,6 +62,7 @@ from .plant import Friction, Noise, Payload, PlantEvent
 from .results import SimulationResult, load_result
 from .robot import Robot, available_robots, load_robot
 from .simulation import simulate
+from .sweeps import sweep
 from .trajectories import MinimumJerk, SetPoint, Sinusoid
 from .workspace import Workspace
 
@@ -120,5 +121,6 @@ __all__ = [
     "plots",
     "replay",
     "simulate",
+    "sweep",
     "thesis",
 ]
