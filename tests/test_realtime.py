@@ -139,3 +139,32 @@ def test_recording_decimation_and_the_up_front_memory_check(thesis_robot, monkey
     with pytest.raises(mmac.ConfigurationError, match=r"record_every=\d+") as err:
         mmac.simulate(thesis_robot, c, c.trajectory, th.Q0, th.DQ0, t_final=3600.0, dt=1e-3)
     assert "GiB" in str(err.value)
+
+
+@pytest.mark.parametrize("craft, needle", [
+    (lambda a, m: a.__setitem__("t", a["t"][::-1].copy()), "strictly increasing"),
+    (lambda a, m: a.__setitem__("sigma", np.array(["1"] * a["t"].size)), "dtype"),
+    (lambda a, m: a.__setitem__("sigma", np.full(a["t"].size, np.nan)), "sigma has shape"),
+    (lambda a, m: a.__setitem__("sigma", np.full(a["t"].size, 7)), "model indices outside"),
+    (lambda a, m: a.__setitem__("q", a["q"][:, :1].copy()), "expected"),
+    (lambda a, m: a.__setitem__("theta", a["theta"][:-1].copy()), "signal 'theta' has shape"),
+    (lambda a, m: m["info"].__setitem__("N", 10**8), "does not match its per-model signals"),
+    (lambda a, m: m["info"].__setitem__("N", "3"), "does not match"),
+    (lambda a, m: m.__setitem__("signals", ["theta"]), "'signals' must map"),
+])
+def test_load_result_validates_what_it_reads(thesis_robot, tmp_path, craft, needle):
+    """A crafted result file (time running backwards, σ as strings or NaN or out of range,
+    shapes that disagree, a bogus N) is refused by load_result with an MmacError naming
+    the entry, before any replay or plot reads it."""
+    import json
+
+    c = th.controller("I", "multiple", robot=thesis_robot)
+    npz, js = mmac.simulate(thesis_robot, c, c.trajectory, th.Q0, th.DQ0, t_final=0.05, dt=1e-3).save(tmp_path / "r")
+    with np.load(npz) as data:
+        arrays = {k: data[k] for k in data.files}
+    meta = json.loads(js.read_text())
+    craft(arrays, meta)
+    np.savez(npz, **arrays)
+    js.write_text(json.dumps(meta))
+    with pytest.raises(mmac.MmacError, match=needle):
+        mmac.load_result(tmp_path / "r")
