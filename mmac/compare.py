@@ -213,11 +213,13 @@ def _mass_truth(data: dict, cfg, phases: int) -> list | None:
         return float(sum(i.get("mass", 0.0) for i in items if isinstance(i, dict)
                          and i.get("link", cfg.robot.link_names[-1]) == link))
 
-    held = mass_of(plant.get("payload", []))
+    base = held = mass_of(plant.get("payload", []))  # the arm's own payload, from the start
     truths = [held]
     for ev in sorted(plant.get("events", []) or [], key=lambda ev: float(ev.get("t", 0.0))):
-        if "payload" in ev:
-            held = 0.0 if ev["payload"] == "none" else mass_of(ev["payload"])
+        if "payload" in ev:  # picked up: held with what is held already (mmac.PlantEvent)
+            held += mass_of(ev["payload"])
+        elif ev.get("drop") is True:  # every payload picked up so far is put down
+            held = base
         truths.append(held)
     return truths[:phases] + [held] * max(0, phases - len(truths))
 

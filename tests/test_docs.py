@@ -280,3 +280,15 @@ def test_config_doc_lists_every_kind():
         assert ("| required |" in rows[name]) == k.needs_models, name
         for option in k.options:
             assert f"`{option}`" in rows[name], (name, option)
+
+
+def test_every_subpackage_ships():
+    """A non-editable install ships exactly the packages pyproject.toml lists: every folder
+    of mmac/ with an __init__.py must be one (mmac.control was missing once, and only the
+    installed CI run saw it)."""
+    import tomllib
+
+    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    found = {".".join(p.parent.relative_to(ROOT).parts) for p in (ROOT / "mmac").rglob("__init__.py")
+             if "__pycache__" not in p.parts}
+    assert found <= listed, sorted(found - listed)
