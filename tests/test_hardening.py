@@ -36,18 +36,18 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
+from messages import one_line_error as one_error
 
 import mmac
 import mmac.cli as cli
 import mmac.files as files
 import mmac.thesis as th
-from mmac import MmacError
+from mmac import MmacError, progress
 from mmac.artifacts import write_claims
 from mmac.config import load_config, parse_config
 from mmac.errors import ConfigurationError
 from mmac.files import OutputLock, check_target, prepare_output_dir, write_atomic
 from mmac.plots import save_figure
-from messages import one_line_error as one_error
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -347,7 +347,7 @@ def test_ctrl_c_during_a_run_says_what_was_kept(tmp_path, capsys, monkeypatch):
 
         return hook
 
-    monkeypatch.setattr(cli.CompileNotice, "wrap", interrupting)
+    monkeypatch.setattr(progress.CompileNotice, "wrap", interrupting)
     out = tmp_path / "out"
     assert cli.main(["run", str(EXAMPLES / "thesis_2link.toml"), "--out", str(out), "--t-final", "0.1"]) == 130
     err = capsys.readouterr().err
@@ -463,19 +463,19 @@ def test_certificate_summary_states_the_minimum_against_the_margin(capsys):
 
 def test_compile_notice(monkeypatch):
     s = io.StringIO()
-    cli.CompileNotice(stream=s, warm=False)
-    assert s.getvalue() == cli.CompileNotice.MESSAGE + "\n"
+    progress.CompileNotice(stream=s, warm=False)
+    assert s.getvalue() == progress.CompileNotice.MESSAGE + "\n"
     s = io.StringIO()
-    cli.CompileNotice(stream=s, warm=True).done()
+    progress.CompileNotice(stream=s, warm=True).done()
     assert s.getvalue() == ""
     # cache state unknown: printed only when the first progress report is slow to come
-    monkeypatch.setattr(cli, "numba_cache_warm", lambda: None)
+    monkeypatch.setattr(progress, "numba_cache_warm", lambda: None)
     s = io.StringIO()
-    n = cli.CompileNotice(stream=s, after=0.05)
+    n = progress.CompileNotice(stream=s, after=0.05)
     time.sleep(0.3)
     assert n.printed and s.getvalue().startswith("mmac: compiling")
     s = io.StringIO()
-    n = cli.CompileNotice(stream=s, after=0.3)
+    n = progress.CompileNotice(stream=s, after=0.3)
     seen = []
     n.wrap(lambda d, t: seen.append(d))(1.0, 2.0)
     time.sleep(0.5)
@@ -484,8 +484,8 @@ def test_compile_notice(monkeypatch):
 
 def test_numba_cache_state_is_read_from_its_index(tmp_path):
     th.run("I", "single", t_final=0.002)  # compiled (or loaded) here: the cache is warm
-    assert cli.numba_cache_warm() is True
-    code = "import mmac.cli as c; print(c.numba_cache_warm())"
+    assert progress.numba_cache_warm() is True
+    code = "import mmac.progress as c; print(c.numba_cache_warm())"
     cold = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                           env=dict(os.environ, PYTHONPATH=str(ROOT), NUMBA_CACHE_DIR=str(tmp_path)))
     assert cold.stdout.strip() == "False"
