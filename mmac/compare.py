@@ -41,7 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ConfigurationError, MmacError, unknown_name
+from .errors import ConfigurationError, MmacError, SimulationError, unknown_name
 from .results import SimulationResult
 
 __all__ = ["Comparison", "available_controllers", "compare", "comparison_paths", "event_times", "markdown",
@@ -171,7 +171,9 @@ def available_controllers(data: dict) -> list[str]:
 class Comparison:
     """What :func:`compare` ran: ``runs`` {controller: RunConfig}, ``results`` {controller:
     SimulationResult}, ``metrics`` {controller: [phase dicts]}, ``periods`` {controller: (P, nv)}
-    (periodic trajectories), ``skipped`` {controller: why}, ``mass_truth`` per phase or None."""
+    (periodic trajectories), ``skipped`` {controller: why}, ``failed`` {controller: the
+    divergence or failure that stopped its run (its metrics are of the partial result, up
+    to there)}, ``mass_truth`` per phase or None."""
 
     name: str
     runs: dict = field(default_factory=dict)
@@ -180,6 +182,7 @@ class Comparison:
     periods: dict = field(default_factory=dict)
     period: float | None = None
     skipped: dict = field(default_factory=dict)
+    failed: dict = field(default_factory=dict)
     mass_truth: list | None = None
     tol: float = 0.02
     events: list = field(default_factory=list)
@@ -257,7 +260,13 @@ def compare(source, *, controllers=None, t_final=None, dt=None, tol: float = 0.0
         raise ConfigurationError(f"{label}: no controller could be built: " + "; ".join(f"{k}: {v}" for k, v in out.skipped.items()))
     out.events = _config_events(data)
     for n, cfg in out.runs.items():
-        res = cfg.simulate(progress=None if progress is None else (lambda d, t, n=n: progress(n, d, t)))
+        try:
+            res = cfg.simulate(progress=None if progress is None else (lambda d, t, n=n: progress(n, d, t)))
+        except SimulationError as exc:  # a controller that diverges is a result too: kept up to there
+            if exc.partial is None or exc.partial.t.size == 0:
+                out.skipped[n] = f"failed at once: {exc}"
+                continue
+            res, out.failed[n] = exc.partial, str(exc)
         out.results[n] = res
         events = out.events_of(res)
         phases = phase_bounds(res, events)
@@ -335,6 +344,8 @@ def markdown(c: Comparison) -> str:
                   "|---|" + "---|" * P]
         for n, v in c.periods.items():
             lines.append(f"| {n} | " + " | ".join(f"{x:.4g}" for x in v.mean(axis=1)) + " |")
+    if c.failed:
+        lines += ["", "Stopped (the rows above are up to there): " + "; ".join(f"{k} ({v})" for k, v in c.failed.items())]
     if c.skipped:
         lines += ["", "Skipped: " + "; ".join(f"{k} ({v})" for k, v in c.skipped.items())]
     return "\n".join(lines) + "\n"
@@ -385,7 +396,8 @@ def write_comparison(c: Comparison, out_dir, *, force: bool = False, replay: boo
         written.append(plots.save_figure(fig, out_dir / f"compare_{s}.png"))
     if masses:
         written.append(plots.save_figure(_payload_figure(c, masses), out_dir / "compare_payload.png"))
-    doc = {"name": c.name, "tol": c.tol, "controllers": list(c.results), "skipped": c.skipped, "mass_truth": c.mass_truth,
+    doc = {"name": c.name, "tol": c.tol, "controllers": list(c.results), "skipped": c.skipped, "failed": c.failed,
+           "mass_truth": c.mass_truth,
            "metrics": c.metrics, "period": c.period,
            "period_rms": {n: {"per_joint": v.tolist(), "mean_over_joints": v.mean(axis=1).tolist()} for n, v in c.periods.items()},
            "metric_definitions": {"rms_e": "sqrt(mean ||e||^2) over the phase", "peak_e": "max ||e||", "recovery_time":

@@ -121,3 +121,20 @@ def test_mmac_compare_writes_every_artifact(tmp_path, capsys):
                  "--out", str(out), "--no-progress"]) != 0
     captured = capsys.readouterr()
     assert "exists" in captured.err and "| single |" not in captured.out
+
+
+def test_a_diverging_controller_is_kept_up_to_its_divergence(tmp_path):
+    """One controller that diverges does not stop `mmac compare`: its row holds the partial
+    run's metrics, and compare.md says where it stopped."""
+    import mmac.compare as cmp
+
+    data = {"t_final": 0.3, "arm": {"robot": "thesis_2link"}, "parametrization": {"preset": "thesis"},
+            "initial": {"q": ["pi/6", "pi/3"], "dq": ["pi/4", "pi/4"]}, "trajectory": {"kind": "set-point", "q_d": ["pi", "pi/2"]},
+            "bounds": {"theta_D": {"lower": [0.28, 0.0125, 0.0085], "upper": [0.55, 0.0410, 0.0125]}},
+            "models": [{"theta": [0.3, 0.01, 0.01, 10, 1], "s_hat": [1.0, 1.0]}],
+            "gains": {"K0": 1e4}}  # a predictor gain that blows the loop up at its first step
+    c = cmp.compare(data, controllers=["single", "nominal"])
+    assert "single" in c.failed and "nominal" not in c.failed
+    assert c.results["single"].t.size >= 1 and not c.results["single"].complete
+    cmp.write_comparison(c, tmp_path, replay=False)
+    assert "Stopped" in (tmp_path / "compare.md").read_text()
