@@ -33,7 +33,8 @@ CONFIG_DOC = ROOT / "docs" / "config.md"
 CONVENTIONS = ROOT / "docs" / "conventions.md"
 CONFIG_SRC = Path(mmac.config.__file__)
 #: the parser's sources: config.py and the value checks it imports (config_values.py)
-CONFIG_SOURCES = (CONFIG_SRC, CONFIG_SRC.with_name("config_values.py"), CONFIG_SRC.with_name("config_plant.py"))
+CONFIG_SOURCES = (CONFIG_SRC, CONFIG_SRC.with_name("config_values.py"), CONFIG_SRC.with_name("config_plant.py"),
+                  CONFIG_SRC.with_name("config_estimates.py"))
 
 
 # ---------------------------------------------------------------- the parser's keys
@@ -91,14 +92,17 @@ def _path(node) -> str | None:
 
 def parser_key_sets() -> list[tuple[str | None, frozenset[str], int]]:
     """(table path or None, allowed keys, line) of every key check in the parser's sources."""
+    trees = [ast.parse(src.read_text(encoding="utf-8")) for src in CONFIG_SOURCES]
+    consts = {}
+    for tree in trees:  # a key constant may be defined in one source and used in another
+        consts.update(_constants(tree))
     found = []
-    for src in CONFIG_SOURCES:
-        found += _key_sets(ast.parse(src.read_text(encoding="utf-8")))
+    for tree in trees:
+        found += _key_sets(tree, consts)
     return found
 
 
-def _key_sets(tree) -> list[tuple[str | None, frozenset[str], int]]:
-    consts = _constants(tree)
+def _key_sets(tree, consts) -> list[tuple[str | None, frozenset[str], int]]:
     found = []
     generic = set()  # the _Table class's own methods forward `allowed` unchanged
     for node in ast.walk(tree):
