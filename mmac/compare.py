@@ -151,8 +151,8 @@ def _variant(data: dict, name: str) -> dict:
     kind = registry.DEFAULT if name in SCHEMES else name
     options = registry.kind(kind).options
     d["controller"] = {"kind": kind, **{k: v for k, v in table.items() if k in options}}
-    if name == "single" and isinstance(d.get("models"), list):
-        d["models"] = d["models"][:1]
+    if (name == "single" or not registry.kind(kind).multiple) and isinstance(d.get("models"), list):
+        d["models"] = d["models"][:1]  # the single model, and a kind of one set of estimates: the first
     return d
 
 

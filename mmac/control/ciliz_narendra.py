@@ -299,7 +299,7 @@ def _build(spec: registry.BuildSpec) -> CilizNarendraController:
         theta_bounds=spec.boxes.get("theta"), T_min=spec.T_min, eps0=spec.eps0, dt=spec.dt, trajectory=spec.trajectory)
 
 
-registry.register("ciliz-narendra", _build, options=("alpha", "Kp", "Kv", "gamma", "beta"),
+registry.register("ciliz-narendra", _build, multiple=True, options=("alpha", "Kp", "Kv", "gamma", "beta"),
                   summary="Ciliz & Narendra (1996): filtered-torque prediction models (2.53)–(2.56), index (2.60), "
                           "switching (2.62)")
 

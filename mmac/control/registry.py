@@ -55,13 +55,16 @@ class BuildSpec:
 @dataclass(frozen=True)
 class Kind:
     """A controller kind: its builder, the [controller] options it reads, whether it needs
-    [[models]] tables, and one line for ``mmac run --help`` and docs/config.md."""
+    [[models]] tables and whether it runs several of them (``multiple``: else it takes one
+    set of estimates, and ``mmac compare`` gives it the first model), and one line for
+    docs/config.md."""
 
     name: str
     build: Callable[[BuildSpec], Controller]
     options: tuple[str, ...] = ()
     needs_models: bool = True
     summary: str = ""
+    multiple: bool = False
 
 
 KINDS: dict[str, Kind] = {}
@@ -69,11 +72,12 @@ DEFAULT = "mmac"
 
 
 def register(name: str, build: Callable[[BuildSpec], Controller], *, options=(), needs_models: bool = True,
-             summary: str = "") -> None:
-    """Make ``name`` a kind that run configurations can select."""
+             summary: str = "", multiple: bool = False) -> None:
+    """Make ``name`` a kind that run configurations can select (``multiple``: it runs every
+    [[models]] table, not one)."""
     if name in KINDS and KINDS[name].build is not build:
         raise ConfigurationError(f"controller kind {name!r} is registered twice")
-    KINDS[name] = Kind(name, build, tuple(options), needs_models, summary)
+    KINDS[name] = Kind(name, build, tuple(options), needs_models, summary, multiple)
 
 
 def kind(name: str) -> Kind:
@@ -100,7 +104,7 @@ def _nominal(spec: BuildSpec) -> Controller:
     return NominalController(spec.par, Lambda=spec.Lambda, Lambda1=Lambda1, dt=spec.dt, trajectory=spec.trajectory)
 
 
-register(DEFAULT, _mmac, options=("certify",), summary="the thesis's scheme: N adaptive models, projection (3.34)–(3.36), switching (4.17)")
+register(DEFAULT, _mmac, options=("certify",), multiple=True, summary="the thesis's scheme: N adaptive models, projection (3.34)–(3.36), switching (4.17)")
 register("nominal", _nominal, needs_models=False, summary="the known-parameter controller (3.5) with the URDF's θ*")
 
 __all__ = ["DEFAULT", "KINDS", "BuildSpec", "Kind", "kind", "register"]

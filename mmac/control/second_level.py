@@ -214,7 +214,7 @@ def _build(spec: registry.BuildSpec) -> SecondLevelController:
     return SecondLevelController(models, gamma=o.number("gamma", 1.0, nonnegative=True), forgetting=forgetting)
 
 
-registry.register("second-level", _build, options=("gamma", "forgetting"),
+registry.register("second-level", _build, multiple=True, options=("gamma", "forgetting"),
                   summary="second-level adaptation (Han & Narendra 2012) over the thesis's models: u of (4.13) at "
                           "Σ α_i θ_(i), α from the prediction errors s̃_(i)")
 
