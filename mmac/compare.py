@@ -134,9 +134,12 @@ def payload_mass_estimate(result: SimulationResult, par) -> np.ndarray | None:
 
     if "theta" not in result.signals or not getattr(par, "free", ()) or par.free[-1] != "payload.Izz":
         return None
-    theta = result.signals["theta"]  # (K, N, m)
-    k = np.arange(theta.shape[0])
-    applied = theta[k, np.clip(result.sigma.astype(int), 0, theta.shape[1] - 1)]
+    theta = result.signals["theta"]  # (K, N, m) of N models, or (K, m) of a law with one estimate
+    if theta.ndim == 2:
+        applied = theta
+    else:
+        k = np.arange(theta.shape[0])
+        applied = theta[k, np.clip(result.sigma.astype(int), 0, theta.shape[1] - 1)]
     m = payload_mass(par, applied)
     return None if m is None else np.asarray(m, float)
 
@@ -153,6 +156,9 @@ def _variant(data: dict, name: str) -> dict:
     d["controller"] = {"kind": kind, **{k: v for k, v in table.items() if k in options}}
     if (name == "single" or not registry.kind(kind).multiple) and isinstance(d.get("models"), list):
         d["models"] = d["models"][:1]  # the single model, and a kind of one set of estimates: the first
+    if name not in SCHEMES and not registry.kind(kind).multiple and isinstance(d.get("bounds"), dict):
+        # the θ_D / θ_C boxes are the thesis scheme's (its predictors invert D̂): the baselines adapt θ only
+        d["bounds"] = {k: v for k, v in d["bounds"].items() if k == "theta"}
     return d
 
 
