@@ -18,8 +18,10 @@ Prints a table and optionally writes JSON (``--json FILE``) with
 - ``thesis_mm_case1_floor_s``: the same run's Pinocchio calls (as the run makes them)
   and its RK4 stage arithmetic alone, without the controller's algebra;
 - ``latency``: every tick's latency over ``--latency-ticks`` (10 000) ticks of a freshly
-  built controller, thesis arm N = 3 and Panda N = 8: median, p99, max, the first tick
-  and the first switching decision (:func:`latency_figures`);
+  built controller, thesis arm N = 3 and Panda N = 8: median, p99, p99.9, max, the ticks
+  above 3× the median, the first tick and the first switching decision, and the same
+  tail figures of the machine's floor, a busy-wait as long as the median tick measured
+  interleaved with the ticks (:func:`latency_figures`);
 - ``slotine_li_tick_us``, ``slotine_li_irreducible_us``: the median µs of one
   ``SlotineLi.update()`` on the Panda (fingers locked, default parametrization: m = 51)
   along the same moving measurements, and of its 3 Pinocchio calls alone (Y(q, q̇, v, v̇)
@@ -45,6 +47,7 @@ models with perturbed estimates) to the table and the JSON.
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import os
 import platform
@@ -161,38 +164,84 @@ def tick_figures(name: str, locks, N: int, ticks: int, physical: bool = False) -
     return tick, _median_us(samples[200:])
 
 
-def latency_figures(name: str, locks, N: int, ticks: int = 10_000) -> dict:
-    """Every tick's latency over ``ticks`` update() calls of a freshly built controller (its
-    constructor warms it up; nothing else is run before): median, p99 and max µs, the
-    first tick and the first switching decision (tick round(T_min / dt)), and max / median.
-    A hard real-time loop needs the max within a small multiple of the median."""
-    robot = mmac.load_robot(name, locked_joints=locks)
-    q0 = 0.5 * (robot.lower + robot.upper) if np.all(np.isfinite(robot.lower)) else np.zeros(robot.nv)
-    traj = mmac.Sinusoid(q0, 0.3, 1.5)
+def _spin(seconds: float) -> None:
+    """Busy-wait ``seconds`` on the clock alone: a tick that does no work."""
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        pass
+
+
+def _tail(us: np.ndarray) -> dict:
+    med = float(np.median(us))
+    return {"median_us": round(med, 1), "p99_us": round(float(np.percentile(us, 99)), 1),
+            "p999_us": round(float(np.percentile(us, 99.9)), 1), "max_us": round(float(us.max()), 1),
+            "max_over_median": round(float(us.max()) / med, 2), "over_3x_median": int(np.sum(us > 3.0 * med))}
+
+
+def _latency_controller(name: str, robot, N: int, traj):
     if name == "thesis_2link":
         ctrl = _controller(name, robot, N)
         ctrl.reset(trajectory=traj)
         ctrl.warm_up()  # the bench binds its trajectory after construction: warm it for that kind
-    else:
-        par = mmac.parametrize(robot)
-        rng = np.random.default_rng(N)
-        models = [mmac.AdaptiveModel(par.theta * (1 + 0.1 * rng.standard_normal(par.m)), par.theta_D, par.theta_C,
-                                     s_hat=np.full(robot.nv, 0.05), Gamma=1.0, Gamma_D=0.01, Gamma_C=0.01) for _ in range(N)]
-        ctrl = mmac.AdaptiveController(par, models, T_min=0.5, dt=1e-3, trajectory=traj)
-    dt = ctrl.dt
-    samples = np.empty(ticks)
+        return ctrl
+    par = mmac.parametrize(robot)
+    rng = np.random.default_rng(N)
+    models = [mmac.AdaptiveModel(par.theta * (1 + 0.1 * rng.standard_normal(par.m)), par.theta_D, par.theta_C,
+                                 s_hat=np.full(robot.nv, 0.05), Gamma=1.0, Gamma_D=0.01, Gamma_C=0.01) for _ in range(N)]
+    return mmac.AdaptiveController(par, models, T_min=0.5, dt=1e-3, trajectory=traj)
+
+
+def latency_figures(name: str, locks, N: int, ticks: int = 10_000) -> dict:
+    """Every tick's latency over ``ticks`` update() calls of a freshly built controller (its
+    constructor warms it up; nothing else is run before): median, p99, p99.9 and max µs,
+    how many ticks took more than 3× the median, the first tick and the first switching
+    decision (tick round(T_min / dt)).
+
+    A hard real-time loop needs the max within a small multiple of the median, and so
+    does the machine under it: ``floor`` gives the same figures, measured interleaved
+    with the ticks (tick, then floor sample, in turn), for a busy-wait on the clock as
+    long as the tick's median. What the floor shows (preemption, timer interrupts, a
+    shared VM's steal) is the machine's, not mmac's. A stall of mmac's own (compiled
+    code loaded, work done at some ticks only) comes back at the same tick in every run:
+    ``recurring`` counts the ticks above 3× the median in both of two fresh runs, beside
+    the count two independent runs share by chance."""
+    robot = mmac.load_robot(name, locked_joints=locks)
+    q0 = 0.5 * (robot.lower + robot.upper) if np.all(np.isfinite(robot.lower)) else np.zeros(robot.nv)
+    traj = mmac.Sinusoid(q0, 0.3, 1.5)
+    dt = 1e-3
+    meas = []
     for k in range(ticks):
         qd, dqd, _ = traj(k * dt)
-        q, dq = qd + 0.02 * np.sin(3.0 * k * dt), dqd + 0.06 * np.cos(3.0 * k * dt)
+        meas.append((qd + 0.02 * np.sin(3.0 * k * dt), dqd + 0.06 * np.cos(3.0 * k * dt)))
+    probe = _latency_controller(name, robot, N, traj)  # the floor's duration: the median tick of a twin
+    lengths = np.empty(min(300, ticks))
+    for k in range(lengths.size):
         t0 = time.perf_counter()
-        ctrl.update(k * dt, q, dq)
-        samples[k] = time.perf_counter() - t0
-    us = 1e6 * samples
-    med = float(np.median(us))
-    switch_tick = ctrl.dwell_ticks
-    return {"median_us": round(med, 1), "p99_us": round(float(np.percentile(us, 99)), 1), "max_us": round(float(us.max()), 1),
-            "first_us": round(float(us[0]), 1), "first_decision_us": round(float(us[switch_tick]), 1),
-            "max_over_median": round(float(us.max()) / med, 2), "ticks": ticks}
+        probe.update(k * dt, *meas[k])
+        lengths[k] = time.perf_counter() - t0
+    floor_s = float(np.median(lengths[lengths.size // 3:]))
+    runs = []
+    for _ in range(2):
+        ctrl = _latency_controller(name, robot, N, traj)
+        samples, floor = np.empty(ticks), np.empty(ticks)
+        for k in range(ticks):
+            q, dq = meas[k]
+            t0 = time.perf_counter()
+            ctrl.update(k * dt, q, dq)
+            t1 = time.perf_counter()
+            _spin(floor_s)
+            samples[k], floor[k] = t1 - t0, time.perf_counter() - t1
+        runs.append((1e6 * samples, 1e6 * floor, ctrl.dwell_ticks))
+    us, floor_us, switch_tick = runs[0]
+    out = _tail(us)
+    slow = [set(np.nonzero(u > 3.0 * np.median(u))[0].tolist()) for u, _, _ in runs]
+    out.update(first_us=round(float(us[0]), 1), first_decision_us=round(float(us[switch_tick]), 1) if switch_tick < ticks else None, ticks=ticks,
+               floor=_tail(floor_us),
+               recurring={"slow_in_both": sorted(slow[0] & slow[1]),
+                          "by_chance": round(len(slow[0]) * len(slow[1]) / ticks, 2)})
+    return out
+
+
 def slotine_li_figures(ticks: int) -> tuple[float, float]:
     """(median ``SlotineLi.update()`` µs, median µs of its 3 Pinocchio calls alone) on the Panda."""
     robot = mmac.load_robot("panda", locked_joints=ARMS["panda"][0])
@@ -387,12 +436,18 @@ def main(argv=None) -> int:
     out["tick_us"]["panda_physical"], out["irreducible_us"]["panda_physical"] = {"8": round(tick, 1)}, {"8": round(irr, 1)}
     print(f"{'panda physical':14s} {8:3d} {tick:9.1f} {irr:13.1f} {tick / irr:6.2f}", flush=True)
     out["latency"] = {}
-    print(f"{'latency':14s} {'N':>3s} {'median':>8s} {'p99':>8s} {'max':>9s} {'first':>8s} {'decision':>9s} {'max/med':>8s}")
+    print(f"{'latency':14s} {'N':>3s} {'median':>8s} {'p99':>8s} {'p99.9':>8s} {'max':>9s} {'>3×med':>7s} {'first':>8s} "
+          f"{'decision':>9s}   (floor: the same for a busy-wait of the median tick, interleaved)")
     for name, locks, N in (("thesis_2link", (), 3), ("panda", ARMS["panda"][0], 8)):
         lat = latency_figures(name, locks, N, args.latency_ticks)
         out["latency"][f"{name}/{N}"] = lat
-        print(f"{name:14s} {N:3d} {lat['median_us']:8.1f} {lat['p99_us']:8.1f} {lat['max_us']:9.1f} {lat['first_us']:8.1f} "
-              f"{lat['first_decision_us']:9.1f} {lat['max_over_median']:8.2f}", flush=True)
+        for label, f in ((name, lat), ("  floor", lat["floor"])):
+            print(f"{label:14s} {N:3d} {f['median_us']:8.1f} {f['p99_us']:8.1f} {f['p999_us']:8.1f} {f['max_us']:9.1f} "
+                  f"{f['over_3x_median']:7d}" + (f" {lat['first_us']:8.1f} {lat['first_decision_us'] or float('nan'):9.1f}" if f is lat else ""),
+                  flush=True)
+        rec = lat["recurring"]
+        print(f"{'  recurring':14s} {N:3d} ticks above 3× the median in both of two fresh runs: {rec['slow_in_both'] or 'none'} "
+              f"(by chance: {rec['by_chance']})", flush=True)
     sl_tick, sl_irr = slotine_li_figures(args.ticks)
     out["slotine_li_tick_us"] = {"panda": round(sl_tick, 1)}
     out["slotine_li_irreducible_us"] = {"panda": round(sl_irr, 1)}

@@ -15,7 +15,7 @@ import bench
 def test_bench_writes_the_issue_layout(tmp_path, capsys):
     out = tmp_path / "bench.json"
     assert bench.main(["--skip-run", "--ticks", "20", "--json", str(out), "--arm", "ur5", "--models", "1", "4",
-                       "--slope-models", "1", "4", "8"]) == 0
+                       "--slope-models", "1", "4", "8", "--latency-ticks", "300"]) == 0
     data = json.loads(out.read_text())
     assert data["grid27_tick_us"]["panda"] > 0
     slope = data["per_model_slope"]["panda"]
@@ -24,6 +24,10 @@ def test_bench_writes_the_issue_layout(tmp_path, capsys):
     for key in ("tick_us", "irreducible_us"):
         assert {arm: set(v) for arm, v in data[key].items()} == layout
         assert all(x > 0 for v in data[key].values() for x in v.values())
+    for lat in data["latency"].values():  # each arm's tail beside the machine's floor and the recurring slow ticks
+        assert lat["ticks"] == 300 and lat["p99_us"] >= lat["median_us"] > 0 and lat["max_us"] >= lat["p999_us"]
+        assert set(lat["floor"]) >= {"median_us", "p99_us", "max_us", "over_3x_median"} and lat["floor"]["median_us"] > 0
+        assert set(lat["recurring"]) == {"slow_in_both", "by_chance"}
     assert set(data["machine"]) >= {"cpu", "cores", "python", "pin", "numpy"}
     assert "ratio" in capsys.readouterr().out
 
