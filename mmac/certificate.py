@@ -58,19 +58,14 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-import scipy.optimize
 
+from . import certificate_search as search
 from .errors import ConfigurationError, check_vector
 from .parametrization import Parametrization
 
 __all__ = ["CacheInfo", "InertiaCertificate", "cache_clear", "cache_info", "certify_inertia_box"]
 
 _METHODS = ("auto", "vertices", "hybrid", "weyl")
-_CHUNK_FLOATS = 1 << 22  # entries of one batch of matrices handed to eigvalsh (32 MB)
-_REFINE_STARTS = 3
-_BRUTE_VERTICES = 64  # up to this many vertices per q, eigvalsh all of them (no screening)
-_SCREEN_TOL = 1e-10  # relative slack of the LDLᵀ screen (rounding is ~1e-15 relative)
-_DESCENT_STEPS = 50
 
 
 @dataclass(frozen=True, eq=False)
@@ -227,203 +222,6 @@ def _frozen(a) -> np.ndarray:
     return a
 
 
-def _terms(par: Parametrization, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(D0, Dj) at each row of Q: shapes (n, nv, nv), (n, m_D, nv, nv), symmetrized."""
-    n, nv = Q.shape[0], par.nv
-    D0 = np.empty((n, nv, nv))
-    Dj = np.empty((n, par.m_D, nv, nv))
-    for i, q in enumerate(Q):
-        D0[i], Dj[i] = par.D_hat_terms(q)
-    D0 = 0.5 * (D0 + np.swapaxes(D0, -1, -2))
-    Dj = 0.5 * (Dj + np.swapaxes(Dj, -1, -2))
-    return D0, Dj
-
-
-def _chunks(n: int, per_item: int):
-    step = max(1, _CHUNK_FLOATS // max(1, per_item))
-    for s in range(0, n, step):
-        yield slice(s, min(n, s + step))
-
-
-def _signs(k: int) -> np.ndarray:
-    """(2^k, k) sign vectors; row v has s_i = +1 where bit i of v is set."""
-    bits = (np.arange(2**k)[:, None] >> np.arange(k)[None, :]) & 1
-    return 2.0 * bits - 1.0
-
-
-def _vertex_index(s: np.ndarray) -> np.ndarray:
-    """Row index in :func:`_signs` of each sign vector (last axis)."""
-    return ((s > 0).astype(np.int64) << np.arange(s.shape[-1])).sum(axis=-1)
-
-
-def _norms(Dj: np.ndarray) -> np.ndarray:
-    """‖D_j(q_i)‖₂ (symmetric D_j): shape Dj.shape[:-2]."""
-    out = np.zeros(Dj.shape[:-2])
-    if out.size:
-        flat, res = Dj.reshape(-1, *Dj.shape[-2:]), out.reshape(-1)
-        for sl in _chunks(flat.shape[0], Dj.shape[-1] ** 2):
-            ev = np.linalg.eigvalsh(flat[sl])
-            res[sl] = np.maximum(np.abs(ev[:, 0]), np.abs(ev[:, -1]))
-    return out
-
-
-def _vertex_lambdas(Dc: np.ndarray, rD: np.ndarray, S: np.ndarray) -> np.ndarray:
-    """λ_min(Dc_i + Σ_j S_vj rD_ij) for all q_i × sign rows S_v: (n, n_vert)."""
-    n, nv = Dc.shape[0], Dc.shape[-1]
-    out = np.empty((n, S.shape[0]))
-    for sl in _chunks(n, S.shape[0] * nv * nv):
-        Dh = Dc[sl, None] + np.einsum("vj,qjab->qvab", S, rD[sl], optimize=True)
-        out[sl] = np.linalg.eigvalsh(Dh)[..., 0]
-    return out
-
-
-def _descend(Dc: np.ndarray, rD: np.ndarray, s: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Local descent of λ_min(Dc_i + Σ_j s_j rD_ij) over sign vectors s ∈ {±1}^k, per q_i.
-
-    From s (default: the centre, s = 0) it moves to the vertex minimizing the
-    linearization uᵀ(Dc + Σ s_j rD_j)u, u the current lowest eigenvector. By concavity
-    λ_min(new) ≤ λ_min(old) + (linear decrease) ≤ λ_min(old): it never goes up, and
-    stops at a vertex no worse than any of its neighbours along the supergradient.
-    Returns (s, λ_min at s): shapes (n, k), (n,).
-    """
-    n, k = rD.shape[:2]
-    s = np.zeros((n, k)) if s is None else np.array(s, dtype=float)
-    best_s, best = np.ones((n, k)), np.full(n, np.inf)
-    for _ in range(_DESCENT_STEPS):
-        w, U = np.linalg.eigh(Dc + np.einsum("qj,qjab->qab", s, rD))
-        vertex = np.all(s != 0, axis=1)
-        better = vertex & (w[:, 0] < best)
-        best[better], best_s[better] = w[better, 0], s[better]
-        u = U[..., 0]
-        g = np.einsum("qa,qjab,qb->qj", u, rD, u)
-        s_new = np.where(g > 0, -1.0, np.where(g < 0, 1.0, np.where(s == 0, 1.0, s)))
-        if np.array_equal(s_new, s):
-            break
-        s = s_new
-    else:
-        w = np.linalg.eigvalsh(Dc + np.einsum("qj,qjab->qab", s, rD))
-        better = w[:, 0] < best
-        best[better], best_s[better] = w[better, 0], s[better]
-    return best_s, best
-
-
-def _pd_packed(X: np.ndarray, nv: int) -> np.ndarray:
-    """Positive definiteness of symmetric matrices stored as their upper triangles.
-
-    X: (nv(nv+1)/2, ...) rows in ``np.triu_indices(nv)`` order, destroyed. LDLᵀ
-    elimination without pivoting, vectorized over the trailing axes; a matrix is PD
-    iff every pivot is positive (backward stable like Cholesky).
-    """
-    pos = np.zeros((nv, nv), dtype=int)
-    pos[np.triu_indices(nv)] = np.arange(nv * (nv + 1) // 2)
-    ok = X[pos[0, 0]] > 0
-    with np.errstate(all="ignore"):
-        for k in range(nv - 1):
-            inv = 1.0 / np.where(ok, X[pos[k, k]], 1.0)
-            rows = X[pos[k, k + 1 :]]
-            ii, jj = np.triu_indices(nv - k - 1)
-            X[pos[k + 1 + ii, k + 1 + jj]] -= (rows * inv)[ii] * rows[jj]
-            ok &= X[pos[k + 1, k + 1]] > 0
-    return ok
-
-
-def _enumerate(Dc: np.ndarray, rD: np.ndarray, scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Exact min over s ∈ {±1}^k of λ_min(Dc_i + Σ_j s_j rD_ij) and its vertex index, per q_i.
-
-    ``scale`` (n,) bounds ‖Dc_i + Σ_j s_j rD_ij‖ (it sets the screening slack). Up to
-    ``_BRUTE_VERTICES`` vertices, all are handed to eigvalsh. Beyond, :func:`_descend`
-    gives an incumbent t_i, a batched LDLᵀ test of Dc_i + Σ s_j rD_ij − (t_i + δ_i) I
-    discards every vertex whose λ_min exceeds it, and only the rest go to eigvalsh:
-    the same minimum, usually at a fraction of the cost.
-    """
-    n, k, nv = rD.shape[0], rD.shape[1], Dc.shape[-1]
-    if k == 0:
-        return np.linalg.eigvalsh(Dc)[:, 0], np.zeros(n, dtype=np.int64)
-    S = _signs(k)
-    if S.shape[0] <= _BRUTE_VERTICES:
-        lam = _vertex_lambdas(Dc, rD, S)
-        return lam.min(axis=1), lam.argmin(axis=1)
-    s, best = _descend(Dc, rD)
-    arg = _vertex_index(s)
-    iu = np.triu_indices(nv)
-    n_up = iu[0].size
-    thr = best + _SCREEN_TOL * scale
-    base = (Dc - thr[:, None, None] * np.eye(nv))[:, iu[0], iu[1]]  # (n, n_up)
-    rDp = rD[:, :, iu[0], iu[1]]  # (n, k, n_up)
-    for sl in _chunks(n, S.shape[0] * n_up * 3):
-        X = np.matmul(np.transpose(rDp[sl], (2, 0, 1)), S.T)  # (n_up, nq, n_vert)
-        X += base[sl].T[:, :, None]
-        qi, vi = np.nonzero(~_pd_packed(X, nv))
-        del X
-        if not qi.size:
-            continue
-        qi = qi + sl.start
-        lam = np.empty(qi.size)
-        for sub in _chunks(qi.size, nv * nv):
-            lam[sub] = np.linalg.eigvalsh(Dc[qi[sub]] + np.einsum("pj,pjab->pab", S[vi[sub]], rD[qi[sub]]))[:, 0]
-        order = np.lexsort((lam, qi))  # by q, then λ: the first of each q is its minimum
-        first = order[np.r_[True, qi[order][1:] != qi[order][:-1]]]
-        better = lam[first] < best[qi[first]]
-        best[qi[first][better]] = lam[first][better]
-        arg[qi[first][better]] = vi[first][better]
-    return best, arg
-
-
-def _q_samples(par: Parametrization, samples: int, rng: np.random.Generator) -> tuple[np.ndarray, int]:
-    """Grid (nv ≤ 3, at most ``samples`` points, odd count per axis) plus ``samples`` random q."""
-    lo, hi = np.asarray(par.robot.lower, float), np.asarray(par.robot.upper, float)
-    nv = lo.size
-    parts, n_grid = [], 0
-    if 1 <= nv <= 3:
-        k = int(np.floor(samples ** (1.0 / nv) + 1e-9))
-        k = k if k % 2 else k - 1  # odd: the mid-range is on the grid
-        if k >= 3:
-            axes = [np.linspace(lo[i], hi[i], k) for i in range(nv)]
-            grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, nv)
-            parts.append(grid)
-            n_grid = grid.shape[0]
-    parts.append(rng.uniform(lo, hi, size=(samples, nv)))
-    return np.vstack(parts), n_grid
-
-
-def _refine(fun, starts: np.ndarray, lo: np.ndarray, hi: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, float]:
-    """Bounded Nelder–Mead from each start; the best (q, value) found (never worse than the starts)."""
-    best_q, best_f = None, np.inf
-    nv = lo.size
-    for x0 in starts:
-        f0 = fun(x0)
-        if f0 < best_f:
-            best_q, best_f = x0.copy(), f0
-        simplex = np.vstack([x0, x0 + np.diag(h)])
-        over = simplex > hi
-        simplex[over] -= 2 * np.broadcast_to(h, simplex.shape)[over]
-        simplex = np.clip(simplex, lo, hi)
-        res = scipy.optimize.minimize(
-            fun,
-            x0,
-            method="Nelder-Mead",
-            bounds=list(zip(lo, hi)),
-            options={"initial_simplex": simplex, "xatol": 1e-10, "fatol": 1e-15, "maxfev": 300 * nv + 200},
-        )
-        x = np.clip(res.x, lo, hi)
-        fx = fun(x)
-        if fx < best_f:
-            best_q, best_f = x, fx
-    return best_q, best_f
-
-
-def _distinct_worst(Q: np.ndarray, values: np.ndarray, count: int, h: np.ndarray) -> np.ndarray:
-    """Up to ``count`` lowest-valued rows of Q, pairwise more than one sample spacing apart."""
-    picked = []
-    for i in np.argsort(values, kind="stable"):
-        if all(np.any(np.abs(Q[i] - Q[j]) > h) for j in picked):
-            picked.append(i)
-            if len(picked) == count:
-                break
-    return Q[picked]
-
-
-# ---------------------------------------------------------------------- cache
 class CacheInfo(NamedTuple):
     """Counts of :func:`certify_inertia_box`'s result cache: ``misses`` is the number of
     certificates actually computed, ``hits`` the number answered from the cache."""
@@ -582,15 +380,15 @@ def _certify(par, lower, upper, names, samples, seed, method, max_vertices, marg
     robot = par.robot
     lo, hi = np.asarray(robot.lower, float), np.asarray(robot.upper, float)
     rng = np.random.default_rng(seed)
-    Q, n_grid = _q_samples(par, int(samples), rng)
-    D0, Dj = _terms(par, Q)
+    Q, n_grid = search.q_samples(par, int(samples), rng)
+    D0, Dj = search.terms(par, Q)
     # sample spacing per axis (for the refinement's initial simplex and start separation)
     h = (hi - lo) / max(2.0, Q.shape[0] ** (1.0 / max(1, lo.size)))
     centre = 0.5 * (lower + upper)
     radius = 0.5 * (upper - lower)
 
     # ---- split the non-degenerate parameters into E (enumerated) and R (Weyl)
-    norms = _norms(Dj[:, free])  # (n_q, k)
+    norms = search.norms(Dj[:, free])  # (n_q, k)
     if method == "vertices":
         n_e = k
     elif method == "weyl":
@@ -610,34 +408,34 @@ def _certify(par, lower, upper, names, samples, seed, method, max_vertices, marg
 
     def bound_at(D0_, Dj_, norms_):
         Dc, rD, pen = parts(D0_, Dj_, norms_)
-        scale = _norms(Dc) + norms_[:, in_E] @ rE  # ≥ ‖D̂(q, θ_E, c_R)‖₂ over the E-box
-        lam, arg = _enumerate(Dc, rD, scale)
+        scale = search.norms(Dc) + norms_[:, in_E] @ rE  # ≥ ‖D̂(q, θ_E, c_R)‖₂ over the E-box
+        lam, arg = search.vertex_minima(Dc, rD, scale)
         return lam - pen, arg, pen
 
     bound, arg, pen = bound_at(D0, Dj, norms)
     i = int(np.argmin(bound))
     q_best, f_best, v_best, pen_best = Q[i].copy(), float(bound[i]), int(arg[i]), float(pen[i])
-    S = _signs(n_e)
+    S = search.signs(n_e)
     if refine:
-        starts = _distinct_worst(Q, bound, _REFINE_STARTS, h)
+        starts = search.distinct_worst(Q, bound, search.REFINE_STARTS, h)
         # the E-vertices that are worst at the worst samples
         rows = np.argsort(bound, kind="stable")[:50]
         Sc = S[np.unique(arg[rows])]
 
         def f(q):
-            a, b = _terms(par, q[None])
-            Dc, rD, pen_q = parts(a, b, _norms(b[:, free]))
-            return float(_vertex_lambdas(Dc, rD, Sc).min() - pen_q[0])
+            a, b = search.terms(par, q[None])
+            Dc, rD, pen_q = parts(a, b, search.norms(b[:, free]))
+            return float(search.vertex_lambdas(Dc, rD, Sc).min() - pen_q[0])
 
-        q_ref, _ = _refine(f, starts, lo, hi, h)
-        a, b = _terms(par, q_ref[None])
-        b_ref, arg_ref, pen_ref = bound_at(a, b, _norms(b[:, free]))
+        q_ref, _ = search.refine_minimum(f, starts, lo, hi, h)
+        a, b = search.terms(par, q_ref[None])
+        b_ref, arg_ref, pen_ref = bound_at(a, b, search.norms(b[:, free]))
         if b_ref[0] < f_best:
             q_best, f_best, v_best, pen_best = q_ref, float(b_ref[0]), int(arg_ref[0]), float(pen_ref[0])
 
     theta_worst = centre.copy()
     theta_worst[E] = np.where(S[v_best] > 0, upper[E], lower[E])
-    a, b = _terms(par, q_best[None])
+    a, b = search.terms(par, q_best[None])
 
     def lam_at(thetas):
         return np.linalg.eigvalsh(a[0] + np.einsum("vj,jab->vab", thetas, b[0]))[:, 0]
@@ -655,7 +453,7 @@ def _certify(par, lower, upper, names, samples, seed, method, max_vertices, marg
         corner[R] = np.where(slope > 0, lower[R], upper[R])
         s0 = np.where(corner[free] > centre[free], 1.0, -1.0)
         Dc0 = a[0] + np.einsum("j,jab->ab", centre, b[0])
-        s_desc, _ = _descend(Dc0[None], (b[0][free] * radius[free][:, None, None])[None], s0[None])
+        s_desc, _ = search.descend(Dc0[None], (b[0][free] * radius[free][:, None, None])[None], s0[None])
         descended = centre.copy()
         descended[free] = np.where(s_desc[0] > 0, upper[free], lower[free])
         n_rand = int(min(max_vertices, 2**R.size))

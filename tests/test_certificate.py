@@ -8,7 +8,7 @@ import pytest
 import mmac
 import mmac.thesis
 from mmac import ConfigurationError, ShapeError
-from mmac import certificate as cert_mod
+from mmac import certificate_search as cert_search
 from mmac.certificate import InertiaCertificate, certify_inertia_box
 
 LOWER = np.array([0.28, 0.0125, 0.0085])  # bounds (3.51)
@@ -271,15 +271,15 @@ def test_screened_enumeration_matches_brute_force(ur5, rel):
     """The LDLᵀ-screened vertex minimum equals eigvalsh on all 2^12 vertices (also for a wide box)."""
     rng = np.random.default_rng(7)
     Q = rng.uniform(ur5.robot.lower, ur5.robot.upper, size=(12, ur5.nv))
-    D0, Dj = cert_mod._terms(ur5, Q)
+    D0, Dj = cert_search.terms(ur5, Q)
     th = ur5.theta_D
     r = rel * np.abs(th) + 1e-4
     E = np.sort(rng.choice(ur5.m_D, 12, replace=False))
     Dc = D0 + np.einsum("j,qjab->qab", th, Dj)
     rD = Dj[:, E] * r[E][:, None, None]
-    scale = cert_mod._norms(Dc) + cert_mod._norms(Dj[:, E]) @ r[E]
-    lam, arg = cert_mod._enumerate(Dc, rD, scale)
-    full = cert_mod._vertex_lambdas(Dc, rD, cert_mod._signs(12))
+    scale = cert_search.norms(Dc) + cert_search.norms(Dj[:, E]) @ r[E]
+    lam, arg = cert_search.vertex_minima(Dc, rD, scale)
+    full = cert_search.vertex_lambdas(Dc, rD, cert_search.signs(12))
     np.testing.assert_allclose(lam, full.min(axis=1), rtol=0, atol=1e-14)
     np.testing.assert_allclose(full[np.arange(Q.shape[0]), arg], full.min(axis=1), rtol=0, atol=1e-14)
 
@@ -290,7 +290,7 @@ def test_pd_packed_matches_eigenvalues():
         A = rng.standard_normal((400, nv, nv))
         A = A @ np.swapaxes(A, 1, 2) - rng.uniform(0, 2, (400, 1, 1)) * np.eye(nv)
         iu = np.triu_indices(nv)
-        ok = cert_mod._pd_packed(np.ascontiguousarray(A[:, iu[0], iu[1]].T), nv)
+        ok = cert_search.pd_packed(np.ascontiguousarray(A[:, iu[0], iu[1]].T), nv)
         np.testing.assert_array_equal(ok, np.linalg.eigvalsh(A)[:, 0] > 0)
 
 
