@@ -93,7 +93,33 @@ def _median_us(samples: list[float]) -> float:
     return 1e6 * statistics.median(samples)
 
 
-def _controller(name: str, robot, N: int, physical: bool = False):
+def _trajectory(robot) -> mmac.Sinusoid:
+    """The bench's desired motion: a sinusoid about the middle of the joint ranges."""
+    q0 = 0.5 * (robot.lower + robot.upper) if np.all(np.isfinite(robot.lower)) else np.zeros(robot.nv)
+    return mmac.Sinusoid(q0, 0.3, 1.5)
+
+
+def _measurements(traj, dt: float, ticks: int) -> list:
+    """(q, q̇) a loop would measure at ticks 0 … ticks−1: the desired motion plus a slowly
+    varying offset."""
+    meas = []
+    for k in range(ticks):
+        qd, dqd, _ = traj(k * dt)
+        meas.append((qd + 0.02 * np.sin(3.0 * k * dt), dqd + 0.06 * np.cos(3.0 * k * dt)))
+    return meas
+
+
+def _update_seconds(ctrl, meas) -> list[float]:
+    """Seconds of each ``ctrl.update()`` along ``meas``, from tick 0."""
+    samples = []
+    for k, (q, dq) in enumerate(meas):
+        t0 = time.perf_counter()
+        ctrl.update(k * ctrl.dt, q, dq)
+        samples.append(time.perf_counter() - t0)
+    return samples
+
+
+def _controller(name: str, robot, N: int, physical: bool = False, T_min: float | None = None):
     if name == "thesis_2link":
         par = th.parametrization(robot)
         base = th.models("I", "multiple")
@@ -107,7 +133,8 @@ def _controller(name: str, robot, N: int, physical: bool = False):
     models = [mmac.AdaptiveModel(par.theta * (1 + 0.1 * rng.standard_normal(par.m)), par.theta_D, par.theta_C,
                                  s_hat=np.full(robot.nv, 0.05), Gamma=1.0, Gamma_D=0.01, Gamma_C=0.01)
               for _ in range(N)]
-    return mmac.AdaptiveController(par, models, dt=1e-3, theta_D_physical=physical)
+    return mmac.AdaptiveController(par, models, dt=1e-3, theta_D_physical=physical,
+                                   **({} if T_min is None else {"T_min": T_min}))
 
 
 def tick_figures(name: str, locks, N: int, ticks: int, physical: bool = False) -> tuple[float, float]:
@@ -115,21 +142,10 @@ def tick_figures(name: str, locks, N: int, ticks: int, physical: bool = False) -
     θ_D in link parameters kept physically consistent (docs/physical.md)."""
     robot = mmac.load_robot(name, locked_joints=locks)
     ctrl = _controller(name, robot, N, physical)
-    q0 = 0.5 * (robot.lower + robot.upper) if np.all(np.isfinite(robot.lower)) else np.zeros(robot.nv)
-    traj = mmac.Sinusoid(q0, 0.3, 1.5)
+    traj = _trajectory(robot)
     ctrl.reset(trajectory=traj)
-    dt = ctrl.dt
-    # a moving measurement: the desired motion plus a slowly varying offset
-    meas = []
-    for k in range(ticks + 200):
-        qd, dqd, _ = traj(k * dt)
-        meas.append((qd + 0.02 * np.sin(3.0 * k * dt), dqd + 0.06 * np.cos(3.0 * k * dt)))
-    samples = []
-    for k, (q, dq) in enumerate(meas):
-        t0 = time.perf_counter()
-        ctrl.update(k * dt, q, dq)
-        samples.append(time.perf_counter() - t0)
-    tick = _median_us(samples[200:])
+    meas = _measurements(traj, ctrl.dt, ticks + 200)
+    tick = _median_us(_update_seconds(ctrl, meas)[200:])
 
     # the same Pinocchio calls the tick makes, nothing else: LinkRegressor.fill's call
     # table (its arguments made once, as the tick uses them) with the Coriolis basis,
@@ -178,19 +194,6 @@ def _tail(us: np.ndarray) -> dict:
             "max_over_median": round(float(us.max()) / med, 2), "over_3x_median": int(np.sum(us > 3.0 * med))}
 
 
-def _latency_controller(name: str, robot, N: int, traj):
-    if name == "thesis_2link":
-        ctrl = _controller(name, robot, N)
-        ctrl.reset(trajectory=traj)
-        ctrl.warm_up()  # the bench binds its trajectory after construction: warm it for that kind
-        return ctrl
-    par = mmac.parametrize(robot)
-    rng = np.random.default_rng(N)
-    models = [mmac.AdaptiveModel(par.theta * (1 + 0.1 * rng.standard_normal(par.m)), par.theta_D, par.theta_C,
-                                 s_hat=np.full(robot.nv, 0.05), Gamma=1.0, Gamma_D=0.01, Gamma_C=0.01) for _ in range(N)]
-    return mmac.AdaptiveController(par, models, T_min=0.5, dt=1e-3, trajectory=traj)
-
-
 def latency_figures(name: str, locks, N: int, ticks: int = 10_000) -> dict:
     """Every tick's latency over ``ticks`` update() calls of a freshly built controller (its
     constructor warms it up; nothing else is run before): median, p99, p99.9 and max µs,
@@ -206,23 +209,21 @@ def latency_figures(name: str, locks, N: int, ticks: int = 10_000) -> dict:
     ``recurring`` counts the ticks above 3× the median in both of two fresh runs, beside
     the count two independent runs share by chance."""
     robot = mmac.load_robot(name, locked_joints=locks)
-    q0 = 0.5 * (robot.lower + robot.upper) if np.all(np.isfinite(robot.lower)) else np.zeros(robot.nv)
-    traj = mmac.Sinusoid(q0, 0.3, 1.5)
+    traj = _trajectory(robot)
     dt = 1e-3
-    meas = []
-    for k in range(ticks):
-        qd, dqd, _ = traj(k * dt)
-        meas.append((qd + 0.02 * np.sin(3.0 * k * dt), dqd + 0.06 * np.cos(3.0 * k * dt)))
-    probe = _latency_controller(name, robot, N, traj)  # the floor's duration: the median tick of a twin
-    lengths = np.empty(min(300, ticks))
-    for k in range(lengths.size):
-        t0 = time.perf_counter()
-        probe.update(k * dt, *meas[k])
-        lengths[k] = time.perf_counter() - t0
-    floor_s = float(np.median(lengths[lengths.size // 3:]))
+    meas = _measurements(traj, dt, ticks)
+
+    def fresh():
+        ctrl = _controller(name, robot, N, T_min=None if name == "thesis_2link" else 0.5)
+        ctrl.reset(trajectory=traj)
+        ctrl.warm_up()  # the bench binds its trajectory after construction: warm it for that kind
+        return ctrl
+
+    lengths = _update_seconds(fresh(), meas[:300])  # the floor's duration: the median tick of a twin
+    floor_s = float(np.median(lengths[len(lengths) // 3:]))
     runs = []
     for _ in range(2):
-        ctrl = _latency_controller(name, robot, N, traj)
+        ctrl = fresh()
         samples, floor = np.empty(ticks), np.empty(ticks)
         for k in range(ticks):
             q, dq = meas[k]
@@ -249,20 +250,10 @@ def slotine_li_figures(ticks: int) -> tuple[float, float]:
     rng = np.random.default_rng(0)
     ctrl = mmac.control.SlotineLi(par, theta=par.theta * (1 + 0.1 * rng.standard_normal(par.m)), Gamma=1.0, K_D=10.0,
                                   Lambda=5.0, theta_bounds=(par.theta - np.abs(par.theta) - 1.0, par.theta + np.abs(par.theta) + 1.0))
-    q0 = 0.5 * (robot.lower + robot.upper)
-    traj = mmac.Sinusoid(q0, 0.3, 1.5)
+    traj = _trajectory(robot)
     ctrl.reset(trajectory=traj)
-    dt = ctrl.dt
-    meas = []
-    for k in range(ticks + 200):
-        qd, dqd, _ = traj(k * dt)
-        meas.append((qd + 0.02 * np.sin(3.0 * k * dt), dqd + 0.06 * np.cos(3.0 * k * dt)))
-    samples = []
-    for k, (q, dq) in enumerate(meas):
-        t0 = time.perf_counter()
-        ctrl.update(k * dt, q, dq)
-        samples.append(time.perf_counter() - t0)
-    tick = _median_us(samples[200:])
+    meas = _measurements(traj, ctrl.dt, ticks + 200)
+    tick = _median_us(_update_seconds(ctrl, meas)[200:])
     # the same 3 calls, their arguments made beforehand
     calls = ctrl.calls
     call = pin.computeJointTorqueRegressor
@@ -277,18 +268,10 @@ def slotine_li_figures(ticks: int) -> tuple[float, float]:
     return tick, _median_us(samples[200:])
 def _timed_ticks(ctrl, robot, ticks: int) -> float:
     """Median µs of ``ctrl.update()`` along a moving trajectory (after 200 warm-up ticks)."""
-    q0 = 0.5 * (robot.lower + robot.upper) if np.all(np.isfinite(robot.lower)) else np.zeros(robot.nv)
-    traj = mmac.Sinusoid(q0, 0.3, 1.5)
+    traj = _trajectory(robot)
     ctrl.reset(trajectory=traj)
     ctrl.warm_up()
-    samples = []
-    for k in range(ticks + 200):
-        qd, dqd, _ = traj(k * ctrl.dt)
-        q, dq = qd + 0.02 * np.sin(3.0 * k * ctrl.dt), dqd + 0.06 * np.cos(3.0 * k * ctrl.dt)
-        t0 = time.perf_counter()
-        ctrl.update(k * ctrl.dt, q, dq)
-        samples.append(time.perf_counter() - t0)
-    return _median_us(samples[200:])
+    return _median_us(_update_seconds(ctrl, _measurements(traj, ctrl.dt, ticks + 200))[200:])
 
 
 def grid_tick_us(ticks: int) -> float:
