@@ -105,9 +105,11 @@ from .errors import (
     ParametrizationError,
     check_matrix,
     nearest,
+    without_path,
 )
 from .model_grid import expand_table
 from .parametrization import Parametrization, parametrize
+from .plant import scaled
 from .robot import Robot, load_robot
 from .simulation import METHODS, check_horizon
 from .trajectories import MinimumJerk, SetPoint, Sinusoid
@@ -584,42 +586,14 @@ class _Builder(EstimateTables):
                 robot = robot.with_payload(mass, com=com, inertia=inertia, link=link)
             except MmacError as exc:  # the key is at fault, not the URDF
                 raise ConfigurationError(f"{w}: the arm carrying this payload ({mass:g} kg on link '{link}') is not physical: "
-                                         f"{_without_file(exc, robot)}") from exc
+                                         f"{without_path(exc, robot.urdf_path)}") from exc
         return robot
 
     def plant(self, robot: Robot) -> Robot:
         p = self.top.table("plant", _PLANT_KEYS)
         plant = robot
         if p.has("scale"):
-            scale = p.get("scale")
-            pi = robot.dynamic_parameters()
-            names = robot.parameter_names
-            if isinstance(scale, dict):
-                for key, val in scale.items():
-                    f = number(val, f"{p.where('scale')}.{key}")
-                    if key in names:
-                        pi[names.index(key)] *= f
-                    elif key in robot.link_names:
-                        k = robot.link_names.index(key)
-                        pi[10 * k:10 * k + 10] *= f
-                    else:
-                        raise ConfigurationError(f"{p.where('scale')}: unknown link or link parameter '{key}'"
-                                                 f"{nearest(key, [*robot.link_names, *names])}; links: {', '.join(robot.link_names)}")
-            else:
-                pi = pi * number(scale, p.where("scale"))
-            try:
-                plant = plant.with_parameters(pi)
-            except MmacError as exc:  # the key is at fault, not the URDF
-                raise ConfigurationError(f"{p.where('scale')}: the scaled arm is not physical: "
-                                         f"{_without_file(exc, robot)}") from exc
+            plant = scaled(robot, p.get("scale"), p.where("scale"), number=number)
         if p.has("payload"):
             plant = self.payloads(plant, p.get("payload"), p.where("payload"))
         return plant
-
-
-def _without_file(exc: MmacError, robot: Robot) -> str:
-    """``exc``'s message without the URDF's path in front (the URDF is not what is wrong)."""
-    text, prefix = str(exc), f"{robot.urdf_path}: "
-    return text[len(prefix):] if robot.urdf_path is not None and text.startswith(prefix) else text
-
-

@@ -105,6 +105,13 @@ class Diverged(SimulationError):
 RobotDescriptionError = URDFError
 
 
+def without_path(exc: Exception, path) -> str:
+    """``exc``'s message without ``path: `` in front: for an error raised about a file
+    (a URDF) that a caller knows is not what is wrong (the config key that changed it is)."""
+    text, prefix = str(exc), f"{path}: "
+    return text[len(prefix):] if path is not None and text.startswith(prefix) else text
+
+
 def nearest(name, choices) -> str:
     """`` (did you mean 'x'?)`` for the valid choice closest to ``name``, or ``""``."""
     text, options = str(name), [str(c) for c in choices]

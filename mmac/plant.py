@@ -39,6 +39,7 @@ from .errors import (
     check_scalar,
     check_vector,
     nearest,
+    without_path,
 )
 from .robot import Robot
 
@@ -93,14 +94,16 @@ class PlantEvent:
         return "pick-up" if self.payload is not None else ("put-down" if self.drop else "scale")
 
 
-def scaled(robot: Robot, scale, where: str = "scale") -> Robot:
+def scaled(robot: Robot, scale, where: str = "scale", *, number=check_scalar) -> Robot:
     """``robot`` with its link parameters multiplied: ``scale`` is one number (every
-    parameter) or {link: factor} (its 10 parameters) / {"link.param": factor}."""
+    parameter) or {link: factor} (its 10 parameters) / {"link.param": factor};
+    ``number(value, where)`` reads each factor (a run config's reader takes expressions).
+    An arm that is no longer physical is blamed on ``where``, not on the URDF."""
     pi = robot.dynamic_parameters()
     names = robot.parameter_names
     if isinstance(scale, dict):
         for key, val in scale.items():
-            f = check_scalar(val, f"{where}.{key}")
+            f = number(val, f"{where}.{key}")
             if key in names:
                 pi[names.index(key)] *= f
             elif key in robot.link_names:
@@ -110,11 +113,11 @@ def scaled(robot: Robot, scale, where: str = "scale") -> Robot:
                 raise ConfigurationError(f"{where}: unknown link or link parameter '{key}'"
                                          f"{nearest(key, [*robot.link_names, *names])}; links: {', '.join(robot.link_names)}")
     else:
-        pi = pi * check_scalar(scale, where)
+        pi = pi * number(scale, where)
     try:
         return robot.with_parameters(pi)
     except MmacError as exc:
-        raise ConfigurationError(f"{where}: the scaled arm is not physical: {exc}") from exc
+        raise ConfigurationError(f"{where}: the scaled arm is not physical: {without_path(exc, robot.urdf_path)}") from exc
 
 
 class PlantPhases:
