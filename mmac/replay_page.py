@@ -196,34 +196,40 @@ var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
 </html>
 """
 
+#: The legend both overlays draw under their status line: each model's colour (the
+#: applied one bold), the desired ghost and the two tool paths. ``info`` holds the colours.
+LEGEND = """  function label(s) { return s < 0 ? "fixed controller" : "model " + (s + 1); }
+  function legend(s) {
+    var h = "";
+    for (var k = 0; k < info.colors.length; k++)
+      h += '<span class="swatch" style="background:' + info.colors[k] + '"></span><span'
+        + (k === s ? ' class="active"' : "") + ">" + label(k) + "</span>";
+    return h + '<span class="swatch" style="background:rgba(140,140,153,0.5)"></span>desired (ghost)'
+      + '<span class="line" style="background:' + info.desired + '"></span>desired tool path'
+      + '<span class="line" style="background:' + (s < 0 ? info.neutral : info.colors[s]) + '"></span>actual tool path';
+  }
+"""
+
 OVERLAY = """(function () {{
   var info = {info};
   var el = document.getElementById("mmac-status");
-  function label(s) {{ return s < 0 ? "fixed controller" : "model " + (s + 1); }}
-  function draw() {{
+{legend}  function draw() {{
     var t = viewer.animator.actions.reduce(function (m, a) {{ return Math.max(m, a.time); }}, 0);
     var s = info.sigma[0][1];
     for (var i = 0; i < info.sigma.length; i++) if (info.sigma[i][0] <= t + 1e-9) s = info.sigma[i][1];
     var h = info.title + " &nbsp; t = " + (info.t0 + t).toFixed(2) + " s &nbsp; applied: <b>" + label(s) + "</b><br>";
-    for (var k = 0; k < info.colors.length; k++)
-      h += '<span class="swatch" style="background:' + info.colors[k] + '"></span><span'
-        + (k === s ? ' class="active"' : "") + ">" + label(k) + "</span>";
-    h += '<span class="swatch" style="background:rgba(140,140,153,0.5)"></span>desired (ghost)'
-      + '<span class="line" style="background:' + info.desired + '"></span>desired tool path'
-      + '<span class="line" style="background:' + (s < 0 ? info.neutral : info.colors[s]) + '"></span>actual tool path';
-    el.innerHTML = h;
+    el.innerHTML = h + legend(s);
     requestAnimationFrame(draw);
   }}
   draw();
-}})();"""
+}})();""".replace("{legend}", LEGEND.replace("{", "{{").replace("}", "}}"))
 
 
 LIVE_OVERLAY = """(function () {{
   var info = {info};
   var el = document.getElementById("mmac-status");
   var closed = false;
-  function label(s) {{ return s < 0 ? "fixed controller" : "model " + (s + 1); }}
-  try {{ viewer.connect(); viewer.connection.addEventListener("close", function () {{ closed = true; }}); }}
+{legend}  try {{ viewer.connect(); viewer.connection.addEventListener("close", function () {{ closed = true; }}); }}
   catch (e) {{ closed = true; }}
   function draw() {{
     var node = viewer.scene_tree.find(["meshcat", "mmac", "status"]);
@@ -237,14 +243,8 @@ LIVE_OVERLAY = """(function () {{
     }}
     h += "<br>";
     var s = st ? st.sigma : 0;
-    for (var k = 0; k < info.colors.length; k++)
-      h += '<span class="swatch" style="background:' + info.colors[k] + '"></span><span'
-        + (k === s ? ' class="active"' : "") + ">" + label(k) + "</span>";
-    h += '<span class="swatch" style="background:rgba(140,140,153,0.5)"></span>desired (ghost)'
-      + '<span class="line" style="background:' + info.desired + '"></span>desired tool path'
-      + '<span class="line" style="background:' + (s < 0 ? info.neutral : info.colors[s]) + '"></span>actual tool path';
-    el.innerHTML = h;
+    el.innerHTML = h + legend(s);
     requestAnimationFrame(draw);
   }}
   draw();
-}})();"""
+}})();""".replace("{legend}", LEGEND.replace("{", "{{").replace("}", "}}"))

@@ -152,6 +152,17 @@ def test_legend_names_both_tool_paths(thesis_robot, tmp_path):
     assert "desired tool path" in text and "actual tool path" in text and "desired (ghost)" in text
 
 
+def test_saved_page_draws_its_legend_in_chromium(chromium, thesis_robot, tmp_path):
+    """The saved page's overlay (the live one's is checked in its own test) draws the
+    status line and, below it, each model's name with the applied one marked, and the paths."""
+    path = replay.save_html(synthetic(thesis_robot, t_final=1.0, N=3, switch_at=0.5), tmp_path / "legend.html")
+    view = chromium.open(path.resolve().as_uri())
+    status = "document.getElementById('mmac-status')"
+    text = view.wait_for(f"(s => s.includes('applied: model') && s)({status}.textContent)", timeout=60)
+    assert all(f"model {k}" in text for k in (1, 2, 3)) and "desired (ghost)" in text and "actual tool path" in text
+    assert view.evaluate(f"{status}.querySelectorAll('span.active').length") == 1
+
+
 # ============================================================================ meshes outside the robot's tree
 def _mesh_urdf(folder: Path, filename: str) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
