@@ -297,6 +297,9 @@ class AdaptiveController(TrackingController):
             row_lo[n : K - 1], row_hi[n : K - 1] = self._theta_box
         row_lo[K - 1] = 0.0
         self.state_lower, self.state_upper = np.tile(row_lo, self.N), np.tile(row_hi, self.N)
+        events_lo = self.state_lower.copy()  # the events: the projection boxes only, not J ≥ 0 (J never reaches 0 from above)
+        events_lo[K - 1 :: K] = -np.inf
+        self.declare_state(self._x0, self.state_lower, self.state_upper, event_lower=events_lo)
         self._D_hat = np.zeros((self.N, n, n))  # D̂_(i) of the last evaluation (inverted_matrices)
         self._s_tilde = np.zeros((self.N, n))  # s̃_(i) of the last evaluation (record)
         self._v_row = np.empty((1, n))  # v of (3.1) for W_C(q, q̇, v) without the Coriolis basis
@@ -349,23 +352,6 @@ class AdaptiveController(TrackingController):
         X = x.reshape(x.shape[:-1] + (self.N, self._K))
         parts = tuple(X[..., sl] for sl in self._cols)
         return parts[:4] + (parts[4][..., 0],)
-
-    def initial_state(self) -> np.ndarray:
-        return self._x0.copy()
-
-    @property
-    def state_size(self) -> int:
-        return self._x0.size
-
-    def state_bounds(self):
-        """The projection boxes (3.34) of the estimates, J ≥ 0, everything else free."""
-        return self.state_lower, self.state_upper
-
-    def event_bounds(self):
-        """The projection boxes only: J is not an event variable (it never reaches 0 from above)."""
-        lo = self.state_lower.copy()
-        lo[self._J] = -np.inf
-        return lo, self.state_upper
 
     @property
     def theta_D_physical(self) -> float | None:

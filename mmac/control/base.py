@@ -172,20 +172,39 @@ class Controller:
         self._missed = value
 
     # ------------------------------------------------------------------ the law
+    #: x(0), its box and its event bounds as :meth:`declare_state` set them (None: not declared)
+    _declared_state: tuple | None = None
+
+    def declare_state(self, x0, lower=None, upper=None, *, event_lower=None, event_upper=None) -> None:
+        """Declare a state of fixed x(0) (n_x,) and box (``lower``/``upper``, ±inf where
+        free; both None: no box), which the default :meth:`initial_state`,
+        :attr:`state_size`, :meth:`state_bounds` and :meth:`event_bounds` then return: most
+        laws need nothing else. ``event_lower``/``event_upper`` replace the box for
+        :meth:`event_bounds` where some bound is no event (a cost integral J ≥ 0 never
+        reaches 0 from above). The arrays are kept, not copied: the law owns them."""
+        x0 = np.asarray(x0, dtype=float)
+        box = None
+        if lower is not None or upper is not None:
+            box = (np.full(x0.size, -np.inf) if lower is None else lower, np.full(x0.size, np.inf) if upper is None else upper)
+        events = box
+        if event_lower is not None or event_upper is not None:
+            events = (box[0] if event_lower is None else event_lower, box[1] if event_upper is None else event_upper)
+        self._declared_state = (x0, box, events)
+
     def initial_state(self) -> np.ndarray:
         """x(0), (n_x,) (a new array). None for a law without state."""
-        return np.zeros(0)
+        return np.zeros(0) if self._declared_state is None else self._declared_state[0].copy()
 
     @property
     def state_size(self) -> int:
         """n_x, the size of the state x."""
-        return self.initial_state().size
+        return self.initial_state().size if self._declared_state is None else self._declared_state[0].size
 
     def state_bounds(self) -> tuple[np.ndarray, np.ndarray] | None:
         """A box (lower, upper) on x, ±inf where free, or None: the loops clip x into it,
         and the continuous-time loop locates where a free component reaches a finite
         bound inside a step (a projection event, :meth:`event_bounds`)."""
-        return None
+        return None if self._declared_state is None else self._declared_state[1]
 
     def project_state(self, x: np.ndarray) -> None:
         """Project x (n_x,) in place onto the law's admissible set beyond the box of
@@ -198,7 +217,7 @@ class Controller:
     def event_bounds(self) -> tuple[np.ndarray, np.ndarray] | None:
         """The bounds whose crossing the continuous-time loop locates inside a step (a
         component whose derivative switches there); :meth:`state_bounds` by default."""
-        return self.state_bounds()
+        return self.state_bounds() if self._declared_state is None else self._declared_state[2]
 
     def control(self, t: float, q: np.ndarray, dq: np.ndarray, x: np.ndarray) -> np.ndarray:
         """The torque u (nv,) at (t, q, q̇) with state x, before any torque limit."""

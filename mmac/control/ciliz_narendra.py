@@ -126,6 +126,9 @@ class CilizNarendraController(Controller):
         if self.theta_bounds is not None:
             rows_lo[:, :m], rows_hi[:, :m] = self.theta_bounds
         self._lo, self._hi = lo, hi
+        events_lo = lo.copy()  # I_(i) ≥ 0 is no event
+        events_lo[self._n_filter + m :: self._K] = -np.inf
+        self.declare_state(self._x0, lo, hi, event_lower=events_lo)
         self.workspace = par.create_workspace()
         self._tau_tilde = np.zeros((self.N, n))
         self._J_now = np.zeros(self.N)
@@ -134,22 +137,6 @@ class CilizNarendraController(Controller):
         self.warm_up()
 
     # ---- state ------------------------------------------------------------------------
-    def initial_state(self) -> np.ndarray:
-        return self._x0.copy()
-
-    @property
-    def state_size(self) -> int:
-        return self._x0.size
-
-    def state_bounds(self):
-        """The θ box (if any) and I_(i) ≥ 0; the filters are free."""
-        return self._lo, self._hi
-
-    def event_bounds(self):
-        lo = self._lo.copy()
-        lo[self._n_filter + self.par.m :: self._K] = -np.inf
-        return lo, self._hi
-
     def unpack(self, x: np.ndarray):
         """Views (τ_f (nv,), Φ (nv, m + 1), θ (N, m), I (N,)) of a state (or (T, ·) of a stack)."""
         n, m, nf = self.nv, self.par.m, self._n_filter

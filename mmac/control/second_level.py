@@ -85,26 +85,13 @@ class SecondLevelController(Controller):
         self._lo = np.concatenate([box[0], np.full(k + self._n_aux, -np.inf)])
         self._hi = np.concatenate([box[1], np.full(k + self._n_aux, np.inf)])
         ev = models.event_bounds()
-        self._ev = (np.concatenate([ev[0], np.full(k + self._n_aux, -np.inf)]), self._hi)
+        self.declare_state(self._x0, self._lo, self._hi, event_lower=np.concatenate([ev[0], np.full(k + self._n_aux, -np.inf)]))
         self._alpha = alpha0.copy()
         self.workspace = self.par.create_workspace()
         self.reset()
         self.warm_up()
 
     # ---- state --------------------------------------------------------------------------
-    def initial_state(self) -> np.ndarray:
-        return self._x0.copy()
-
-    @property
-    def state_size(self) -> int:
-        return self._x0.size
-
-    def state_bounds(self):
-        return self._lo, self._hi
-
-    def event_bounds(self):
-        return self._ev
-
     def alpha(self, x: np.ndarray) -> np.ndarray:
         """α (N,) (or (T, N) for a stack of states) of a state: [β, 1 − Σ β]."""
         beta = x[..., self._n_in : self._n_in + self.N - 1]
