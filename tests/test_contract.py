@@ -240,3 +240,35 @@ def test_recorded_signals_are_drawn_and_their_figure_is_announced(thesis_robot, 
     assert "signals" not in mmac.plots.run_figure_paths(tmp_path, "m", 3, tuple(thesis.signals))  # s_hat, s_tilde, V: internals
     fig = mmac.plots.signals(thesis, ["J", "V"])
     assert fig.axes[0].get_yscale() == "log"
+
+
+class _Leaky(mmac.Controller):
+    """A declared state of two: x1 decays, x2 runs down at rate 1 into its lower bound 0 (no event)."""
+
+    def __init__(self, dt=1e-3):
+        super().__init__(1, dt=dt)
+        self.declare_state(np.array([1.0, 0.5]), np.array([-np.inf, 0.0]), np.array([np.inf, 2.0]),
+                           event_lower=np.array([-np.inf, -np.inf]))
+
+    def control(self, t, q, dq, x):
+        return -x[:1]
+
+    def derivative(self, t, q, dq, x, u):
+        return np.array([-x[0], -1.0])
+
+
+def test_a_declared_state_gives_the_defaults_and_the_loops_keep_its_box():
+    ctrl = _Leaky()
+    x0 = ctrl.initial_state()
+    assert ctrl.state_size == 2 and np.array_equal(x0, [1.0, 0.5])
+    x0[0] = 7.0  # a new array each time: the declared x(0) is not changed through it
+    assert ctrl.initial_state()[0] == 1.0
+    lo, hi = ctrl.state_bounds()
+    assert np.array_equal(lo, [-np.inf, 0.0]) and np.array_equal(hi, [np.inf, 2.0])
+    ev_lo, ev_hi = ctrl.event_bounds()
+    assert np.array_equal(ev_lo, [-np.inf, -np.inf]) and ev_hi is hi
+    assert mmac.Controller(1, dt=1e-3).state_size == 0 and mmac.Controller(1, dt=1e-3).state_bounds() is None
+    ctrl.reset(trajectory=mmac.SetPoint(np.zeros(1)))
+    for k in range(1000):  # x2 runs down at rate 1 and stops at its lower bound 0
+        ctrl.update(k * 1e-3, np.zeros(1), np.zeros(1))
+    assert ctrl.loop.x[1] == 0.0 and 0.3 < ctrl.loop.x[0] < 0.4
