@@ -141,16 +141,22 @@ def _panel_title(result: SimulationResult, i: int) -> str:
 
 
 # ============================================================================ drawings
+def _joint_lines(result: SimulationResult, values: np.ndarray, symbol: str, unit: str, title, lw: float) -> Figure:
+    """One line per joint of ``values`` (T, nv) against t, named ``symbol``_j, about zero, in one panel."""
+    fig, axes = _figure(1, title=title)
+    ax = axes[0, 0]
+    for j in range(values.shape[1]):
+        ax.plot(result.t, values[:, j], label=f"${symbol}_{{{j + 1}}}$", lw=lw)
+    ax.axhline(0.0, color="0.5", lw=0.6)
+    ax.set_ylabel(f"{symbol} ({unit})")
+    return _finish(fig, _legend(ax))
+
+
 def tracking_errors(result: SimulationResult, *, title: str | None = None, robot=None) -> Figure:
     """Tracking errors e_j(t) = q_j(t) − q_dj(t), one line per joint, in one panel; the
     y-unit from the joint types ("rad", "m", or "rad or m" for a mixed or unknown arm)."""
-    fig, axes = _figure(1, title=title)
-    ax = axes[0, 0]
-    for j in range(result.e.shape[1]):
-        ax.plot(result.t, result.e[:, j], label=f"$e_{{{j + 1}}}$", lw=1.2)
-    ax.axhline(0.0, color="0.5", lw=0.6)
-    ax.set_ylabel(f"e ({common_unit(joint_units(result, robot), POSITION_UNITS, 'rad or m')})")
-    return _finish(fig, _legend(ax))
+    unit = common_unit(joint_units(result, robot), POSITION_UNITS, "rad or m")
+    return _joint_lines(result, result.e, "e", unit, title, 1.2)
 
 
 def joint_tracking(result: SimulationResult, *, title: str | None = None, robot=None) -> Figure:
@@ -173,13 +179,7 @@ def joint_tracking(result: SimulationResult, *, title: str | None = None, robot=
 
 def torques(result: SimulationResult, *, title: str | None = None, robot=None) -> Figure:
     """The applied torques u_j(t), one line per joint ("N·m" for revolute, "N" for prismatic joints)."""
-    fig, axes = _figure(1, title=title)
-    ax = axes[0, 0]
-    for j in range(result.u.shape[1]):
-        ax.plot(result.t, result.u[:, j], label=f"$u_{{{j + 1}}}$", lw=1.0)
-    ax.axhline(0.0, color="0.5", lw=0.6)
-    ax.set_ylabel(f"u ({common_unit(joint_units(result, robot), FORCE_UNITS, 'N·m or N')})")
-    return _finish(fig, _legend(ax))
+    return _joint_lines(result, result.u, "u", common_unit(joint_units(result, robot), FORCE_UNITS, "N·m or N"), title, 1.0)
 
 
 #: the signals the model figures (theta, theta_D_C, switching, costs) draw for a result with models
