@@ -482,7 +482,7 @@ class AdaptiveController(TrackingController):
 
     @property
     def log(self) -> list:
-        return [s.as_dict() if isinstance(s, Switch) else dict(s) for s in self.rule.log]
+        return self.rule.decisions()
 
     def inverted_matrices(self):
         return "D̂", self._D_hat

@@ -46,7 +46,7 @@ from . import registry
 from .adaptive import AdaptiveModel
 from .base import Controller, Signal
 from .gains import box, check_spd
-from .switching import Switch, Switching
+from .switching import Switching
 
 
 def link_map(par: Parametrization) -> tuple[np.ndarray, np.ndarray]:
@@ -223,7 +223,7 @@ class CilizNarendraController(Controller):
 
     @property
     def log(self) -> list:
-        return [s.as_dict() if isinstance(s, Switch) else dict(s) for s in self.rule.log]
+        return self.rule.decisions()
 
     def inverted_matrices(self):
         return "D̂", self._D_hat

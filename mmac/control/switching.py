@@ -74,6 +74,11 @@ class SelectionRule:
         """Whether the rule has stopped deciding for good."""
         return False
 
+    def decisions(self) -> list[dict]:
+        """:attr:`log` as plain dicts (a :class:`Switch` as :meth:`Switch.as_dict`): what a
+        controller's ``log`` gives and a result saves."""
+        return [s.as_dict() if isinstance(s, Switch) else dict(s) for s in self.log]
+
 
 @njit(cache=True, error_model="numpy")
 def least_cost(J, sigma):
