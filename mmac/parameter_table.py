@@ -27,8 +27,8 @@ class ParameterRow:
     """One entry of θ, θ_D or θ_C as :meth:`Parametrization.describe` lists it.
 
     vector: "theta", "theta_D" or "theta_C";  index: its 0-based index in that vector;
-    symbol: the figures' symbol (θ1, θ_D2, θ_C);  block: "θ inertial", "θ gravity", "θ_D"
-    or "θ_C";  name: its name;  combination: the link-parameter combination it is
+    symbol: the figures' symbol (θ1, θ_D2, θ_C);  block: "θ inertial", "θ gravity", "θ friction"
+    (a joint's F_v or F_c, docs/friction.md), "θ_D" or "θ_C";  name: its name;  combination: the link-parameter combination it is
     (``beta`` row, e.g. "0.26 link2.mx");  unit: SI unit, "SI" when not derivable;
     value: its true value for the loaded URDF;  twin: for a θ entry, the index of the
     entry of the other θ block that is a multiple of the same combination (None if none);
@@ -97,17 +97,25 @@ def parameter_rows(par) -> list[ParameterRow]:
     beta_theta = np.vstack([bi.beta, bg.beta])
     mi = bi.m
     rows = []
-    for vector, block_rows in (("theta", [("inertial", k) for k in range(bi.m)] + [("gravity", k) for k in range(bg.m)]),
+    friction = [] if par.friction is None else [("friction", k) for k in range(par.friction.m)]
+    for vector, block_rows in (("theta", [("inertial", k) for k in range(bi.m)] + [("gravity", k) for k in range(bg.m)]
+                                + friction),
                                ("theta_D", [("D", k) for k in range(par.m_D)]),
                                ("theta_C", [("C", k) for k in range(par.m_C)])):
         names = {"theta": par.theta_names, "theta_D": par.theta_D_names, "theta_C": par.theta_C_names}[vector]
         values = {"theta": par.theta, "theta_D": par.theta_D, "theta_C": par.theta_C}[vector]
         for idx, (block, k) in enumerate(block_rows):
+            if block == "friction":  # a joint's friction coefficient, not a link-parameter combination (docs/friction.md)
+                viscous = par.friction.codes[k] < par.nv
+                rows.append(ParameterRow(vector, idx, f"θ{idx + 1}", "θ friction", names[idx],
+                                         "F_v q̇_j" if viscous else "F_c tanh(q̇_j/ε)", "N·m·s/rad" if viscous else "N·m",
+                                         float(values[idx]), None, ""))
+                continue
             row = par.blocks[block].beta[k]
             terms = _terms(par, row)
             twin, note = None, ""
             if vector == "theta":
-                others = range(mi, par.m) if block == "inertial" else range(mi)
+                others = range(mi, beta_theta.shape[0]) if block == "inertial" else range(mi)
                 for j in others:
                     r = _parallel(row, beta_theta[j])
                     if r is not None:
@@ -117,7 +125,7 @@ def parameter_rows(par) -> list[ParameterRow]:
                         note = f"θ[{j}] ({other}) is {how}: one physical quantity, estimated twice"
                         break
             else:
-                same = [j for j in range(par.m) if (r := _parallel(row, beta_theta[j])) is not None and abs(r - 1) < 1e-9]
+                same = [j for j in range(beta_theta.shape[0]) if (r := _parallel(row, beta_theta[j])) is not None and abs(r - 1) < 1e-9]
                 note = ", ".join(f"≡ θ[{j}]" for j in same)
             if vector == "theta":
                 symbol, label = f"θ{idx + 1}", f"θ {block}"

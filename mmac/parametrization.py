@@ -47,6 +47,7 @@ from .errors import (
     check_vector,
     fast_vector,
 )
+from .friction_columns import FrictionColumns, friction_columns
 from .regressors import BLOCKS, LinkBases, LinkRegressor, sample_block
 from .robot import Robot
 from .workspace import Workspace, inertial_regressor
@@ -177,8 +178,11 @@ class Parametrization:
         free: names of the link parameters that are adapted (neither known nor zero).
     """
 
-    def __init__(self, robot: Robot, blocks: Mapping[str, BlockMap], free: tuple[str, ...], free_map=None):
+    def __init__(self, robot: Robot, blocks: Mapping[str, BlockMap], free: tuple[str, ...], free_map=None,
+                 friction: FrictionColumns | None = None):
         self.robot = robot
+        #: the adapted joint friction's columns of Y (mmac.friction_columns), None: none
+        self.friction = friction
         self.blocks = dict(blocks)
         self.free = free
         #: the bodies (link indices) whose ten link parameters θ_D is, in order, when built
@@ -191,10 +195,13 @@ class Parametrization:
         bi, bg = self.blocks["inertial"], self.blocks["gravity"]
         self.inertial = slice(0, bi.m)
         self.gravity = slice(bi.m, bi.m + bg.m)
-        self.theta = np.concatenate([bi.theta, bg.theta])
+        m_f = 0 if friction is None else friction.m
+        #: θ's friction entries θ_f = [F_v; F_c] (docs/friction.md), after its gravity block
+        self.friction_slice = slice(bi.m + bg.m, bi.m + bg.m + m_f)
+        self.theta = np.concatenate([bi.theta, bg.theta, np.zeros(0) if friction is None else _urdf_friction(friction, robot)])
         self.theta_D = self.blocks["D"].theta.copy()
         self.theta_C = self.blocks["C"].theta.copy()
-        self.theta_names = bi.names + bg.names
+        self.theta_names = bi.names + bg.names + (() if friction is None else friction.names)
         self.theta_D_names = self.blocks["D"].names
         self.theta_C_names = self.blocks["C"].names
         self.has_known = any(np.any(b.pi_fixed != 0) for b in self.blocks.values())
@@ -206,11 +213,21 @@ class Parametrization:
         S_size = 2 * n * n * p + 2 * n * p + 1  # the workspace's flat buffer (mmac.workspace)
         #: the columns of θ_all = [θ | θ_D | θ_C] in the link-parameter layout [π_in | π_g | π_D | π_C]
         #: (4 p), their map Hᵀ (empty: none) and the known link parameters π_fixed (4 p): what a
-        #: controller's compiled step needs of the parametrization (mmac.control.step)
+        #: controller's compiled step needs of the parametrization (mmac.control.step). θ's
+        #: friction entries (after its gravity block) are the columns 4 p + code
+        #: (FrictionColumns.codes), with the identity in Hᵀ; ``eps`` is their ε (1: none)
+        cols = [self.blocks[k].cols + off for k, off in zip(BLOCKS, (0, p, 2 * p, 3 * p))]
+        HT = _stacked_map(self.blocks)
+        if friction is not None:
+            cols.insert(2, friction.codes + 4 * p)
+            if HT.shape[0]:
+                r = bi.cols.size + bg.cols.size
+                HT = scipy.linalg.block_diag(HT[:r, :r], np.eye(m_f), HT[r:, r:])
         self.layout = SimpleNamespace(
-            cols=np.concatenate([self.blocks[k].cols + off for k, off in zip(BLOCKS, (0, p, 2 * p, 3 * p))]).astype(np.intp),
-            HT=np.ascontiguousarray(_stacked_map(self.blocks)),
+            cols=np.concatenate(cols).astype(np.intp),
+            HT=np.ascontiguousarray(HT),
             pi_fixed=np.concatenate([bi.pi_fixed, bg.pi_fixed, bd.pi_fixed, bc.pi_fixed]).astype(float),
+            eps=1.0 if friction is None else friction.eps,
         )
         self._fast = SimpleNamespace(
             R_index=_stacked_index(self.blocks, n, zero=S_size - 1), HT=_stacked_map(self.blocks),
@@ -219,6 +236,37 @@ class Parametrization:
         #: the workspace of this parametrization's own evaluations (step, Y, ...); each
         #: controller makes its own with :meth:`create_workspace`
         self.workspace = self.create_workspace()
+
+    def with_friction(self, friction: str | None = "both", *, eps: float = 1e-3) -> Parametrization:
+        """This parametrization with joint friction adapted too: θ gets the columns
+        Y_f(q̇) of ``friction`` ("viscous": diag(q̇), "coulomb": diag(tanh(q̇/ε)), or
+        "both") after its gravity block, and their coefficients θ_f = [F_v; F_c]
+        (named ``F_v[joint]``, ``F_c[joint]``; true values from the URDF's ``<dynamics
+        damping friction>``). Y_f is evaluated at the measured q̇: docs/friction.md. ε must
+        be the plant's (mmac.Friction's ``eps``, default 1e-3) for its Coulomb term to lie
+        in the model class. ``None``: without friction columns. Any friction columns this
+        parametrization has are replaced."""
+        new = Parametrization(self.robot, self.blocks, self.free, self.free_map, friction_columns(self.robot, friction, eps))
+        new.theta_D_bodies = self.theta_D_bodies
+        _verify(new, np.random.default_rng(1))
+        return new
+
+    def urdf_friction(self, robot: Robot):
+        """The :class:`mmac.Friction` of ``robot``'s URDF ``<dynamics damping friction>`` at
+        this parametrization's ε (what ``simulate(..., friction="urdf")`` applies), or None
+        without friction columns: the truth θ_f* the controllers' V uses for a plant."""
+        if self.friction is None:
+            return None
+        from .plant import Friction
+
+        return Friction.from_urdf(robot, eps=self.friction.eps)
+
+    def require_rigid(self, who: str) -> None:
+        """Refuse friction columns in a law that does not take them (``who`` names it)."""
+        if self.friction is not None:
+            raise ConfigurationError(f"{who} does not take friction columns (θ's {', '.join(self.friction.names[:2])}, ...; "
+                                     "docs/friction.md): build it on the parametrization without them, "
+                                     "par.with_friction(None), or use AdaptiveController, SlotineLi or NominalController")
 
     def create_workspace(self) -> Workspace:
         """A new :class:`~mmac.workspace.Workspace` for this robot: the scratch of one
@@ -248,7 +296,6 @@ class Parametrization:
         n = self.nv
         q, dq, v, dv = (fast_vector(a, n, name) for a, name in ((q, "q"), (dq, "dq"), (v, "v"), (dv, "dv")))
         st = self.step_fast(q, dq, v, dv)
-        n = self.nv
         ws = self.workspace  # the buffers step_fast just filled
         st.bases = LinkBases(ws.W_D.copy(), ws.W_C.copy(), ws.Wcat[:, 10 * n :].copy())
         st.pi = self.robot_pi
@@ -266,6 +313,12 @@ class Parametrization:
         f, ws = self._fast, self.workspace
         W, _ = ws.evaluate(q, dq)  # fills ws.S
         R = _stacked_regressor(ws.S, W, W[n:], dv, v, f.R_index, f.HT)
+        if self.friction is not None:  # θ_f's rows, after the gravity rows: Y_f(q̇) in the τ columns
+            Yf = self.friction.regressor(dq)
+            at = self.friction_slice.start
+            rows = np.zeros((Yf.shape[1], R.shape[1]))
+            rows[:, :: 2 * n + 1] = Yf.T
+            R = np.vstack([R[:at], rows, R[at:]])
         if self.has_known:
             K = _known_part(ws.S, W[:n], W[n:], f.pf_Y, f.pf_D, f.pf_C)
             y0, D0, C0 = K[:, 0], K[:, 1 : n + 1], K[:, n + 1 :]
@@ -285,9 +338,14 @@ class Parametrization:
         return [check_vector(x, self.nv, name) for name, x in named.items()]
 
     def Y(self, q, dq, v, dv) -> np.ndarray:
-        """Y(q, q̇, v, v̇) of (3.3), (nv, m): ``Y θ* + y0 = D v̇ + C v + φ``."""
+        """Y(q, q̇, v, v̇) of (3.3), (nv, m): ``Y θ* + y0 = D v̇ + C v + φ`` (+ the URDF's
+        friction τ_f(q̇) with friction columns, docs/friction.md)."""
         q, dq, v, dv = self._vectors(q=q, dq=dq, v=v, dv=dv)
-        return np.hstack([self.blocks["inertial"].regressor(self.workspace.regressor.inertial(q, dq, v, dv)), self.blocks["gravity"].regressor(self.workspace.regressor.gravity(q))])
+        blocks = [self.blocks["inertial"].regressor(self.workspace.regressor.inertial(q, dq, v, dv)),
+                  self.blocks["gravity"].regressor(self.workspace.regressor.gravity(q))]
+        if self.friction is not None:
+            blocks.append(self.friction.regressor(dq))
+        return np.hstack(blocks)
 
     def Y_D(self, q, a) -> np.ndarray:
         """Y_D(q, a) of (3.13), (nv, m_D): ``Y_D θ_D* + D0 a = D(q) a``."""
@@ -320,8 +378,10 @@ class Parametrization:
         return (B @ bd.pi_fixed).T, np.transpose(bd.regressor(B), (2, 1, 0))
 
     # ---------------------------------------------------------- parameter maps
-    def thetas_of(self, pi) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(θ, θ_D, θ_C) of link parameters ``pi`` (e.g. a plant with a payload).
+    def thetas_of(self, pi, friction=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(θ, θ_D, θ_C) of link parameters ``pi`` (e.g. a plant with a payload), and, with
+        friction columns, of the joint friction ``friction`` (a :class:`mmac.Friction`;
+        None: no friction, θ_f = 0).
 
         Raises :class:`ParametrizationError` if ``pi`` differs from the URDF in a
         parameter declared known or zero: such a plant is outside the model class.
@@ -339,8 +399,10 @@ class Parametrization:
             )
         bi, bg = self.blocks["inertial"], self.blocks["gravity"]
         # θ = β (π − π_fixed): β = A N⁺ vanishes on π_fixed for a column selection N, not for a payload map
+        theta_f = np.zeros(0) if self.friction is None else (
+            np.zeros(self.friction.m) if friction is None else self.friction.truth(friction))
         return (
-            np.concatenate([bi.beta @ delta, bg.beta @ delta]),
+            np.concatenate([bi.beta @ delta, bg.beta @ delta, theta_f]),
             self.blocks["D"].beta @ delta,
             self.blocks["C"].beta @ delta,
         )
@@ -365,8 +427,10 @@ class Parametrization:
 
         rows = parameter_rows(self)
         head = {
-            "theta": (f"theta ({self.m}): θ = [θ inertial ({self.inertial.stop}); θ gravity ({self.m - self.inertial.stop})] "
-                      "(3.46); the two blocks carry separate parameters, so a combination in both is estimated twice (marked)"),
+            "theta": (f"theta ({self.m}): θ = [θ inertial ({self.inertial.stop}); θ gravity ({self.gravity.stop - self.gravity.start})"
+                      + ("" if self.friction is None else f"; θ friction ({self.friction.m}): F_v q̇ + F_c tanh(q̇/ε), "
+                                                            f"ε = {self.friction.eps:g}, docs/friction.md")
+                      + "] (3.46); the two blocks carry separate parameters, so a combination in both is estimated twice (marked)"),
             "theta_D": (f"theta_D ({self.m_D}): D(q) v̇ = Y_D(q, v̇) θ_D (3.13), found from D(q) alone, so its entries and "
                         "their order are its own, not θ's; \"≡ θ[k]\" marks an entry that is θ's entry k"),
             "theta_C": (f"theta_C ({self.m_C}): C(q, q̇) b = Y_C(q, q̇, b) θ_C (3.10), found from C alone, in its own "
@@ -389,6 +453,13 @@ class Parametrization:
         return f"Parametrization({self.robot.name!r}, m={self.m}, m_D={self.m_D}, m_C={self.m_C})"
 
 
+
+
+def _urdf_friction(columns: FrictionColumns, robot: Robot) -> np.ndarray:
+    """θ_f* of the URDF's ``<dynamics damping friction>`` (mmac.Friction.from_urdf)."""
+    from .plant import Friction
+
+    return columns.truth(Friction.from_urdf(robot, eps=columns.eps))
 
 
 def _stacked_index(blocks: Mapping[str, BlockMap], n: int, zero: int) -> np.ndarray:
@@ -474,6 +545,8 @@ def parametrize(
     seed: int = 0,
     rtol: float = 1e-9,
     payload: tuple | None = None,
+    friction: str | None = None,
+    friction_eps: float = 1e-3,
 ) -> Parametrization:
     """Parameter vectors θ, θ_D, θ_C and regressors Y, Y_D, Y_C for ``robot``.
 
@@ -503,6 +576,9 @@ def parametrize(
             :func:`mmac.payload.transport_map`). The link itself must be declared known
             (its URDF part is then the known remainder); see
             :func:`mmac.payload.payload_parametrization`.
+        friction, friction_eps: also adapt joint friction, "viscous", "coulomb" or "both"
+            (:meth:`Parametrization.with_friction`, docs/friction.md), with ε of the
+            Coulomb columns' tanh(q̇/ε).
 
     Raises:
         ParametrizationError: an unknown name, a "zero" parameter that the URDF sets,
@@ -591,7 +667,8 @@ def parametrize(
         cols = support[idx]
         blocks[block] = BlockMap(tuple(bnames), beta, G, pi_fixed, beta @ (pi - pi_fixed), cols, H)
 
-    par = Parametrization(robot, blocks, tuple(free_names), N if payload is not None else None)
+    par = Parametrization(robot, blocks, tuple(free_names), N if payload is not None else None,
+                          friction_columns(robot, friction, friction_eps))
     if links:
         par.theta_D_bodies = bodies
     _verify(par, np.random.default_rng(seed + 1))
@@ -607,8 +684,10 @@ def _verify(par: Parametrization, rng: np.random.Generator, count: int = 4) -> N
         dq, v, dv, b = (rng.standard_normal(n) for _ in range(4))
         D, Cm, phi = robot.mass_matrix(q), robot.coriolis(q, dq), robot.gravity(q)
         st = par.step(q, dq, v, dv)
+        torque = None if par.friction is None else par.urdf_friction(robot).torque(n)
+        tau_f = 0.0 if torque is None else torque(dq)  # the plant's own τ_f (mmac.Friction), not Y_f
         checks = (
-            ("Y θ + y0 = D v̇ + C v + φ (3.3)", st.Y @ par.theta + st.y0, D @ dv + Cm @ v + phi),
+            ("Y θ + y0 = D v̇ + C v + φ (+ τ_f) (3.3)", st.Y @ par.theta + st.y0, D @ dv + Cm @ v + phi + tau_f),
             ("Y_D θ_D + D0 a = D a (3.13)", st.Y_D(dv) @ par.theta_D + st.D0 @ dv, D @ dv),
             ("Y_C θ_C + C0 b = C b (3.10)", st.Y_C(b) @ par.theta_C + st.C0 @ b, Cm @ b),
         )

@@ -41,6 +41,7 @@ from ..errors import (
     check_vector,
     fast_vector,
 )
+from ..friction_columns import friction_bounds
 from ..parametrization import Parametrization
 from ..physical import EPS, body_gain, project_bodies, pseudo_inertia
 from .base import Signal
@@ -132,7 +133,10 @@ class AdaptiveController(TrackingController):
         theta_D_bounds: (lower, upper) of the projection (3.34)–(3.36); they should
             satisfy Assumption 3.1 (see :func:`mmac.certificate.certify_inertia_box`).
             ``None`` disables projection (D̂ may then become singular).
-        theta_bounds, theta_C_bounds: optional boxes on θ and θ_C (same projection).
+        theta_bounds, theta_C_bounds: optional boxes on θ and θ_C (same projection). With
+            friction columns (:meth:`~mmac.Parametrization.with_friction`) θ's friction
+            coefficients are projected onto [0, ∞) when theta_bounds is None, and a
+            theta_bounds must keep them non-negative (docs/friction.md).
         lam: forgetting factor λ ≥ 0 of the cost (4.16).
         T_min: dwell time between switches (rounded to whole ticks of dt) of the default
             rule, :class:`~mmac.control.switching.Switching`.
@@ -181,7 +185,6 @@ class AdaptiveController(TrackingController):
         certify: bool = True,
     ):
         super().__init__(par, Lambda=Lambda, dt=dt, trajectory=trajectory)
-        super().__init__(par, Lambda=Lambda, dt=dt, trajectory=trajectory)
         if isinstance(models, AdaptiveModel):
             raise ConfigurationError("models: expected a sequence of AdaptiveModel, got one AdaptiveModel (use [model])")
         try:
@@ -206,6 +209,7 @@ class AdaptiveController(TrackingController):
         self.rule = rule
         self.theta_D_bounds = box(theta_D_bounds, mD, "theta_D_bounds")
         self.theta_bounds = box(theta_bounds, m, "theta_bounds")
+        friction_box = self._friction_box(par)
         self.theta_C_bounds = box(theta_C_bounds, mC, "theta_C_bounds")
         def stack(attr, shape, label):
             return np.stack([check_matrix(getattr(mo, attr), shape, f"model {i + 1} {label}") for i, mo in enumerate(models)])
@@ -222,6 +226,13 @@ class AdaptiveController(TrackingController):
         for i in range(self.N):
             check_spd(self.K0[i], f"model {i + 1} K0")
             check_stable(self.Lambda1[i], f"model {i + 1} Lambda1")
+            if friction_box is not None:  # projected on their own: Γ's friction rows diagonal, uncoupled (3.34)
+                f = par.friction_slice
+                rows = self.Gamma[i][f]
+                if np.abs(rows - np.diag(np.diag(self.Gamma[i])[f]) @ np.eye(m)[f]).max() > 0:
+                    raise ConfigurationError(f"model {i + 1} Gamma: its friction rows ({', '.join(par.friction.names)}) must "
+                                             "be diagonal and uncoupled from the rest of θ: they are projected onto "
+                                             "their box (3.34), which needs a diagonal Γ there")
             for G, label, bounds in (
                 (self.Gamma[i], "Gamma", self.theta_bounds),
                 (self.Gamma_D[i], "Gamma_D", self.theta_D_bounds),
@@ -284,7 +295,7 @@ class AdaptiveController(TrackingController):
                 np.concatenate([self.Gamma_D[i][10 * b : 10 * b + 10, 10 * b : 10 * b + 10] for b in range(len(bodies))])
                 for i in range(self.N)]))
         # the boxes of θ_all (±inf where a block is free), empty without any box
-        boxes = (self.theta_bounds, self.theta_D_bounds, self.theta_C_bounds)
+        boxes = (self.theta_bounds if friction_box is None else friction_box, self.theta_D_bounds, self.theta_C_bounds)
         self._theta_box = (np.zeros(0), np.zeros(0))  # no box: empty
         if any(b is not None for b in boxes):
             self._theta_box = tuple(
@@ -377,6 +388,21 @@ class AdaptiveController(TrackingController):
         the projection in the metric of Γ_D⁻¹ (docs/physical.md); nothing if the option is off."""
         if self._physical_offsets.size:
             project_bodies(x, self._physical_offsets, self._physical_eps)
+
+    def _friction_box(self, par: Parametrization):
+        """The box of θ with friction columns (docs/friction.md): theta_bounds with its friction
+        entries checked non-negative, or, without theta_bounds, θ free but its friction
+        coefficients in [0, ∞) (the default); None without friction columns."""
+        if par.friction is None:
+            return None
+        f = par.friction_slice
+        given = None if self.theta_bounds is None else (self.theta_bounds[0][f], self.theta_bounds[1][f])
+        lo_f, hi_f = friction_bounds(par.friction, given, "theta_bounds")
+        if self.theta_bounds is not None:
+            return self.theta_bounds
+        lo, hi = np.full(par.m, -np.inf), np.full(par.m, np.inf)
+        lo[f], hi[f] = lo_f, hi_f
+        return lo, hi
 
     def _certify(self, par: Parametrization, certify) -> None:
         """Refuse a θ_D box that fails Assumption 3.1 (:func:`~mmac.certificate.certify_inertia_box`,
@@ -524,16 +550,17 @@ class AdaptiveController(TrackingController):
         return (self._s_tilde.copy(),)
 
     def truth(self, plant) -> tuple | None:
-        """(θ*, θ_D*, θ_C*) of the plant (its link parameters in this parametrization), or
-        None with the reason in :meth:`notes` if the plant lies outside it."""
+        """(θ*, θ_D*, θ_C*) of the plant (its link parameters in this parametrization, and
+        with friction columns its URDF's friction, :meth:`~mmac.Parametrization.urdf_friction`),
+        or None with the reason in :meth:`notes` if the plant lies outside it."""
         try:
-            return self.par.thetas_of(plant.dynamic_parameters())
+            return self.par.thetas_of(plant.dynamic_parameters(), self.par.urdf_friction(plant))
         except (ParametrizationError, MmacError):
             return None
 
     def notes(self, plant) -> dict:
         try:
-            self.par.thetas_of(plant.dynamic_parameters())
+            self.par.thetas_of(plant.dynamic_parameters(), self.par.urdf_friction(plant))
         except (ParametrizationError, MmacError) as exc:
             return {"V_note": f"V not evaluated: {exc}"}
         return {}

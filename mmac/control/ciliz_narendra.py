@@ -88,6 +88,7 @@ class CilizNarendraController(Controller):
                  eps0: float = 0.0, dt: float = 1e-3, trajectory=None):
         if not isinstance(par, Parametrization):
             raise ConfigurationError(f"par must be a mmac Parametrization, got {type(par).__name__}")
+        par.require_rigid(type(self).__name__)
         self.par = par
         super().__init__(par.nv, dt=dt, trajectory=trajectory)
         models = list(models) if not isinstance(models, AdaptiveModel) else [models]

@@ -143,6 +143,7 @@ class CompositeAdaptive(SlotineLi):
                  lambda_f: float = 10.0, R=1.0, dt: float = 1e-3, trajectory=None):
         if not isinstance(par, Parametrization):
             raise ConfigurationError(f"par must be a mmac Parametrization, got {type(par).__name__}")
+        par.require_rigid(type(self).__name__)
         n, m = par.nv, par.m
         self.lambda_f = check_scalar(lambda_f, "lambda_f (filter bandwidth, rad/s)", positive=True)
         self.R = check_matrix(R, (n, n), "R")

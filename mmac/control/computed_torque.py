@@ -32,6 +32,7 @@ class _FixedModel(Controller):
     def __init__(self, par: Parametrization, *, theta=None, theta_D=None, theta_C=None, dt: float, trajectory=None):
         if not isinstance(par, Parametrization):
             raise ConfigurationError(f"par must be a mmac Parametrization, got {type(par).__name__}")
+        par.require_rigid(type(self).__name__)
         super().__init__(par.nv, dt=dt, trajectory=trajectory)
         self.par = par
         self.theta = par.theta.copy() if theta is None else check_vector(theta, par.m, "theta")

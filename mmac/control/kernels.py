@@ -110,16 +110,35 @@ def predictor(u, u_models, D_hat, neg_L1_s_hat, ds, r, d, LU):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def block_ranges(cols, p):
-    """(r1, r2): ``cols`` is partitioned by block in layout order (Parametrization.hot_buffers),
-    its entries below r1 in [π_in | π_g] (< 2 p), below r2 in π_D (< 3 p), the rest in π_C."""
+    """(r1, rf, r2): ``cols`` is partitioned by block in layout order (Parametrization.layout),
+    its entries below r1 in [π_in | π_g] (< 2 p), then θ's friction columns up to rf
+    (≥ 4 p: 4 p + FrictionColumns.codes; rf = r1 without them), below r2 in π_D (< 3 p),
+    the rest in π_C."""
     M = cols.shape[0]
     r1 = 0
     while r1 < M and cols[r1] < 2 * p:
         r1 += 1
-    r2 = r1
+    rf = r1
+    while rf < M and cols[rf] >= 4 * p:
+        rf += 1
+    r2 = rf
     while r2 < M and cols[r2] < 3 * p:
         r2 += 1
-    return r1, r2
+    return r1, rf, r2
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def friction_terms(dq, cols, p, eps, r1, rf, phi):
+    """The friction columns' entries at q̇ (docs/friction.md), phi[r] for r in [r1, rf):
+    q̇_j (viscous, code j) or tanh(q̇_j / ε) (Coulomb, code nv + j) of joint j, with
+    code = cols[r] − 4 p. Y_f θ_f is then Σ_r phi[r] θ_r e_j and Y_fᵀ s̃ has entries phi[r] s̃_j.
+    Returns phi."""
+    n = dq.shape[0]
+    for r in range(r1, rf):
+        code = cols[r] - 4 * p
+        j = code % n
+        phi[r] = dq[j] if code < n else np.tanh(dq[j] / eps)
+    return phi
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -149,7 +168,8 @@ def adaptive_laws(s_tilde, ds_hat, s_hat, theta_all, Wcat, W_Dt, W_C, W_Cm, cols
     The gradients come from the link-parameter regressors (no regressor in θ is
     formed): with Y = W[:, cols] H (BlockMap), Yᵀ s̃ = Hᵀ (Wᵀ s̃)[cols], and
     Wᵀ s̃ is [W_catᵀ s̃ | Σ_k dŝ_k W_D[k]ᵀ s̃ | Σ_k ŝ_k W_C[k]ᵀ s̃] (:func:`link_parameters`
-    gives the layout). The D block comes from the rows j ≥ k of W_D, ``W_Dt``
+    gives the layout); θ's friction entries (docs/friction.md) take Y_fᵀ s̃ from ``w.phi``
+    (:func:`friction_terms`). The D block comes from the rows j ≥ k of W_D, ``W_Dt``
     (:func:`upper_rows`), as Σ_{j≥k} (dŝ_k s̃_j + dŝ_j s̃_k [j ≠ k]) W_D[k, j]; the C
     block from each model's W_C(q, q̇, ŝ_(i)) ``W_Cm`` (N, nv, p) when W_C (the basis)
     is empty. ``HT`` = Hᵀ of all four blocks (empty: H = I).
@@ -184,11 +204,13 @@ def adaptive_laws(s_tilde, ds_hat, s_hat, theta_all, Wcat, W_Dt, W_C, W_Cm, cols
         for i in range(N):
             matvec(W_Cm[i].T, s_tilde[i], g_C[i])
     out, gathered, mapped = w.dtheta, w.gathered, w.mapped
-    r1, r2 = block_ranges(cols, p)
+    r1, rf, r2 = block_ranges(cols, p)
     for i in range(N):
         for r in range(r1):
             gathered[r] = g_W[i, cols[r]]
-        for r in range(r1, r2):
+        for r in range(r1, rf):  # θ's friction columns: (Y_fᵀ s̃)_r = phi[r] s̃_j (friction_terms)
+            gathered[r] = w.phi[r] * s_tilde[i, (cols[r] - 4 * p) % n]
+        for r in range(rf, r2):
             gathered[r] = g_D[i, cols[r] - 2 * p]
         for r in range(r2, M):
             gathered[r] = g_C[i, cols[r] - 3 * p]
@@ -199,12 +221,12 @@ def adaptive_laws(s_tilde, ds_hat, s_hat, theta_all, Wcat, W_Dt, W_C, W_Cm, cols
             for c in range(M):
                 out[i, c] = -G_diag[i, c] * grad[c]
             if G_full.shape[0] > 0:  # Γ_D by bodies of ten (mmac.physical): row r of θ_D within its body's block
-                for r in range(r2 - r1):
-                    base = r1 + 10 * (r // 10)
+                for r in range(r2 - rf):
+                    base = rf + 10 * (r // 10)
                     acc = 0.0
                     for d in range(10):
                         acc -= G_full[i, r, d] * grad[base + d]
-                    out[i, r1 + r] = acc
+                    out[i, rf + r] = acc
         else:
             for c in range(M):
                 acc = 0.0
@@ -238,7 +260,7 @@ def link_parameters(theta_all, cols, HT, pf, P_cat, P_D, P_C, Hth):
     Into P_cat, P_D, P_C, with the scratch Hth (M,)."""
     N, M = theta_all.shape
     p = pf.shape[0] // 4
-    r1, r2 = block_ranges(cols, p)
+    r1, rf, r2 = block_ranges(cols, p)
     for i in range(N):
         for c in range(2 * p):
             P_cat[i, c] = pf[c]
@@ -248,7 +270,7 @@ def link_parameters(theta_all, cols, HT, pf, P_cat, P_D, P_C, Hth):
         h = theta_all[i] if HT.shape[0] == 0 else matvec(HT.T, theta_all[i], Hth)
         for r in range(r1):
             P_cat[i, cols[r]] += h[r]
-        for r in range(r1, r2):
+        for r in range(rf, r2):  # θ's friction entries [r1, rf) are no link parameters
             P_D[i, cols[r] - 2 * p] += h[r]
         for r in range(r2, M):
             P_C[i, cols[r] - 3 * p] += h[r]

@@ -28,6 +28,7 @@ from ..errors import (
     check_matrix,
     check_vector,
 )
+from ..friction_columns import friction_into
 from ..parametrization import Parametrization
 from .base import Signal
 from .baselines import (
@@ -165,7 +166,9 @@ class SlotineLi(TrackingController):
         cols_g, H_g, _ = block_layout(par, "gravity")
         self._consts = (cols_in, H_in, cols_g, H_g, pf, self.K_D, self._G_diag, self._G_full, *self._box)
         self._args = np.zeros((7, n))  # passivity_arguments
-        self._W_in, self._Y = np.empty((n, 10 * n)), np.empty((n, m))
+        self._W_in, self._Y = np.empty((n, 10 * n)), np.zeros((n, m))
+        f = par.friction  # θ's friction columns Y_f(q̇), written into Y before the law (docs/friction.md)
+        self._friction = None if f is None else (np.ascontiguousarray(f.codes), f.eps, par.friction_slice.start)
         self._neg = np.empty(n)
         self.s = np.zeros(n)  # s of (3.1) at the last evaluation (record)
         self.reset()
@@ -198,6 +201,8 @@ class SlotineLi(TrackingController):
         if clip and self.theta_bounds is not None:
             np.clip(x, *self.theta_bounds, out=x)
         Wp, Wm, Wg = self.regressor_calls(q, dq, *self._desired(t))
+        if self._friction is not None:
+            friction_into(dq, *self._friction[:2], self._Y, self._friction[2])
         u, dx = (np.empty(self.nv), np.empty(x.size)) if out is None else out
         slotine_li_law(Wp, Wm, Wg, self._args[4], x, *self._consts, self._W_in, self._Y, u, dx)
         self.s[...] = self._args[4]
@@ -216,15 +221,16 @@ class SlotineLi(TrackingController):
         return (self.s.copy(),)
 
     def truth(self, plant):
-        """θ* of the plant in this parametrization, or None if it lies outside it."""
+        """θ* of the plant in this parametrization (with friction columns, its URDF's friction), or
+        None if it lies outside it."""
         try:
-            return self.par.thetas_of(plant.dynamic_parameters())[0]
+            return self.par.thetas_of(plant.dynamic_parameters(), self.par.urdf_friction(plant))[0]
         except (ParametrizationError, MmacError):
             return None
 
     def notes(self, plant) -> dict:
         try:
-            self.par.thetas_of(plant.dynamic_parameters())
+            self.par.thetas_of(plant.dynamic_parameters(), self.par.urdf_friction(plant))
         except (ParametrizationError, MmacError) as exc:
             return {"V_note": f"V not evaluated: {exc}"}
         if self._lyapunov_metric(self.truth(plant)) is None:

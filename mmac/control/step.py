@@ -22,8 +22,10 @@ from ..regressors import polarized
 from ..workspace import inertial_regressor
 from .kernels import (
     adaptive_laws,
+    block_ranges,
     candidate_controls,
     cost_rate,
+    friction_terms,
     link_parameters,
     predictor,
     signals_into,
@@ -52,7 +54,7 @@ class StepConstantsType(types.StructRef):
 
 class StepConstants(structref.StructRefProxy):
     """What :func:`adaptive_step` reads besides the values of one evaluation, bound once per
-    controller and path (:func:`step_constants`): one argument instead of 17, each of
+    controller and path (:func:`step_constants`): one argument instead of 18, each of
     which cost about 50 ns to pass, plus the step's scratch arrays (:func:`scratch`).
     Its arrays are the controller's own (shared memory)."""
 
@@ -71,15 +73,17 @@ STEP_CONSTANTS = StepConstantsType([
     ("PC", _F2), ("neg_L1_s_hat", _F2), ("C_hat_s", _F2), ("u_models", _F2), ("ds", _F2), ("r", _F1),
     ("d", _F1), ("LU", _F2), ("V_D", _F2), ("V_C", _F2), ("g_W", _F2), ("g_D", _F2), ("g_C", _F2),
     ("dtheta", _F2), ("gathered", _F1), ("mapped", _F1), ("dJ", _F1), ("signals", _F2), ("one", _F1),
+    # θ's friction columns (docs/friction.md): ε of tanh(q̇/ε), and their entries at q̇ (scratch)
+    ("eps", types.float64), ("phi", _F1),
 ])
 
 
 @njit(cache=True)
-def step_constants(Lambda, S, W_v, plus, minus, basis, cols, HT, pf, K0, L1, G_diag, G_full, lo, hi, lam, D_hat):
+def step_constants(Lambda, S, W_v, plus, minus, basis, cols, HT, pf, K0, L1, G_diag, G_full, lo, hi, lam, D_hat, eps):
     """The :class:`StepConstants` of these arrays (C-contiguous float64, cols intp)."""
     c = structref.new(STEP_CONSTANTS)
     c.Lambda, c.S, c.W_v, c.plus, c.minus, c.basis, c.cols, c.HT, c.pf = Lambda, S, W_v, plus, minus, basis, cols, HT, pf
-    c.K0, c.L1, c.G_diag, c.G_full, c.lo, c.hi, c.lam, c.D_hat = K0, L1, G_diag, G_full, lo, hi, lam, D_hat
+    c.K0, c.L1, c.G_diag, c.G_full, c.lo, c.hi, c.lam, c.D_hat, c.eps = K0, L1, G_diag, G_full, lo, hi, lam, D_hat, eps
     scratch(c)
     return c
 
@@ -98,13 +102,14 @@ def scratch(c):
     c.V_D, c.V_C, c.g_W, c.g_D, c.g_C = np.empty((N, T)), np.empty((N, n * n)), np.empty((N, 2 * p)), np.empty((N, p)), np.empty((N, p))
     c.dtheta, c.gathered, c.mapped, c.dJ, c.signals = np.empty((N, M)), np.empty(M), np.empty(M), np.empty(N), np.empty((5, n))
     c.one = np.ones(1)  # the weight of W_C(q, q̇, v) in W_in without the basis
+    c.phi = np.empty(M)  # the friction columns' entries (friction_terms)
 
 
 if numba.config.DISABLE_JIT:  # plain Python (a debugger): the same fields on a namespace
 
-    def step_constants(Lambda, S, W_v, plus, minus, basis, cols, HT, pf, K0, L1, G_diag, G_full, lo, hi, lam, D_hat):
+    def step_constants(Lambda, S, W_v, plus, minus, basis, cols, HT, pf, K0, L1, G_diag, G_full, lo, hi, lam, D_hat, eps):
         c = SimpleNamespace(Lambda=Lambda, S=S, W_v=W_v, plus=plus, minus=minus, basis=basis, cols=cols, HT=HT, pf=pf,
-                            K0=K0, L1=L1, G_diag=G_diag, G_full=G_full, lo=lo, hi=hi, lam=lam, D_hat=D_hat)
+                            K0=K0, L1=L1, G_diag=G_diag, G_full=G_full, lo=lo, hi=hi, lam=lam, D_hat=D_hat, eps=eps)
         scratch(c)
         return c
 
@@ -114,7 +119,7 @@ def adaptive_step(q, dq, qd, dqd, ddqd, consts, x, W_Cm, weights, u_applied, lim
     """Every model's equations at one evaluation, once the step's Pinocchio calls have
     filled S (:meth:`~mmac.workspace.Workspace.fill`, the layout of :mod:`mmac.workspace`):
     the signals (3.1), the polarization (W_C, into S's Coriolis basis if ``basis``, else
-    W_C(q, q̇, v) into ``W_v``), W_in (3.3), then (4.13), (4.1), (4.9)–(4.11) and (4.16),
+    W_C(q, q̇, v) into ``W_v``), W_in (3.3) (and θ's friction columns Y_f(q̇), docs/friction.md), then (4.13), (4.1), (4.9)–(4.11) and (4.16),
     all in link-parameter space (:func:`link_parameters`). ``W_Cm`` (N, nv, p): each
     model's W_C(q, q̇, ŝ_(i)) when there is no basis (else empty). x is first clipped
     in place to [x_lo, x_hi] (empty: not), and ẋ is returned after ``lead`` leading
@@ -154,6 +159,12 @@ def adaptive_step(q, dq, qd, dqd, ddqd, consts, x, W_Cm, weights, u_applied, lim
             s_tilde[i, j] = s[j] - s_hat[i, j]
     P_cat, P_D, P_C = link_parameters(theta_all, cols, HT, pf, c.P_cat, c.P_D, c.P_C, c.Hth)
     Y_theta = matmul_t(P_cat, Wcat, c.Y_theta)  # Y θ_(i) + y0
+    r1, rf, _ = block_ranges(cols, p)
+    if rf > r1:  # + Y_f(q̇) θ_f(i): θ's friction columns (docs/friction.md)
+        phi = friction_terms(dq, cols, p, c.eps, r1, rf, c.phi)
+        for i in range(N):
+            for r in range(r1, rf):
+                Y_theta[i, (cols[r] - 4 * p) % n] += phi[r] * theta_all[i, r]
     W_Dt = upper_rows(W_D, c.W_Dt)
     PD = matmul_t(P_D, W_Dt, c.PD)  # D̂_(i)[j, k], j ≥ k, as the rows of W_Dt
     neg_L1_s_hat, C_hat_s = c.neg_L1_s_hat, c.C_hat_s  # each entry is written below
@@ -242,7 +253,8 @@ class StepBinding:
         S, W_v, plus, minus = workspace.hot_buffers(basis)
         a = arrays
         self.constants = step_constants(a["Lambda"], S, W_v, plus, minus, basis, layout.cols, layout.HT, layout.pi_fixed,
-                                        a["K0"], a["L1"], a["G_diag"], a["G_full"], a["lo"], a["hi"], a["lam"], a["D_hat"])
+                                        a["K0"], a["L1"], a["G_diag"], a["G_full"], a["lo"], a["hi"], a["lam"], a["D_hat"],
+                                        layout.eps)
 
     def __deepcopy__(self, memo):
         new = StepBinding(copy.deepcopy(self.workspace, memo), self.basis, self.layout, copy.deepcopy(self.arrays, memo))

@@ -1,0 +1,224 @@
+"""Adaptive joint friction: θ's viscous and Coulomb columns Y_f(q̇) (docs/friction.md).
+
+Identities: Y_f(q̇) θ_f* is the plant's friction torque at every state, whatever v; the
+step's stacked regressor carries the same columns; friction estimates frozen at zero on
+an arm without friction change nothing, bit for bit; frozen at the true values on an
+arm with friction, the controller is the rigid one plus the exact compensation.
+Properties: Slotine–Li's V never increases with friction in the model class, the
+thesis scheme's V (3.22) neither, the friction estimates stay non-negative; and on the
+thesis arm with friction, adapting it lowers the tracking error (measured).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+
+import numpy as np
+import pytest
+
+import mmac
+import mmac.thesis as th
+from mmac import AdaptiveController, AdaptiveModel, ConfigurationError, Friction, SlotineLi
+
+FRICTION = Friction([0.6, 0.3], [0.5, 0.2], eps=0.05)  # a smooth Coulomb term RK4 at 1 ms resolves
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return mmac.load_robot("thesis_2link")
+
+
+@pytest.fixture(scope="module")
+def par(arm):
+    return th.parametrization(arm)
+
+
+@pytest.fixture(scope="module")
+def parf(par):
+    return par.with_friction("both", eps=FRICTION.eps)
+
+
+def _urdf_with_dynamics(robot, tmp_path, damping, friction):
+    """The thesis arm's URDF with <dynamics damping friction> on each joint."""
+    text = robot.urdf_path.read_text()
+    for j, (d, f) in enumerate(zip(damping, friction), start=1):
+        marker = f'<joint name="joint{j}" type="revolute">'
+        assert marker in text
+        text = text.replace(marker, marker + f'\n    <dynamics damping="{d}" friction="{f}"/>')
+    path = tmp_path / "arm_with_friction.urdf"
+    path.write_text(text)
+    return mmac.load_robot(str(path))
+
+
+# ---------------------------------------------------------------------- the regressor
+@pytest.mark.parametrize("name", ["thesis_2link", "ur5"])
+@pytest.mark.parametrize("kind", ["viscous", "coulomb", "both"])
+def test_friction_columns_are_the_friction_torque(name, kind):
+    """Y θ with the friction columns minus the rigid Y θ is F_v q̇ + F_c tanh(q̇/ε) (mmac.Friction's
+    own torque) at random states, for any v and v̇ (to 1e-12); the step's stacked regressor
+    and the single evaluation Y agree; the names are F_v[joint] / F_c[joint]."""
+    robot = mmac.load_robot(name)
+    rigid = mmac.parametrize(robot)
+    par = rigid.with_friction(kind, eps=0.02)
+    n, m = robot.nv, rigid.m
+    assert par.m == m + n * (2 if kind == "both" else 1)
+    assert par.theta_names[:m] == rigid.theta_names
+    assert par.theta_names[m] == ("F_c" if kind == "coulomb" else "F_v") + f"[{robot.joint_names[0]}]"
+    rng = np.random.default_rng(3)
+    Fv, Fc = rng.uniform(0.1, 2.0, n), rng.uniform(0.1, 2.0, n)
+    truth = Friction(Fv if kind != "coulomb" else 0.0, Fc if kind != "viscous" else 0.0, eps=0.02)
+    theta_f = par.friction.truth(truth)
+    theta = np.concatenate([rigid.theta, theta_f])
+    tau_f = truth.torque(n)
+    for _ in range(5):
+        q = robot.random_configuration(rng)
+        dq, v, dv = (rng.standard_normal(n) for _ in range(3))
+        Y = par.Y(q, dq, v, dv)
+        rigid_part = rigid.Y(q, dq, v, dv) @ rigid.theta
+        assert np.abs(Y @ theta - rigid_part - tau_f(dq)).max() <= 1e-12 * max(1.0, np.abs(rigid_part).max())
+        assert np.array_equal(Y[:, m:], par.Y(q, dq, 2 * v + 1, -dv)[:, m:])  # Y_f depends on q̇ only
+        st = par.step(q, dq, v, dv)
+        assert np.abs(st.Y - Y).max() <= 1e-12 * max(1.0, np.abs(Y).max())
+        np.testing.assert_array_equal(st.Y_D(dv), rigid.step(q, dq, v, dv).Y_D(dv))
+
+
+def test_thetas_of_gives_the_plant_friction(parf, arm, tmp_path):
+    """θ_f* = [F_v; F_c] of the URDF (θ* of the parametrization) and of a given Friction."""
+    assert np.array_equal(parf.theta[parf.friction_slice], np.zeros(4))  # the shipped arm has none
+    rough = _urdf_with_dynamics(arm, tmp_path, [0.6, 0.3], [0.5, 0.2])
+    theta, _, _ = parf.thetas_of(rough.dynamic_parameters(), parf.urdf_friction(rough))
+    np.testing.assert_array_equal(theta[parf.friction_slice], [0.6, 0.3, 0.5, 0.2])
+    np.testing.assert_array_equal(parf.thetas_of(arm.dynamic_parameters(), FRICTION)[0][parf.friction_slice],
+                                  [0.6, 0.3, 0.5, 0.2])
+    assert "F_v[joint1]" in parf.describe() and "θ friction" in parf.describe()
+
+
+# ---------------------------------------------------------------------- the thesis scheme
+def _models(par, friction0=None, gamma_f=5.0):
+    """The thesis's Case I models, with friction estimates friction0 (default 0) and gain gamma_f."""
+    out = []
+    for mo in th.models("I", "multiple"):
+        if par.friction is not None:
+            f0 = np.zeros(par.friction.m) if friction0 is None else np.asarray(friction0, float)
+            mo = dataclasses.replace(mo, theta=np.concatenate([mo.theta, f0]),
+                                     Gamma=np.diag(np.concatenate([np.full(5, float(mo.Gamma)), np.full(par.friction.m, gamma_f)])))
+        out.append(mo)
+    return out
+
+
+def _controller(par, models, **kw):
+    with warnings.catch_warnings():  # θ_D(0) of the thesis's models 1 and 2 is clipped into (3.51)
+        warnings.filterwarnings("ignore", message="model .* outside its projection box")
+        return AdaptiveController(par, models, Lambda=th.LAMBDA, theta_D_bounds=th.THETA_D_BOUNDS, lam=th.LAM,
+                                  T_min=th.T_MIN, dt=1e-3, **kw)
+
+
+def _frozen(par, values):
+    """A θ box that freezes the friction entries at ``values`` and leaves the rest free (±1e9)."""
+    lo, hi = np.full(par.m, -1e9), np.full(par.m, 1e9)
+    lo[par.friction_slice] = hi[par.friction_slice] = values
+    return lo, hi
+
+
+@pytest.mark.parametrize("method", ["rk4", "sampled"])
+def test_frozen_zero_friction_changes_nothing(par, parf, arm, method):
+    """No friction in the plant, friction estimates frozen at 0: the same run as without friction
+    columns, bit for bit (q, u, σ and every rigid estimate), with the three models switching."""
+    traj = th.trajectory("I")
+    a = mmac.simulate(arm, _controller(par, _models(par)), traj, th.Q0, th.DQ0, t_final=1.5, dt=1e-3, method=method)
+    box = _frozen(parf, 0.0)
+    b = mmac.simulate(arm, _controller(parf, _models(parf), theta_bounds=box), traj, th.Q0, th.DQ0, t_final=1.5, dt=1e-3,
+                      method=method)
+    assert a.switches, "the models should switch in this run"
+    for key in ("q", "dq", "u", "sigma", "J", "theta_D", "theta_C", "s_hat"):
+        np.testing.assert_array_equal(getattr(a, key), getattr(b, key), err_msg=key)
+    np.testing.assert_array_equal(a.theta, b.theta[..., :5])
+    assert np.all(b.theta[..., 5:] == 0.0)
+
+
+def test_frozen_true_friction_is_exact_compensation(par, parf, arm):
+    """Friction in the plant and the estimates frozen at its true values: the run is the rigid
+    controller's on the arm without friction (to round-off), and the torque is the rigid one
+    plus F_v q̇ + F_c tanh(q̇/ε) exactly."""
+    traj = th.trajectory("I")
+    truth = parf.friction.truth(FRICTION)
+    a = mmac.simulate(arm, _controller(par, _models(par)), traj, th.Q0, th.DQ0, t_final=1.5, dt=1e-3)
+    c = _controller(parf, _models(parf, truth), theta_bounds=_frozen(parf, truth))
+    b = mmac.simulate(arm, c, traj, th.Q0, th.DQ0, t_final=1.5, dt=1e-3, friction=FRICTION)
+    np.testing.assert_array_equal(a.sigma, b.sigma)
+    assert np.abs(a.q - b.q).max() < 1e-10 and np.abs(a.theta - b.theta[..., :5]).max() < 1e-9
+    tau_f = FRICTION.torque(2)
+    np.testing.assert_allclose(b.u - np.apply_along_axis(tau_f, 1, b.dq), a.u, rtol=0, atol=1e-8)
+
+
+def _rms_tail(res, seconds):
+    k = res.t >= res.t[-1] - seconds
+    return float(np.sqrt(np.mean(np.sum(res.e[k] ** 2, axis=1))))
+
+
+def test_adapting_friction_lowers_the_tracking_error(par, parf, arm):
+    """The thesis arm with viscous and Coulomb friction (FRICTION), Case I's three models and
+    trajectory, 12 s: adapting friction from θ_f(0) = 0 (Γ_f = 5) against not adapting it.
+    Measured (docs/friction.md): RMS ‖e‖ over the last 4 s, see the assertion; the friction
+    estimates stay non-negative (their default box [0, ∞))."""
+    traj = th.trajectory("I")
+    off = mmac.simulate(arm, _controller(par, _models(par)), traj, th.Q0, th.DQ0, t_final=12.0, dt=1e-3, friction=FRICTION)
+    on = mmac.simulate(arm, _controller(parf, _models(parf)), traj, th.Q0, th.DQ0, t_final=12.0, dt=1e-3, friction=FRICTION)
+    e_off, e_on = _rms_tail(off, 4.0), _rms_tail(on, 4.0)
+    assert np.all(on.theta[..., 5:] >= 0.0)
+    assert e_on < 0.5 * e_off, (e_on, e_off)
+
+
+def test_thesis_V_never_increases_with_friction(arm, tmp_path):
+    """One model (Ch. 3) on an arm whose URDF friction is in the model class: V (3.22) with
+    θ̃_f in it never increases (Lemma 3.1 holds as is with the friction columns)."""
+    rough = _urdf_with_dynamics(arm, tmp_path, [0.6, 0.3], [0.5, 0.2])
+    parf = th.parametrization(rough).with_friction("both", eps=FRICTION.eps)
+    model = _models(parf)[2]
+    c = _controller(parf, [model])
+    res = mmac.simulate(rough, c, th.trajectory("I"), th.Q0, th.DQ0, t_final=5.0, dt=1e-3,
+                        friction=parf.urdf_friction(rough))
+    V = res.V[:, 0]
+    assert np.all(np.isfinite(V))
+    assert np.diff(V).max() <= 1e-9 * V[0], np.diff(V).max()
+    assert np.abs(res.theta[-1, 0, 5:] - res.theta[0, 0, 5:]).max() > 1e-3  # the friction estimates moved
+
+
+def test_slotine_li_V_never_increases_with_friction(arm, tmp_path):
+    """Slotine–Li with the friction columns on an arm whose URDF friction is in the model
+    class: V = ½ sᵀ D s + ½ θ̃ᵀ Γ⁻¹ θ̃ (θ̃_f included) never increases (V̇ = −sᵀ K_D s)."""
+    rough = _urdf_with_dynamics(arm, tmp_path, [0.6, 0.3], [0.5, 0.2])
+    parf = th.parametrization(rough).with_friction("both", eps=FRICTION.eps)
+    rng = np.random.default_rng(0)
+    theta0 = parf.theta * rng.uniform(0.6, 1.4, parf.m)
+    theta0[parf.friction_slice] = 0.0
+    c = SlotineLi(parf, theta=theta0, Gamma=np.diag(rng.uniform(2.0, 20.0, parf.m)), K_D=np.diag([4.0, 2.0]),
+                  trajectory=th.trajectory("I"))
+    res = mmac.simulate(rough, c, th.trajectory("I"), th.Q0, th.DQ0, t_final=5.0, dt=1e-3, friction=parf.urdf_friction(rough))
+    assert np.all(np.isfinite(res.V))
+    assert np.diff(res.V).max() <= 1e-10 * res.V[0], np.diff(res.V).max()
+    assert np.abs(res.theta[-1, 5:]).max() > 1e-3
+
+
+# ---------------------------------------------------------------------- bad input
+def test_bad_friction_options_are_named(arm, par, parf):
+    with pytest.raises(ConfigurationError, match="friction: expected None, \"viscous\""):
+        par.with_friction("dry")
+    with pytest.raises(ConfigurationError, match="friction_eps"):
+        mmac.parametrize(arm, friction="coulomb", friction_eps=-1.0)
+    with pytest.raises(ConfigurationError, match="outside the model class"):  # a Coulomb ε not the columns'
+        parf.thetas_of(arm.dynamic_parameters(), Friction(0.0, 0.3, eps=1e-3))
+    lo, hi = _frozen(parf, 0.0)
+    lo[parf.friction_slice.start + 1] = -0.1
+    with pytest.raises(ConfigurationError, match=r"F_v\[joint2\].*non-negative"):
+        _controller(parf, _models(parf), theta_bounds=(lo, hi))
+    coupled = [dataclasses.replace(mo, Gamma=mo.Gamma + 0.1 * np.eye(9, k=4)) for mo in _models(parf)]
+    with pytest.raises(ConfigurationError, match="friction rows"):
+        _controller(parf, [dataclasses.replace(mo, Gamma=(mo.Gamma + mo.Gamma.T) / 2) for mo in coupled])
+    with pytest.raises(mmac.ShapeError, match="model 1 theta"):  # θ(0) without its friction entries
+        _controller(parf, _models(par))
+    with pytest.raises(ConfigurationError, match="CompositeAdaptive does not take friction columns"):
+        mmac.CompositeAdaptive(parf, trajectory=th.trajectory("I"))
+    with pytest.raises(ConfigurationError, match="ComputedTorque does not take friction columns"):
+        mmac.ComputedTorque(parf, trajectory=th.trajectory("I"))
