@@ -158,14 +158,16 @@ def _rms_tail(res, seconds):
 
 
 def test_adapting_friction_lowers_the_tracking_error(par, parf, arm):
-    """The thesis arm with viscous and Coulomb friction (FRICTION), Case I's three models and
-    trajectory, 12 s: adapting friction from θ_f(0) = 0 (Γ_f = 5) against not adapting it.
-    Measured (docs/friction.md): RMS ‖e‖ over the last 4 s, see the assertion; the friction
-    estimates stay non-negative (their default box [0, ∞))."""
-    traj = th.trajectory("I")
-    off = mmac.simulate(arm, _controller(par, _models(par)), traj, th.Q0, th.DQ0, t_final=12.0, dt=1e-3, friction=FRICTION)
-    on = mmac.simulate(arm, _controller(parf, _models(parf)), traj, th.Q0, th.DQ0, t_final=12.0, dt=1e-3, friction=FRICTION)
-    e_off, e_on = _rms_tail(off, 4.0), _rms_tail(on, 4.0)
+    """The thesis arm with viscous and Coulomb friction (FRICTION) on Case II's sinusoid, the
+    three models of Case I, 15 s: adapting friction from θ_f(0) = 0 (Γ_f = 5) against not
+    adapting it. RMS ‖e‖ over the last 5 s, measured 0.215 rad without and 0.0095 rad with
+    (docs/friction.md); the criterion, fixed before measuring, is half. The friction estimates
+    stay non-negative (their default box [0, ∞)). (On Case I's set point q̇ → 0 and the
+    friction torque with it: both runs converge there, docs/friction.md.)"""
+    traj = th.trajectory("II")
+    off = mmac.simulate(arm, _controller(par, _models(par)), traj, th.Q0, th.DQ0, t_final=15.0, dt=1e-3, friction=FRICTION)
+    on = mmac.simulate(arm, _controller(parf, _models(parf)), traj, th.Q0, th.DQ0, t_final=15.0, dt=1e-3, friction=FRICTION)
+    e_off, e_on = _rms_tail(off, 5.0), _rms_tail(on, 5.0)
     assert np.all(on.theta[..., 5:] >= 0.0)
     assert e_on < 0.5 * e_off, (e_on, e_off)
 
