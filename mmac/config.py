@@ -135,7 +135,7 @@ _TRAJECTORY_KEYS = {
     "sinusoid": ("kind", "offset", "amplitude", "omega", "phase"),
     "minimum-jerk": ("kind", "q_start", "q_goal", "duration", "t0"),
 }
-_PAR_KEYS = ("preset", "known", "zero", "inertial", "gravity", "D", "C", "payload")
+_PAR_KEYS = ("preset", "known", "zero", "inertial", "gravity", "D", "C", "payload", "friction", "friction_eps")
 
 
 @dataclass(frozen=True, eq=False)
@@ -495,12 +495,22 @@ class _Builder(EstimateTables):
             raise type(exc)(f"{arm.where('robot')}: {exc}") from exc
 
     def parametrization(self, robot: Robot) -> Parametrization:
+        """The [parametrization] table's, with its friction columns (docs/friction.md) if asked."""
+        p = self.top.table("parametrization", _PAR_KEYS)
+        par = self.rigid_parametrization(robot, p)
+        if not p.has("friction"):
+            if p.has("friction_eps"):
+                raise ConfigurationError(f"{p.where('friction_eps')}: only with parametrization.friction")
+            return par
+        return par.with_friction(p.string("friction", ("viscous", "coulomb", "both")),
+                                 eps=p.number("friction_eps", 1e-3, positive=True))
+
+    def rigid_parametrization(self, robot: Robot, p) -> Parametrization:
         from . import thesis
 
-        p = self.top.table("parametrization", _PAR_KEYS)
         preset = p.string("preset", PRESETS, default="default")
         if preset == "thesis":
-            extra = [k for k in p.data if k != "preset"]
+            extra = [k for k in p.data if k not in ("preset", "friction", "friction_eps")]
             if extra:
                 raise ConfigurationError(f"{p.where(extra[0])}: the thesis preset declares every block itself; "
                                          "remove it or use preset = \"default\"")

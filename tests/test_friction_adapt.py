@@ -224,3 +224,35 @@ def test_bad_friction_options_are_named(arm, par, parf):
         mmac.CompositeAdaptive(parf, trajectory=th.trajectory("I"))
     with pytest.raises(ConfigurationError, match="ComputedTorque does not take friction columns"):
         mmac.ComputedTorque(parf, trajectory=th.trajectory("I"))
+
+
+# ---------------------------------------------------------------------- TOML
+def test_toml_friction_keys(tmp_path):
+    """examples/thesis_friction.toml: [parametrization] friction and friction_eps build the
+    thesis parametrization with the friction columns, the same controller as in Python
+    (a short run equal bit for bit); a bad value is named."""
+    from pathlib import Path
+
+    from mmac.config import load_config
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "thesis_friction.toml"
+    with warnings.catch_warnings():  # models 1 and 2: θ_D(0) clipped into (3.51)
+        warnings.filterwarnings("ignore", message=".*outside its projection box")
+        cfg = load_config(path, t_final=0.3)
+    par = cfg.controller.par
+    assert par.friction.kinds == ("viscous", "coulomb") and par.friction.eps == 0.05
+    assert par.theta_names[5:] == ("F_v[joint1]", "F_v[joint2]", "F_c[joint1]", "F_c[joint2]")
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="model .* outside its projection box")
+        res = cfg.simulate()
+    assert res.info["friction"]["coulomb"] == [0.5, 0.2]
+    parf = th.parametrization(mmac.load_robot("thesis_2link")).with_friction("both", eps=0.05)
+    mine = _controller(parf, [dataclasses.replace(mo, Gamma=np.diag([10.0] * 5 + [5.0] * 4)) for mo in _models(parf)])
+    ref = mmac.simulate(mmac.load_robot("thesis_2link"), mine, th.trajectory("II"), th.Q0, th.DQ0, t_final=0.3, dt=1e-3,
+                        friction=Friction([0.6, 0.3], [0.5, 0.2], eps=0.05))
+    np.testing.assert_array_equal(res.q, ref.q)
+    text = path.read_text().replace('friction = "both"', 'friction = "dry"')
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text)
+    with pytest.raises(ConfigurationError, match="parametrization.friction: unknown value 'dry'"):
+        load_config(bad)
