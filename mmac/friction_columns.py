@@ -101,6 +101,34 @@ def friction_bounds(columns: FrictionColumns, bounds, where: str) -> tuple[np.nd
     return lo, hi
 
 
+def theta_box_with_friction(par, theta_bounds):
+    """The projection box of θ of a parametrization with friction columns: ``theta_bounds``
+    (checked, (m,) each) with its friction entries checked non-negative, or without it θ free
+    (±∞) but its friction coefficients in [0, ∞), the default; None without friction columns."""
+    if par.friction is None:
+        return None
+    f = par.friction_slice
+    given = None if theta_bounds is None else (theta_bounds[0][f], theta_bounds[1][f])
+    lo_f, hi_f = friction_bounds(par.friction, given, "theta_bounds")
+    if theta_bounds is not None:
+        return theta_bounds
+    lo, hi = np.full(par.m, -np.inf), np.full(par.m, np.inf)
+    lo[f], hi[f] = lo_f, hi_f
+    return lo, hi
+
+
+def check_friction_gain(par, G: np.ndarray, name: str) -> None:
+    """Γ's friction rows diagonal and uncoupled from the rest of θ: they are projected onto
+    their box (3.34)–(3.36), which keeps V̇ ≤ 0 only for a diagonal Γ there."""
+    f = par.friction_slice
+    rows = G[f].copy()
+    rows[:, f] -= np.diag(np.diag(G)[f])
+    if np.abs(rows).max() > 0:
+        raise ConfigurationError(f"{name}: its friction rows ({', '.join(par.friction.names)}) must be diagonal and "
+                                 "uncoupled from the rest of θ: they are projected onto their box (3.34), which needs "
+                                 "a diagonal Γ there")
+
+
 @njit(cache=True, error_model="numpy")
 def friction_into(dq, codes, eps, Y, off):
     """Y[:, off + k] = the friction column of ``codes[k]`` at q̇: q̇_j e_j (viscous) or
@@ -111,4 +139,5 @@ def friction_into(dq, codes, eps, Y, off):
         Y[j, off + k] = dq[j] if codes[k] < n else np.tanh(dq[j] / eps)
 
 
-__all__ = ["CHOICES", "FrictionColumns", "friction_bounds", "friction_columns", "friction_into"]
+__all__ = ["CHOICES", "FrictionColumns", "check_friction_gain", "friction_bounds", "friction_columns", "friction_into",
+           "theta_box_with_friction"]

@@ -5,6 +5,7 @@ compares equal, and a deep copy that continues exactly as the original, independ
 from __future__ import annotations
 
 import copy
+import dataclasses
 import warnings
 
 import numpy as np
@@ -79,6 +80,16 @@ def _ciliz_narendra(robot):
                                         T_min=0.5, trajectory=th.trajectory("II"))
 
 
+def _adaptive_friction(robot):
+    """The thesis's Case II models adapting joint friction too (docs/friction.md)."""
+    par = th.parametrization(robot).with_friction("both", eps=0.05)
+    models = [dataclasses.replace(mo, theta=np.r_[mo.theta, 0.1, 0.1, 0.1, 0.1]) for mo in th.models("II", "multiple")]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return mmac.AdaptiveController(par, models, Lambda=th.LAMBDA, theta_D_bounds=th.THETA_D_BOUNDS, T_min=0.5,
+                                       trajectory=th.trajectory("II"))
+
+
 def _second_level(robot):
     return mmac.SecondLevelController(_adaptive(robot, "multiple", mmac.Switching(0.5)), gamma=5.0, forgetting=1.0)
 
@@ -97,6 +108,9 @@ FACTORIES = {
     "adaptive-multiple": lambda r: _adaptive(r, "multiple"),
     "adaptive-softmin": lambda r: _adaptive(r, "multiple", mmac.SoftMin(0.2)),
     "adaptive-physical": lambda r: mmac.physical.thesis_controller("II", "multiple", robot=r),
+    "adaptive-friction": lambda r: _adaptive_friction(r),
+    "slotine-li-friction": lambda r: mmac.control.SlotineLi(th.parametrization(r).with_friction("both", eps=0.05), Gamma=2.0,
+                                                            K_D=5.0, trajectory=th.trajectory("II")),
     "user-pd": PDGravity,
     "user-filtered-pd": FilteredPD,
 }

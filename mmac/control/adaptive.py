@@ -41,7 +41,7 @@ from ..errors import (
     check_vector,
     fast_vector,
 )
-from ..friction_columns import friction_bounds
+from ..friction_columns import check_friction_gain, theta_box_with_friction
 from ..parametrization import Parametrization
 from ..physical import EPS, body_gain, project_bodies, pseudo_inertia
 from .base import Signal
@@ -209,7 +209,7 @@ class AdaptiveController(TrackingController):
         self.rule = rule
         self.theta_D_bounds = box(theta_D_bounds, mD, "theta_D_bounds")
         self.theta_bounds = box(theta_bounds, m, "theta_bounds")
-        friction_box = self._friction_box(par)
+        friction_box = theta_box_with_friction(par, self.theta_bounds)  # with friction columns: theirs checked, [0, ∞) by default
         self.theta_C_bounds = box(theta_C_bounds, mC, "theta_C_bounds")
         def stack(attr, shape, label):
             return np.stack([check_matrix(getattr(mo, attr), shape, f"model {i + 1} {label}") for i, mo in enumerate(models)])
@@ -226,13 +226,8 @@ class AdaptiveController(TrackingController):
         for i in range(self.N):
             check_spd(self.K0[i], f"model {i + 1} K0")
             check_stable(self.Lambda1[i], f"model {i + 1} Lambda1")
-            if friction_box is not None:  # projected on their own: Γ's friction rows diagonal, uncoupled (3.34)
-                f = par.friction_slice
-                rows = self.Gamma[i][f]
-                if np.abs(rows - np.diag(np.diag(self.Gamma[i])[f]) @ np.eye(m)[f]).max() > 0:
-                    raise ConfigurationError(f"model {i + 1} Gamma: its friction rows ({', '.join(par.friction.names)}) must "
-                                             "be diagonal and uncoupled from the rest of θ: they are projected onto "
-                                             "their box (3.34), which needs a diagonal Γ there")
+            if friction_box is not None:
+                check_friction_gain(par, self.Gamma[i], f"model {i + 1} Gamma")
             for G, label, bounds in (
                 (self.Gamma[i], "Gamma", self.theta_bounds),
                 (self.Gamma_D[i], "Gamma_D", self.theta_D_bounds),
@@ -388,21 +383,6 @@ class AdaptiveController(TrackingController):
         the projection in the metric of Γ_D⁻¹ (docs/physical.md); nothing if the option is off."""
         if self._physical_offsets.size:
             project_bodies(x, self._physical_offsets, self._physical_eps)
-
-    def _friction_box(self, par: Parametrization):
-        """The box of θ with friction columns (docs/friction.md): theta_bounds with its friction
-        entries checked non-negative, or, without theta_bounds, θ free but its friction
-        coefficients in [0, ∞) (the default); None without friction columns."""
-        if par.friction is None:
-            return None
-        f = par.friction_slice
-        given = None if self.theta_bounds is None else (self.theta_bounds[0][f], self.theta_bounds[1][f])
-        lo_f, hi_f = friction_bounds(par.friction, given, "theta_bounds")
-        if self.theta_bounds is not None:
-            return self.theta_bounds
-        lo, hi = np.full(par.m, -np.inf), np.full(par.m, np.inf)
-        lo[f], hi[f] = lo_f, hi_f
-        return lo, hi
 
     def _certify(self, par: Parametrization, certify) -> None:
         """Refuse a θ_D box that fails Assumption 3.1 (:func:`~mmac.certificate.certify_inertia_box`,
