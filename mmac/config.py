@@ -357,9 +357,10 @@ class _Builder(EstimateTables):
                                                             t_final=horizon[0])
         truth = None
         if par is not F and plant is not F:
+            friction = running.get("friction") if isinstance(running, dict) else None  # θ_f* (docs/friction.md)
             try:
-                truth = par.thetas_of(plant.dynamic_parameters())
-            except ParametrizationError:
+                truth = par.thetas_of(plant.dynamic_parameters(), friction)
+            except (ParametrizationError, ConfigurationError):
                 truth = None
 
         gains_t = A(top.table, "gains", ("Lambda", *GAIN_KEYS), sink=[])
@@ -477,7 +478,7 @@ class _Builder(EstimateTables):
     def model_truth(self, robot: Robot, par: Parametrization, mt: Table):
         arm = self.payloads(robot, mt.get("payload"), mt.where("payload")) if mt.has("payload") else robot
         try:
-            return par.thetas_of(arm.dynamic_parameters())
+            return par.thetas_of(arm.dynamic_parameters(), par.urdf_friction(arm))  # "true" friction: the URDF's
         except ParametrizationError as exc:
             raise ConfigurationError(f"{mt.where('payload')}: {exc}") from exc
 

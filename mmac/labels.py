@@ -85,7 +85,7 @@ def parameter_labels(par, vector: str, *, names: bool = True) -> list[str]:
     from .parameter_table import parameter_rows
 
     rows = [r for r in parameter_rows(par) if r.vector == vector]
-    full = [r.name if "." in r.name else r.combination for r in rows]
+    full = [r.name if "." in r.name or r.block == "θ friction" else r.combination for r in rows]
     if not names:
         return [f"{_math(r.symbol)} [{r.unit}]" for r in rows]
     short = []

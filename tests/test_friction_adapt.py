@@ -19,7 +19,8 @@ import pytest
 
 import mmac
 import mmac.thesis as th
-from mmac import AdaptiveController, AdaptiveModel, ConfigurationError, Friction, SlotineLi
+from mmac import AdaptiveController, ConfigurationError, Friction, SlotineLi
+from mmac.labels import parameter_labels
 
 FRICTION = Friction([0.6, 0.3], [0.5, 0.2], eps=0.05)  # a smooth Coulomb term RK4 at 1 ms resolves
 
@@ -92,6 +93,8 @@ def test_thetas_of_gives_the_plant_friction(parf, arm, tmp_path):
     np.testing.assert_array_equal(parf.thetas_of(arm.dynamic_parameters(), FRICTION)[0][parf.friction_slice],
                                   [0.6, 0.3, 0.5, 0.2])
     assert "F_v[joint1]" in parf.describe() and "θ friction" in parf.describe()
+    labels = parameter_labels(parf, "theta")
+    assert "F_v[joint2]" in labels[6] and "F_c[joint1]" in labels[7]  # the figures' legends
 
 
 # ---------------------------------------------------------------------- the thesis scheme
@@ -251,6 +254,7 @@ def test_toml_friction_keys(tmp_path):
     ref = mmac.simulate(mmac.load_robot("thesis_2link"), mine, th.trajectory("II"), th.Q0, th.DQ0, t_final=0.3, dt=1e-3,
                         friction=Friction([0.6, 0.3], [0.5, 0.2], eps=0.05))
     np.testing.assert_array_equal(res.q, ref.q)
+    np.testing.assert_array_equal(cfg.truth[0][5:], [0.6, 0.3, 0.5, 0.2])  # θ_f* of [plant] friction, for the figures
     text = path.read_text().replace('friction = "both"', 'friction = "dry"')
     bad = tmp_path / "bad.toml"
     bad.write_text(text)
