@@ -97,6 +97,47 @@ def test_thetas_of_gives_the_plant_friction(parf, arm, tmp_path):
     assert "F_v[joint2]" in labels[6] and "F_c[joint1]" in labels[7]  # the figures' legends
 
 
+# ---------------------------------------------------------------------- the compiled step
+@pytest.mark.parametrize("name", ["thesis_2link", "ur5"])  # the Coriolis basis, and each model's W_C(q, q̇, ŝ)
+def test_compiled_step_adds_the_friction_columns(name):
+    """The thesis scheme's compiled step with friction columns, against the same models without
+    them (base parameters, N = 2, same θ_f in both models): u gains Y_f(q̇) θ_f, s̃ and every
+    rigid derivative are unchanged, and θ̇_f(i) = −Γ_f Y_f(q̇)ᵀ s̃_(i) (3.21), at random states."""
+    robot = mmac.load_robot(name)
+    rigid = mmac.parametrize(robot)
+    par = rigid.with_friction("both", eps=0.05)
+    n, m, mf = robot.nv, rigid.m, par.friction.m
+    rng = np.random.default_rng(7)
+    theta_f = rng.uniform(0.2, 1.0, mf)
+    gamma_f = rng.uniform(1.0, 3.0, mf)
+    models_r, models_f = [], []
+    for k in range(2):
+        th0 = rigid.theta * rng.uniform(0.8, 1.2, m)
+        common = dict(theta_D=rigid.theta_D * rng.uniform(0.9, 1.1, rigid.m_D), theta_C=rigid.theta_C,
+                      s_hat=rng.standard_normal(n) * 0.1, K0=2.0, Lambda1=1.5, Gamma_D=0.1, Gamma_C=0.1)
+        models_r.append(mmac.AdaptiveModel(th0, Gamma=2.0, **common))
+        models_f.append(mmac.AdaptiveModel(np.r_[th0, theta_f], Gamma=np.diag(np.r_[np.full(m, 2.0), gamma_f]), **common))
+    traj = mmac.Sinusoid(np.zeros(n), 0.4, 1.3)
+    c_r = AdaptiveController(rigid, models_r, Lambda=2.0, trajectory=traj)
+    c_f = AdaptiveController(par, models_f, Lambda=2.0, trajectory=traj)
+    x_r, x_f = c_r.initial_state(), c_f.initial_state()
+    K_r, K_f = x_r.size // 2, x_f.size // 2
+    keep = np.r_[np.arange(n + m), np.arange(n + m + mf, K_f)]  # the rigid entries of a model's row
+    for _ in range(4):
+        q, dq = robot.random_configuration(rng), rng.standard_normal(n)
+        t = float(rng.uniform(0, 3))
+        u_r, dx_r, st_r = c_r.rhs(t, q, dq, x_r, sigma=0)
+        u_f, dx_f, st_f = c_f.rhs(t, q, dq, x_f, sigma=0)
+        Yf = par.friction.regressor(dq)
+        scale = max(1.0, np.abs(u_r).max())
+        assert np.abs(u_f - u_r - Yf @ theta_f).max() <= 1e-12 * scale
+        np.testing.assert_array_equal(st_f, st_r)
+        for i in range(2):
+            row_r, row_f = dx_r[i * K_r : (i + 1) * K_r], dx_f[i * K_f : (i + 1) * K_f]
+            assert np.abs(row_f[keep] - row_r).max() <= 1e-10 * max(1.0, np.abs(row_r).max())
+            np.testing.assert_allclose(row_f[n + m : n + m + mf], -gamma_f * (Yf.T @ st_f[i]), rtol=1e-12, atol=1e-14)
+
+
 # ---------------------------------------------------------------------- the thesis scheme
 def _models(par, friction0=None, gamma_f=5.0):
     """The thesis's Case I models, with friction estimates friction0 (default 0) and gain gamma_f."""
