@@ -266,7 +266,8 @@ class Parametrization:
         if self.friction is not None:
             raise ConfigurationError(f"{who} does not take friction columns (θ's {', '.join(self.friction.names[:2])}, ...; "
                                      "docs/friction.md): build it on the parametrization without them, "
-                                     "par.with_friction(None), or use AdaptiveController, SlotineLi or NominalController")
+                                     "par.with_friction(None), or use AdaptiveController, SlotineLi, CompositeAdaptive or "
+                                     "NominalController")
 
     def create_workspace(self) -> Workspace:
         """A new :class:`~mmac.workspace.Workspace` for this robot: the scratch of one

@@ -247,6 +247,26 @@ def test_slotine_li_V_never_increases_with_friction(arm, tmp_path):
     assert np.abs(res.theta[-1, 5:]).max() > 1e-3
 
 
+def test_composite_with_friction(arm, tmp_path):
+    """Composite adaptation with the friction columns, in Y and in N (u = d/dt (D q̇) − Cᵀ q̇ +
+    φ + Y_f(q̇) θ_f*: friction has no d/dt term), on an arm whose URDF friction is in the
+    model class, Case II's sinusoid. With θ̂ = θ* held (Γ = 0) the filtered-torque
+    prediction is exact, ε = W_f θ* − τ_f = 0 to RK4's error (measured 1e-12 after the first
+    second); adapting from 0.7 θ*, V never increases (1e-10 V(0) between samples). (ε then
+    falls from 0.32 to 0.038 RMS over 15 s, slower than on the rigid arm: docs/friction.md.)"""
+    rough = _urdf_with_dynamics(arm, tmp_path, [0.6, 0.3], [0.5, 0.2])
+    parf = th.parametrization(rough).with_friction("both", eps=FRICTION.eps)
+    traj = th.trajectory("II")
+    friction = parf.urdf_friction(rough)
+    held = mmac.CompositeAdaptive(parf, theta=parf.theta, Gamma=0.0, K_D=5.0, lambda_f=10.0, R=0.3, trajectory=traj)
+    res = mmac.simulate(rough, held, traj, th.Q0, th.DQ0, t_final=3.0, dt=1e-3, friction=friction)
+    assert np.abs(res.epsilon[res.t >= 1.0]).max() < 1e-9 * np.abs(res.u).max()
+    c = mmac.CompositeAdaptive(parf, theta=0.7 * parf.theta, Gamma=100.0, K_D=5.0, lambda_f=10.0, R=0.3, trajectory=traj)
+    res = mmac.simulate(rough, c, traj, th.Q0, th.DQ0, t_final=6.0, dt=1e-3, friction=friction)
+    assert np.all(np.isfinite(res.V)) and np.diff(res.V).max() <= 1e-10 * res.V[0], np.diff(res.V).max()
+    assert np.abs(res.theta[-1, 5:] - res.theta[0, 5:]).max() > 1e-2  # the friction estimates moved
+
+
 # ---------------------------------------------------------------------- bad input
 def test_bad_friction_options_are_named(arm, par, parf):
     with pytest.raises(ConfigurationError, match="friction: expected None, \"viscous\""):
@@ -264,8 +284,8 @@ def test_bad_friction_options_are_named(arm, par, parf):
         _controller(parf, [dataclasses.replace(mo, Gamma=(mo.Gamma + mo.Gamma.T) / 2) for mo in coupled])
     with pytest.raises(mmac.ShapeError, match="model 1 theta"):  # θ(0) without its friction entries
         _controller(parf, _models(par))
-    with pytest.raises(ConfigurationError, match="CompositeAdaptive does not take friction columns"):
-        mmac.CompositeAdaptive(parf, trajectory=th.trajectory("I"))
+    with pytest.raises(ConfigurationError, match="CilizNarendraController does not take friction columns"):
+        mmac.CilizNarendraController(parf, _models(parf), trajectory=th.trajectory("I"))
     with pytest.raises(ConfigurationError, match="ComputedTorque does not take friction columns"):
         mmac.ComputedTorque(parf, trajectory=th.trajectory("I"))
 

@@ -23,6 +23,7 @@ import numpy as np
 from numba import njit
 
 from ..errors import ConfigurationError, check_matrix, check_scalar
+from ..friction_columns import friction_into
 from ..parametrization import Parametrization
 from .base import Signal
 from .baselines import estimates_of, gain_option, gather, refuse_boxes
@@ -143,7 +144,6 @@ class CompositeAdaptive(SlotineLi):
                  lambda_f: float = 10.0, R=1.0, dt: float = 1e-3, trajectory=None):
         if not isinstance(par, Parametrization):
             raise ConfigurationError(f"par must be a mmac Parametrization, got {type(par).__name__}")
-        par.require_rigid(type(self).__name__)
         n, m = par.nv, par.m
         self.lambda_f = check_scalar(lambda_f, "lambda_f (filter bandwidth, rad/s)", positive=True)
         self.R = check_matrix(R, (n, n), "R")
@@ -153,7 +153,7 @@ class CompositeAdaptive(SlotineLi):
         self.epsilon = np.zeros(n)
         self._mZ = (m, m + 1)
         self._W = np.empty((3, n, 10 * n))
-        self._M, self._N = np.empty((n, m + 1)), np.empty((n, m + 1))
+        self._M, self._N = np.empty((n, m + 1)), np.zeros((n, m + 1))
         super().__init__(par, theta=theta, Gamma=Gamma, K_D=K_D, Lambda=Lambda, theta_bounds=theta_bounds, dt=dt,
                          trajectory=trajectory)
 
@@ -193,6 +193,10 @@ class CompositeAdaptive(SlotineLi):
             np.clip(theta, *self.theta_bounds, out=theta)
         _, _, v, dv, s = self.signals(t, q, dq)
         WDC, Wg = self.workspace.evaluate(q, dq)
+        if self._friction is not None:  # θ's friction columns Y_f(q̇) in Y and in N (τ_f(q̇) is no d/dt term: M has none)
+            codes, eps, off = self._friction
+            friction_into(dq, codes, eps, self._Y, off)
+            friction_into(dq, codes, eps, self._N, off)
         u, dx = (np.empty(self.nv), np.empty(x.size)) if out is None else out
         first = self._start is None  # the run's first measurement: M_f(t₀) = M(q(t₀), q̇(t₀)), M itself there
         decay = 1.0 if first else math.exp(-self.lambda_f * (t - self._start[0]))
