@@ -279,6 +279,8 @@ def test_bad_friction_options_are_named(arm, par, parf):
     lo[parf.friction_slice.start + 1] = -0.1
     with pytest.raises(ConfigurationError, match=r"F_v\[joint2\].*non-negative"):
         _controller(parf, _models(parf), theta_bounds=(lo, hi))
+    with pytest.raises(ConfigurationError, match=r"F_v\[joint2\].*non-negative"):
+        SlotineLi(parf, Gamma=1.0, theta_bounds=(lo, hi))
     coupled = [dataclasses.replace(mo, Gamma=mo.Gamma + 0.1 * np.eye(9, k=4)) for mo in _models(parf)]
     with pytest.raises(ConfigurationError, match="friction rows"):
         _controller(parf, [dataclasses.replace(mo, Gamma=(mo.Gamma + mo.Gamma.T) / 2) for mo in coupled])

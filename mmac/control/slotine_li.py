@@ -28,7 +28,7 @@ from ..errors import (
     check_matrix,
     check_vector,
 )
-from ..friction_columns import friction_into
+from ..friction_columns import friction_bounds, friction_into
 from ..parametrization import Parametrization
 from .base import Signal
 from .baselines import (
@@ -148,6 +148,8 @@ class SlotineLi(TrackingController):
         self.K_D = check_matrix(K_D, (n, n), "K_D")
         check_spd(self.K_D, "K_D")
         self.theta_bounds = box(theta_bounds, m, "theta_bounds")
+        if par.friction is not None and self.theta_bounds is not None:  # friction coefficients are non-negative
+            friction_bounds(par.friction, [b[par.friction_slice] for b in self.theta_bounds], "theta_bounds")
         d = diagonals(self.Gamma[None])
         if self.theta_bounds is not None and d is None:
             raise ConfigurationError("Gamma must be diagonal when θ is projected (3.34)")
