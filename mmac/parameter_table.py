@@ -82,6 +82,11 @@ def _parallel(a: np.ndarray, b: np.ndarray) -> float | None:
     return float(a @ b / (na * na))
 
 
+def _is_prismatic(shortname: str) -> bool:
+    """Pinocchio's prismatic joints: JointModelPX/PY/PZ and JointModelPrismaticUnaligned."""
+    return shortname in ("JointModelPX", "JointModelPY", "JointModelPZ") or shortname.startswith("JointModelPrismatic")
+
+
 def parameter_rows(par) -> list[ParameterRow]:
     """Every entry of θ, θ_D, θ_C with its index, symbol, block, combination and unit.
 
@@ -106,10 +111,12 @@ def parameter_rows(par) -> list[ParameterRow]:
         values = {"theta": par.theta, "theta_D": par.theta_D, "theta_C": par.theta_C}[vector]
         for idx, (block, k) in enumerate(block_rows):
             if block == "friction":  # a joint's friction coefficient, not a link-parameter combination (docs/friction.md)
-                viscous = par.friction.codes[k] < par.nv
+                code = int(par.friction.codes[k])
+                viscous, j = code < par.nv, code % par.nv
+                prismatic = any(jt.idx_v == j and _is_prismatic(jt.shortname()) for jt in par.robot.model.joints[1:])
+                unit = ("N·s/m" if prismatic else "N·m·s/rad") if viscous else ("N" if prismatic else "N·m")
                 rows.append(ParameterRow(vector, idx, f"θ{idx + 1}", "θ friction", names[idx],
-                                         "F_v q̇_j" if viscous else "F_c tanh(q̇_j/ε)", "N·m·s/rad" if viscous else "N·m",
-                                         float(values[idx]), None, ""))
+                                         "F_v q̇_j" if viscous else "F_c tanh(q̇_j/ε)", unit, float(values[idx]), None, ""))
                 continue
             row = par.blocks[block].beta[k]
             terms = _terms(par, row)

@@ -111,6 +111,8 @@ FACTORIES = {
     "adaptive-friction": lambda r: _adaptive_friction(r),
     "slotine-li-friction": lambda r: mmac.control.SlotineLi(th.parametrization(r).with_friction("both", eps=0.05), Gamma=2.0,
                                                             K_D=5.0, trajectory=th.trajectory("II")),
+    "composite-friction": lambda r: mmac.control.CompositeAdaptive(th.parametrization(r).with_friction("both", eps=0.05),
+                                                                   Gamma=2.0, K_D=5.0, R=0.5, trajectory=th.trajectory("II")),
     "user-pd": PDGravity,
     "user-filtered-pd": FilteredPD,
 }

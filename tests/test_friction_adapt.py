@@ -21,6 +21,7 @@ import mmac
 import mmac.thesis as th
 from mmac import AdaptiveController, ConfigurationError, Friction, SlotineLi
 from mmac.labels import parameter_labels
+from mmac.parameter_table import parameter_rows
 
 FRICTION = Friction([0.6, 0.3], [0.5, 0.2], eps=0.05)  # a smooth Coulomb term RK4 at 1 ms resolves
 
@@ -95,6 +96,10 @@ def test_thetas_of_gives_the_plant_friction(parf, arm, tmp_path):
     assert "F_v[joint1]" in parf.describe() and "θ friction" in parf.describe()
     labels = parameter_labels(parf, "theta")
     assert "F_v[joint2]" in labels[6] and "F_c[joint1]" in labels[7]  # the figures' legends
+    assert labels[6].endswith("[N·m·s/rad]") and labels[7].endswith("[N·m]")
+    fingers = mmac.parametrize(mmac.load_robot("panda", locked_joints=("panda_finger_joint2",)), friction="both")
+    rows = [r for r in parameter_rows(fingers) if r.name.endswith("[panda_finger_joint1]")]
+    assert [r.unit for r in rows] == ["N·s/m", "N"]  # a prismatic joint's friction
 
 
 # ---------------------------------------------------------------------- the compiled step
@@ -213,6 +218,7 @@ def test_adapting_friction_lowers_the_tracking_error(par, parf, arm):
     on = mmac.simulate(arm, _controller(parf, _models(parf)), traj, th.Q0, th.DQ0, t_final=15.0, dt=1e-3, friction=FRICTION)
     e_off, e_on = _rms_tail(off, 5.0), _rms_tail(on, 5.0)
     assert np.all(on.theta[..., 5:] >= 0.0)
+    assert np.count_nonzero(on.theta[1:, :, 5:] == 0.0) > 100  # the projection held some at 0 (3.36)
     assert e_on < 0.5 * e_off, (e_on, e_off)
 
 
