@@ -175,6 +175,9 @@ class Parametrization:
         theta, theta_D, theta_C: true parameter vectors for the loaded URDF.
         theta_names, theta_D_names, theta_C_names: their names.
         inertial, gravity: slices of θ for its inertial and gravity parts.
+        friction, friction_slice: the adapted joint friction's columns of Y
+            (:class:`~mmac.friction_columns.FrictionColumns`, None: none) and θ's slice of
+            their coefficients [F_v; F_c], after the gravity part (docs/friction.md).
         free: names of the link parameters that are adapted (neither known nor zero).
     """
 

@@ -124,7 +124,8 @@ class SlotineLi(TrackingController):
     """The Slotine–Li adaptive controller (module doc) on θ of (3.3).
 
     Args:
-        par: the parametrization (θ = [inertial | gravity] and its regressor Y).
+        par: the parametrization (θ = [inertial | gravity] and its regressor Y; with friction
+            columns also their coefficients, Y_f(q̇) written into Y at each evaluation, docs/friction.md).
         theta: θ̂(0) (default the URDF's θ*).
         Gamma: Γ, m × m symmetric positive semidefinite (0: no adaptation, θ̂ stays θ̂(0));
             diagonal with a box.
