@@ -137,7 +137,7 @@ _TRAJECTORY_KEYS = {
     "sinusoid": ("kind", "offset", "amplitude", "omega", "phase"),
     "minimum-jerk": ("kind", "q_start", "q_goal", "duration", "t0"),
 }
-_PAR_KEYS = ("preset", "known", "zero", "inertial", "gravity", "D", "C", "payload")
+_PAR_KEYS = ("preset", "known", "zero", "inertial", "gravity", "D", "C", "payload", "friction", "friction_eps")
 
 
 @dataclass(frozen=True, eq=False)
@@ -359,9 +359,10 @@ class _Builder(EstimateTables):
                                                             t_final=horizon[0])
         truth = None
         if par is not F and plant is not F:
+            friction = running.get("friction") if isinstance(running, dict) else None  # θ_f* (docs/friction.md)
             try:
-                truth = par.thetas_of(plant.dynamic_parameters())
-            except ParametrizationError:
+                truth = par.thetas_of(plant.dynamic_parameters(), friction)
+            except (ParametrizationError, ConfigurationError):
                 truth = None
 
         gains_t = A(top.table, "gains", ("Lambda", *GAIN_KEYS), sink=[])
@@ -479,7 +480,7 @@ class _Builder(EstimateTables):
     def model_truth(self, robot: Robot, par: Parametrization, mt: Table):
         arm = self.payloads(robot, mt.get("payload"), mt.where("payload")) if mt.has("payload") else robot
         try:
-            return par.thetas_of(arm.dynamic_parameters())
+            return par.thetas_of(arm.dynamic_parameters(), par.urdf_friction(arm))  # "true" friction: the URDF's
         except ParametrizationError as exc:
             raise ConfigurationError(f"{mt.where('payload')}: {exc}") from exc
 
@@ -497,12 +498,22 @@ class _Builder(EstimateTables):
             raise type(exc)(f"{arm.where('robot')}: {exc}") from exc
 
     def parametrization(self, robot: Robot) -> Parametrization:
+        """The [parametrization] table's, with its friction columns (docs/friction.md) if asked."""
+        p = self.top.table("parametrization", _PAR_KEYS)
+        par = self.rigid_parametrization(robot, p)
+        if not p.has("friction"):
+            if p.has("friction_eps"):
+                raise ConfigurationError(f"{p.where('friction_eps')}: only with parametrization.friction")
+            return par
+        return par.with_friction(p.string("friction", ("viscous", "coulomb", "both")),
+                                 eps=p.number("friction_eps", 1e-3, positive=True))
+
+    def rigid_parametrization(self, robot: Robot, p) -> Parametrization:
         from . import thesis
 
-        p = self.top.table("parametrization", _PAR_KEYS)
         preset = p.string("preset", PRESETS, default="default")
         if preset == "thesis":
-            extra = [k for k in p.data if k != "preset"]
+            extra = [k for k in p.data if k not in ("preset", "friction", "friction_eps")]
             if extra:
                 raise ConfigurationError(f"{p.where(extra[0])}: the thesis preset declares every block itself; "
                                          "remove it or use preset = \"default\"")

@@ -28,6 +28,7 @@ from ..errors import (
     check_matrix,
     check_vector,
 )
+from ..friction_columns import friction_bounds, friction_into
 from ..parametrization import Parametrization
 from .base import Signal
 from .baselines import (
@@ -123,7 +124,8 @@ class SlotineLi(TrackingController):
     """The Slotine–Li adaptive controller (module doc) on θ of (3.3).
 
     Args:
-        par: the parametrization (θ = [inertial | gravity] and its regressor Y).
+        par: the parametrization (θ = [inertial | gravity] and its regressor Y; with friction
+            columns also their coefficients, Y_f(q̇) written into Y at each evaluation, docs/friction.md).
         theta: θ̂(0) (default the URDF's θ*).
         Gamma: Γ, m × m symmetric positive semidefinite (0: no adaptation, θ̂ stays θ̂(0));
             diagonal with a box.
@@ -147,6 +149,8 @@ class SlotineLi(TrackingController):
         self.K_D = check_matrix(K_D, (n, n), "K_D")
         check_spd(self.K_D, "K_D")
         self.theta_bounds = box(theta_bounds, m, "theta_bounds")
+        if par.friction is not None and self.theta_bounds is not None:  # friction coefficients are non-negative
+            friction_bounds(par.friction, [b[par.friction_slice] for b in self.theta_bounds], "theta_bounds")
         d = diagonals(self.Gamma[None])
         if self.theta_bounds is not None and d is None:
             raise ConfigurationError("Gamma must be diagonal when θ is projected (3.34)")
@@ -165,7 +169,9 @@ class SlotineLi(TrackingController):
         cols_g, H_g, _ = block_layout(par, "gravity")
         self._consts = (cols_in, H_in, cols_g, H_g, pf, self.K_D, self._G_diag, self._G_full, *self._box)
         self._args = np.zeros((7, n))  # passivity_arguments
-        self._W_in, self._Y = np.empty((n, 10 * n)), np.empty((n, m))
+        self._W_in, self._Y = np.empty((n, 10 * n)), np.zeros((n, m))
+        f = par.friction  # θ's friction columns Y_f(q̇), written into Y before the law (docs/friction.md)
+        self._friction = None if f is None else (np.ascontiguousarray(f.codes), f.eps, par.friction_slice.start)
         self._neg = np.empty(n)
         self.s = np.zeros(n)  # s of (3.1) at the last evaluation (record)
         self.reset()
@@ -198,6 +204,8 @@ class SlotineLi(TrackingController):
         if clip and self.theta_bounds is not None:
             np.clip(x, *self.theta_bounds, out=x)
         Wp, Wm, Wg = self.regressor_calls(q, dq, *self._desired(t))
+        if self._friction is not None:
+            friction_into(dq, *self._friction[:2], self._Y, self._friction[2])
         u, dx = (np.empty(self.nv), np.empty(x.size)) if out is None else out
         slotine_li_law(Wp, Wm, Wg, self._args[4], x, *self._consts, self._W_in, self._Y, u, dx)
         self.s[...] = self._args[4]
@@ -216,15 +224,16 @@ class SlotineLi(TrackingController):
         return (self.s.copy(),)
 
     def truth(self, plant):
-        """θ* of the plant in this parametrization, or None if it lies outside it."""
+        """θ* of the plant in this parametrization (with friction columns, its URDF's friction), or
+        None if it lies outside it."""
         try:
-            return self.par.thetas_of(plant.dynamic_parameters())[0]
+            return self.par.thetas_of(plant.dynamic_parameters(), self.par.urdf_friction(plant))[0]
         except (ParametrizationError, MmacError):
             return None
 
     def notes(self, plant) -> dict:
         try:
-            self.par.thetas_of(plant.dynamic_parameters())
+            self.par.thetas_of(plant.dynamic_parameters(), self.par.urdf_friction(plant))
         except (ParametrizationError, MmacError) as exc:
             return {"V_note": f"V not evaluated: {exc}"}
         if self._lyapunov_metric(self.truth(plant)) is None:
