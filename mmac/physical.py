@@ -78,6 +78,46 @@ def body_gain(gamma: float) -> np.ndarray:
     return gamma * np.linalg.inv(metric())
 
 
+def margin(value, name: str) -> float | None:
+    """ε of a ``physical`` option: None for False/None (off), :data:`EPS` for True, else a
+    checked ε > 0 (``name`` says which option is wrong)."""
+    if value is False or value is None:
+        return None
+    return EPS if value is True else check_scalar(value, f"{name} (ε of P ⪰ ε·1)", positive=True)
+
+
+def link_gain(G, bodies: int, where: str) -> np.ndarray:
+    """A gain on link parameters (10 per body) as blockdiag(γ_b Q⁻¹) over the bodies: the
+    form whose metric Γ⁻¹ makes :func:`project_bodies` the projection in the metric of the
+    Lyapunov functions (docs/physical.md). A block that is a constant diagonal γ_b 1₁₀ is
+    read as γ_b Q⁻¹; one that is already :func:`body_gain` (γ_b) is kept; anything else
+    (another diagonal, a coupling between bodies) is refused, naming ``where``."""
+    G = np.asarray(G, dtype=float)
+    if G.shape != (10 * bodies, 10 * bodies):
+        raise ConfigurationError(f"{where}: expected a ({10 * bodies}, {10 * bodies}) gain on the link parameters of "
+                                 f"{bodies} bodies, got shape {G.shape}")
+    out = np.zeros_like(G)
+    unit = body_gain(1.0)
+    for b in range(bodies):
+        sl = slice(10 * b, 10 * b + 10)
+        block, d = G[sl, sl], np.diag(G[sl, sl])
+        off = G[sl].copy()
+        off[:, sl] = 0.0
+        if np.any(off != 0.0):
+            raise ConfigurationError(f"{where}: couples body {b + 1} with another body; physically consistent "
+                                     "adaptation takes a gain per body, γ_b Q⁻¹ (docs/physical.md)")
+        if np.all(block == np.diag(d)) and np.all(d == d[0]):
+            out[sl, sl] = body_gain(d[0])
+        else:
+            gamma = block[0, 0] / unit[0, 0]
+            if not (gamma > 0 and np.allclose(block, gamma * unit, rtol=1e-12, atol=0.0)):
+                raise ConfigurationError(
+                    f"{where}: body {b + 1}: physically consistent adaptation expects a scalar γ_b times identity "
+                    "(applied as γ_b Q⁻¹) or mmac.physical.body_gain(γ_b) itself (docs/physical.md)")
+            out[sl, sl] = block
+    return out
+
+
 def lambda_min(theta_D, bodies: int | None = None) -> np.ndarray:
     """λ_min of each body's pseudo-inertia for θ_D (…, 10 b) laid out body by body (a
     parametrization with ``D="links"``): (…, b)."""
@@ -202,5 +242,5 @@ def project_bodies(x, offsets, eps):
     return count
 
 
-__all__ = ["EPS", "body_gain", "lambda_min", "link_estimate", "metric", "parameters_of", "project_bodies", "pseudo_inertia",
+__all__ = ["EPS", "body_gain", "lambda_min", "link_estimate", "link_gain", "margin", "metric", "parameters_of", "project_bodies", "pseudo_inertia",
            "thesis_controller", "thesis_runs"]

@@ -42,7 +42,7 @@ from ..errors import (
     fast_vector,
 )
 from ..parametrization import Parametrization
-from ..physical import EPS, body_gain, project_bodies, pseudo_inertia
+from ..physical import EPS, link_gain, project_bodies, pseudo_inertia
 from .base import Signal
 from .gains import box, check_spd, check_stable, diagonals
 from .kernels import reference_velocity
@@ -412,26 +412,8 @@ class AdaptiveController(TrackingController):
 
     @staticmethod
     def _physical_gain(G, bodies: int, i: int) -> np.ndarray:
-        """Γ_D of model i as blockdiag(γ_b Q⁻¹) over its bodies, from per-body constant diagonals (or kept)."""
-        out = np.zeros_like(G)
-        for b in range(bodies):
-            sl = slice(10 * b, 10 * b + 10)
-            block, d = G[sl, sl], np.diag(G[sl, sl])
-            off = G[sl].copy()
-            off[:, sl] = 0.0
-            if np.any(off != 0.0):
-                raise ConfigurationError(f"model {i + 1} Gamma_D: couples body {b + 1} of θ_D with another body; "
-                                         "with theta_D_physical it is per body, γ_b Q⁻¹ (docs/physical.md)")
-            if np.all(block == np.diag(d)) and np.all(d == d[0]):
-                out[sl, sl] = body_gain(d[0])
-            else:
-                gamma = block[0, 0] / body_gain(1.0)[0, 0]
-                if not (gamma > 0 and np.allclose(block, body_gain(gamma), rtol=1e-12, atol=0.0)):
-                    raise ConfigurationError(
-                        f"model {i + 1} Gamma_D: body {b + 1} of θ_D: with theta_D_physical, expected a scalar γ_b times "
-                        "identity (applied as γ_b Q⁻¹) or mmac.physical.body_gain(γ_b) itself (docs/physical.md)")
-                out[sl, sl] = block
-        return out
+        """Γ_D of model i as blockdiag(γ_b Q⁻¹) over its bodies (:func:`mmac.physical.link_gain`)."""
+        return link_gain(G, bodies, f"model {i + 1} Gamma_D (theta_D_physical)")
 
     def state_entry(self, k: int):
         model, col = divmod(int(k), self._K)

@@ -9,6 +9,11 @@ V̇ = −sᵀ K_D s ≤ 0 by (2.6) (the thesis's (2.21) writes the same law for 
 r = −s). The derivation, the projection's sign argument and what "non-increasing"
 means numerically: docs/baselines.md.
 
+With ``physical`` on, θ̂ is instead the link parameters of the adapted bodies (ten each, the
+θ_D of ``parametrize(robot, D="links")``), Y = (W_in + W_g)[:, those columns], Γ = γ_b Q⁻¹ per
+body, and after every step (and RK stage) every body is projected onto P ⪰ ε 1₄ in the
+metric Γ⁻¹, which cannot increase V (docs/physical.md#slotineli).
+
 The tick is 3 Pinocchio calls — Y(q, q̇, v, v̇) by polarization, ¼ [Y_π⁰(q, q̇ + v, 2 v̇) −
 Y_π⁰(q, q̇ − v, −2 v̇)] = D v̇ + C(q, q̇) v, and W_g(q) — and one compiled call
 (:func:`slotine_li_law`).
@@ -29,6 +34,7 @@ from ..errors import (
     check_vector,
 )
 from ..parametrization import Parametrization
+from ..physical import link_gain, margin, project_bodies, pseudo_inertia
 from .base import Signal
 from .baselines import (
     RegressorCalls,
@@ -106,6 +112,41 @@ def slotine_li_law(Wp, Wm, Wg, s, theta, cols_in, H_in, cols_g, H_g, pf, K_D, G_
         project(theta, dtheta, lo, hi)
 
 
+@njit(cache=True, error_model="numpy")
+def slotine_li_link_law(Wp, Wm, Wg, s, theta, cols, pf, K_D, G, W, Y, u, dtheta):
+    """Slotine–Li on link parameters (module doc): θ̂ the adapted bodies' link parameters at
+    ``cols``, Y = W[:, cols] with W = ¼ (Wp − Wm) + W_g = W(D v̇ + C v + φ), y0 = W π_fixed,
+    u = Y θ̂ + y0 − K_D s and θ̂̇ = −Γ Yᵀ s (Γ = G, dense). No box: the caller projects
+    θ̂ onto the consistent set (:func:`mmac.physical.project_bodies`)."""
+    n, p = Wg.shape
+    m = theta.shape[0]
+    for j in range(n):
+        for c in range(p):
+            W[j, c] = 0.25 * (Wp[j, c] - Wm[j, c]) + Wg[j, c]
+        for k in range(m):
+            Y[j, k] = W[j, cols[k]]
+    for j in range(n):
+        acc = 0.0
+        for c in range(p):
+            acc += W[j, c] * pf[c]
+        for k in range(m):
+            acc += Y[j, k] * theta[k]
+        for k in range(n):
+            acc -= K_D[j, k] * s[k]
+        u[j] = acc
+    g = np.empty(m)
+    for k in range(m):
+        acc = 0.0
+        for j in range(n):
+            acc += Y[j, k] * s[j]
+        g[k] = acc
+    for k in range(m):
+        acc = 0.0
+        for r in range(m):
+            acc += G[k, r] * g[r]
+        dtheta[k] = -acc
+
+
 def check_psd(M: np.ndarray, name: str) -> None:
     """Symmetric positive semidefinite (Γ may be 0: no adaptation)."""
     if M.size == 0:
@@ -131,19 +172,35 @@ class SlotineLi(TrackingController):
         Lambda: Λ of (3.1).
         theta_bounds: optional box (lower, upper) on θ̂, projection (3.34)–(3.36)
             (:func:`~mmac.control.kernels.project`); V stays non-increasing when θ* lies in it.
+        physical: keep θ̂ physically consistent instead (docs/physical.md#slotineli): True
+            (ε = :data:`mmac.physical.EPS`) or a margin ε > 0. θ̂ is then the link parameters
+            of the adapted bodies of a ``parametrize(robot, D="links")`` parametrization (its
+            θ_D, which is also θ̂(0)'s default and size), Γ a scalar γ or per body γ_b (applied
+            as γ_b Q⁻¹, :func:`mmac.physical.link_gain`), and no box.
         dt, trajectory: as every :class:`~mmac.Controller`.
 
-    State x = θ̂ (m). Records ``theta`` (θ̂) and ``V`` = ½ sᵀ D s + ½ θ̃ᵀ Γ⁻¹ θ̃ with the plant's
+    State x = θ̂ (m, or m_D link parameters with ``physical``). Records ``theta`` (θ̂) and ``V`` = ½ sᵀ D s + ½ θ̃ᵀ Γ⁻¹ θ̃ with the plant's
     D(q) and θ* (as :meth:`AdaptiveController.lyapunov`; NaN with a note if the plant lies
     outside the parametrization, or if Γ is singular and θ̃(0) has a part outside its range).
     """
 
     def __init__(self, par: Parametrization, *, theta=None, Gamma=1.0, K_D=1.0, Lambda=1.0, theta_bounds=None,
-                 dt: float = 1e-3, trajectory=None):
+                 physical=False, dt: float = 1e-3, trajectory=None):
         super().__init__(par, Lambda=Lambda, dt=dt, trajectory=trajectory)
-        n, m = self.nv, par.m
+        self.physical = margin(physical, "physical")
+        if self.physical is not None:
+            if par.theta_D_bodies is None or not par.theta_D_bodies:
+                raise ConfigurationError("physical: Slotine–Li adapts link parameters then; build the parametrization "
+                                         "with mmac.parametrize(robot, D=\"links\") and at least one body not known "
+                                         "(docs/physical.md#slotineli)")
+            if theta_bounds is not None:
+                raise ConfigurationError("physical replaces the box on θ̂: give theta_bounds=None")
+        n = self.nv
+        m = par.m if self.physical is None else par.m_D
         self.Gamma = check_matrix(Gamma, (m, m), "Gamma")
         check_psd(self.Gamma, "Gamma")
+        if self.physical is not None:  # γ_b Q⁻¹ per body: Γ⁻¹ is then the projection's metric
+            self.Gamma = link_gain(self.Gamma, len(par.theta_D_bodies), "Gamma (physical)")
         self.K_D = check_matrix(K_D, (n, n), "K_D")
         check_spd(self.K_D, "K_D")
         self.theta_bounds = box(theta_bounds, m, "theta_bounds")
@@ -151,7 +208,16 @@ class SlotineLi(TrackingController):
         if self.theta_bounds is not None and d is None:
             raise ConfigurationError("Gamma must be diagonal when θ is projected (3.34)")
         self._G_diag, self._G_full = (d[0], _E2) if d is not None else (_E1, self.Gamma)
-        theta0 = par.theta.copy() if theta is None else check_vector(theta, m, "theta").copy()
+        default = par.theta if self.physical is None else par.theta_D
+        theta0 = default.copy() if theta is None else check_vector(theta, m, "theta").copy()
+        self._offsets = np.arange(0, m if self.physical is not None else 0, 10)
+        if self._offsets.size:
+            before = theta0.copy()
+            if project_bodies(theta0, self._offsets, self.physical):
+                lam = np.linalg.eigvalsh(pseudo_inertia(before.reshape(-1, 10)))[:, 0]
+                warnings.warn(f"theta(0) is not physically consistent (smallest pseudo-inertia eigenvalue {lam.min():.3g}, "
+                              f"body {int(np.argmin(lam)) + 1}); projected onto P ⪰ {self.physical:g}·1 "
+                              "(docs/physical.md#slotineli)", stacklevel=2)
         if self.theta_bounds is not None:
             clipped = np.clip(theta0, *self.theta_bounds)
             if np.any(clipped != theta0):
@@ -164,7 +230,11 @@ class SlotineLi(TrackingController):
         cols_in, H_in, pf = block_layout(par, "inertial")
         cols_g, H_g, _ = block_layout(par, "gravity")
         self._consts = (cols_in, H_in, cols_g, H_g, pf, self.K_D, self._G_diag, self._G_full, *self._box)
+        if self.physical is not None:
+            cols_D, _, pf_D = block_layout(par, "D")
+            self._consts = (cols_D, pf_D, self.K_D, np.ascontiguousarray(self.Gamma))
         self._args = np.zeros((7, n))  # passivity_arguments
+        self._m = m
         self._W_in, self._Y = np.empty((n, 10 * n)), np.empty((n, m))
         self._neg = np.empty(n)
         self.s = np.zeros(n)  # s of (3.1) at the last evaluation (record)
@@ -182,6 +252,12 @@ class SlotineLi(TrackingController):
     def state_entry(self, k: int):
         return "theta", None
 
+    def project_state(self, x: np.ndarray) -> None:
+        """With ``physical``: every body of θ̂ onto P ⪰ ε 1₄ (:func:`mmac.physical.project_bodies`),
+        the projection in the metric Γ⁻¹; nothing otherwise."""
+        if self._offsets.size:
+            project_bodies(x, self._offsets, self.physical)
+
     # ---- the law ------------------------------------------------------------------------
     def regressor_calls(self, q, dq, qd, dqd, ddqd):
         """Signals (3.1) into the argument rows, then the three Pinocchio calls of Y(q, q̇, v, v̇):
@@ -197,9 +273,12 @@ class SlotineLi(TrackingController):
         """(u, θ̂̇) of Slotine–Li (:func:`slotine_li_law`) at (t, q, q̇, θ̂ = x)."""
         if clip and self.theta_bounds is not None:
             np.clip(x, *self.theta_bounds, out=x)
+        if clip and self._offsets.size:
+            project_bodies(x, self._offsets, self.physical)
         Wp, Wm, Wg = self.regressor_calls(q, dq, *self._desired(t))
         u, dx = (np.empty(self.nv), np.empty(x.size)) if out is None else out
-        slotine_li_law(Wp, Wm, Wg, self._args[4], x, *self._consts, self._W_in, self._Y, u, dx)
+        law = slotine_li_law if self.physical is None else slotine_li_link_law
+        law(Wp, Wm, Wg, self._args[4], x, *self._consts, self._W_in, self._Y, u, dx)
         self.s[...] = self._args[4]
         if self.torque_limit is not None:
             u[...] = self.saturate(u)
@@ -208,7 +287,7 @@ class SlotineLi(TrackingController):
     # ---- what a run records -------------------------------------------------------------
     @property
     def signal_specs(self):
-        return (Signal("theta", (self.par.m,), r"$\hat\theta$", kind="estimate"),
+        return (Signal("theta", (self._m,), r"$\hat\theta$", kind="estimate"),
                 Signal("s", (self.nv,), "$s$", kind="state"),
                 Signal("V", (), "$V$", kind="lyapunov"))
 
@@ -216,9 +295,10 @@ class SlotineLi(TrackingController):
         return (self.s.copy(),)
 
     def truth(self, plant):
-        """θ* of the plant in this parametrization, or None if it lies outside it."""
+        """θ* of the plant in this parametrization (its link parameters with ``physical``), or None
+        if it lies outside it."""
         try:
-            return self.par.thetas_of(plant.dynamic_parameters())[0]
+            return self.par.thetas_of(plant.dynamic_parameters())[0 if self.physical is None else 1]
         except (ParametrizationError, MmacError):
             return None
 
@@ -259,20 +339,31 @@ class SlotineLi(TrackingController):
 
     def signal_values(self, t, q, dq, X, records, plant) -> dict:
         T = len(t)
-        theta = np.array(X, dtype=float).reshape(T, -1)[:, : self.par.m].copy()
+        theta = np.array(X, dtype=float).reshape(T, -1)[:, : self._m].copy()
         s = np.array([r[0] for r in records], dtype=float).reshape(T, self.nv)
         return {"theta": theta, "s": s, "V": self.lyapunov(plant, q, s, theta)}
 
 
 def _slotine_li(spec) -> SlotineLi:
-    """Slotine–Li: θ̂(0) and Γ from the one [[models]] table; K_D an option (default that model's K0); the θ box."""
+    """Slotine–Li: θ̂(0) and Γ from the one [[models]] table; K_D an option (default that model's K0); the θ box.
+    With ``bounds.theta_D.physical``: θ̂ is the link parameters, θ̂(0) the model's θ_D (in link
+    parameters then) and Γ = γ Q⁻¹ per body from the model's Gamma, which must be one number γ."""
     model = estimates_of(spec, "slotine-li", required=True)
-    refuse_boxes(spec, "slotine-li", allowed=("theta",))
-    return SlotineLi(spec.par, theta=model.theta, Gamma=model.Gamma, K_D=gain_option(spec, "K_D", model.K0),
-                     Lambda=spec.Lambda, theta_bounds=spec.boxes.get("theta"), dt=spec.dt, trajectory=spec.trajectory)
+    refuse_boxes(spec, "slotine-li", allowed=("theta", "theta_D_physical"))
+    eps = spec.boxes.get("theta_D_physical")
+    theta, Gamma = model.theta, model.Gamma
+    if eps is not None:
+        G = np.asarray(Gamma, dtype=float)
+        if not np.array_equal(G, G[0, 0] * np.eye(G.shape[0])):
+            raise ConfigurationError("gains.Gamma: with bounds.theta_D.physical, Slotine–Li adapts link parameters "
+                                     "with Γ = γ Q⁻¹ per body: give Gamma as one number γ (docs/physical.md#slotineli)")
+        theta, Gamma = model.theta_D, G[0, 0]
+    return SlotineLi(spec.par, theta=theta, Gamma=Gamma, K_D=gain_option(spec, "K_D", model.K0),
+                     Lambda=spec.Lambda, theta_bounds=spec.boxes.get("theta"), physical=eps or False, dt=spec.dt,
+                     trajectory=spec.trajectory)
 
 
 register("slotine-li", _slotine_li, options=("K_D",), needs_models=True,
          summary="the Slotine–Li adaptive controller: u = Y θ̂ − K_D s, θ̂̇ = −Γ Yᵀ s, optional box on θ")
 
-__all__ = ["SlotineLi", "check_psd", "passivity_arguments", "slotine_li_law"]
+__all__ = ["SlotineLi", "check_psd", "passivity_arguments", "slotine_li_law", "slotine_li_link_law"]
