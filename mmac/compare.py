@@ -157,9 +157,16 @@ def _variant(data: dict, name: str) -> dict:
     if (name == "single" or not registry.kind(kind).multiple) and isinstance(d.get("models"), list):
         d["models"] = d["models"][:1]  # the single model, and a kind of one set of estimates: the first
     if name not in SCHEMES and not registry.kind(kind).multiple and isinstance(d.get("bounds"), dict):
-        # the θ_D / θ_C boxes are the thesis scheme's (its predictors invert D̂): the baselines adapt θ only
-        d["bounds"] = {k: v for k, v in d["bounds"].items() if k == "theta"}
+        # the θ_D / θ_C boxes are the thesis scheme's (its predictors invert D̂): the baselines adapt θ only,
+        # and a kind that reads bounds.theta_D.physical (Slotine–Li) keeps that key (docs/physical.md#slotineli)
+        keep = _physical_only(d["bounds"].get("theta_D")) and registry.kind(kind).physical
+        d["bounds"] = {k: v for k, v in d["bounds"].items() if k == "theta" or (k == "theta_D" and keep)}
     return d
+
+
+def _physical_only(table) -> bool:
+    """Whether a bounds.theta_D table is ``physical = ...`` alone (no box)."""
+    return isinstance(table, dict) and set(table) == {"physical"}
 
 
 def available_controllers(data: dict) -> list[str]:

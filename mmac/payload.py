@@ -42,8 +42,8 @@ from .errors import (
 from .parametrization import Parametrization, parametrize
 from .robot import PARAMETER_SUFFIXES, Robot
 
-__all__ = ["PayloadBox", "hull_box", "payload_box", "payload_mass", "payload_parametrization",
-           "pseudo_inertia", "transport_map"]
+__all__ = ["CertificationStudy", "HullCertificate", "PayloadBox", "certification_study", "hull_box", "hull_certificate",
+           "hypotheses_hull", "payload_box", "payload_mass", "payload_parametrization", "pseudo_inertia", "transport_map"]
 
 
 def _pose(grasp) -> pin.SE3:
@@ -166,6 +166,42 @@ class PayloadBox:
                 + ("" if self.exact_corners else "; the θ_D box is the interval image (its corners need not be images of ψ corners)"))
 
 
+def _check_payload_par(par) -> None:
+    names = [f"payload.{s}" for s in PARAMETER_SUFFIXES]
+    if not isinstance(par, Parametrization) or list(par.free[-10:]) != names:
+        raise ConfigurationError("par: expected a payload parametrization (mmac.payload.payload_parametrization)")
+
+
+def hypotheses_hull(*, mass, com, inertia=0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(lower, upper, nominal) ψ (10,) each: the interval hull of every payload the hypotheses
+    allow (a mass range, a COM region, a range of principal moments about the COM along the
+    grasp axes; arguments as :func:`payload_box`) and its centre payload."""
+    m_lo, m_hi = _range(mass, "mass")
+    if m_lo < 0:
+        raise ConfigurationError(f"mass: expected ≥ 0, got {m_lo:g}")
+    com_arr = np.asarray(com, float)
+    c_lo, c_hi = (com_arr, com_arr) if com_arr.shape == (3,) else (check_vector(com_arr[0], 3, "com lower"),
+                                                                   check_vector(com_arr[1], 3, "com upper"))
+    if com_arr.shape not in ((3,), (2, 3)) or np.any(c_lo > c_hi):
+        raise ConfigurationError(f"com: expected (lower, upper) of 3 each with lower ≤ upper, or one point, got {com!r}")
+    i_lo, i_hi = _range(inertia, "inertia")
+    if i_lo < 0:
+        raise ConfigurationError(f"inertia: principal moments must be ≥ 0, got {i_lo:g}")
+
+    def psi(m, c, moments):
+        return pin.Inertia(m, np.asarray(c, float), np.diag(moments)).toDynamicParameters()
+
+    # every ψ the hypotheses allow, at the points where its entries (products of m, c, I) are extreme
+    axes = [sorted({c_lo[i], c_hi[i], *([0.0] if c_lo[i] < 0 < c_hi[i] else [])}) for i in range(3)]
+    P = np.array([psi(m, (x, y, z), (a, b, d)) for m in (m_lo, m_hi) for x in axes[0] for y in axes[1] for z in axes[2]
+                  for a in (i_lo, i_hi) for b in (i_lo, i_hi) for d in (i_lo, i_hi)
+                  if a <= b + d and b <= a + d and d <= a + b])  # principal moments obey the triangle inequality
+    if not P.size:
+        raise ConfigurationError("inertia: no principal moments in the range satisfy the triangle inequality")
+    nominal = psi(0.5 * (m_lo + m_hi), 0.5 * (c_lo + c_hi), [0.5 * (i_lo + i_hi)] * 3)
+    return P.min(axis=0), P.max(axis=0), nominal
+
+
 def payload_box(par: Parametrization, *, mass, com, inertia=0.0, alpha_max: float = 1.0, iterations: int = 12,
                 **certify) -> PayloadBox:
     """The widest box (by a factor α ≤ ``alpha_max`` on the hypotheses' interval hull) whose
@@ -187,34 +223,9 @@ def payload_box(par: Parametrization, *, mass, com, inertia=0.0, alpha_max: floa
         ConfigurationError: a malformed range, a parametrization without a payload, or no
             α > 0 that passes (the nominal payload itself fails Assumption 3.1).
     """
-    names = [f"payload.{s}" for s in PARAMETER_SUFFIXES]
-    if not isinstance(par, Parametrization) or list(par.free[-10:]) != names:
-        raise ConfigurationError("par: expected a payload parametrization (mmac.payload.payload_parametrization)")
-    m_lo, m_hi = _range(mass, "mass")
-    if m_lo < 0:
-        raise ConfigurationError(f"mass: expected ≥ 0, got {m_lo:g}")
-    com_arr = np.asarray(com, float)
-    c_lo, c_hi = (com_arr, com_arr) if com_arr.shape == (3,) else (check_vector(com_arr[0], 3, "com lower"),
-                                                                   check_vector(com_arr[1], 3, "com upper"))
-    if com_arr.shape not in ((3,), (2, 3)) or np.any(c_lo > c_hi):
-        raise ConfigurationError(f"com: expected (lower, upper) of 3 each with lower ≤ upper, or one point, got {com!r}")
-    i_lo, i_hi = _range(inertia, "inertia")
-    if i_lo < 0:
-        raise ConfigurationError(f"inertia: principal moments must be ≥ 0, got {i_lo:g}")
+    _check_payload_par(par)
     alpha_max = check_scalar(alpha_max, "alpha_max", positive=True)
-
-    def psi(m, c, moments):
-        return pin.Inertia(m, np.asarray(c, float), np.diag(moments)).toDynamicParameters()
-
-    # every ψ the hypotheses allow, at the points where its entries (products of m, c, I) are extreme
-    axes = [sorted({c_lo[i], c_hi[i], *([0.0] if c_lo[i] < 0 < c_hi[i] else [])}) for i in range(3)]
-    P = np.array([psi(m, (x, y, z), (a, b, d)) for m in (m_lo, m_hi) for x in axes[0] for y in axes[1] for z in axes[2]
-                  for a in (i_lo, i_hi) for b in (i_lo, i_hi) for d in (i_lo, i_hi)
-                  if a <= b + d and b <= a + d and d <= a + b])  # principal moments obey the triangle inequality
-    if not P.size:
-        raise ConfigurationError("inertia: no principal moments in the range satisfy the triangle inequality")
-    nominal = psi(0.5 * (m_lo + m_hi), 0.5 * (c_lo + c_hi), [0.5 * (i_lo + i_hi)] * 3)
-    lo_h, hi_h = P.min(axis=0), P.max(axis=0)
+    lo_h, hi_h, nominal = hypotheses_hull(mass=mass, com=com, inertia=inertia)
     N = par.free_map[:, -10:]
     A_of = {k: par.blocks[k].beta @ N for k in ("inertial", "gravity", "D", "C")}
     A_theta = np.vstack([A_of["inertial"], A_of["gravity"]])
@@ -282,3 +293,95 @@ def hull_box(estimates: Sequence, *, key: str = "theta_D", relative=0.0, absolut
     lo, hi = E.min(axis=0), E.max(axis=0)
     pad = rel * (hi - lo) + ab
     return lo - pad, hi + pad
+
+
+@dataclass(frozen=True)
+class HullCertificate:
+    """Whether the box of payload hypotheses as given (their interval hull, α = 1) can serve
+    as the θ_D box: ``corners_physical`` (every ψ corner's pseudo-inertia ⪰ 0; its smallest
+    eigenvalue ``corner_margin``) and, if so, Assumption 3.1 for its θ_D image
+    (``certificate``, None when the corners already fail). ``certified``: both pass."""
+
+    corners_physical: bool
+    corner_margin: float
+    certificate: InertiaCertificate | None
+
+    @property
+    def certified(self) -> bool:
+        return self.corners_physical and self.certificate is not None and self.certificate.passed
+
+
+def hull_certificate(par: Parametrization, *, mass, com, inertia=0.0, **certify) -> HullCertificate:
+    """:class:`HullCertificate` of the hypotheses (arguments as :func:`payload_box`) at α = 1:
+    what :func:`payload_box` checks first, without shrinking the box when it fails."""
+    _check_payload_par(par)
+    lo, hi, _ = hypotheses_hull(mass=mass, com=com, inertia=inertia)
+    ok, lam, _ = _physical(lo, hi)
+    if not ok:
+        return HullCertificate(False, lam, None)
+    A_D = par.blocks["D"].beta @ par.free_map[:, -10:]
+    return HullCertificate(True, lam, certify_inertia_box(par, *_interval_image(A_D, lo, hi), **certify))
+
+
+@dataclass(frozen=True)
+class CertificationStudy:
+    """Result of :func:`certification_study`: ``n`` draws of hypotheses, ``failures`` of them
+    whose hull does not certify (``corner_failures`` with a non-physical ψ corner,
+    ``certificate_failures`` with physical corners whose θ_D image fails Assumption 3.1),
+    ``wilson95`` the Wilson score interval of the failure rate, and ``draws``: per draw its
+    hypotheses (mass, com lower/upper, inertia) and :class:`HullCertificate`."""
+
+    n: int
+    failures: int
+    corner_failures: int
+    certificate_failures: int
+    wilson95: tuple[float, float]
+    draws: tuple
+
+    @property
+    def rate(self) -> float:
+        return self.failures / self.n if self.n else float("nan")
+
+
+def _sub_interval(rng, lo: float, hi: float) -> list[float]:
+    a, b = sorted(rng.uniform(lo, hi, 2))
+    return [float(a), float(b)]
+
+
+def certification_study(par: Parametrization, *, draws: int, seed: int = 0, mass=(0.0, 5.0), com=0.05,
+                        known_com: bool = False, inertia=(0.0, 0.01), **certify) -> CertificationStudy:
+    """How often a θ_D box built from payload hypotheses fails to certify, over random hypotheses.
+
+    Each draw takes a mass range, a COM region and a range of principal moments at random
+    within the outer ranges: the two ends of each range uniform in ``mass`` (kg) and in
+    ``inertia`` (kg m²), and per grasp axis a COM interval with both ends uniform in
+    [−com, com] (m); ``known_com``: a COM point, uniform in that cube, instead of a region.
+    Its hull (α = 1) is checked as :func:`payload_box` would first check it
+    (:func:`hull_certificate`): no simulation. ``certify``: options of
+    :func:`mmac.certify_inertia_box`. The failure rate gets the Wilson score interval
+    (:func:`mmac.sweep_report.wilson_interval`)."""
+    from .sweep_report import wilson_interval
+
+    _check_payload_par(par)
+    draws = check_scalar(draws, "draws", positive=True, integer=True)
+    seed = check_scalar(seed, "seed", nonnegative=True, integer=True)
+    m_lo, m_hi = _range(mass, "mass")
+    i_lo, i_hi = _range(inertia, "inertia")
+    c = check_scalar(com, "com (half-width of the outer COM cube, m)", nonnegative=True)
+    if m_lo < 0 or i_lo < 0:
+        raise ConfigurationError(f"mass and inertia ranges must be ≥ 0, got mass {mass!r}, inertia {inertia!r}")
+    rng = np.random.default_rng(seed)
+    rows, corner, cert = [], 0, 0
+    for _ in range(draws):
+        m, moments = _sub_interval(rng, m_lo, m_hi), _sub_interval(rng, i_lo, i_hi)
+        if known_com:
+            region = rng.uniform(-c, c, 3)
+        else:
+            ends = np.sort(rng.uniform(-c, c, (3, 2)), axis=1)
+            region = np.array([ends[:, 0], ends[:, 1]])
+        h = hull_certificate(par, mass=m, com=region, inertia=moments, **certify)
+        corner += not h.corners_physical
+        cert += h.corners_physical and not h.certified
+        rows.append({"mass": m, "com": region.tolist(), "inertia": moments, "result": h})
+    n = len(rows)
+    return CertificationStudy(n, corner + cert, corner, cert, wilson_interval(corner + cert, n), tuple(rows))

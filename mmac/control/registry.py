@@ -56,8 +56,9 @@ class BuildSpec:
 class Kind:
     """A controller kind: its builder, the [controller] options it reads, whether it needs
     [[models]] tables and whether it runs several of them (``multiple``: else it takes one
-    set of estimates, and ``mmac compare`` gives it the first model), and one line for
-    docs/config.md."""
+    set of estimates, and ``mmac compare`` gives it the first model), whether it reads
+    ``bounds.theta_D.physical`` (``physical``: else ``mmac compare`` drops that key for it),
+    and one line for docs/config.md."""
 
     name: str
     build: Callable[[BuildSpec], Controller]
@@ -65,6 +66,7 @@ class Kind:
     needs_models: bool = True
     summary: str = ""
     multiple: bool = False
+    physical: bool = False
 
 
 KINDS: dict[str, Kind] = {}
@@ -72,12 +74,12 @@ DEFAULT = "mmac"
 
 
 def register(name: str, build: Callable[[BuildSpec], Controller], *, options=(), needs_models: bool = True,
-             summary: str = "", multiple: bool = False) -> None:
+             summary: str = "", multiple: bool = False, physical: bool = False) -> None:
     """Make ``name`` a kind that run configurations can select (``multiple``: it runs every
-    [[models]] table, not one)."""
+    [[models]] table, not one; ``physical``: it reads ``bounds.theta_D.physical``)."""
     if name in KINDS and KINDS[name].build is not build:
         raise ConfigurationError(f"controller kind {name!r} is registered twice")
-    KINDS[name] = Kind(name, build, tuple(options), needs_models, summary, multiple)
+    KINDS[name] = Kind(name, build, tuple(options), needs_models, summary, multiple, physical)
 
 
 def kind(name: str) -> Kind:
@@ -104,7 +106,7 @@ def _nominal(spec: BuildSpec) -> Controller:
     return NominalController(spec.par, Lambda=spec.Lambda, Lambda1=Lambda1, dt=spec.dt, trajectory=spec.trajectory)
 
 
-register(DEFAULT, _mmac, options=("certify",), multiple=True, summary="the thesis's scheme: N adaptive models, projection (3.34)–(3.36), switching (4.17)")
+register(DEFAULT, _mmac, options=("certify",), multiple=True, physical=True, summary="the thesis's scheme: N adaptive models, projection (3.34)–(3.36), switching (4.17)")
 register("nominal", _nominal, needs_models=False, summary="the known-parameter controller (3.5) with the URDF's θ*")
 
 __all__ = ["DEFAULT", "KINDS", "BuildSpec", "Kind", "kind", "register"]

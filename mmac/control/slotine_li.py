@@ -363,7 +363,7 @@ def _slotine_li(spec) -> SlotineLi:
                      trajectory=spec.trajectory)
 
 
-register("slotine-li", _slotine_li, options=("K_D",), needs_models=True,
+register("slotine-li", _slotine_li, options=("K_D",), needs_models=True, physical=True,
          summary="the Slotine–Li adaptive controller: u = Y θ̂ − K_D s, θ̂̇ = −Γ Yᵀ s, optional box on θ")
 
 __all__ = ["SlotineLi", "check_psd", "passivity_arguments", "slotine_li_law", "slotine_li_link_law"]
