@@ -74,3 +74,20 @@ def test_compare_gives_slotine_li_the_physical_option():
     assert c.runs["single"].controller.theta_D_physical == ph.EPS
     assert getattr(c.runs["composite"].controller, "physical", None) is None and not c.skipped
     assert ph.lambda_min(c.results["slotine-li"].theta).min() >= 0.5 * ph.EPS
+
+
+def test_sweep_schemes_box_against_physical():
+    """examples/sweeps/ur5_box_or_physical.toml: the variant is four sweep schemes (no extension
+    of the sweep format): each builds the controller and the option it names."""
+    from mmac.config import parse_config
+    from mmac.control import AdaptiveController, SlotineLi
+    from mmac.sweep_spec import load_sweep
+
+    spec = load_sweep("examples/sweeps/ur5_box_or_physical.toml")
+    built = {s.name: parse_config(spec.config(0, s), base_dir=spec.base_dir).controller for s in spec.schemes}
+    assert isinstance(built["box"], AdaptiveController) and built["box"].theta_D_physical is None
+    assert isinstance(built["physical"], AdaptiveController) and built["physical"].theta_D_physical == ph.EPS
+    assert isinstance(built["slotine-li-box"], SlotineLi) and built["slotine-li-box"].physical is None
+    assert isinstance(built["slotine-li-physical"], SlotineLi) and built["slotine-li-physical"].physical == ph.EPS
+    masses = {spec.inputs(k)["plant.events[0].payload.mass"] for k in range(spec.samples)}
+    assert len(masses) == spec.samples and all(0.5 <= m <= 2.5 for m in masses)
