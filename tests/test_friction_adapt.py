@@ -296,6 +296,9 @@ def test_bad_friction_options_are_named(arm, par, parf):
         mmac.CilizNarendraController(parf, _models(parf), trajectory=th.trajectory("I"))
     with pytest.raises(ConfigurationError, match="ComputedTorque does not take friction columns"):
         mmac.ComputedTorque(parf, trajectory=th.trajectory("I"))
+    links = mmac.parametrize(arm, D="links", friction="viscous")  # physical Slotine–Li adapts θ_D's link parameters only
+    with pytest.raises(ConfigurationError, match="physical: .*no friction columns"):
+        SlotineLi(links, Gamma=1.0, physical=True)
 
 
 # ---------------------------------------------------------------------- TOML
