@@ -13,7 +13,7 @@ and built from it, for any arm:
 with ``Y_π⁰`` the regressor of the same model under zero gravity. ``W_D(q, ·)`` and
 ``W_C(q, q̇, ·)`` are linear in their last argument, so one step evaluates them once
 on the unit vectors (:func:`bases`) and every model's regressor is a contraction
-of those bases (see :class:`~mmac.parametrization.StepRegressors`).
+of those bases (see :class:`~mmac.step_regressors.StepRegressors`).
 """
 
 from __future__ import annotations
