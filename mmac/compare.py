@@ -350,8 +350,11 @@ def markdown(c: Comparison) -> str:
         for r in rows:
             lines.append(f"| {n} | {r['phase'] + 1} | {r['t0']:.3g}–{r['t1']:.3g} | {_fmt(r['rms_e'])} | {_fmt(r['peak_e'])} | "
                          f"{_fmt(r['recovery_time'])} | {_fmt(r['rms_u'])} | {_fmt(r['mass_error_end'])} |")
-    if c.periods:
-        P = max(v.shape[0] for v in c.periods.values())
+    P = max((v.shape[0] for v in c.periods.values()), default=0)
+    if c.periods and P == 0:
+        lines += ["", f"The trajectory is periodic (T = {c.period:.4g} s), but the run is shorter than one period: no "
+                  "per-period errors."]
+    elif c.periods:
         lines += ["", (f"Mean over the joints of each joint's RMS error over period p (T = {c.period:.4g} s; Lee, Kwon & "
                        "Park 2018's metric), rad:"), "", "| controller | " + " | ".join(f"p = {p + 1}" for p in range(P)) + " |",
                   "|---|" + "---|" * P]

@@ -61,6 +61,17 @@ def test_period_rms_of_a_sinusoid():
     np.testing.assert_allclose(v, [[0.2 / np.sqrt(2), 0.1 / np.sqrt(2)]] * 2, rtol=1e-3)
 
 
+def test_a_run_shorter_than_one_period_says_so_instead_of_an_empty_table():
+    t = np.arange(0.0, 3.0 + 1e-9, 1e-3)
+    e = np.column_stack([np.sin(t), np.cos(t)])
+    c = compare.Comparison(name="short", period=2 * np.pi)
+    c.metrics["a"] = compare.phase_metrics(_result(t, e))
+    c.periods["a"] = compare.period_rms(_result(t, e), c.period)
+    assert c.periods["a"].shape == (0, 2)
+    text = compare.markdown(c)
+    assert "shorter than one period: no per-period errors" in text and "| controller |  |" not in text
+
+
 def test_case_ii_scenario_is_the_thesis_run():
     data = tomllib.loads((SCENARIOS / "thesis_case_ii.toml").read_text())
     c = compare.compare(data, controllers=["multiple", "single"], t_final=0.3)
