@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
+import scipy.stats
 
 from .certificate import InertiaCertificate, certify_inertia_box
 from .errors import (
@@ -359,8 +360,7 @@ def certification_study(par: Parametrization, *, draws: int, seed: int = 0, mass
     Its hull (α = 1) is checked as :func:`payload_box` would first check it
     (:func:`hull_certificate`): no simulation. ``certify``: options of
     :func:`mmac.certify_inertia_box`. The failure rate gets the Wilson score interval
-    (:func:`mmac.sweep_report.wilson_interval`)."""
-    from .sweep_report import wilson_interval
+    (scipy's ``binomtest(...).proportion_ci(method="wilson")``, as :func:`mmac.sweep_report.wilson_interval`)."""
 
     _check_payload_par(par)
     draws = check_scalar(draws, "draws", positive=True, integer=True)
@@ -384,4 +384,5 @@ def certification_study(par: Parametrization, *, draws: int, seed: int = 0, mass
         cert += h.corners_physical and not h.certified
         rows.append({"mass": m, "com": region.tolist(), "inertia": moments, "result": h})
     n = len(rows)
-    return CertificationStudy(n, corner + cert, corner, cert, wilson_interval(corner + cert, n), tuple(rows))
+    ci = scipy.stats.binomtest(corner + cert, n).proportion_ci(method="wilson")
+    return CertificationStudy(n, corner + cert, corner, cert, (float(ci.low), float(ci.high)), tuple(rows))

@@ -9,7 +9,6 @@ gradients (3.10), (3.13) are then single products with the stacked matrix R.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.linalg
@@ -17,9 +16,6 @@ from numba import njit
 
 from .regressors import BLOCKS, LinkBases
 from .workspace import inertial_regressor
-
-if TYPE_CHECKING:
-    from .parametrization import BlockMap
 
 
 class StepRegressors:
@@ -96,10 +92,10 @@ class StepRegressors:
         return np.einsum("kim,...m->...ik", self.YC, theta_C) + self.C0
 
 
-def stacked_index(blocks: Mapping[str, BlockMap], n: int, zero: int) -> np.ndarray:
+def stacked_index(blocks: Mapping, n: int, zero: int) -> np.ndarray:
     """Flat indices into the workspace's buffer S (mmac.workspace) of the stacked
-    regressor R before Hᵀ (StepRegressors), (r, nv (2 nv + 1)); ``zero`` where R is
-    structurally zero. Rows: the
+    regressor R before Hᵀ (StepRegressors), (r, nv (2 nv + 1)), for ``blocks`` {block:
+    mmac.parametrization.BlockMap}; ``zero`` where R is structurally zero. Rows: the
     gathered columns of the inertial, gravity, D, C blocks."""
     p = 10 * n
     off_cat = 2 * n * n * p  # [W_in | W_g] after the bases
@@ -156,8 +152,8 @@ def known_part(S, W_D, W_C, pf_Y, pf_D, pf_C):
     return K
 
 
-def stacked_map(blocks: Mapping[str, BlockMap]):
-    """Hᵀ of the stacked regressor (block diagonal over the four blocks), empty (0, 0)
+def stacked_map(blocks: Mapping):
+    """Hᵀ of the stacked regressor (block diagonal over the four BlockMaps), empty (0, 0)
     if every block is a plain column selection (base parameters)."""
     maps = [blocks[k] for k in BLOCKS]
     if all(b.H is None for b in maps):

@@ -16,6 +16,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+import scipy.stats
 
 from .sweeps import METRICS, read_rows
 
@@ -26,17 +27,14 @@ FIGURES_DIR = "figures"
 HEADLINE = ("conv_time_0.02", "conv_time_0.05", "overshoot", "ise", "rms_e", "peak_u")
 
 
-def wilson_interval(wins: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+def wilson_interval(wins: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
     """The Wilson score interval of a binomial proportion wins / n (E. B. Wilson, "Probable
-    inference, the law of succession, and statistical inference", JASA 22 (1927) 209–212):
-    (p̂ + z²/2n ± z √(p̂(1 − p̂)/n + z²/4n²)) / (1 + z²/n); (0, 1) when n = 0."""
+    inference, the law of succession, and statistical inference", JASA 22 (1927) 209–212),
+    as scipy computes it (``binomtest(...).proportion_ci(method="wilson")``); (0, 1) when n = 0."""
     if n == 0:
         return 0.0, 1.0
-    p = wins / n
-    denom = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return max(0.0, centre - half), min(1.0, centre + half)
+    ci = scipy.stats.binomtest(int(wins), int(n)).proportion_ci(confidence_level=confidence, method="wilson")
+    return float(ci.low), float(ci.high)
 
 
 def _quantiles(x: np.ndarray) -> dict:
