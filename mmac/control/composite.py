@@ -30,7 +30,7 @@ from .baselines import estimates_of, gain_option, gather, refuse_boxes
 from .gains import check_spd
 from .kernels import project
 from .registry import register
-from .slotine_li import SlotineLi
+from .slotine_li import SlotineLi, minus_gain
 
 
 @njit(cache=True, error_model="numpy")
@@ -105,15 +105,7 @@ def composite_law(WDC, Wg, dq, v, dv, s, x, cols_in, H_in, cols_g, H_g, pf, K_D,
         g[k] = acc
     th = x[:m]
     d_th = dx[:m]
-    if G_diag.shape[0]:
-        for k in range(m):
-            d_th[k] = -G_diag[k] * g[k]
-    else:
-        for k in range(m):
-            acc = 0.0
-            for r in range(m):
-                acc += G_full[k, r] * g[r]
-            d_th[k] = -acc
+    minus_gain(G_diag, G_full, g, d_th)
     if lo.shape[0]:
         project(th, d_th, lo, hi)
     for j in range(n):

@@ -70,25 +70,30 @@ def passivity_arguments(q, dq, qd, dqd, ddqd, Lambda, out):
         out[2, j], out[3, j], out[4, j], out[5, j], out[6, j] = a, b, dq[j] - a, dq[j] + a, 2.0 * b
 
 
-@njit(cache=True, error_model="numpy")
-def slotine_li_law(Wp, Wm, Wg, s, theta, cols_in, H_in, cols_g, H_g, pf, K_D, G_diag, G_full, lo, hi, W_in, Y, u, dtheta):
-    """Slotine–Li (module doc): u = Y(q, q̇, v, v̇) θ̂ + y0 − K_D s and θ̂̇ = −Γ Yᵀ s, projected
-    (3.34)–(3.36) onto [lo, hi] (empty: no box). Y from the polarization pair
-    W_in = ¼ (Wp − Wm) = W(D v̇ + C v) and W_g, mapped onto θ = [inertial | gravity]
-    (Y (nv, m) is left in ``Y``); y0 = (W_in + W_g) π_fixed. Γ: its diagonal ``G_diag``
-    (m,), or ``G_full`` (m, m) when G_diag is empty."""
-    n, p = Wg.shape
-    m = theta.shape[0]
-    for j in range(n):
-        for c in range(p):
-            W_in[j, c] = 0.25 * (Wp[j, c] - Wm[j, c])
-    m_in = cols_in.shape[0] if H_in.shape[0] == 0 else H_in.shape[1]
-    gather(W_in, cols_in, H_in, Y, 0, 1.0)
-    gather(Wg, cols_g, H_g, Y, m_in, 1.0)
+@njit(cache=True, error_model="numpy", inline="always")
+def minus_gain(G_diag, G_full, g, out):
+    """out = −Γ g, Γ its diagonal ``G_diag`` (m,), or ``G_full`` (m, m) when G_diag is empty."""
+    m = g.shape[0]
+    if G_diag.shape[0]:
+        for k in range(m):
+            out[k] = -G_diag[k] * g[k]
+    else:
+        for k in range(m):
+            acc = 0.0
+            for r in range(m):
+                acc += G_full[k, r] * g[r]
+            out[k] = -acc
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def passivity_law(W, pf, Y, theta, s, K_D, G_diag, G_full, u, dtheta):
+    """Slotine–Li's law given its regressor (module doc): u = Y θ̂ + y0 − K_D s with
+    y0 = W[:, :pf.size] π_fixed, and θ̂̇ = −Γ Yᵀ s (:func:`minus_gain`)."""
+    n, m = Y.shape
     for j in range(n):
         acc = 0.0
         for c in range(pf.shape[0]):
-            acc += (W_in[j, c] + Wg[j, c]) * pf[c]
+            acc += W[j, c] * pf[c]
         for k in range(m):
             acc += Y[j, k] * theta[k]
         for k in range(n):
@@ -100,15 +105,27 @@ def slotine_li_law(Wp, Wm, Wg, s, theta, cols_in, H_in, cols_g, H_g, pf, K_D, G_
         for j in range(n):
             acc += Y[j, k] * s[j]
         g[k] = acc
-    if G_diag.shape[0]:
-        for k in range(m):
-            dtheta[k] = -G_diag[k] * g[k]
-    else:
-        for k in range(m):
-            acc = 0.0
-            for r in range(m):
-                acc += G_full[k, r] * g[r]
-            dtheta[k] = -acc
+    minus_gain(G_diag, G_full, g, dtheta)
+
+
+@njit(cache=True, error_model="numpy")
+def slotine_li_law(Wp, Wm, Wg, s, theta, cols_in, H_in, cols_g, H_g, pf, K_D, G_diag, G_full, lo, hi, W_in, Y, u, dtheta):
+    """Slotine–Li (module doc): u = Y(q, q̇, v, v̇) θ̂ + y0 − K_D s and θ̂̇ = −Γ Yᵀ s, projected
+    (3.34)–(3.36) onto [lo, hi] (empty: no box). Y from the polarization pair
+    W_in = ¼ (Wp − Wm) = W(D v̇ + C v) and W_g, mapped onto θ = [inertial | gravity]
+    (Y (nv, m) is left in ``Y``); y0 = (W_in + W_g) π_fixed. Γ: its diagonal ``G_diag``
+    (m,), or ``G_full`` (m, m) when G_diag is empty."""
+    n, p = Wg.shape
+    for j in range(n):
+        for c in range(p):
+            W_in[j, c] = 0.25 * (Wp[j, c] - Wm[j, c])
+    m_in = cols_in.shape[0] if H_in.shape[0] == 0 else H_in.shape[1]
+    gather(W_in, cols_in, H_in, Y, 0, 1.0)
+    gather(Wg, cols_g, H_g, Y, m_in, 1.0)
+    for j in range(n):  # W_in + W_g, for y0 (W_in is not read again)
+        for c in range(p):
+            W_in[j, c] += Wg[j, c]
+    passivity_law(W_in, pf, Y, theta, s, K_D, G_diag, G_full, u, dtheta)
     if lo.shape[0]:
         project(theta, dtheta, lo, hi)
 
@@ -126,26 +143,7 @@ def slotine_li_link_law(Wp, Wm, Wg, s, theta, cols, pf, K_D, G, W, Y, u, dtheta)
             W[j, c] = 0.25 * (Wp[j, c] - Wm[j, c]) + Wg[j, c]
         for k in range(m):
             Y[j, k] = W[j, cols[k]]
-    for j in range(n):
-        acc = 0.0
-        for c in range(p):
-            acc += W[j, c] * pf[c]
-        for k in range(m):
-            acc += Y[j, k] * theta[k]
-        for k in range(n):
-            acc -= K_D[j, k] * s[k]
-        u[j] = acc
-    g = np.empty(m)
-    for k in range(m):
-        acc = 0.0
-        for j in range(n):
-            acc += Y[j, k] * s[j]
-        g[k] = acc
-    for k in range(m):
-        acc = 0.0
-        for r in range(m):
-            acc += G[k, r] * g[r]
-        dtheta[k] = -acc
+    passivity_law(W, pf, Y, theta, s, K_D, G[:0, 0], G, u, dtheta)
 
 
 def check_psd(M: np.ndarray, name: str) -> None:
