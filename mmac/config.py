@@ -237,16 +237,20 @@ def load_config(path, *, t_final: float | None = None, dt: float | None = None) 
 
 
 def parse_config(data: dict, *, base_dir=".", source: str = "<config>", default_name: str = "run",
-                 t_final: float | None = None, dt: float | None = None) -> RunConfig:
+                 t_final: float | None = None, dt: float | None = None, reuse: dict | None = None) -> RunConfig:
     """Validate a configuration already read into a dict (the TOML's tables) and build the run.
 
     ``base_dir`` resolves a relative URDF path; ``source`` prefixes every error message.
     Every mistake found is reported at once: one error, whose message gives each one with
     its key path, and whose ``mistakes`` attribute lists them as errors.
+    ``reuse``: a dict kept between calls in one process (``mmac sweep``'s per-worker cache):
+    the robot and parametrization of an ``[arm]``, ``[parametrization]`` and ``[bounds]``
+    already built are taken from it (and with them the cached certificate of the θ_D box),
+    not built again. Neither is changed by a run (a plant with a payload or events is a new robot).
     """
     try:
         check_limits(data)
-        return _Builder(data, Path(base_dir), source).build(default_name, t_final, dt)
+        return _Builder(data, Path(base_dir), source, reuse).build(default_name, t_final, dt)
     except MmacError as exc:
         if str(exc).startswith(f"{source}: "):
             raise
@@ -267,7 +271,8 @@ class _Builder(EstimateTables):
     at the first: each independent part is checked on its own (:meth:`attempt`), and a part
     that depends on one with a mistake is skipped (its own errors would be consequences)."""
 
-    def __init__(self, data: dict, base_dir: Path, source: str):
+    def __init__(self, data: dict, base_dir: Path, source: str, reuse: dict | None = None):
+        self.reuse = reuse
         self.errors: list[MmacError] = []
         self.top = Table(data, "", _TOP, sink=self.errors)
         self.base_dir = base_dir
@@ -280,6 +285,15 @@ class _Builder(EstimateTables):
         except MmacError as exc:
             self.errors.append(exc)
             return _FAILED
+
+    def reused(self, what: str, make, *parts):
+        """``make()``, or what it built before for the same ``parts`` of the configuration (``reuse``)."""
+        if self.reuse is None:
+            return make()
+        key = (what, repr(parts), str(self.base_dir))
+        if key not in self.reuse:
+            self.reuse[key] = make()
+        return self.reuse[key]
 
     def failure(self) -> MmacError:
         return combined(self.errors)
@@ -312,7 +326,7 @@ class _Builder(EstimateTables):
             lam, T_min, eps0 = (A(sw.number, "lam", 0.5, nonnegative=True), A(sw.number, "T_min", 0.0, nonnegative=True),
                                 A(sw.number, "eps0", 0.0, nonnegative=True))
             switching = F if F in (lam, T_min, eps0) else (lam, T_min, eps0)
-        robot = A(self.arm)
+        robot = A(self.reused, "arm", self.arm, top.get("arm"))
         kind_options = A(self.controller_kind)
         kind, options = (F, F) if kind_options is F else kind_options
         if kind is F or kind.needs_models or top.has("models"):
@@ -335,7 +349,8 @@ class _Builder(EstimateTables):
         if robot is F:
             raise self.failure()
         nv = robot.nv
-        par = A(self.parametrization, robot)
+        par = A(self.reused, "parametrization", lambda: self.parametrization(robot), top.get("arm"),
+                top.get("parametrization"), top.get("bounds"))
         traj_q = A(self.trajectory, nv)
         traj, q_first = (F, F) if traj_q is F else traj_q
         initial = A(top.table, "initial", ("q", "dq"), sink=[])

@@ -34,7 +34,7 @@ import numpy as np
 from .errors import MmacError
 from .sweep_spec import SweepSpec, load_sweep, parse_sweep
 
-__all__ = ["METRICS", "SweepOutcome", "read_rows", "run_metrics", "run_task", "sweep"]
+__all__ = ["METRICS", "WORKER_CACHE", "BuildCache", "SweepOutcome", "read_rows", "run_metrics", "run_task", "sweep", "worker_builds"]
 
 RUNS_DIR = "runs.parquet"
 RESULTS_DIR = "results"
@@ -49,6 +49,34 @@ _FIXED = (("sample", "int64"), ("point", "int64"), ("draw", "int64"), ("scheme",
 
 
 # ============================================================================ one run (on a worker)
+class BuildCache(dict):
+    """The robots and parametrizations a worker process has built, keyed by the parts of the
+    run configuration they come from (``parse_config(..., reuse=)``): the samples of a sweep
+    share their arm, so a worker builds it — and certifies its θ_D box, Assumption 3.1 —
+    once, not once per run. Built inside the worker and never pickled across; at most
+    ``limit`` entries (a sweep whose grid varies the arm builds again when it passes them)."""
+
+    def __init__(self, limit: int = 16):
+        super().__init__()
+        self.limit, self.builds = limit, 0
+
+    def __setitem__(self, key, value):
+        if key not in self and len(self) >= self.limit:
+            self.clear()
+        self.builds += 1
+        super().__setitem__(key, value)
+
+
+#: This process's :class:`BuildCache` (one per Dask worker process).
+WORKER_CACHE = BuildCache()
+
+
+def worker_builds() -> int:
+    """How many robots and parametrizations this process has built for sweep runs (on a
+    cluster: ``client.run(worker_builds)``, one count per worker)."""
+    return WORKER_CACHE.builds
+
+
 def run_metrics(res) -> dict:
     """The row metrics of a :class:`~mmac.SimulationResult`: ``res.metrics()``'s convergence
     times (``inf`` when not within the run), largest overshoot, total ISE, largest peak
@@ -71,7 +99,8 @@ def run_task(task: dict) -> dict:
     """Run one sample under one scheme and return its row. Runs on a worker: it builds
     the run from ``task["config"]`` (a run-config dict), so nothing but plain data crosses.
 
-    Runs in one process take turns (their warnings are recorded per run): parallel runs
+    The robot and the parametrization come from the process's :data:`WORKER_CACHE` once
+    built. Runs in one process take turns (their warnings are recorded per run): parallel runs
     need worker processes, as the LocalCluster of :func:`sweep` has (one thread each).
     A :class:`~mmac.Diverged` run gives status ``diverged`` with its message and the time
     it stopped; any other error status ``failed`` with ``Type: message``.
@@ -88,7 +117,8 @@ def run_task(task: dict) -> dict:
     with _ONE_RUN, warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            cfg = parse_config(task["config"], base_dir=task["base_dir"], source=f"sample {task['sample']} ({task['scheme']})")
+            cfg = parse_config(task["config"], base_dir=task["base_dir"], source=f"sample {task['sample']} ({task['scheme']})",
+                               reuse=WORKER_CACHE)
             res = cfg.simulate(save_path=task.get("save_path"))
             row.update(run_metrics(res))
         except Diverged as exc:

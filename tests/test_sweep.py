@@ -17,7 +17,7 @@ from mmac.config import parse_config
 from mmac.errors import ConfigurationError, MmacError
 from mmac.sweep_report import compare_pair, report, wilson_interval
 from mmac.sweep_spec import parse_sweep
-from mmac.sweeps import METRICS, read_rows, run_metrics, sweep
+from mmac.sweeps import METRICS, WORKER_CACHE, read_rows, run_metrics, sweep, worker_builds
 
 BASE = {
     "t_final": 0.3,
@@ -411,3 +411,66 @@ def test_writing_the_same_rows_twice_adds_no_duplicate(tmp_path):
         store.flush()
     assert sorted(_pairs(read_rows(tmp_path))) == [(0, "multiple"), (0, "single")]
     assert store.done() == {(0, "multiple"), (0, "single")}
+
+
+# ============================================================================ the per-worker cache
+def test_reused_build_gives_the_same_rows_as_a_fresh_one():
+    """A run whose robot and parametrization come from the process's cache (built for other
+    samples, one with other bounds in between) has exactly the row of the same run built afresh."""
+    from mmac.sweeps import BuildCache, run_task, tasks
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        spec = parse_sweep(_sweep(draws=3))
+        wide = parse_sweep(_sweep(base={**BASE, "bounds": {"theta_D": {"lower": [0.27, 0.012, 0.008],
+                                                                          "upper": [0.56, 0.042, 0.013]}}}))
+    todo = list(tasks(spec))
+    fresh = []
+    for t in todo:
+        WORKER_CACHE.clear()
+        fresh.append(run_task(t))
+    WORKER_CACHE.clear()
+    run_task(next(tasks(wide)))  # another box: another parametrization entry
+    built = WORKER_CACHE.builds
+    again = [run_task(t) for t in reversed(todo)][::-1]
+    assert WORKER_CACHE.builds == built + 1  # the arm was reused, this box's parametrization built once
+    for a, b in zip(fresh, again):
+        assert {k: v for k, v in a.items() if k != "elapsed_s"} == {k: v for k, v in b.items() if k != "elapsed_s"}
+    small = BuildCache(limit=2)
+    for k in range(3):
+        small[k] = k
+    assert small.builds == 3 and len(small) == 1  # full: cleared before the third
+
+
+def test_reuse_returns_the_built_robot_for_the_same_tables():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        reuse = {}
+        a = parse_config(copy.deepcopy(BASE), reuse=reuse)
+        b = parse_config(copy.deepcopy(BASE), reuse=reuse)
+        c = parse_config({**copy.deepcopy(BASE), "bounds": {"theta_D": {"lower": [0.27, 0.012, 0.008],
+                                                                         "upper": [0.56, 0.042, 0.013]}}}, reuse=reuse)
+        d = parse_config(copy.deepcopy(BASE))
+    assert a.robot is b.robot and a.par is b.par and c.robot is a.robot and c.par is not a.par
+    assert d.robot is not a.robot and len(reuse) == 3
+
+
+def test_each_worker_process_builds_the_arm_once(tmp_path):
+    """On a cluster of 2 worker processes, 8 runs of one arm: each worker builds the robot and
+    the parametrization once (2 builds), inside the worker (the test process builds none)."""
+    from dask.distributed import Client, LocalCluster
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        spec = parse_sweep(_sweep())
+        cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0", silence_logs=40)
+    try:
+        before = WORKER_CACHE.builds
+        sweep(spec, out=tmp_path, scheduler=cluster.scheduler_address)
+        with Client(cluster.scheduler_address) as client:
+            counts = client.run(worker_builds)
+    finally:
+        cluster.close()
+    assert WORKER_CACHE.builds == before
+    assert len(counts) == 2 and all(n <= 2 for n in counts.values()) and sum(counts.values()) >= 2
+    assert len(read_rows(tmp_path)["sample"]) == 8
