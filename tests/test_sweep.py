@@ -474,3 +474,30 @@ def test_each_worker_process_builds_the_arm_once(tmp_path):
     assert WORKER_CACHE.builds == before
     assert len(counts) == 2 and all(n <= 2 for n in counts.values()) and sum(counts.values()) >= 2
     assert len(read_rows(tmp_path)["sample"]) == 8
+
+
+@pytest.mark.slow
+def test_panda_study_gives_slotine_li_the_single_models_start():
+    """The Panda study's slotine-li scheme starts from the single scheme's model (the random
+    one, θ only, without the θ_D box): Slotine–Li (Slotine & Li 1987) with the default K_D = K0
+    is the thesis's one-model law (docs/compare.md: equal to every digit), so on a short run of sample 0 its row is the single scheme's; second-level runs
+    the three models."""
+    from pathlib import Path
+
+    from mmac.sweep_spec import load_sweep
+    from mmac.sweeps import run_task, tasks
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        spec = load_sweep(Path(__file__).parent.parent / "examples" / "sweeps" / "panda_payload_mc.toml")
+    assert [s.name for s in spec.schemes] == ["multiple", "single", "nominal", "slotine-li", "second-level"]
+    rows = {}
+    for t in tasks(spec):
+        if t["sample"] > 0:
+            break
+        t["config"]["t_final"] = 0.3
+        rows[t["scheme"]] = run_task(t)
+    assert {r["status"] for r in rows.values()} == {"ok"}, {k: r["message"] for k, r in rows.items()}
+    for m in ("ise", "rms_e", "peak_e", "rms_u", "peak_u"):
+        np.testing.assert_allclose(rows["slotine-li"][m], rows["single"][m], rtol=1e-9, err_msg=m)
+        assert rows["second-level"][m] != rows["single"][m], m
