@@ -298,9 +298,12 @@ def sweep_scale(runs: int, workers=(1, 2), *, panda_t_final: float | None = None
     """Thesis Case I multiple-model runs per minute on a LocalCluster of 1 and 2 workers
     (``runs`` runs each, random initial estimates as in examples/sweeps/thesis_case_I_mc.toml;
     the rate is counted from the cluster being up to the last row), the parallel efficiency
-    rate(n) / (n · rate(1)), the scheduler's cost per task (no-op tasks), the wall time of one
+    rate(n) / (n · rate(1)); per worker count the median run's own wall time, the share of
+    the workers' time spent in runs (``busy``) and the load average before and after
+    (the machine may be shared: a slower run at 2 workers is the cores', not the sweep's);
+    the scheduler's cost per task (no-op tasks), the wall time of one
     Panda run (examples/panda.toml: a heavier hand than the model; its own t_final unless ``panda_t_final``), and from these what a
-    100-worker cluster would take for 1000 Panda runs × 3 schemes."""
+    100-worker cluster would take for 1000 draws of the Panda study (examples/sweeps/panda_payload_mc.toml, every scheme)."""
     import tempfile
     from pathlib import Path
 
@@ -308,7 +311,7 @@ def sweep_scale(runs: int, workers=(1, 2), *, panda_t_final: float | None = None
 
     from mmac.config import load_config
     from mmac.sweep_spec import load_sweep, with_draws
-    from mmac.sweeps import sweep
+    from mmac.sweeps import read_rows, sweep
 
     root = Path(__file__).resolve().parent.parent
     with warnings.catch_warnings():
@@ -317,15 +320,22 @@ def sweep_scale(runs: int, workers=(1, 2), *, panda_t_final: float | None = None
     import dataclasses
 
     spec = dataclasses.replace(with_draws(spec, runs), schemes=spec.schemes[1:])  # the multiple scheme only
-    out = {"runs": runs, "rate_per_min": {}, "wall_s": {}}
+    out = {"runs": runs, "cpu": _cpu(), "rate_per_min": {}, "wall_s": {}, "run_median_s": {}, "busy": {}, "loadavg": {}}
     for n in workers:
         with tempfile.TemporaryDirectory() as tmp:
             up = []
+            load0 = os.getloadavg()
             t0 = time.perf_counter()
             sweep(spec, out=tmp, workers=n, on_start=lambda link, up=up: up.append(time.perf_counter()))
             t1 = time.perf_counter()
+            elapsed = read_rows(tmp, columns=["elapsed_s"])["elapsed_s"]
         out["wall_s"][str(n)] = round(t1 - t0, 2)
         out["rate_per_min"][str(n)] = round(60 * runs / (t1 - up[0]), 2)
+        # a run's own wall time on its worker, and the share of the workers' time spent in runs
+        # (1 - busy: the sweep's overhead: scheduling, worker start, building, writing rows)
+        out["run_median_s"][str(n)] = round(float(np.median(elapsed)), 3)
+        out["busy"][str(n)] = round(float(elapsed.sum()) / (n * (t1 - up[0])), 3)
+        out["loadavg"][str(n)] = [round(x, 2) for x in (*load0, *os.getloadavg())]  # 1/5/15 min, before and after
     if len(workers) > 1:
         n = workers[-1]
         out["efficiency"] = round(out["rate_per_min"][str(n)] / (n * out["rate_per_min"][str(workers[0])]), 3)
@@ -347,8 +357,12 @@ def sweep_scale(runs: int, workers=(1, 2), *, panda_t_final: float | None = None
     per_run = time.perf_counter() - t0
     out["panda_run_s"] = round(per_run, 3)
     out["panda_t_final"] = cfg.t_final
-    tasks = 3000
-    out["panda_1000x3_on_100_workers_s"] = round(max(tasks * per_run / 100, tasks * out["scheduler_s_per_task"]), 1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        schemes = len(load_sweep(root / "examples" / "sweeps" / "panda_payload_mc.toml").schemes)
+    tasks = 1000 * schemes
+    out["panda_schemes"] = schemes
+    out["panda_1000_draws_on_100_workers_s"] = round(max(tasks * per_run / 100, tasks * out["scheduler_s_per_task"]), 1)
     return out
 
 
@@ -429,9 +443,12 @@ def main(argv=None) -> int:
     if args.sweep:
         sw = out["sweep"] = sweep_scale(args.sweep)
         print(f"mmac sweep, thesis Case I multiple: {sw['rate_per_min']['1']:.1f} runs/min on 1 worker, "
-              f"{sw['rate_per_min']['2']:.1f} on 2 (efficiency {sw['efficiency']:.2f}); scheduler "
+              f"{sw['rate_per_min']['2']:.1f} on 2 (efficiency {sw['efficiency']:.2f}; a run's median "
+              f"{sw['run_median_s']['1']:.2f} s and {sw['run_median_s']['2']:.2f} s, busy {sw['busy']['1']:.2f} and "
+              f"{sw['busy']['2']:.2f}; load {sw['loadavg']['1'][0]:.1f} and {sw['loadavg']['2'][0]:.1f}); scheduler "
               f"{1e3 * sw['scheduler_s_per_task']:.2f} ms per task; a Panda run of {sw['panda_t_final']:g} s: "
-              f"{sw['panda_run_s']:.2f} s, so 1000 draws x 3 schemes on 100 workers: ~{sw['panda_1000x3_on_100_workers_s']:.0f} s")
+              f"{sw['panda_run_s']:.2f} s, so 1000 draws x {sw['panda_schemes']} schemes on 100 workers: "
+              f"~{sw['panda_1000_draws_on_100_workers_s']:.0f} s")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(out, f, indent=2)
