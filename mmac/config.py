@@ -85,7 +85,7 @@ from pathlib import Path
 import numpy as np
 
 from .config_estimates import BOX_KEYS, ESTIMATES, EstimateTables, is_hull
-from .config_plant import plant_options
+from .config_plant import plant_options, with_payloads
 from .config_values import (
     MAX_DEPTH,
     MAX_FILE_BYTES,
@@ -99,14 +99,7 @@ from .config_values import (
 )
 from .control import AdaptiveModel, Controller, registry
 from .control.registry import BuildSpec
-from .errors import (
-    ConfigurationError,
-    MmacError,
-    ParametrizationError,
-    check_matrix,
-    nearest,
-    without_path,
-)
+from .errors import ConfigurationError, MmacError, ParametrizationError
 from .model_grid import expand_table
 from .parametrization import Parametrization, parametrize
 from .plant import scaled
@@ -493,7 +486,7 @@ class _Builder(EstimateTables):
         return substeps
 
     def model_truth(self, robot: Robot, par: Parametrization, mt: Table):
-        arm = self.payloads(robot, mt.get("payload"), mt.where("payload")) if mt.has("payload") else robot
+        arm = with_payloads(robot, mt.get("payload"), mt.where("payload")) if mt.has("payload") else robot
         try:
             return par.thetas_of(arm.dynamic_parameters(), par.urdf_friction(arm))  # "true" friction: the URDF's
         except ParametrizationError as exc:
@@ -593,33 +586,11 @@ class _Builder(EstimateTables):
         return MinimumJerk(q_start, vector(t.require("q_goal"), nv, t.where("q_goal")), t.number("duration", positive=True),
                            t.number("t0", 0.0, nonnegative=True))
 
-    def payloads(self, robot: Robot, value, where: str) -> Robot:
-        """``robot`` with one payload table (or a list of them) added."""
-        items = value if isinstance(value, list) else [value]
-        for k, item in enumerate(items):
-            w = f"{where}[{k}]" if isinstance(value, list) else where
-            p = Table(item, w, ("mass", "com", "inertia", "link"))
-            mass = p.number("mass", nonnegative=True)
-            com = vector(p.get("com", [0.0, 0.0, 0.0]), 3, p.where("com"))
-            inertia = None
-            if p.has("inertia"):
-                raw = p.get("inertia")
-                vals = [[number(x, p.where("inertia")) for x in row] if isinstance(row, list) else number(row, p.where("inertia"))
-                        for row in raw] if isinstance(raw, list) else number(raw, p.where("inertia"))
-                inertia = check_matrix(vals, (3, 3), p.where("inertia"))
-            link = p.string("link", robot.link_names, default=robot.link_names[-1])
-            try:
-                robot = robot.with_payload(mass, com=com, inertia=inertia, link=link)
-            except MmacError as exc:  # the key is at fault, not the URDF
-                raise ConfigurationError(f"{w}: the arm carrying this payload ({mass:g} kg on link '{link}') is not physical: "
-                                         f"{without_path(exc, robot.urdf_path)}") from exc
-        return robot
-
     def plant(self, robot: Robot) -> Robot:
         p = self.top.table("plant", _PLANT_KEYS)
         plant = robot
         if p.has("scale"):
             plant = scaled(robot, p.get("scale"), p.where("scale"), number=number)
         if p.has("payload"):
-            plant = self.payloads(plant, p.get("payload"), p.where("payload"))
+            plant = with_payloads(plant, p.get("payload"), p.where("payload"))
         return plant

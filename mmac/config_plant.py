@@ -21,11 +21,11 @@ sensors and the engine (docs/config.md, ``[plant]``; :mod:`mmac.plant`).
 from __future__ import annotations
 
 from .config_values import Table, combined, number, vector
-from .errors import ConfigurationError, MmacError, check_matrix
+from .errors import ConfigurationError, MmacError, check_matrix, without_path
 from .plant import Friction, Noise, Payload, PlantEvent, PlantPhases
 from .robot import Robot
 
-__all__ = ["payload_table", "plant_options"]
+__all__ = ["payload_table", "plant_options", "with_payloads"]
 
 #: The keys of ``[plant]`` (the arm's own, then what acts while the run goes).
 PLANT_KEYS = ("payload", "scale", "events", "friction", "noise", "delay", "engine")
@@ -45,6 +45,21 @@ def payload_table(value, robot: Robot, where: str) -> Payload:
         inertia = check_matrix(vals, (3, 3), p.where("inertia"))
     link = p.string("link", robot.link_names, default=robot.link_names[-1])
     return Payload(mass, com, inertia, link)
+
+
+def with_payloads(robot: Robot, value, where: str) -> Robot:
+    """``robot`` carrying one payload table (:func:`payload_table`) or each of a list of
+    them; an arm that is then not physical is blamed on the key ``where``, not on the URDF."""
+    items = value if isinstance(value, list) else [value]
+    for k, item in enumerate(items):
+        w = f"{where}[{k}]" if isinstance(value, list) else where
+        payload = payload_table(item, robot, w)
+        try:
+            robot = payload.on(robot)
+        except MmacError as exc:
+            raise ConfigurationError(f"{w}: the arm carrying this payload ({payload.mass:g} kg on link '{payload.link}') is "
+                                     f"not physical: {without_path(exc, robot.urdf_path)}") from exc
+    return robot
 
 
 def _events(raw, robot: Robot) -> list[PlantEvent]:
