@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import copy
 import json
+import re
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -185,6 +187,14 @@ def test_small_sweep_on_a_local_cluster(tmp_path):
     assert c["wins"] == back["losses"] and c["ties"] == back["ties"] and c["n"] == 4
     assert (tmp_path / "summary.md").read_text().startswith("# Sweep small")
     assert (tmp_path / "figures" / "overshoot.png").is_file()
+    # the README's pandas reading of the rows, on these
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    (snippet,) = re.findall(r"```py\n(import pandas.*?)```", readme, flags=re.S)
+    ns = {}
+    exec(compile(snippet.replace("sweep-out/case_I", str(tmp_path)).replace("print(", "rate = ("), "README.md", "exec"), ns)
+    by = {(int(k), str(sc)): c for k, sc, c in zip(rows["sample"], rows["scheme"], rows["conv_time_0.05"])}
+    expected = np.mean([by[k, "multiple"] < by[k, "single"] for k in range(4)])
+    assert float(ns["rate"]) == pytest.approx(expected)
 
 
 def test_interrupted_sweep_resumes_without_loss_or_repeat(tmp_path, cluster):
