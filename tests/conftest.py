@@ -52,3 +52,21 @@ def rng(request):
     """A generator seeded from the test's name: reproducible and different per test."""
     seed = sum(map(ord, request.node.nodeid)) % (2**32)
     return np.random.default_rng(seed)
+
+
+@pytest.fixture
+def with_friction(tmp_path):
+    """``with_friction(robot, damping, friction)``: the thesis arm's URDF with
+    ``<dynamics damping friction>`` on each joint, saved in tmp_path and loaded."""
+
+    def make(robot, damping, friction):
+        text = robot.urdf_path.read_text()
+        for j, (d, f) in enumerate(zip(damping, friction), start=1):
+            marker = f'<joint name="joint{j}" type="revolute">'
+            assert marker in text
+            text = text.replace(marker, marker + f'\n    <dynamics damping="{d}" friction="{f}"/>')
+        path = tmp_path / "arm_with_friction.urdf"
+        path.write_text(text)
+        return mmac.load_robot(path)
+
+    return make

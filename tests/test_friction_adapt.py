@@ -41,16 +41,6 @@ def parf(par):
     return par.with_friction("both", eps=FRICTION.eps)
 
 
-def _urdf_with_dynamics(robot, tmp_path, damping, friction):
-    """The thesis arm's URDF with <dynamics damping friction> on each joint."""
-    text = robot.urdf_path.read_text()
-    for j, (d, f) in enumerate(zip(damping, friction), start=1):
-        marker = f'<joint name="joint{j}" type="revolute">'
-        assert marker in text
-        text = text.replace(marker, marker + f'\n    <dynamics damping="{d}" friction="{f}"/>')
-    path = tmp_path / "arm_with_friction.urdf"
-    path.write_text(text)
-    return mmac.load_robot(str(path))
 
 
 # ---------------------------------------------------------------------- the regressor
@@ -85,10 +75,10 @@ def test_friction_columns_are_the_friction_torque(name, kind):
         np.testing.assert_array_equal(st.Y_D(dv), rigid.step(q, dq, v, dv).Y_D(dv))
 
 
-def test_thetas_of_gives_the_plant_friction(parf, arm, tmp_path):
+def test_thetas_of_gives_the_plant_friction(parf, arm, with_friction):
     """θ_f* = [F_v; F_c] of the URDF (θ* of the parametrization) and of a given Friction."""
     assert np.array_equal(parf.theta[parf.friction_slice], np.zeros(4))  # the shipped arm has none
-    rough = _urdf_with_dynamics(arm, tmp_path, [0.6, 0.3], [0.5, 0.2])
+    rough = with_friction(arm, [0.6, 0.3], [0.5, 0.2])
     theta, _, _ = parf.thetas_of(rough.dynamic_parameters(), parf.urdf_friction(rough))
     np.testing.assert_array_equal(theta[parf.friction_slice], [0.6, 0.3, 0.5, 0.2])
     np.testing.assert_array_equal(parf.thetas_of(arm.dynamic_parameters(), FRICTION)[0][parf.friction_slice],
@@ -222,10 +212,10 @@ def test_adapting_friction_lowers_the_tracking_error(par, parf, arm):
     assert e_on < 0.5 * e_off, (e_on, e_off)
 
 
-def test_thesis_V_never_increases_with_friction(arm, tmp_path):
+def test_thesis_V_never_increases_with_friction(arm, with_friction):
     """One model (Ch. 3) on an arm whose URDF friction is in the model class: V (3.22) with
     θ̃_f in it never increases (Lemma 3.1 holds as is with the friction columns)."""
-    rough = _urdf_with_dynamics(arm, tmp_path, [0.6, 0.3], [0.5, 0.2])
+    rough = with_friction(arm, [0.6, 0.3], [0.5, 0.2])
     parf = th.parametrization(rough).with_friction("both", eps=FRICTION.eps)
     model = _models(parf)[2]
     c = _controller(parf, [model])
@@ -237,10 +227,10 @@ def test_thesis_V_never_increases_with_friction(arm, tmp_path):
     assert np.abs(res.theta[-1, 0, 5:] - res.theta[0, 0, 5:]).max() > 1e-3  # the friction estimates moved
 
 
-def test_slotine_li_V_never_increases_with_friction(arm, tmp_path):
+def test_slotine_li_V_never_increases_with_friction(arm, with_friction):
     """Slotine–Li with the friction columns on an arm whose URDF friction is in the model
     class: V = ½ sᵀ D s + ½ θ̃ᵀ Γ⁻¹ θ̃ (θ̃_f included) never increases (V̇ = −sᵀ K_D s)."""
-    rough = _urdf_with_dynamics(arm, tmp_path, [0.6, 0.3], [0.5, 0.2])
+    rough = with_friction(arm, [0.6, 0.3], [0.5, 0.2])
     parf = th.parametrization(rough).with_friction("both", eps=FRICTION.eps)
     rng = np.random.default_rng(0)
     theta0 = parf.theta * rng.uniform(0.6, 1.4, parf.m)
@@ -253,14 +243,14 @@ def test_slotine_li_V_never_increases_with_friction(arm, tmp_path):
     assert np.abs(res.theta[-1, 5:]).max() > 1e-3
 
 
-def test_composite_with_friction(arm, tmp_path):
+def test_composite_with_friction(arm, with_friction):
     """Composite adaptation with the friction columns, in Y and in N (u = d/dt (D q̇) − Cᵀ q̇ +
     φ + Y_f(q̇) θ_f*: friction has no d/dt term), on an arm whose URDF friction is in the
     model class, Case II's sinusoid. With θ̂ = θ* held (Γ = 0) the filtered-torque
     prediction is exact, ε = W_f θ* − τ_f = 0 to RK4's error (measured 1e-12 after the first
     second); adapting from 0.7 θ*, V never increases (1e-10 V(0) between samples). (ε then
     falls from 0.32 to 0.038 RMS over 15 s, slower than on the rigid arm: docs/friction.md.)"""
-    rough = _urdf_with_dynamics(arm, tmp_path, [0.6, 0.3], [0.5, 0.2])
+    rough = with_friction(arm, [0.6, 0.3], [0.5, 0.2])
     parf = th.parametrization(rough).with_friction("both", eps=FRICTION.eps)
     traj = th.trajectory("II")
     friction = parf.urdf_friction(rough)

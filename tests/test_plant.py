@@ -125,19 +125,10 @@ def test_bad_events_are_named(robot):
 
 
 # ------------------------------------------------------------------ friction
-def _urdf_with_dynamics(robot, tmp_path, damping, friction):
-    text = robot.urdf_path.read_text()
-    for j, (d, f) in enumerate(zip(damping, friction), start=1):
-        marker = f'<joint name="joint{j}" type="revolute">'
-        assert marker in text
-        text = text.replace(marker, marker + f'\n    <dynamics damping="{d}" friction="{f}"/>')
-    path = tmp_path / "arm_with_friction.urdf"
-    path.write_text(text)
-    return mmac.load_robot(path)
 
 
-def test_friction_is_read_from_the_urdf(robot, tmp_path, panda):
-    arm = _urdf_with_dynamics(robot, tmp_path, [0.7, 0.25], [0.3, 0.15])
+def test_friction_is_read_from_the_urdf(robot, with_friction, panda):
+    arm = with_friction(robot, [0.7, 0.25], [0.3, 0.15])
     f = Friction.from_urdf(arm)
     np.testing.assert_array_equal(f.viscous, [0.7, 0.25])
     np.testing.assert_array_equal(f.coulomb, [0.3, 0.15])
@@ -145,9 +136,9 @@ def test_friction_is_read_from_the_urdf(robot, tmp_path, panda):
     assert not Friction.from_urdf(robot).torque(2)  # the thesis arm has none: no friction term at all
 
 
-def test_friction_enters_the_plant(robot, tmp_path):
+def test_friction_enters_the_plant(robot, with_friction):
     """With friction="urdf" every step is RK4 of D q̈ + C q̇ + φ + F_v q̇ + F_c tanh(q̇/ε) = u."""
-    arm = _urdf_with_dynamics(robot, tmp_path, [0.7, 0.25], [0.3, 0.15])
+    arm = with_friction(robot, [0.7, 0.25], [0.3, 0.15])
     res, _ = _run(arm, t_final=0.1, friction="urdf")
     assert res.info["friction"]["viscous"] == [0.7, 0.25]
     tau_f = Friction([0.7, 0.25], [0.3, 0.15]).torque(2)
