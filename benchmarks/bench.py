@@ -207,7 +207,11 @@ def latency_figures(name: str, locks, N: int, ticks: int = 10_000) -> dict:
     shared VM's steal) is the machine's, not mmac's. A stall of mmac's own (compiled
     code loaded, work done at some ticks only) comes back at the same tick in every run:
     ``recurring`` counts the ticks above 3× the median in both of two fresh runs, beside
-    the count two independent runs share by chance."""
+    the count two independent runs share by chance. ``cpu`` gives the figures of each
+    tick's own CPU time (the thread's clock, ``time.thread_time_ns``): the time the
+    thread was preempted, or its virtual CPU stolen by the host (when the guest kernel
+    accounts steal), is not in it, while a stall of mmac's own (a page fault, a lock, a
+    compilation, work at some ticks only) is."""
     robot = mmac.load_robot(name, locked_joints=locks)
     traj = _trajectory(robot)
     dt = 1e-3
@@ -224,18 +228,22 @@ def latency_figures(name: str, locks, N: int, ticks: int = 10_000) -> dict:
     runs = []
     for _ in range(2):
         ctrl = fresh()
-        samples, floor = np.empty(ticks), np.empty(ticks)
+        samples, floor, cpu = np.empty(ticks), np.empty(ticks), np.empty(ticks)
         for k in range(ticks):
             q, dq = meas[k]
+            c0 = time.thread_time_ns()
             t0 = time.perf_counter()
             ctrl.update(k * dt, q, dq)
             t1 = time.perf_counter()
+            c1 = time.thread_time_ns()
+            t2 = time.perf_counter()
             _spin(floor_s)
-            samples[k], floor[k] = t1 - t0, time.perf_counter() - t1
-        runs.append((1e6 * samples, 1e6 * floor, ctrl.dwell_ticks))
-    us, floor_us, switch_tick = runs[0]
+            samples[k], floor[k], cpu[k] = t1 - t0, time.perf_counter() - t2, 1e-9 * (c1 - c0)
+        runs.append((1e6 * samples, 1e6 * floor, ctrl.dwell_ticks, 1e6 * cpu))
+    us, floor_us, switch_tick, cpu_us = runs[0]
     out = _tail(us)
-    slow = [set(np.nonzero(u > 3.0 * np.median(u))[0].tolist()) for u, _, _ in runs]
+    out["cpu"] = _tail(cpu_us)
+    slow = [set(np.nonzero(u > 3.0 * np.median(u))[0].tolist()) for u, _, _, _ in runs]
     out.update(first_us=round(float(us[0]), 1), first_decision_us=round(float(us[switch_tick]), 1) if switch_tick < ticks else None, ticks=ticks,
                floor=_tail(floor_us),
                recurring={"slow_in_both": sorted(slow[0] & slow[1]),
@@ -438,7 +446,7 @@ def main(argv=None) -> int:
     for name, locks, N in (("thesis_2link", (), 3), ("panda", ARMS["panda"][0], 8)):
         lat = latency_figures(name, locks, N, args.latency_ticks)
         out["latency"][f"{name}/{N}"] = lat
-        for label, f in ((name, lat), ("  floor", lat["floor"])):
+        for label, f in ((name, lat), ("  floor", lat["floor"]), ("  CPU time", lat["cpu"])):
             print(f"{label:14s} {N:3d} {f['median_us']:8.1f} {f['p99_us']:8.1f} {f['p999_us']:8.1f} {f['max_us']:9.1f} "
                   f"{f['over_3x_median']:7d}" + (f" {lat['first_us']:8.1f} {lat['first_decision_us'] or float('nan'):9.1f}" if f is lat else ""),
                   flush=True)

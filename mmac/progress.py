@@ -63,12 +63,18 @@ class ProgressBar:
             if now - t_a > 0.5 and done > done_a:  # a rate measured over some progress
                 eta = f", ~{(now - t_a) / (done - done_a) * (total - done):.0f} s left"
         return (f"{self.label} [{'#' * k}{'.' * (self.width - k)}] {100 * frac:3.0f}%  "
-                f"{done:.3g}/{total:.3g} {self.unit}, {elapsed:.0f} s{eta}")
+                f"{_amount(done)}/{_amount(total)} {self.unit}, {elapsed:.0f} s{eta}")
 
     def close(self) -> None:
         if self.tty and self._drawn:
             self.stream.write("\n")
             self.stream.flush()
+
+
+def _amount(value: float) -> str:
+    """A bar's count or simulated time as people write it: 1000 and 3600 in full (``:.3g``
+    printed 1e+03), 2.5 or 0.125 with three significant digits."""
+    return f"{value:.0f}" if abs(value) >= 100 or value == int(value) else f"{value:.3g}"
 
 
 # ====================================================================== first-run compilation

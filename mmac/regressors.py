@@ -51,6 +51,20 @@ def _velocities(dq, D, V):
 
 
 @njit(cache=True, error_model="numpy")
+def _batch_state(qp, dq, Qc, Vc):
+    """The batched call's inputs (:func:`copies`): every copy's configuration ``Qc[c] = q``,
+    and the velocities ``Vc`` (2 nv, nv) of the polarization copies, q̇ + e_k then q̇ − e_k
+    (one compiled call: numpy's row assignment and :func:`_velocities` cost 0.8 µs apart)."""
+    for c in range(Qc.shape[0]):
+        for j in range(qp.shape[0]):
+            Qc[c, j] = qp[j]
+    n = dq.shape[0]
+    for r in range(Vc.shape[0]):  # the arithmetic of _velocities(dq, I, Vc), to the bit (+ 0.0 included)
+        for j in range(n):
+            Vc[r, j] = dq[j] + (1.0 if j == r else 0.0) if r < n else dq[j] - (1.0 if j == r - n else 0.0)
+
+
+@njit(cache=True, error_model="numpy")
 def _unbatch(Wb, W_D, plus, minus):
     """The diagonal blocks of the batched regressor (:func:`copies`: 3 nv copies of the
     arm, at (0, e_k), (q̇ + e_k, 0), (q̇ − e_k, 0)) into W_D, plus and minus (nv, nv, p)."""
@@ -132,7 +146,7 @@ class LinkRegressor:
             return None
         Q, V, A = np.zeros(3 * n * nq), np.zeros(3 * n * n), np.zeros(3 * n * n)
         A[: n * n] = self._eye.ravel()
-        batch = (big, big.createData(), Q, V, A, Q.reshape(3 * n, nq), V.reshape(3 * n, n)[n:])
+        batch = (big, big.createData(), Q, V, A, Q.reshape(3 * n, nq), V.reshape(3 * n, n)[n:]) + self.pairs(n)
         rng = np.random.default_rng(0)
         q, dq = self.robot.random_configuration(rng), rng.standard_normal(n)
         self._batch = None
@@ -200,10 +214,8 @@ class LinkRegressor:
         reg = pin.computeJointTorqueRegressor
         if B is None and self._batch is not None:  # one call for the 3 nv regressors (BATCH_MAX_NV)
             self._Wg[...] = reg(self._model, self._data, qp, self._zero, self._zero)
-            big, bd, Q, V, A, Qc, Vc = self._batch
-            Qc[...] = qp
-            _velocities(dq, self._eye, Vc)
-            plus, minus = self.pairs(self.nv)
+            big, bd, Q, V, A, Qc, Vc, plus, minus = self._batch
+            _batch_state(qp, dq, Qc, Vc)
             _unbatch(reg(big, bd, Q, V, A), self._WDC, plus, minus)
             return plus, minus
         if B is None:  # the Coriolis basis (its table kept at hand: the lookups cost 0.3 µs)

@@ -541,11 +541,11 @@ def _run_rk4(robot, controller, rec, guard, q, dq, steps, dt, info, limit, *, pr
     def F(t, y):
         """ẏ at (t, y) with the decisions held, and the torque there."""
         dy = np.empty(size)
-        u, _ = evaluate(t, y[:n], y[n : 2 * n], y[2 * n :], clip=True, out=(np.empty(n), dy[2 * n :]))
-        dy[:n] = y[n : 2 * n]
-        q = y[:n]
-        tau = u if friction is None else u - friction(y[n : 2 * n])
-        dy[n : 2 * n] = aba(model, data, q if plain_q else configuration(q), y[n : 2 * n], tau)
+        q, dq = y[:n], y[n : 2 * n]
+        u, _ = evaluate(t, q, dq, y[2 * n :], clip=True, out=(np.empty(n), dy[2 * n :]))
+        dy[:n] = dq
+        tau = u if friction is None else u - friction(dq)
+        dy[n : 2 * n] = aba(model, data, q if plain_q else configuration(q), dq, tau)
         return dy, u
 
     starts = {} if phases is None else dict(zip(phases.ticks[1:], phases.robots[1:]))

@@ -243,6 +243,12 @@ def test_progress_bar_lines_and_terminal():
     bar(2.0, 2.0)
     bar.close()
     assert tty.getvalue().count("\r") == 2 and tty.getvalue().endswith("100%  2/2 s simulated, 0 s\n")
+    counts = io.StringIO()  # a sweep's runs: 1000 runs in full, not 1e+03
+    bar = ProgressBar("sweep", unit="runs", stream=counts, delay=0.0)
+    bar(1000, 1000)
+    assert "1000/1000 runs" in counts.getvalue()
+    assert "3600/3600 s simulated" in ProgressBar("x")._line(1.0, 3600.0, 3600.0, 0.0)
+    assert "0.125/2.5 s simulated" in ProgressBar("x")._line(0.05, 0.125, 2.5, 0.0)
     quiet = io.StringIO()
     bar = ProgressBar("x", stream=quiet, delay=60.0)
     bar(1.0, 1.0)
