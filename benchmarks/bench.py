@@ -155,7 +155,7 @@ def tick_figures(name: str, locks, N: int, ticks: int, physical: bool = False) -
     call = pin.computeJointTorqueRegressor
     basis = ctrl._coriolis_basis
     if basis and reg._batch is not None:
-        big, bd, Q, V, A, Qc, Vc = reg._batch
+        big, bd, Q, V, A, Qc, Vc = reg._batch[:7]
     else:
         tables = [reg._table(robot.nv, "step")] if basis else [reg._table(1, "step"), reg._table(N, "models")]
         calls = [c for table in tables for c in table[1]]

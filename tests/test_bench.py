@@ -28,6 +28,7 @@ def test_bench_writes_the_issue_layout(tmp_path, capsys):
         assert lat["ticks"] == 300 and lat["p99_us"] >= lat["median_us"] > 0 and lat["max_us"] >= lat["p999_us"]
         assert set(lat["floor"]) >= {"median_us", "p99_us", "max_us", "over_3x_median"} and lat["floor"]["median_us"] > 0
         assert set(lat["recurring"]) == {"slow_in_both", "by_chance"}
+        assert lat["cpu"]["median_us"] > 0 and lat["cpu"]["max_us"] >= lat["cpu"]["p99_us"]  # the ticks' own CPU time
     assert set(data["machine"]) >= {"cpu", "cores", "python", "pin", "numpy"}
     assert "ratio" in capsys.readouterr().out
 
