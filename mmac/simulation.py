@@ -304,6 +304,7 @@ def simulate(
         message = f"simulation stopped at t={when:g}: {reason}{where}"
         if signal is None:
             raise SimulationError(message, partial) from exc
+        message += controller.failure_hint(rec.rows["x"][-1] if rec.rows["x"] else controller.initial_state())
         raise Diverged(message, partial, t=when, signal=signal, model=model) from exc
 
     guard = Guard(controller, fail)

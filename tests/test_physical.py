@@ -312,3 +312,28 @@ def test_thesis_claims_with_the_option_next_to_the_box(capsys):
     assert {c.key: c.reproduced for c in cp}["bounded"] and {c.key: c.reproduced for c in cb}["bounded"]
     for res in phys.values():
         assert ph.lambda_min(res.theta_D).min() >= 0.5 * ph.EPS * (1 - 1e-9)
+
+
+def test_a_divergence_on_the_margin_names_it(tmp_path):
+    """The Panda payload scenario at the default margin ε = 1e-8 diverges (docs/physical.md#margin):
+    the Diverged message names the models whose λ_min(P̂) reached ε and the URDF's λ_min(P), and the
+    hint is empty for a state inside C_ε and without the option."""
+    with open("examples/compare/panda_payload_3kg_physical.toml", "rb") as f:
+        import tomllib
+
+        data = tomllib.load(f)
+    data["bounds"]["theta_D"]["physical"] = True
+    data["t_final"] = 2.5
+    cfg = parse_config(data, base_dir="examples/compare")
+    with pytest.raises(mmac.Diverged) as info:
+        cfg.simulate(save_path=tmp_path / "run")
+    message = str(info.value)
+    assert "model 1 (λ_min(P̂) = 1e-08), model 2 (λ_min(P̂) = 1e-08) had reached the margin ε = 1e-08" in message
+    assert "the URDF's is 0.002" in message and "docs/physical.md#margin" in message and "model 3 (" not in message
+    ctrl = cfg.controller
+    assert ctrl.failure_hint(ctrl.initial_state()) == ""  # every model starts well inside C_ε
+    x = ctrl.initial_state()
+    theta_D = ctrl.unpack(x)[2]
+    theta_D[2, :10] = ph.parameters_of(1e-8 * np.eye(4))  # model 3's link 7 onto the margin (P = ε 1₄)
+    assert "model 3 (λ_min(P̂) = 1e-08)" in ctrl.failure_hint(x) and "model 1" not in ctrl.failure_hint(x)
+    assert mmac.thesis.controller("I", "multiple").failure_hint(x[:0]) == ""  # the box: nothing to say

@@ -229,3 +229,12 @@ def test_no_import_cycle_between_mmac_modules():
                 elif nxt not in path:
                     stack.append((nxt, [*path, nxt]))
     assert cycles == []
+
+
+def test_no_merge_leftovers_in_the_tree():
+    """A merge's .orig / .rej copies (tests/test_cli.py.orig was tracked for a day) are not
+    part of the library, its tests, docs or examples."""
+    root = Path(mmac.__file__).resolve().parent.parent
+    leftovers = [str(p.relative_to(root)) for d in ("mmac", "tests", "docs", "examples", "benchmarks", "robots")
+                 for pattern in ("*.orig", "*.rej", "*.bak", "*~") for p in (root / d).rglob(pattern)]
+    assert leftovers == []

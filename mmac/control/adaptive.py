@@ -43,7 +43,7 @@ from ..errors import (
 )
 from ..friction_columns import check_friction_gain, theta_box_with_friction
 from ..parametrization import Parametrization
-from ..physical import EPS, link_gain, project_bodies, pseudo_inertia
+from ..physical import EPS, lambda_min, link_gain, project_bodies, pseudo_inertia
 from .base import Signal
 from .gains import box, check_spd, check_stable, diagonals
 from .kernels import reference_velocity
@@ -363,6 +363,26 @@ class AdaptiveController(TrackingController):
     def theta_D_physical(self) -> float | None:
         """ε of the physically consistent θ_D (P ⪰ ε 1₄ for every adapted body), None if off."""
         return self._physical_eps if self._physical_offsets.size else None
+
+    def failure_hint(self, x: np.ndarray) -> str:
+        """With physically consistent θ_D: the models whose link parameters had reached the
+        margin ε (λ_min(P̂_b) ≤ 100 ε) in the last recorded state. There D̂_(i) may be nearly
+        singular, and the predictor (4.1) inverts it: the set {P ⪰ ε 1₄} bounds D̂ away from
+        singular only through ε (docs/physical.md#margin)."""
+        if not self._physical_offsets.size:
+            return ""
+        eps, b = self._physical_eps, self._physical_offsets.size // self.N
+        theta_D = self.unpack(np.asarray(x, dtype=float))[2]
+        lam = lambda_min(theta_D[..., : 10 * b], b).min(axis=-1)
+        low = [i for i in range(self.N) if lam[i] <= 100 * eps]
+        if not low:
+            return ""
+        urdf = float(lambda_min(self.par.theta_D[: 10 * b], b).min())
+        which = ", ".join(f"model {i + 1} (λ_min(P̂) = {lam[i]:.2g})" for i in low)
+        return (f". The physically consistent θ_D of {which} had reached the margin ε = {eps:g}, where D̂ may be "
+                "nearly singular for the predictor (4.1): a larger margin ([bounds.theta_D] physical = ε, or "
+                f"theta_D_physical=ε) below the plant's λ_min(P) (the URDF's is {urdf:.2g}) and the models' starts "
+                "keeps D̂ away from singular (docs/physical.md#margin)")
 
     def project_state(self, x: np.ndarray) -> None:
         """Every model's adapted bodies onto {P ⪰ ε 1₄} (:func:`mmac.physical.project_bodies`):

@@ -289,6 +289,11 @@ class Controller:
         each model), which the guard checks stay well conditioned; an empty stack if none."""
         return "", np.zeros((0, self.nv, self.nv))
 
+    def failure_hint(self, x: np.ndarray) -> str:
+        """What to change when a run diverged, from the last recorded state x ("" if this
+        law has nothing to say): appended to the :class:`~mmac.Diverged` message."""
+        return ""
+
     def state_entry(self, k: int) -> tuple[str, int | None]:
         """(signal name, model) of entry k of x, to name a fault."""
         return "x", None
