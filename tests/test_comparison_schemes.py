@@ -201,7 +201,7 @@ def test_second_level_law_is_the_gradient_of_the_combined_error(thesis_robot, pa
     x = sl.initial_state()
     q, dq = th.Q0.copy(), th.DQ0.copy()
     _, dx = sl.rhs(0.2, q, dq, x)
-    eps = sl.inner.record()[0]
+    eps = sl.record()[0]
     n_in = sl.inner.state_size
 
     def cost(beta):
@@ -217,6 +217,36 @@ def test_second_level_law_is_the_gradient_of_the_combined_error(thesis_robot, pa
         E = (eps[:-1] - eps[-1]).T
         np.testing.assert_allclose(dx[n_in + 2 : n_in + 6], (E.T @ E).ravel(), rtol=1e-14)
         np.testing.assert_allclose(dx[n_in + 6 :], E.T @ eps[-1], rtol=1e-14)
+
+
+@pytest.mark.parametrize("name", ["thesis_2link", "panda"])
+def test_second_level_control_is_4_13_at_the_combined_estimates(name, rng):
+    """The applied torque is the thesis's control (4.13) at θ̄, θ̄_D, θ̄_C, ŝ̄ = Σ α_i (·)_(i),
+    u = Y θ̄ + y0 − K0 (s − ŝ̄) − D̂(θ̄_D) Λ1 ŝ̄ + Ĉ(θ̄_C) ŝ̄, from the parametrization's own
+    regressors (par.step), at random states and weights (to 1e-12 relative); the models' ẋ
+    are theirs when driven by that torque (AdaptiveController.rhs with u_applied)."""
+    robot = mmac.load_robot(name, locked_joints=("panda_finger_joint1", "panda_finger_joint2") if name == "panda" else ())
+    p = th.parametrization(robot) if name == "thesis_2link" else mmac.parametrize(robot)
+    n = robot.nv
+    traj = mmac.Sinusoid(np.zeros(n), np.full(n, 0.5), np.ones(n), np.zeros(n))
+    models = [mmac.AdaptiveModel(p.theta * (1 + 0.3 * rng.standard_normal(p.m)), p.theta_D * (1 + 0.2 * rng.uniform(-1, 1, p.m_D)),
+                                 p.theta_C * (1 + 0.3 * rng.standard_normal(p.m_C)), s_hat=0.1 * rng.standard_normal(n),
+                                 K0=3.0, Lambda1=2.0, Gamma=0.5) for _ in range(3)]
+    inner = mmac.AdaptiveController(p, models, Lambda=2.0, trajectory=traj)
+    sl = mmac.SecondLevelController(inner, gamma=2.0, alpha0=[0.5, 0.3, 0.2])
+    for _ in range(3):
+        x = sl.initial_state()
+        x[inner.state_size : inner.state_size + 2] = rng.dirichlet(np.ones(3))[:2]
+        q, dq, t = robot.random_configuration(rng), rng.standard_normal(n), 0.3
+        u, dx = sl.rhs(t, q, dq, x)
+        theta, theta_D, theta_C, s_hat = sl.combined(x)
+        qd, dqd, ddqd = traj(t)
+        v, s = dqd - 2.0 * (q - qd), dq - dqd + 2.0 * (q - qd)
+        st = p.step(q, dq, v, ddqd - 2.0 * (dq - dqd))
+        expect = st.Y @ theta + st.y0 - 3.0 * (s - s_hat) - st.D_hat(theta_D) @ (2.0 * s_hat) + st.C_hat(theta_C) @ s_hat
+        np.testing.assert_allclose(u, expect, rtol=1e-12, atol=1e-12 * np.abs(expect).max())
+        _, dx_models, _ = inner.rhs(t, q, dq, x[: inner.state_size], u_applied=u)
+        np.testing.assert_allclose(dx[: inner.state_size], dx_models, rtol=1e-12, atol=1e-12 * np.abs(dx_models).max())
 
 
 def test_second_level_refuses_what_it_cannot_combine(par):

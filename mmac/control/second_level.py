@@ -33,13 +33,14 @@ m (N − 1) (forgetting form only)].
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from ..errors import ConfigurationError, check_scalar, check_vector
 from . import registry
-from .adaptive import AdaptiveController
+from .adaptive import AdaptiveController, AdaptiveModel
 from .base import Controller, Signal
-from .kernels import signals
 
 
 class SecondLevelController(Controller):
@@ -87,9 +88,35 @@ class SecondLevelController(Controller):
         ev = models.event_bounds()
         self.declare_state(self._x0, self._lo, self._hi, event_lower=np.concatenate([ev[0], np.full(k + self._n_aux, -np.inf)]))
         self._alpha = alpha0.copy()
-        self.workspace = self.par.create_workspace()
+        self._ext = self._with_combination(models)
+        self._x_ext = np.empty(self._ext.state_size)
+        self._dx_ext = np.empty(self._ext.state_size)
+        self._combined_weight = np.zeros(N + 1)
+        self._combined_weight[N] = 1.0
         self.reset()
         self.warm_up()
+
+    def _with_combination(self, models: AdaptiveController) -> AdaptiveController:
+        """The first-level models and one more, model N + 1, whose state :meth:`evaluate` sets
+        to the combination Σ α_i (ŝ_(i), θ_(i), θ_D(i), θ_C(i)) at every evaluation. Its
+        candidate (4.13) is then the combined control, and applying it (weight e_(N+1)) drives
+        the N models' predictors (4.1) with it: one compiled step and the models' Pinocchio
+        calls do all (its own derivative is not used). Same gains, boxes and margin as
+        ``models`` (whose box was certified already); model N + 1's Γ are model 1's."""
+        n_in, N = models.state_size, models.N
+        s_hat, theta, theta_D, theta_C, _ = models.unpack(models.initial_state())
+        specs = [AdaptiveModel(theta[i], theta_D[i], theta_C[i], s_hat=s_hat[i], K0=models.K0[i], Lambda1=models.Lambda1[i],
+                               Gamma=models.Gamma[i], Gamma_D=models.Gamma_D[i], Gamma_C=models.Gamma_C[i])
+                 for i in range(N)]
+        specs.append(specs[0])  # its state is overwritten before every use
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # (the models' warnings were given when ``models`` was built)
+            ext = AdaptiveController(self.par, specs, Lambda=models.Lambda, theta_D_bounds=models.theta_D_bounds,
+                                     theta_bounds=models.theta_bounds, theta_C_bounds=models.theta_C_bounds,
+                                     theta_D_physical=models.theta_D_physical or False, lam=models.lam, dt=models.dt,
+                                     trajectory=models.trajectory, certify=False)
+        assert ext.state_size == n_in + n_in // N
+        return ext
 
     # ---- state --------------------------------------------------------------------------
     def alpha(self, x: np.ndarray) -> np.ndarray:
@@ -112,42 +139,42 @@ class SecondLevelController(Controller):
 
     def evaluate(self, t, q, dq, x, *, clip=False, out=None):
         """(u, ẋ): the control (4.13) at the combined estimates (module doc), the models' laws
-        under it (:meth:`AdaptiveController.evaluate` with ``u_applied``), and the
-        second-level law β̇ = −γ (EᵀE β + Eᵀ ε_N) (or its forgetting-factor form)."""
+        under it, and the second-level law β̇ = −γ (EᵀE β + Eᵀ ε_N) (or its forgetting-factor
+        form). The first two are one :meth:`AdaptiveController.evaluate` of the models plus
+        the combination as model N + 1, applied (:meth:`_with_combination`)."""
         if clip:
             np.clip(x, self._lo, self._hi, out=x)
-        n, N = self.nv, self.N
-        qd, dqd, ddqd = self._desired(t)
-        _, _, v, dv, s = signals(q, dq, qd, dqd, ddqd, self.Lambda)
-        theta, theta_D, theta_C, s_hat = self.combined(x)
-        st = self.par.step(q, dq, v, dv)
-        u = (st.Y @ theta + st.y0 - self.K0 @ (s - s_hat) - st.D_hat(theta_D) @ (self.Lambda1 @ s_hat)
-             + st.C_hat(theta_C) @ s_hat)
-        if self.torque_limit is not None:
-            u = self.saturate(u)
-        dx = np.empty(x.size) if out is None else out[1]
-        self.inner.evaluate(t, q, dq, x[: self._n_in], u_applied=u, out=(np.empty(n), dx[: self._n_in]))
-        eps = self.inner.record()[0]  # s̃_(i) = s − ŝ_(i), (N, nv)
-        E = (eps[:-1] - eps[-1]).T  # (nv, N − 1)
+        n, N, n_in = self.nv, self.N, self._n_in
         k = N - 1
-        beta = x[self._n_in : self._n_in + k]
+        beta = x[n_in : n_in + k]
+        a = self._alpha
+        a[:-1] = beta
+        a[-1] = 1.0 - beta.sum()
+        xe = self._x_ext
+        xe[:n_in] = x[:n_in]
+        X = xe.reshape(N + 1, -1)
+        np.dot(a, X[:N], out=X[N])  # [ŝ̄ | θ̄ | θ̄_D | θ̄_C | J̄]
+        ext = self._ext
+        ext.torque_limit = self.torque_limit
+        u = np.empty(n) if out is None else out[0]
+        ext.evaluate(t, q, dq, xe, out=(u, self._dx_ext), weights=self._combined_weight)
+        self.saturated = ext.saturated
+        dx = np.empty(x.size) if out is None else out[1]
+        dx[:n_in] = self._dx_ext[:n_in]
+        eps = ext._s_tilde[:N]  # s̃_(i) = s − ŝ_(i), (N, nv)
+        E = (eps[:-1] - eps[-1]).T  # (nv, N − 1)
         EtE, Ete = E.T @ E, E.T @ eps[-1]
         if self.forgetting is None:
             dbeta = -self.gamma * (EtE @ beta + Ete)
         else:
-            aux = x[self._n_in + k :]
+            aux = x[n_in + k :]
             M, m = aux[: k * k].reshape(k, k), aux[k * k :]
             dbeta = -self.gamma * (M @ beta + m)
-            daux = dx[self._n_in + k :]
+            daux = dx[n_in + k :]
             daux[: k * k] = (EtE - self.forgetting * M).ravel()
             daux[k * k :] = Ete - self.forgetting * m
-        dx[self._n_in : self._n_in + k] = dbeta
-        self._alpha[:-1] = beta
-        self._alpha[-1] = 1.0 - beta.sum()
-        if out is None:
-            return u, dx
-        out[0][...] = u
-        return out
+        dx[n_in : n_in + k] = dbeta
+        return u, dx
 
     @property
     def active_model(self) -> int:
@@ -155,11 +182,14 @@ class SecondLevelController(Controller):
         return int(np.argmax(self._alpha))
 
     def inverted_matrices(self):
-        return self.inner.inverted_matrices()
+        label, D_hat = self._ext.inverted_matrices()
+        return label, D_hat[: self.N]  # the models' (the combination's D̂ is not inverted by the control)
 
     def reset(self, *, trajectory=None) -> None:
         super().reset(trajectory=trajectory)
         self.inner.reset(trajectory=self.trajectory)  # the models follow this controller's trajectory
+        if hasattr(self, "_ext"):
+            self._ext.reset(trajectory=self.trajectory)
         self._alpha[...] = self.alpha0
 
     # ---- what a run records -------------------------------------------------------------
@@ -172,7 +202,7 @@ class SecondLevelController(Controller):
         )
 
     def record(self) -> tuple:
-        return self.inner.record()
+        return (self._ext._s_tilde[: self.N].copy(),)
 
     def truth(self, plant):
         return self.inner.truth(plant)
