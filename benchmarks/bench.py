@@ -21,7 +21,7 @@ Prints a table and optionally writes JSON (``--json FILE``) with
   built controller, thesis arm N = 3 and Panda N = 8: median, p99, p99.9, max, the ticks
   above 3× the median, the first tick and the first switching decision, and the same
   tail figures of the machine's floor, a busy-wait as long as the median tick measured
-  interleaved with the ticks (:func:`latency_figures`);
+  interleaved with the ticks, and of each tick's own thread CPU time (:func:`latency_figures`);
 - ``slotine_li_tick_us``, ``slotine_li_irreducible_us``: the median µs of one
   ``SlotineLi.update()`` on the Panda (fingers locked, default parametrization: m = 51)
   along the same moving measurements, and of its 3 Pinocchio calls alone (Y(q, q̇, v, v̇)
