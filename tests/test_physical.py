@@ -337,3 +337,20 @@ def test_a_divergence_on_the_margin_names_it(tmp_path):
     theta_D[2, :10] = ph.parameters_of(1e-8 * np.eye(4))  # model 3's link 7 onto the margin (P = ε 1₄)
     assert "model 3 (λ_min(P̂) = 1e-08)" in ctrl.failure_hint(x) and "model 1" not in ctrl.failure_hint(x)
     assert mmac.thesis.controller("I", "multiple").failure_hint(x[:0]) == ""  # the box: nothing to say
+
+
+@pytest.mark.parametrize("method", ["rk4", "sampled"])
+def test_second_level_keeps_physically_consistent_models_consistent(method, ur5):
+    """Second-level adaptation over physically consistent models projects them as the models'
+    own controller does (its project_state and RK stages): every body's P ⪰ ε/2 and D̂ ≻ 0."""
+    par = mmac.parametrize(ur5, D="links")
+    rng = np.random.default_rng(5)
+    models = _models(par, rng, 3, 0.8, Gamma=0.5, Gamma_D=5.0, Gamma_C=0.05, K0=5.0, Lambda1=2.0, s_hat=np.full(6, 0.3))
+    q0 = 0.5 * (ur5.lower + ur5.upper)
+    traj = mmac.Sinusoid(q0, 0.4, 2.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        inner = mmac.AdaptiveController(par, models, Lambda=3.0, theta_D_physical=True, dt=1e-3)
+    c = mmac.SecondLevelController(inner, gamma=1.0)
+    res = mmac.simulate(ur5, c, traj, q0, np.zeros(ur5.nv), t_final=2.0, dt=1e-3, method=method)
+    _check_consistent(ur5, inner, res, par)

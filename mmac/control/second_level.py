@@ -103,7 +103,7 @@ class SecondLevelController(Controller):
         the N models' predictors (4.1) with it: one compiled step and the models' Pinocchio
         calls do all (its own derivative is not used). Same gains, boxes and margin as
         ``models`` (whose box was certified already); model N + 1's Γ are model 1's."""
-        n_in, N = models.state_size, models.N
+        N = models.N
         s_hat, theta, theta_D, theta_C, _ = models.unpack(models.initial_state())
         specs = [AdaptiveModel(theta[i], theta_D[i], theta_C[i], s_hat=s_hat[i], K0=models.K0[i], Lambda1=models.Lambda1[i],
                                Gamma=models.Gamma[i], Gamma_D=models.Gamma_D[i], Gamma_C=models.Gamma_C[i])
@@ -115,7 +115,6 @@ class SecondLevelController(Controller):
                                      theta_bounds=models.theta_bounds, theta_C_bounds=models.theta_C_bounds,
                                      theta_D_physical=models.theta_D_physical or False, lam=models.lam, dt=models.dt,
                                      trajectory=models.trajectory, certify=False)
-        assert ext.state_size == n_in + n_in // N
         return ext
 
     # ---- state --------------------------------------------------------------------------
@@ -142,8 +141,9 @@ class SecondLevelController(Controller):
         under it, and the second-level law β̇ = −γ (EᵀE β + Eᵀ ε_N) (or its forgetting-factor
         form). The first two are one :meth:`AdaptiveController.evaluate` of the models plus
         the combination as model N + 1, applied (:meth:`_with_combination`)."""
-        if clip:
+        if clip:  # RK stages: into the box, and the models onto their consistent set (as the models' own evaluate)
             np.clip(x, self._lo, self._hi, out=x)
+            self.inner.project_state(x[: self._n_in])
         n, N, n_in = self.nv, self.N, self._n_in
         k = N - 1
         beta = x[n_in : n_in + k]
@@ -175,6 +175,14 @@ class SecondLevelController(Controller):
             daux[k * k :] = Ete - self.forgetting * m
         dx[n_in : n_in + k] = dbeta
         return u, dx
+
+    def project_state(self, x: np.ndarray) -> None:
+        """The models' physically consistent θ_D onto {P ⪰ ε 1₄} (their controller's
+        :meth:`~mmac.AdaptiveController.project_state`); nothing if the option is off."""
+        self.inner.project_state(x[: self._n_in])
+
+    def failure_hint(self, x: np.ndarray) -> str:
+        return self.inner.failure_hint(x[: self._n_in])
 
     @property
     def active_model(self) -> int:
