@@ -194,6 +194,15 @@ def check_matrix(x, shape: tuple[int, int], name: str):
     return np.ascontiguousarray(a)
 
 
+def is_scalar(x) -> bool:
+    """Whether x is a 0-d value (not a sequence); False for a ragged sequence such as
+    [[], [1]], on which np.ndim itself raises: the vector check that follows names it."""
+    try:
+        return np.ndim(x) == 0
+    except (TypeError, ValueError):
+        return False
+
+
 def check_scalar(x, name: str, *, positive: bool = False, nonnegative: bool = False, integer: bool = False):
     """Return ``x`` as a finite float (an int if ``integer``), or raise :class:`ConfigurationError`
     naming ``name``, what was expected and what was given."""

@@ -21,7 +21,7 @@ import numpy as np
 
 from .config_values import number
 from .control.adaptive import AdaptiveModel
-from .errors import ConfigurationError, check_vector
+from .errors import ConfigurationError, check_vector, is_scalar
 
 #: the quantities a grid may vary, in the order of the product (and of the labels)
 ESTIMATE_KEYS = ("theta", "theta_D", "theta_C", "s_hat", "payload")
@@ -119,7 +119,7 @@ def _estimate(value, true: np.ndarray, name: str) -> np.ndarray:
             return true * number(v[5:], name)
         raise ConfigurationError(f"{name}: expected a number (a factor on the true value), \"true\", \"true*f\" or a "
                                  f"vector, got {value!r}")
-    if np.ndim(value) == 0:
+    if is_scalar(value):
         return float(value) * true
     return check_vector(value, true.size, name)
 
@@ -146,7 +146,7 @@ def model_grid(par, *, base: AdaptiveModel | None = None, theta=None, theta_D=No
     for key, values in given.items():
         if values is None:
             continue
-        if isinstance(values, (str, bytes)) or np.ndim(values) == 0 or len(values) == 0:
+        if isinstance(values, (str, bytes)) or is_scalar(values) or len(values) == 0:
             raise ConfigurationError(f"{key}: expected a non-empty list of values (one per grid cell), got {values!r}")
         axes[key] = list(values)
     if not axes:
@@ -158,7 +158,7 @@ def model_grid(par, *, base: AdaptiveModel | None = None, theta=None, theta_D=No
     trues = {"theta": par.theta, "theta_D": par.theta_D, "theta_C": par.theta_C}
     for key in trues:  # a factor f is labelled as the config writes it, "true*f"
         if key in axes:
-            axes[key] = [f"true*{format_value(v)}" if not isinstance(v, str) and np.ndim(v) == 0 else v for v in axes[key]]
+            axes[key] = [f"true*{format_value(v)}" if not isinstance(v, str) and is_scalar(v) else v for v in axes[key]]
     models, labels, cell_list = [], [], []
     for cell, label in cells(axes):
         fields = {k: getattr(base, k) for k in ("theta", "theta_D", "theta_C", "s_hat", *GAIN_KEYS)}

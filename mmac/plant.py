@@ -38,6 +38,7 @@ from .errors import (
     URDFError,
     check_scalar,
     check_vector,
+    is_scalar,
     nearest,
     without_path,
 )
@@ -212,7 +213,7 @@ class Friction:
         """(F_v, F_c, ε) checked for an arm of ``nv`` joints."""
         out = []
         for name, val in (("viscous", self.viscous), ("coulomb", self.coulomb)):
-            v = np.full(nv, check_scalar(val, f"friction.{name}", nonnegative=True)) if np.ndim(val) == 0 else \
+            v = np.full(nv, check_scalar(val, f"friction.{name}", nonnegative=True)) if is_scalar(val) else \
                 check_vector(val, nv, f"friction.{name}")
             if not np.all(v >= 0):
                 raise ConfigurationError(f"friction.{name}: expected non-negative values (friction opposes the motion), got {v}")
@@ -296,7 +297,7 @@ class Sensor:
 
 
 def _sigma(val, nv: int, name: str) -> np.ndarray:
-    if np.ndim(val) == 0:
+    if is_scalar(val):
         return np.full(nv, check_scalar(val, name, nonnegative=True))
     v = check_vector(val, nv, name)
     if not np.all(v >= 0):

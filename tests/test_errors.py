@@ -123,6 +123,7 @@ def test_bounds_lower_above_upper(par, which):
         ("box", mmac.ConfigurationError, ("theta_D_bounds", "pair")),
         (([0.0, 0.0], [1.0, 1.0]), mmac.ShapeError, ("theta_D_bounds lower", "(3,)", "(2,)")),
         ((0.0, [1.0, np.inf, 1.0]), mmac.ShapeError, ("theta_D_bounds upper", "finite", "inf")),
+        (([[], [1]], None), mmac.ShapeError, ("theta_D_bounds lower", "(3,)", "[[], [1]]")),  # ragged (found by the fuzz)
     ],
 )
 def test_bounds_malformed(par, bounds, error, words):
@@ -471,3 +472,12 @@ def test_forward_dynamics_overflow_is_an_error_not_a_nan(thesis_robot):
     with pytest.raises(mmac.ConfigurationError, match=r"forward_dynamics of 'thesis_2link'.*not finite.*1e\+200"):
         thesis_robot.forward_dynamics([0.0, 0.0], [1e200, 1e200], [0.0, 0.0])
     assert np.all(np.isfinite(thesis_robot.forward_dynamics([0.0, 0.0], [1.0, 1.0], [0.0, 0.0])))
+
+
+def test_ragged_sequences_are_named_not_numpy_errors(par):
+    """A ragged sequence where a scalar or a vector is expected (np.ndim raises on it) gives a
+    ShapeError naming the key: friction values and model-grid axes (the fuzz found the box case)."""
+    from mmac.plant import Friction
+
+    expect(mmac.ShapeError, ("friction.viscous", "(2,)"), lambda: Friction([[], [1]], 0.0).vectors(2))
+    expect(mmac.ShapeError, ("theta", "(5,)"), lambda: mmac.model_grid(par, theta=[[[], [1]]]))

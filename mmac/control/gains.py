@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import ConfigurationError, check_vector
+from ..errors import ConfigurationError, check_vector, is_scalar
 
 
 def check_stable(M: np.ndarray, name: str) -> None:
@@ -38,7 +38,7 @@ def box(bounds, m: int, name: str):
         raise ConfigurationError(f"{name}: expected a pair (lower, upper), got {type(bounds).__name__} {bounds!r}") from exc
 
     def side(x, label):
-        if np.ndim(x) == 0 and not isinstance(x, (str, bytes)) and x is not None:
+        if is_scalar(x) and not isinstance(x, (str, bytes)) and x is not None:
             x = [x] * m
         return check_vector(x, m, f"{name} {label}")
 
