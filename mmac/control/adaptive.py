@@ -514,6 +514,14 @@ class AdaptiveController(TrackingController):
             Signal("V", (N,), "$V_{(i)}$", kind="lyapunov", per_model=True),
         )
 
+    @property
+    def prediction_errors(self) -> np.ndarray:
+        """s̃_(i) = s − ŝ_(i) (N, nv) of the last evaluation: a read-only view, overwritten
+        by the next evaluation (copy what must outlive it)."""
+        view = self._s_tilde.view()
+        view.flags.writeable = False
+        return view
+
     def record(self) -> tuple:
         return (self._s_tilde.copy(),)
 

@@ -161,7 +161,7 @@ class SecondLevelController(Controller):
         self.saturated = ext.saturated
         dx = np.empty(x.size) if out is None else out[1]
         dx[:n_in] = self._dx_ext[:n_in]
-        eps = ext._s_tilde[:N]  # s̃_(i) = s − ŝ_(i), (N, nv)
+        eps = ext.prediction_errors[:N]  # s̃_(i) = s − ŝ_(i), (N, nv)
         E = (eps[:-1] - eps[-1]).T  # (nv, N − 1)
         EtE, Ete = E.T @ E, E.T @ eps[-1]
         if self.forgetting is None:
@@ -210,7 +210,7 @@ class SecondLevelController(Controller):
         )
 
     def record(self) -> tuple:
-        return (self._ext._s_tilde[: self.N].copy(),)
+        return (self._ext.prediction_errors[: self.N].copy(),)
 
     def truth(self, plant):
         return self.inner.truth(plant)
