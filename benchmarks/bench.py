@@ -21,7 +21,8 @@ Prints a table and optionally writes JSON (``--json FILE``) with
   built controller, thesis arm N = 3 and Panda N = 8: median, p99, p99.9, max, the ticks
   above 3× the median, the first tick and the first switching decision, and the same
   tail figures of the machine's floor, a busy-wait as long as the median tick measured
-  interleaved with the ticks, and of each tick's own thread CPU time (:func:`latency_figures`);
+  interleaved with the ticks, of each tick's own thread CPU time, and the ticks that took a
+  page fault, waited or were preempted (:func:`latency_figures`);
 - ``slotine_li_tick_us``, ``slotine_li_irreducible_us``: the median µs of one
   ``SlotineLi.update()`` on the Panda (fingers locked, default parametrization: m = 51)
   along the same moving measurements, and of its 3 Pinocchio calls alone (Y(q, q̇, v, v̇)
@@ -51,6 +52,7 @@ import copy
 import json
 import os
 import platform
+import resource
 import statistics
 import sys
 import time
@@ -211,7 +213,10 @@ def latency_figures(name: str, locks, N: int, ticks: int = 10_000) -> dict:
     tick's own CPU time (the thread's clock, ``time.thread_time_ns``): the time the
     thread was preempted, or its virtual CPU stolen by the host (when the guest kernel
     accounts steal), is not in it, while a stall of mmac's own (a page fault, a lock, a
-    compilation, work at some ticks only) is."""
+    compilation, work at some ticks only) is. ``kernel`` counts, from the thread's
+    ``getrusage`` read around each tick, the ticks that took a page fault, that waited
+    (a voluntary context switch: a lock, a read, a sleep) or that the guest kernel
+    preempted, and the slow ticks (above 3× the median) with none of these."""
     robot = mmac.load_robot(name, locked_joints=locks)
     traj = _trajectory(robot)
     dt = 1e-3
@@ -229,21 +234,31 @@ def latency_figures(name: str, locks, N: int, ticks: int = 10_000) -> dict:
     for _ in range(2):
         ctrl = fresh()
         samples, floor, cpu = np.empty(ticks), np.empty(ticks), np.empty(ticks)
+        events = np.empty((ticks, 3))  # per tick: page faults, voluntary and involuntary context switches
         for k in range(ticks):
             q, dq = meas[k]
+            r0 = resource.getrusage(resource.RUSAGE_THREAD)
             c0 = time.thread_time_ns()
             t0 = time.perf_counter()
             ctrl.update(k * dt, q, dq)
             t1 = time.perf_counter()
             c1 = time.thread_time_ns()
+            r1 = resource.getrusage(resource.RUSAGE_THREAD)
             t2 = time.perf_counter()
             _spin(floor_s)
             samples[k], floor[k], cpu[k] = t1 - t0, time.perf_counter() - t2, 1e-9 * (c1 - c0)
-        runs.append((1e6 * samples, 1e6 * floor, ctrl.dwell_ticks, 1e6 * cpu))
-    us, floor_us, switch_tick, cpu_us = runs[0]
+            events[k] = (r1.ru_minflt + r1.ru_majflt - r0.ru_minflt - r0.ru_majflt,
+                         r1.ru_nvcsw - r0.ru_nvcsw, r1.ru_nivcsw - r0.ru_nivcsw)
+        runs.append((1e6 * samples, 1e6 * floor, ctrl.dwell_ticks, 1e6 * cpu, events))
+    us, floor_us, switch_tick, cpu_us, events = runs[0]
     out = _tail(us)
     out["cpu"] = _tail(cpu_us)
-    slow = [set(np.nonzero(u > 3.0 * np.median(u))[0].tolist()) for u, _, _, _ in runs]
+    hit = events > 0
+    is_slow = us > 3.0 * np.median(us)
+    out["kernel"] = {"page_fault_ticks": int(hit[:, 0].sum()), "waiting_ticks": int(hit[:, 1].sum()),
+                     "preempted_ticks": int(hit[:, 2].sum()), "slow_ticks_preempted": int((is_slow & hit[:, 2]).sum()),
+                     "slow_ticks_without_any": int((is_slow & ~hit.any(axis=1)).sum())}
+    slow = [set(np.nonzero(r[0] > 3.0 * np.median(r[0]))[0].tolist()) for r in runs]
     out.update(first_us=round(float(us[0]), 1), first_decision_us=round(float(us[switch_tick]), 1) if switch_tick < ticks else None, ticks=ticks,
                floor=_tail(floor_us),
                recurring={"slow_in_both": sorted(slow[0] & slow[1]),
@@ -450,6 +465,10 @@ def main(argv=None) -> int:
             print(f"{label:14s} {N:3d} {f['median_us']:8.1f} {f['p99_us']:8.1f} {f['p999_us']:8.1f} {f['max_us']:9.1f} "
                   f"{f['over_3x_median']:7d}" + (f" {lat['first_us']:8.1f} {lat['first_decision_us'] or float('nan'):9.1f}" if f is lat else ""),
                   flush=True)
+        kern = lat["kernel"]
+        print(f"{'  kernel':14s} {N:3d} ticks with a page fault: {kern['page_fault_ticks']}, that waited: {kern['waiting_ticks']}, "
+              f"preempted: {kern['preempted_ticks']} ({kern['slow_ticks_preempted']} of them slow); "
+              f"slow ticks with none of these: {kern['slow_ticks_without_any']}", flush=True)
         rec = lat["recurring"]
         print(f"{'  recurring':14s} {N:3d} ticks above 3× the median in both of two fresh runs: {rec['slow_in_both'] or 'none'} "
               f"(by chance: {rec['by_chance']})", flush=True)

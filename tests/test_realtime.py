@@ -168,3 +168,29 @@ def test_load_result_validates_what_it_reads(thesis_robot, tmp_path, craft, need
     js.write_text(json.dumps(meta))
     with pytest.raises(mmac.MmacError, match=needle):
         mmac.load_result(tmp_path / "r")
+
+
+def _compiled_overloads() -> int:
+    """How many compiled signatures mmac's numba dispatchers hold (one more = one compiled or loaded)."""
+    import sys
+
+    from numba.core.dispatcher import Dispatcher
+
+    seen = {id(d): d for name, mod in list(sys.modules.items()) if name.startswith("mmac") and mod is not None
+            for d in vars(mod).values() if isinstance(d, Dispatcher)}
+    return sum(len(d.overloads) for d in seen.values())
+
+
+@pytest.mark.parametrize("scheme", ["single", "multiple"])
+def test_no_tick_after_construction_compiles_or_loads_code(thesis_robot, scheme):
+    """Issue 20, item 1, mmac's part of it: after the constructor, the ticks up to and past
+    the first switching decision (tick round(T_min / dt), which cost 3.4 ms when it loaded
+    code; the first tick 21–37 ms) compile or load no numba signature. (What the ticks ask
+    of the kernel, page faults and waits, the bench counts: docs/performance.md.)"""
+    c = th.controller("I", scheme, robot=thesis_robot)
+    meas = [(th.Q0 + 0.01 * np.sin(1e-3 * k), th.DQ0 + 0.01 * np.cos(1e-3 * k)) for k in range(2 * c.dwell_ticks + 20)]
+    loaded = _compiled_overloads()
+    for k, (q, dq) in enumerate(meas):
+        c.update(k * c.dt, q, dq)
+    assert c.loop.tick == len(meas) - 1
+    assert _compiled_overloads() == loaded, "a tick compiled or loaded a numba signature"

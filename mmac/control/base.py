@@ -416,6 +416,7 @@ class Controller:
             except (MmacError, FloatingPointError, ArithmeticError):
                 pass  # a zero state may be no valid one: the calls were made all the same
             if self.loop.t is None:  # not started: this controller's own scratch too, then back to the start
+                self._output_buffers()
                 try:
                     self.evaluate(0.0, q, dq, self.initial_state())
                 except (MmacError, FloatingPointError, ArithmeticError):
@@ -426,12 +427,18 @@ class Controller:
         """(u, ẋ) buffers for :meth:`update`: ẋ alternates between two, as the next tick's
         Adams–Bashforth update reads the last two (by call, not by tick: a missed tick
         must not overwrite the last derivative)."""
-        if self._outputs is None:
-            size = self.state_size
-            self._outputs = [np.empty(self.nv), (np.empty(size), np.empty(size)), 0]
-        out = self._outputs
+        out = self._output_buffers()
         out[2] ^= 1
         return out[0], out[1][out[2]]
+
+    def _output_buffers(self) -> list:
+        """[u, (ẋ, ẋ'), parity], allocated once, before the first tick (:meth:`warm_up`),
+        and written through (``np.full``: a page of ``np.empty`` may be mapped only by the
+        tick that first writes it)."""
+        if self._outputs is None:
+            size = self.state_size
+            self._outputs = [np.full(self.nv, 0.0), (np.full(size, 0.0), np.full(size, 0.0)), 0]
+        return self._outputs
 
     def resume(self, *, t: float, tick: int, x: np.ndarray, u: np.ndarray, dx: np.ndarray, dx_prev=None) -> None:
         """Set the real-time loop to go on from an instant reached elsewhere (the end of a
