@@ -21,8 +21,9 @@ Prints a table and optionally writes JSON (``--json FILE``) with
   built controller, thesis arm N = 3 and Panda N = 8: median, p99, p99.9, max, the ticks
   above 3× the median, the first tick and the first switching decision, and the same
   tail figures of the machine's floor, a busy-wait as long as the median tick measured
-  interleaved with the ticks, of each tick's own thread CPU time, and the ticks that took a
-  page fault, waited or were preempted (:func:`latency_figures`);
+  interleaved with the ticks, of each tick's own thread CPU time and of one evaluation
+  replayed (the same work every time), and the ticks that took a page fault, waited or
+  were preempted (:func:`latency_figures`);
 - ``slotine_li_tick_us``, ``slotine_li_irreducible_us``: the median µs of one
   ``SlotineLi.update()`` on the Panda (fingers locked, default parametrization: m = 51)
   along the same moving measurements, and of its 3 Pinocchio calls alone (Y(q, q̇, v, v̇)
@@ -216,7 +217,10 @@ def latency_figures(name: str, locks, N: int, ticks: int = 10_000) -> dict:
     compilation, work at some ticks only) is. ``kernel`` counts, from the thread's
     ``getrusage`` read around each tick, the ticks that took a page fault, that waited
     (a voluntary context switch: a lock, a read, a sleep) or that the guest kernel
-    preempted, and the slow ticks (above 3× the median) with none of these."""
+    preempted, and the slow ticks (above 3× the median) with none of these. ``replayed``
+    gives the tail figures of one evaluation (the law at a fixed (t, q, q̇, x) of tick 50,
+    into the same output arrays) repeated, interleaved with the ticks: the same code on
+    the same data every time, so what its tail shows is not work that varies by tick."""
     robot = mmac.load_robot(name, locked_joints=locks)
     traj = _trajectory(robot)
     dt = 1e-3
@@ -230,10 +234,15 @@ def latency_figures(name: str, locks, N: int, ticks: int = 10_000) -> dict:
 
     lengths = _update_seconds(fresh(), meas[:300])  # the floor's duration: the median tick of a twin
     floor_s = float(np.median(lengths[len(lengths) // 3:]))
+    twin = fresh()
+    for k in range(51):
+        twin.update(k * dt, *meas[k])
+    fixed = (50 * dt, *meas[50], twin.loop.x.copy())
+    fixed_out = (np.empty(twin.nv), np.empty(twin.state_size))
     runs = []
     for _ in range(2):
         ctrl = fresh()
-        samples, floor, cpu = np.empty(ticks), np.empty(ticks), np.empty(ticks)
+        samples, floor, cpu, replayed = np.empty(ticks), np.empty(ticks), np.empty(ticks), np.empty(ticks)
         events = np.empty((ticks, 3))  # per tick: page faults, voluntary and involuntary context switches
         for k in range(ticks):
             q, dq = meas[k]
@@ -246,13 +255,17 @@ def latency_figures(name: str, locks, N: int, ticks: int = 10_000) -> dict:
             r1 = resource.getrusage(resource.RUSAGE_THREAD)
             t2 = time.perf_counter()
             _spin(floor_s)
-            samples[k], floor[k], cpu[k] = t1 - t0, time.perf_counter() - t2, 1e-9 * (c1 - c0)
+            t3 = time.perf_counter()
+            twin.evaluate(*fixed, out=fixed_out)
+            replayed[k] = time.perf_counter() - t3
+            samples[k], floor[k], cpu[k] = t1 - t0, t3 - t2, 1e-9 * (c1 - c0)
             events[k] = (r1.ru_minflt + r1.ru_majflt - r0.ru_minflt - r0.ru_majflt,
                          r1.ru_nvcsw - r0.ru_nvcsw, r1.ru_nivcsw - r0.ru_nivcsw)
-        runs.append((1e6 * samples, 1e6 * floor, ctrl.dwell_ticks, 1e6 * cpu, events))
-    us, floor_us, switch_tick, cpu_us, events = runs[0]
+        runs.append((1e6 * samples, 1e6 * floor, ctrl.dwell_ticks, 1e6 * cpu, events, 1e6 * replayed))
+    us, floor_us, switch_tick, cpu_us, events, replayed_us = runs[0]
     out = _tail(us)
     out["cpu"] = _tail(cpu_us)
+    out["replayed"] = _tail(replayed_us)
     hit = events > 0
     is_slow = us > 3.0 * np.median(us)
     out["kernel"] = {"page_fault_ticks": int(hit[:, 0].sum()), "waiting_ticks": int(hit[:, 1].sum()),
@@ -461,7 +474,7 @@ def main(argv=None) -> int:
     for name, locks, N in (("thesis_2link", (), 3), ("panda", ARMS["panda"][0], 8)):
         lat = latency_figures(name, locks, N, args.latency_ticks)
         out["latency"][f"{name}/{N}"] = lat
-        for label, f in ((name, lat), ("  floor", lat["floor"]), ("  CPU time", lat["cpu"])):
+        for label, f in ((name, lat), ("  floor", lat["floor"]), ("  CPU time", lat["cpu"]), ("  replayed", lat["replayed"])):
             print(f"{label:14s} {N:3d} {f['median_us']:8.1f} {f['p99_us']:8.1f} {f['p999_us']:8.1f} {f['max_us']:9.1f} "
                   f"{f['over_3x_median']:7d}" + (f" {lat['first_us']:8.1f} {lat['first_decision_us'] or float('nan'):9.1f}" if f is lat else ""),
                   flush=True)

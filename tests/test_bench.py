@@ -29,6 +29,7 @@ def test_bench_writes_the_issue_layout(tmp_path, capsys):
         assert set(lat["floor"]) >= {"median_us", "p99_us", "max_us", "over_3x_median"} and lat["floor"]["median_us"] > 0
         assert set(lat["recurring"]) == {"slow_in_both", "by_chance"}
         assert lat["cpu"]["median_us"] > 0 and lat["cpu"]["max_us"] >= lat["cpu"]["p99_us"]  # the ticks' own CPU time
+        assert 0 < lat["replayed"]["median_us"] <= lat["replayed"]["max_us"]  # one evaluation, replayed
         kern = lat["kernel"]  # what the ticks asked of the kernel, from getrusage
         assert set(kern) == {"page_fault_ticks", "waiting_ticks", "preempted_ticks", "slow_ticks_preempted", "slow_ticks_without_any"}
         assert 0 <= kern["slow_ticks_preempted"] <= kern["preempted_ticks"] <= 300
