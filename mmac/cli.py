@@ -6,7 +6,7 @@
     mmac replay RESULT.npz [--html FILE | --live]              a replay page, or live meshcat
     mmac check-bounds CONFIG.toml | --robot NAME --lo .. --hi ..   the Assumption 3.1 certificate (exit 1 if not)
     mmac sweep SWEEP.toml [--workers N] [--scheduler ADDRESS] [--out DIR]   many runs on Dask: rows, win rates
-    mmac demo [--robot NAME|URDF] [--lock JOINT ...]           a short tour of the library
+    mmac demo [--robot NAME|URDF] [--lock JOINT ...]           a robot's parametrization and its values
     mmac robots                                                the robot names mmac knows
 
 Each subcommand is one :class:`Command` in :data:`COMMANDS`: a name, a one-line
@@ -30,6 +30,7 @@ compilation of a first run is announced on stderr.
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import threading
@@ -87,10 +88,9 @@ def _run_demo(args: argparse.Namespace) -> int:
     # load everything first: a bad --robot fails before anything is printed
     robot = load_robot(args.robot, locked_joints=tuple(args.lock))
     default = parametrize(robot)
-    arm = load_robot("thesis_2link")
-    par = thesis.parametrization(arm)
+    is_thesis_arm = robot.name == "thesis_2link" and not args.lock
+    table = thesis.parametrization(robot) if is_thesis_arm else default
 
-    # the robot asked for first; the thesis arm's parameters after it, for reference
     locked = f" (locked: {', '.join(args.lock)})" if args.lock else ""
     print(f"Robot {robot.name!r}{locked}")
     print(f"  nv = {robot.nv}")
@@ -98,11 +98,13 @@ def _run_demo(args: argparse.Namespace) -> int:
     print("  default parametrization (identifiable base parameters):")
     print(f"    m = {default.m}, m_D = {default.m_D}, m_C = {default.m_C}")
     print()
-
-    print(f"Thesis arm{' (for reference)' if robot.name != arm.name else ''}: {arm!r}")
-    print("Thesis parametrization (3.46), (3.48), (3.49), true values from the URDF:")
-    print(par.describe())
-    print(f"theta* = {np.array2string(par.theta, precision=6, suppress_small=True, separator=', ')}")
+    if is_thesis_arm:
+        print(f"Thesis arm: {robot!r}")
+        print("Thesis parametrization (3.46), (3.48), (3.49), true values from the URDF:")
+    else:  # the user's arm: its own parameters, not the thesis arm's
+        print("Default parametrization, true values from the URDF:")
+    print(table.describe())
+    print(f"theta* = {np.array2string(table.theta, precision=6, suppress_small=True, separator=', ')}")
     return 0
 
 
@@ -256,8 +258,8 @@ def _run_locked(args, cfg, out: Path, replay: bool) -> int:
 
     c = cfg.controller
     par = cfg.par
-    print(f"{cfg.source}: {cfg.robot!r}; θ: {par.m}, θ_D: {par.m_D}, θ_C: {par.m_C} parameters; N = {c.N} model(s) "
-          f"({', '.join(cfg.labels)}); {cfg.plant_summary()}"
+    models = f"N = {c.N} model(s) ({', '.join(cfg.labels[:c.N])})" if c.N else f"{type(c).__name__}, no adaptive model"
+    print(f"{cfg.source}: {cfg.robot!r}; θ: {par.m}, θ_D: {par.m_D}, θ_C: {par.m_C} parameters; {models}; {cfg.plant_summary()}"
           f"{'' if cfg.truth is not None else ' (outside the parametrization: no parameter errors)'}; "
           f"{cfg.t_final:g} s at dt = {cfg.dt:g} s ({cfg.method})", flush=True)
     bar = _progress(args, "simulating")
@@ -486,7 +488,7 @@ COMMANDS: dict[str, Command] = {
                             _configure_check_bounds, _run_check_bounds),
     "sweep": Command("run a Monte Carlo or sensitivity sweep on Dask: a Parquet dataset of runs and a win-rate report",
                      _configure_sweep, _run_sweep),
-    "demo": Command("a short demo: the thesis arm's parameters and a robot's parametrization sizes", _configure_demo, _run_demo),
+    "demo": Command("a robot's parametrization: its sizes and parameters with their URDF values (default: the thesis arm's (3.46)-(3.49))", _configure_demo, _run_demo),
     "robots": Command("list the robot names mmac can load", _configure_robots, _run_robots),
 }
 
@@ -525,11 +527,25 @@ def _kept(written) -> str:
     return f"kept {len(written)} complete file(s): {names}"
 
 
+def _detach_stdout() -> None:
+    """Point stdout at /dev/null after its reader closed the pipe, so that the interpreter's
+    last flush at exit does not raise BrokenPipeError again (Python's documented recipe,
+    the ``signal`` module's note on SIGPIPE)."""
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):  # not a file (a test's StringIO)
+        return
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, fd)
+    os.close(devnull)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``mmac`` with ``argv`` (default ``sys.argv[1:]``); returns the exit code.
 
     Usage errors raise ``SystemExit(2)`` (argparse); :class:`mmac.MmacError` is
-    printed as ``mmac: error: ...`` on stderr and gives 2. Ctrl-C (exit code 130) and
+    printed as ``mmac: error: ...`` on stderr and gives 2. A reader that closes the pipe
+    early (``mmac ... | head``) ends the command quietly with 141. Ctrl-C (exit code 130) and
     SIGTERM (143) stop the command: worker processes are ended, no partial file is left
     (every artifact is written atomically), and one line says what was kept.
     """
@@ -548,6 +564,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 message = " ".join(str(exc).split("\n"))
                 print(f"mmac: error: {message}", file=sys.stderr)
                 return 2
+            except BrokenPipeError:
+                _detach_stdout()
+                return 141  # the reader went away (`mmac ... | head`): as a shell reports SIGPIPE
             except KeyboardInterrupt as exc:
                 term = isinstance(exc, Terminated)
                 print(f"\nmmac: interrupted by {'SIGTERM' if term else 'Ctrl-C'}: {_kept(written)}; "

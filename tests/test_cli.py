@@ -57,6 +57,9 @@ def test_demo_other_robot_with_locked_joints(capsys):
     assert "nv = 7" in out
     assert "joints: " + ", ".join(robot.joint_names) in out
     assert f"m = {par.m}, m_D = {par.m_D}, m_C = {par.m_C}" in out
+    # the robot's own parameter table, not the thesis arm's (a new user's report)
+    assert f"theta ({par.m}):" in out and "Thesis parametrization" not in out
+    assert "theta* = [" + np.array2string(par.theta, precision=6, suppress_small=True, separator=", ")[1:] in out
 
 
 def test_demo_accepts_a_urdf_path(capsys):
@@ -474,3 +477,27 @@ def test_bundled_configs_use_only_valid_keys():
 
     for path in sorted(EXAMPLES.glob("*.toml")):
         load_config(path, t_final=0.01)
+
+
+def test_a_reader_that_closes_the_pipe_ends_the_command_quietly():
+    """`mmac robots | head -1` printed a BrokenPipeError traceback (a new user's report):
+    the reader is gone before the command writes (its end of the pipe closed at once), and
+    the command ends with 141, as a shell reports SIGPIPE, and nothing on stderr."""
+    import subprocess
+    import sys
+
+    p = subprocess.Popen([sys.executable, "-m", "mmac.cli", "robots"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p.stdout.close()
+    err = p.stderr.read().decode()
+    assert p.wait(timeout=60) == 141
+    assert err == "", err
+
+
+def test_run_header_of_a_law_without_models(tmp_path, capsys):
+    """`mmac run` of a pd-gravity config printed "N = 0 model(s) (model 1)"."""
+    cfg = tmp_path / "pd.toml"
+    cfg.write_text('name = "pd"\nt_final = 0.01\n[arm]\nrobot = "thesis_2link"\n[parametrization]\npreset = "thesis"\n'
+                   '[trajectory]\nkind = "set-point"\nq_d = [0.5, 0.5]\n[controller]\nkind = "pd-gravity"\nKp = 80.0\nKd = 10.0\n')
+    assert main(["run", str(cfg), "--out", str(tmp_path / "out"), "--no-progress", "--no-replay"]) == 0
+    out = capsys.readouterr().out
+    assert "PDPlusGravity, no adaptive model" in out and "N = 0" not in out
