@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import re
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -38,6 +39,8 @@ TAB10 = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e37
 NEUTRAL = (0.45, 0.45, 0.5)
 GHOST = (0.3, 0.3, 0.35, 0.3)
 DESIRED_PATH = (0.3, 0.3, 0.3)
+#: Radius (m) of the sphere drawn for a link whose mesh file is not found.
+PLACEHOLDER_RADIUS = 0.02
 #: Background gradient, top and bottom.
 BACKGROUND = ([0.98, 0.98, 0.98], [0.8, 0.8, 0.83])
 
@@ -210,11 +213,16 @@ def _geometry(robot: Robot, allow_outside_meshes: bool = False) -> tuple[pin.Mod
         raise ConfigurationError(f"robot {robot.name!r} was built in memory: it has no URDF geometry to draw")
     urdf = str(robot.urdf_path)
     dirs = _package_dirs(robot)
+    text, missing = _with_meshes_found(Path(urdf), dirs)
+    if missing:
+        shown = "; ".join(f"link {link!r}: {name!r}" for link, name in missing[:5]) + ("; …" if len(missing) > 5 else "")
+        warnings.warn(f"{urdf}: {len(missing)} mesh file(s) not found (package dirs {dirs}), drawn as "
+                      f"{PLACEHOLDER_RADIUS * 100:g} cm spheres in the replay: {shown}", UserWarning, stacklevel=3)
     try:
         full = pin.buildModelFromUrdf(urdf)
-        geoms = [pin.buildGeomFromUrdf(full, urdf, kind, package_dirs=dirs)
+        geoms = [pin.buildGeomFromUrdfString(full, text, kind, package_dirs=dirs)
                  for kind in (pin.GeometryType.VISUAL, pin.GeometryType.COLLISION)]
-    except (ValueError, RuntimeError, OSError) as exc:  # e.g. a mesh file that cannot be found
+    except (ValueError, RuntimeError, OSError) as exc:  # e.g. a mesh file that cannot be read
         raise URDFError(f"cannot load the geometry (package dirs {dirs}): {exc}", path=urdf) from exc
     if not allow_outside_meshes:
         for geom in geoms:
@@ -227,6 +235,45 @@ def _geometry(robot: Robot, allow_outside_meshes: bool = False) -> tuple[pin.Mod
     if model.nv != robot.nv or list(model.names) != list(robot.model.names):
         raise URDFError(f"the file no longer matches robot {robot.name!r} (joints {list(model.names)[1:]})", path=urdf)
     return model, geoms[0], geoms[1]
+
+
+def _mesh_file(name: str, urdf: Path, dirs: list[str]) -> Path | None:
+    """The file a URDF mesh ``filename`` names, found as Pinocchio finds it, or None:
+    ``package://PKG/rest`` under each of ``dirs``, ``file://`` and absolute paths as they
+    are, a relative path from the URDF's folder (then from each of ``dirs``)."""
+    if name.startswith("package://"):
+        rest, bases = name[len("package://"):], dirs
+    elif name.startswith("file://"):
+        rest, bases = name[len("file://"):], []
+    else:
+        rest, bases = name, [str(urdf.parent), *dirs]
+    if os.path.isabs(rest):
+        return Path(rest) if os.path.isfile(rest) else None
+    return next((Path(b) / rest for b in bases if os.path.isfile(Path(b) / rest)), None)
+
+
+def _with_meshes_found(urdf: Path, dirs: list[str]) -> tuple[str, list[tuple[str, str]]]:
+    """(the URDF's text with each mesh's filename made the absolute path of its file, the
+    (link, filename) of every mesh whose file is not found). A missing mesh (a URDF copied
+    without its description package) becomes a sphere of :data:`PLACEHOLDER_RADIUS`, so
+    that the replay still draws the link instead of failing after the run."""
+    from lxml import etree
+
+    try:
+        root = etree.parse(str(urdf), etree.XMLParser(resolve_entities=False, no_network=True)).getroot()
+    except (OSError, etree.XMLSyntaxError) as exc:  # pragma: no cover - validated when the robot was loaded
+        raise URDFError(f"cannot read the geometry: {exc}", path=urdf) from exc
+    missing = []
+    for link in root.findall("link"):
+        for mesh in link.iterfind("./*/geometry/mesh"):
+            name = mesh.get("filename") or ""
+            found = _mesh_file(name, urdf, dirs)
+            if found is not None:
+                mesh.set("filename", str(found.resolve()))
+                continue
+            missing.append((link.get("name"), name))
+            mesh.getparent().replace(mesh, etree.Element("sphere", radius=repr(PLACEHOLDER_RADIUS)))
+    return etree.tostring(root, encoding="unicode"), missing
 
 
 def _own_roots(urdf: Path, dirs: list[str]) -> list[Path]:

@@ -11,6 +11,7 @@ import shutil
 import socket
 import threading
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -219,6 +220,29 @@ def test_meshes_of_the_robots_own_tree_are_embedded(tmp_path, stl):
     shutil.copy(stl, pkg / "meshes" / "part.stl")
     robot = mmac.load_robot(_mesh_urdf(pkg / "urdf", "package://mypkg/meshes/part.stl"))
     assert replay.save_html(synthetic(robot, t_final=0.3), tmp_path / "b.html").stat().st_size > 0
+
+
+def test_a_mesh_that_is_not_found_is_drawn_as_a_placeholder(tmp_path, stl):
+    """A URDF copied without its description package: `mmac run`, `compare` and `replay`
+    failed after the simulation ("Mesh package://… could not be found"), with the results
+    saved but no page and exit 2. The page is written; the missing mesh is a sphere, and a
+    warning names the link and the mesh."""
+    missing = "package://myarm_description/meshes/link1.stl"
+    robot = mmac.load_robot(_mesh_urdf(tmp_path / "robot", missing))
+    with pytest.warns(UserWarning, match=r"1 mesh file\(s\) not found .* link 'l1': 'package://myarm_description/meshes/link1.stl'"):
+        model, visual, _ = replay_scene._geometry(robot)
+    (obj,) = [o for o in visual.geometryObjects if model.frames[o.parentFrame].name == "l1"]
+    assert type(obj.geometry).__name__ == "Sphere" and obj.geometry.radius == replay_scene.PLACEHOLDER_RADIUS
+    with pytest.warns(UserWarning, match="not found"):
+        assert replay.save_html(synthetic(robot, t_final=0.3), tmp_path / "page.html").stat().st_size > 0
+    found = tmp_path / "robot" / "meshes" / "l1.stl"  # the same URDF with its mesh in place: the mesh, no warning
+    found.parent.mkdir()
+    shutil.copy(stl, found)
+    robot = mmac.load_robot(_mesh_urdf(tmp_path / "robot", "meshes/l1.stl"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        _, visual, _ = replay_scene._geometry(robot)
+    assert [Path(o.meshPath) for o in visual.geometryObjects] == [found.resolve()]
 
 
 def test_every_example_robot_with_meshes_passes_the_tree_check():
