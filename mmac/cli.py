@@ -283,6 +283,10 @@ def _run_locked(args, cfg, out: Path, replay: bool) -> int:
         log = "; ".join(f"{s['from_model'] + 1} → {s['to_model'] + 1} at {s['t']:.3f} s" for s in res.switches) or "none"
         print(f"switches: {log}; final model {int(res.sigma[-1]) + 1}; final J = "
               + "[" + ", ".join(f"{j:.3g}" for j in res.J[-1]) + "]")
+    sat = res.info.get("saturation")
+    if sat is not None:
+        print(f"torque saturated at the effort limits [{', '.join(f'{x:g}' for x in sat['limits'])}] N·m in "
+              f"{sat['ticks']} tick(s)" + (f", first at t = {sat['first_t']:.3f} s" if sat["ticks"] else ""))
     print(f"wrote {written.npz} (+ .json), {len(written.figures)} figure(s) {out}/{cfg.name}_*.png"
           + (f", replay page {written.replay}" if written.replay else ""))
     return 0

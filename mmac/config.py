@@ -85,7 +85,7 @@ from pathlib import Path
 import numpy as np
 
 from .config_estimates import BOX_KEYS, ESTIMATES, EstimateTables, is_hull
-from .config_plant import plant_options, with_payloads
+from .config_plant import PLANT_KEYS, plant_options, with_payloads
 from .config_values import (
     MAX_DEPTH,
     MAX_FILE_BYTES,
@@ -123,8 +123,6 @@ GRID_KEYS = ("theta", "theta_D", "theta_C", "s_hat", "payload", *GAIN_KEYS)  # E
 
 _TOP = ("name", "t_final", "dt", "method", "substeps", "arm", "parametrization", "initial", "trajectory", "gains",
         "switching", "bounds", "models", "plant", "controller")
-#: The keys of [plant] (those that act while the run goes are read by mmac.config_plant).
-_PLANT_KEYS = ("payload", "scale", "events", "friction", "noise", "delay", "engine")
 _TRAJECTORY_KEYS = {
     "set-point": ("kind", "q_d"),
     "sinusoid": ("kind", "offset", "amplitude", "omega", "phase"),
@@ -172,6 +170,7 @@ class RunConfig:
         extras += [k for k in ("friction", "noise") if o.get(k) is not None]
         extras += [f"delay {o['delay']} tick(s)"] if o.get("delay") else []
         extras += [f"engine {o['plant']}"] if o.get("plant") else []
+        extras += ["torque saturated at the URDF's effort limits"] if o.get("saturate") else []
         same = "plant = model" if self.plant is self.robot else "plant differs from the model"
         return same + (f" ({', '.join(extras)})" if extras else "")
 
@@ -299,7 +298,7 @@ class _Builder(EstimateTables):
         for key, allowed in (("arm", ("robot", "locked_joints")), ("initial", ("q", "dq")),
                              ("parametrization", _PAR_KEYS),
                              ("gains", ("Lambda", *GAIN_KEYS)), ("switching", ("lam", "T_min", "eps0")),
-                             ("plant", _PLANT_KEYS)):
+                             ("plant", PLANT_KEYS)):
             if top.has(key):
                 A(top.table, key, allowed)
         bounds = A(top.table, "bounds", ESTIMATES)
@@ -587,7 +586,7 @@ class _Builder(EstimateTables):
                            t.number("t0", 0.0, nonnegative=True))
 
     def plant(self, robot: Robot) -> Robot:
-        p = self.top.table("plant", _PLANT_KEYS)
+        p = self.top.table("plant", PLANT_KEYS)
         plant = robot
         if p.has("scale"):
             plant = scaled(robot, p.get("scale"), p.where("scale"), number=number)

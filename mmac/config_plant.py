@@ -6,6 +6,7 @@ sensors and the engine (docs/config.md, ``[plant]``; :mod:`mmac.plant`).
     noise = {q = 1e-4, dq = 1e-3, seed = 1} # the controller's measurements (method = "sampled")
     delay = 2                               # ticks
     engine = "mujoco"                       # or "pinocchio" (the default)
+    saturate = true                         # torque clipped to the URDF's effort limits
 
     [[plant.events]]
     t = 2.0
@@ -20,6 +21,8 @@ sensors and the engine (docs/config.md, ``[plant]``; :mod:`mmac.plant`).
 
 from __future__ import annotations
 
+import numpy as np
+
 from .config_values import Table, combined, number, vector
 from .errors import ConfigurationError, MmacError, check_matrix, without_path
 from .plant import Friction, Noise, Payload, PlantEvent, PlantPhases
@@ -28,7 +31,7 @@ from .robot import Robot
 __all__ = ["payload_table", "plant_options", "with_payloads"]
 
 #: The keys of ``[plant]`` (the arm's own, then what acts while the run goes).
-PLANT_KEYS = ("payload", "scale", "events", "friction", "noise", "delay", "engine")
+PLANT_KEYS = ("payload", "scale", "events", "friction", "noise", "delay", "engine", "saturate")
 
 
 def payload_table(value, robot: Robot, where: str) -> Payload:
@@ -123,9 +126,23 @@ def _noise(raw, nv: int) -> Noise:
     return Noise(sigma("q"), sigma("dq"), int(seed))
 
 
+def _saturate(value, plant: Robot) -> bool:
+    """``plant.saturate``: clip the applied torque to the URDF's effort limits (:func:`~mmac.simulate`'s
+    ``saturate``), which must then be positive and finite for every joint."""
+    if not isinstance(value, bool):
+        raise ConfigurationError(f"plant.saturate: expected true or false, got {value!r}")
+    limit = np.asarray(plant.model.effortLimit, dtype=float)
+    bad = [name for name, x in zip(plant.joint_names, limit) if not (np.isfinite(x) and x > 0)]
+    if value and bad:
+        raise ConfigurationError(f"plant.saturate = true needs a positive finite <limit effort=...> for every joint "
+                                 f"in {plant.name!r}'s URDF; joint(s) {', '.join(map(repr, bad))} have "
+                                 f"{', '.join(f'{x:g}' for x, n in zip(limit, plant.joint_names) if n in bad)}")
+    return value
+
+
 def plant_options(top: Table, plant: Robot, *, method: str, dt: float, t_final: float) -> dict:
     """The keyword arguments of :func:`~mmac.simulate` that ``[plant]`` sets (events,
-    friction, noise, delay, plant), checked against the run (``plant``: the arm with
+    friction, noise, delay, plant, saturate), checked against the run (``plant``: the arm with
     ``[plant]``'s payload and scale)."""
     p = top.table("plant", PLANT_KEYS)
     out: dict = {}
@@ -152,6 +169,8 @@ def plant_options(top: Table, plant: Robot, *, method: str, dt: float, t_final: 
         attempt("delay", delay)
     if p.has("engine"):
         attempt("plant", lambda: p.string("engine", ("pinocchio", "mujoco")))
+    if p.has("saturate"):
+        attempt("saturate", lambda: _saturate(p.get("saturate"), plant))
     if not errors and (out.get("noise") is not None or out.get("delay")) and method != "sampled":
         errors.append(ConfigurationError("plant.noise / plant.delay act on the measurements of a sampled loop: "
                                          "set method = \"sampled\""))

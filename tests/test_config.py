@@ -280,3 +280,27 @@ def test_file_errors(tmp_path):
     (tmp_path / "x.toml").write_text('name = "a b"\n')
     with pytest.raises(MmacError, match=r"x.toml: name: expected letters"):
         load_config(tmp_path / "x.toml")
+
+
+def test_plant_saturate_clips_the_torque_to_the_urdf_effort_limits(tmp_path, capsys):
+    """`saturate = true` was an unknown key: mmac run, compare and sweep could not clip the
+    torque to the URDF's effort limits (a new user's report). [plant] saturate = true is
+    simulate(saturate=True); a URDF without effort limits is refused naming the joints."""
+    from mmac.cli import main
+    from mmac.config import parse_config
+
+    data = tomllib.loads((EXAMPLES / "thesis_2link.toml").read_text())
+    data["plant"] = {**data.get("plant", {}), "saturate": True}
+    cfg = parse_config(data, base_dir=EXAMPLES, source="<t>", t_final=0.05)
+    assert cfg.plant_options["saturate"] is True and "torque saturated" in cfg.plant_summary()
+    res = cfg.simulate()
+    limits = np.asarray(cfg.plant.model.effortLimit)
+    assert res.info["saturation"]["limits"] == limits.tolist() and np.all(np.abs(res.u) <= limits + 1e-12)
+    for bad, needle in ((1, "expected true or false"), ("yes", "expected true or false")):
+        data["plant"]["saturate"] = bad
+        with pytest.raises(mmac.ConfigurationError, match=f"<t>: plant.saturate: {needle}"):
+            parse_config(data, base_dir=EXAMPLES, source="<t>", t_final=0.05)
+    path = tmp_path / "sat.toml"
+    path.write_text((EXAMPLES / "thesis_2link.toml").read_text() + "\n[plant]\nsaturate = true\n")
+    assert main(["run", str(path), "--out", str(tmp_path / "o"), "--no-progress", "--no-replay", "--t-final", "0.02"]) == 0
+    assert "torque saturated at the effort limits" in capsys.readouterr().out
