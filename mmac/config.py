@@ -77,7 +77,6 @@ model's ``payload`` guess, of the URDF arm carrying it), not the plant's.
 from __future__ import annotations
 
 import re
-import sys
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -87,14 +86,11 @@ import numpy as np
 from .config_estimates import BOX_KEYS, ESTIMATES, EstimateTables, is_hull
 from .config_plant import plant_options, with_payloads
 from .config_values import (
-    MAX_DEPTH,
-    MAX_FILE_BYTES,
     Table,
     check_limits,
     combined,
-    deepest_line,
-    longest_number,
     number,
+    read_toml,
     vector,
 )
 from .control import AdaptiveModel, Controller, registry
@@ -106,11 +102,6 @@ from .plant import scaled
 from .robot import Robot, load_robot
 from .simulation import METHODS, check_horizon
 from .trajectories import MinimumJerk, SetPoint, Sinusoid
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
 
 __all__ = ["RunConfig", "load_config", "parse_config"]
 
@@ -205,28 +196,7 @@ def load_config(path, *, t_final: float | None = None, dt: float | None = None) 
             :class:`~mmac.errors.ShapeError` for a value of the wrong shape.
     """
     path = Path(path)
-    if not path.is_file():
-        raise ConfigurationError(f"{path}: no such config file")
-    try:
-        size = path.stat().st_size
-        if size > MAX_FILE_BYTES:
-            raise ConfigurationError(f"{path}: the config file has {size} bytes, more than a configuration needs "
-                                     f"(at most {MAX_FILE_BYTES}); is it the right file?")
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigurationError(f"{path}: cannot read the config file ({exc.strerror or exc})") from exc
-    except UnicodeDecodeError as exc:
-        raise ConfigurationError(f"{path}: not valid TOML: {exc}") from exc
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigurationError(f"{path}: not valid TOML: {exc}") from exc
-    except RecursionError:  # tomllib parses nested inline tables and arrays recursively
-        raise ConfigurationError(f"{path}: not valid TOML: inline tables or arrays nested too deeply "
-                                 f"{deepest_line(text)}(a configuration needs at most {MAX_DEPTH} levels)") from None
-    except (ValueError, MemoryError) as exc:  # e.g. an integer of more than 4300 digits (int's own limit)
-        digits = longest_number(text)
-        raise ConfigurationError(f"{path}: not valid TOML: " + (digits or f"{type(exc).__name__}: {exc}")) from None
+    data = read_toml(path, "config")
     return parse_config(data, base_dir=path.resolve().parent, source=str(path), default_name=re.sub(r"[^A-Za-z0-9_-]", "_", path.stem),
                         t_final=t_final, dt=dt)
 

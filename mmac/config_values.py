@@ -11,10 +11,17 @@ import ast
 import math
 import operator
 import re
+import sys
+from pathlib import Path
 
 import numpy as np
 
 from .errors import ConfigurationError, MmacError, ShapeError, nearest
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
 
 # ============================================================================ limits
 #: Bounds on what a configuration can hold: far above any real one, far below what
@@ -87,6 +94,33 @@ def longest_number(text: str) -> str:
     key = re.match(r"\s*([A-Za-z0-9_.\"'-]+)\s*=", text[line_start:m.start()])
     return (f"{'key ' + repr(key.group(1)) + ' ' if key else ''}{_line_of(text, m.start())}holds a number of "
             f"{len(m.group())} digits, more than any value needs")
+
+
+def read_toml(path: Path, what: str) -> dict:
+    """The tables of the TOML file at ``path`` (a ``what`` file: "config", "sweep"), within the
+    limits above; a :class:`ConfigurationError` names the file and what is wrong with it."""
+    if not path.is_file():
+        raise ConfigurationError(f"{path}: no such {what} file")
+    try:
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise ConfigurationError(f"{path}: the {what} file has {size} bytes, more than a configuration needs "
+                                     f"(at most {MAX_FILE_BYTES}); is it the right file?")
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigurationError(f"{path}: cannot read the {what} file ({exc.strerror or exc})") from exc
+    except UnicodeDecodeError as exc:
+        raise ConfigurationError(f"{path}: not valid TOML: {exc}") from exc
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigurationError(f"{path}: not valid TOML: {exc}") from exc
+    except RecursionError:  # tomllib parses nested inline tables and arrays recursively
+        raise ConfigurationError(f"{path}: not valid TOML: inline tables or arrays nested too deeply "
+                                 f"{deepest_line(text)}(a configuration needs at most {MAX_DEPTH} levels)") from None
+    except (ValueError, MemoryError) as exc:  # e.g. an integer of more than 4300 digits (int's own limit)
+        digits = longest_number(text)
+        raise ConfigurationError(f"{path}: not valid TOML: " + (digits or f"{type(exc).__name__}: {exc}")) from None
 
 
 # ============================================================================ values

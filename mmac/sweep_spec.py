@@ -47,6 +47,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .config_values import read_toml
 from .errors import ConfigurationError, MmacError, unknown_name
 
 if sys.version_info >= (3, 11):
@@ -304,12 +305,7 @@ def load_sweep(path) -> SweepSpec:
     """Read and validate the sweep file at ``path`` (see the module doc); a
     :class:`~mmac.errors.ConfigurationError` names the file and the key at fault."""
     path = Path(path)
-    if not path.is_file():
-        raise ConfigurationError(f"{path}: no such sweep file")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise ConfigurationError(f"{path}: not a readable TOML file ({exc})") from exc
+    data = read_toml(path, "sweep")
     return parse_sweep(data, base_dir=path.resolve().parent, source=str(path),
                        default_name=re.sub(r"[^A-Za-z0-9_-]", "_", path.stem))
 

@@ -313,7 +313,7 @@ q_d = ["pi", "pi/2"]
 
 def _bad_config(tmp_path, what: str) -> Path:
     """BASE with one mistake: the snippet's tables replace BASE's."""
-    from mmac.config import tomllib
+    from mmac.config_values import tomllib
 
     snippet = BAD[what][0]
     path = tmp_path / "bad.toml"

@@ -19,7 +19,8 @@ import pytest
 
 import mmac
 import mmac.thesis as th
-from mmac.config import load_config, parse_config, tomllib
+from mmac.config import load_config, parse_config
+from mmac.config_values import tomllib
 from mmac.errors import ConfigurationError, MmacError, ShapeError, UnknownRobotError
 from mmac.robot import bundled_robot_path
 

@@ -146,6 +146,20 @@ def test_bad_sweeps_are_refused_naming_the_key(change, message):
     assert message in str(err.value) and str(err.value).startswith("s.toml")
 
 
+@pytest.mark.parametrize("text, message", [
+    ("x = " + "[" * 5000 + "]" * 5000, "nested too deeply"),  # tomllib's RecursionError escaped
+    ("seed = " + "9" * 5000, "holds a number of 5000 digits"),  # int's ValueError escaped
+])
+def test_a_sweep_file_beyond_the_limits_is_refused_naming_it(tmp_path, text, message):
+    from mmac.sweep_spec import load_sweep
+
+    path = tmp_path / "s.toml"
+    path.write_text(text + "\n")
+    with pytest.raises(ConfigurationError, match=re.escape(message)) as err:
+        load_sweep(path)
+    assert str(err.value).startswith(f"{path}: not valid TOML")
+
+
 def test_wilson_interval_and_pairs():
     lo, hi = wilson_interval(8, 10)
     assert lo < 0.8 < hi and 0 < lo and hi < 1
