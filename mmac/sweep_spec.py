@@ -39,7 +39,6 @@ import hashlib
 import itertools
 import json
 import re
-import sys
 import warnings
 import zlib
 from dataclasses import dataclass, field
@@ -49,11 +48,6 @@ import numpy as np
 
 from .config_values import read_toml
 from .errors import ConfigurationError, MmacError, unknown_name
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
 
 __all__ = ["Distribution", "Scheme", "SweepSpec", "load_sweep", "parse_sweep", "set_path"]
 
@@ -324,7 +318,9 @@ def parse_sweep(data: dict, *, base_dir=".", source: str = "<sweep>", default_na
     under every scheme: a mistake in the base, a key path or an override is reported
     before any worker starts.
     """
-    from .config import load_config, parse_config
+    from .config import parse_config
+
+    reuse = {}  # (the robot and parametrization built once for the base and every scheme's sample: one certificate)
 
     if not isinstance(data, dict):
         raise ConfigurationError(f"{source}: a sweep is a table")
@@ -341,24 +337,23 @@ def parse_sweep(data: dict, *, base_dir=".", source: str = "<sweep>", default_na
     base_dir = Path(base_dir)
     if "base" not in data:
         raise ConfigurationError(f"{source}: base: required (a run config file, or a [base] table)")
-    base = data["base"]
-    from_file = isinstance(base, str)
-    if from_file:
+    base, base_source = data["base"], f"{source}: base"
+    if isinstance(base, str):
+        if not base or "\x00" in base:
+            raise ConfigurationError(f"{base_source}: expected the path of a run config file, got {base!r}")
         base_path = (base_dir / base).resolve()
-        load_config(base_path)  # (validated as a file first: its errors name it)
-        with open(base_path, "rb") as f:
-            base = tomllib.load(f)
-        base_dir = base_path.parent
+        try:
+            base = read_toml(base_path, "config")
+        except ConfigurationError as exc:
+            raise ConfigurationError(f"{base_source}: {exc}") from exc
+        base_dir, base_source = base_path.parent, f"{base_source} {base_path}"
     elif not isinstance(base, dict):
-        raise ConfigurationError(f"{source}: base: expected a file path or a table, got {base!r}")
+        raise ConfigurationError(f"{base_source}: expected a file path or a table, got {base!r}")
     base = copy.deepcopy(base)
     for key in ("t_final", "dt"):
         if key in data:
             base[key] = data[key]
-    with warnings.catch_warnings():
-        if from_file:  # (its warnings were given once, by load_config)
-            warnings.simplefilter("ignore")
-        cfg = parse_config(base, base_dir=base_dir, source=f"{source}: base")
+    cfg = parse_config(base, base_dir=base_dir, source=base_source, reuse=reuse)
     par = cfg.par
     truth = {"theta": np.asarray(par.theta, float), "theta_D": np.asarray(par.theta_D, float),
              "theta_C": np.asarray(par.theta_C, float), "bounds": cfg.theta_D_bounds}
@@ -429,7 +424,8 @@ def parse_sweep(data: dict, *, base_dir=".", source: str = "<sweep>", default_na
             k = point * draws
             with warnings.catch_warnings():  # (the base's warnings were given above; a worker records its own)
                 warnings.simplefilter("ignore")
-                parse_config(spec.config(k, scheme), base_dir=base_dir, source=f"{source}: sample {k} ({scheme.name})")
+                parse_config(spec.config(k, scheme), base_dir=base_dir, source=f"{source}: sample {k} ({scheme.name})",
+                             reuse=reuse)
     return spec
 
 

@@ -160,6 +160,33 @@ def test_a_sweep_file_beyond_the_limits_is_refused_naming_it(tmp_path, text, mes
     assert str(err.value).startswith(f"{path}: not valid TOML")
 
 
+SWEEPS = Path(__file__).resolve().parents[1] / "examples" / "sweeps"
+
+
+@pytest.mark.parametrize("base, message", [
+    ("../nope.toml", "nope.toml: no such config file"),
+    ("thesis_case_II_mc.toml", "unknown key 'base'"),  # a sweep file is no run config
+    ("", "expected the path of a run config file, got ''"),  # (the folder itself)
+    ("a\x00b", "expected the path of a run config file"),  # (pathlib's ValueError 'embedded null byte' escaped)
+])
+def test_a_bad_base_file_is_refused_naming_the_sweep_and_its_base_key(base, message):
+    with pytest.raises(ConfigurationError, match=re.escape(message)) as err:
+        parse_sweep(_sweep(base=base), base_dir=SWEEPS, source="s.toml")
+    assert str(err.value).startswith("s.toml: base"), str(err.value)
+
+
+def test_validating_a_sweep_builds_and_certifies_its_arm_once():
+    """The base and each scheme's first sample share one build (the Panda study took 14-35 s
+    to load, certifying the same θ_D box five times)."""
+    from mmac import certificate
+
+    certificate.cache_clear()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        parse_sweep(_sweep(base="../thesis_2link.toml"), base_dir=SWEEPS, source="s.toml")
+    assert certificate.cache_info().misses == 1
+
+
 def test_wilson_interval_and_pairs():
     lo, hi = wilson_interval(8, 10)
     assert lo < 0.8 < hi and 0 < lo and hi < 1
