@@ -85,8 +85,12 @@ def set_path(data: dict, parts: list, value, where: str) -> None:
     for i, key in enumerate(parts):
         last = i == len(parts) - 1
         if isinstance(key, int):
-            if not isinstance(node, list) or key >= len(node):
-                size = len(node) if isinstance(node, list) else 0
+            if not isinstance(node, list):
+                raise ConfigurationError(f"{where}: index [{key}] needs an array at {path_text(parts[:i]) or 'the top'}, "
+                                         f"which is {'a table' if isinstance(node, dict) else repr(node)} in the base "
+                                         "configuration")
+            if key >= len(node):
+                size = len(node)
                 raise ConfigurationError(f"{where}: index [{key}] is beyond the {size} entr{'y' if size == 1 else 'ies'} "
                                          "of that array in the base configuration")
             if last:
@@ -283,10 +287,12 @@ class SweepSpec:
     def config(self, k: int, scheme: Scheme) -> dict:
         """The run-config dict of sample k under ``scheme`` (what a worker builds the run from)."""
         data = copy.deepcopy(self.base)
-        parts = {p: q for p, q, _ in self.grid} | {d.path: list(d.parts) for d in self.random}
+        parts = {p: (q, f"{self.source}: grid.{p}") for p, q, _ in self.grid}
+        parts |= {d.path: (list(d.parts), f"{self.source}: random.{d.path}") for d in self.random}
         for path, value in self.inputs(k).items():
-            for target in expand(list(parts[path]), data, f"{self.source}: {path}"):
-                set_path(data, target, copy.deepcopy(value), f"{self.source}: {path}")
+            target, where = parts[path]
+            for target in expand(list(target), data, where):
+                set_path(data, target, copy.deepcopy(value), where)
         if scheme.models is not None:
             data["models"] = [data["models"][i] for i in scheme.models]
         for path, value in scheme.overrides:

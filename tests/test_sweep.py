@@ -175,6 +175,14 @@ def test_a_bad_base_file_is_refused_naming_the_sweep_and_its_base_key(base, mess
     assert str(err.value).startswith("s.toml: base"), str(err.value)
 
 
+@pytest.mark.parametrize("table", ["grid", "random"])
+def test_an_index_into_a_table_names_the_sweep_entry(table):
+    value = [0.5] if table == "grid" else {"uniform": [0.5, 1.0]}
+    with pytest.raises(ConfigurationError) as err:
+        parse_sweep(_sweep(**{table: {"gains[0]": value}}), source="s.toml")
+    assert str(err.value).startswith(f"s.toml: {table}.gains[0]: index [0] needs an array at gains, which is a table")
+
+
 def test_validating_a_sweep_builds_and_certifies_its_arm_once():
     """The base and each scheme's first sample share one build (the Panda study took 14-35 s
     to load, certifying the same θ_D box five times)."""
