@@ -34,7 +34,7 @@ import copy
 import itertools
 import json
 import math
-import sys
+import os
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -44,7 +44,7 @@ import numpy as np
 from .errors import ConfigurationError, MmacError, SimulationError, unknown_name
 from .results import SimulationResult
 
-__all__ = ["Comparison", "available_controllers", "compare", "comparison_paths", "event_times", "markdown",
+__all__ = ["Comparison", "available_controllers", "compare", "comparison_paths", "controller_names", "event_times", "markdown",
            "payload_mass_estimate", "period_rms", "phase_bounds", "phase_metrics", "planned_paths", "write_comparison"]
 
 SCHEMES = ("single", "multiple")
@@ -180,6 +180,26 @@ def available_controllers(data: dict) -> list[str]:
     return out
 
 
+def controller_names(data: dict, controllers, label: str) -> list[str]:
+    """The controllers to compare: ``controllers`` (a list of names, each a scheme or a registered
+    kind whose needs ``data`` meets), or every one available (None)."""
+    from .control import registry
+
+    valid = available_controllers(data)
+    if controllers is None:
+        return valid
+    known = [*SCHEMES, *(k for k in registry.KINDS if k != registry.DEFAULT)]
+    if isinstance(controllers, str) or not isinstance(controllers, (list, tuple)) or not controllers:
+        raise ConfigurationError(f"controllers: expected a non-empty list of names ({', '.join(known)}), got {controllers!r}")
+    for n in controllers:
+        if not isinstance(n, str) or n not in known:
+            raise ConfigurationError(f"controllers: {unknown_name('controller', n, known)}")
+        if n not in valid:
+            raise ConfigurationError(f"{label}: controller {n!r}: this configuration does not meet its needs "
+                                     f"({'two or more [[models]]' if n == 'multiple' else '[[models]] tables'})")
+    return list(dict.fromkeys(controllers))
+
+
 @dataclass
 class Comparison:
     """What :func:`compare` ran: ``runs`` {controller: RunConfig}, ``results`` {controller:
@@ -250,21 +270,14 @@ def compare(source, *, controllers=None, t_final=None, dt=None, tol: float = 0.0
     from .config import parse_config
 
     data, base, label = (source, ".", "<config>") if isinstance(source, dict) else _read(source)
-    valid = available_controllers(data)
+    names = controller_names(data, controllers, label)
     asked = controllers is not None
-    names = list(valid) if controllers is None else list(dict.fromkeys(controllers))
-    from .control import registry
-
-    for n in names:
-        if n not in (*SCHEMES, *registry.KINDS) or n == registry.DEFAULT:
-            raise ConfigurationError(unknown_name("controller", n, [*SCHEMES, *(k for k in registry.KINDS if k != registry.DEFAULT)]))
-        if n not in valid:
-            raise ConfigurationError(f"controller {n!r}: this configuration does not meet its needs "
-                                     f"({'two or more [[models]]' if n == 'multiple' else '[[models]] tables'})")
     out = Comparison(name=str(data.get("name", Path(label).stem if label != "<config>" else "compare")), tol=tol)
+    reuse = {}  # (an arm, parametrization and θ_D box built once, and certified once, for every controller)
     for n in names:
         try:
-            out.runs[n] = parse_config(_variant(data, n), base_dir=base, source=f"{label} [{n}]", t_final=t_final, dt=dt)
+            out.runs[n] = parse_config(_variant(data, n), base_dir=base, source=f"{label} [{n}]", t_final=t_final, dt=dt,
+                                       reuse=reuse)
         except MmacError as exc:
             if asked:
                 raise
@@ -307,8 +320,8 @@ def _fmt(x, unit="") -> str:
 
 def planned_paths(source, out_dir, controllers=None, *, replay: bool = True) -> list[Path]:
     """Every file :func:`write_comparison` may write for ``source`` (checked before the runs)."""
-    data = _read(source)[0] if not isinstance(source, dict) else source
-    names = available_controllers(data) if controllers is None else list(controllers)
+    data, _, label = (source, ".", "<config>") if isinstance(source, dict) else _read(source)
+    names = controller_names(data, controllers, label)
     par = data.get("parametrization", {})
     return comparison_paths(out_dir, names, payload=isinstance(par, dict) and "payload" in par, replay=replay)
 
@@ -316,16 +329,16 @@ def planned_paths(source, out_dir, controllers=None, *, replay: bool = True) -> 
 def _read(source):
     """(data, base folder, label) of a TOML path, after the file's own checks."""
     from .config import load_config
+    from .config_values import read_toml
 
-    if sys.version_info >= (3, 11):
-        import tomllib
-    else:  # pragma: no cover - Python 3.10
-        import tomli as tomllib
+    if not isinstance(source, (str, os.PathLike)):
+        raise ConfigurationError(f"source: expected the path of a TOML run configuration or its tables (a dict), "
+                                 f"got {type(source).__name__} {source!r}")
     path = Path(source)
     with warnings.catch_warnings():  # its warnings come again with each controller
         warnings.simplefilter("ignore")
         load_config(path)
-    return tomllib.loads(path.read_text(encoding="utf-8")), path.parent, str(path)
+    return read_toml(path, "config"), path.parent, str(path)
 
 
 def comparison_paths(out_dir, names, *, payload: bool, replay: bool) -> list[Path]:

@@ -2,6 +2,7 @@
 
 import json
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -89,6 +90,37 @@ def test_unknown_or_unmet_controller_is_named():
     assert "multiple" not in compare.available_controllers(data)
     with pytest.raises(ConfigurationError, match="two or more"):
         compare.compare(data, controllers=["multiple"], t_final=0.01)
+
+
+@pytest.mark.parametrize("controllers", [3, "single", [], [None], [["single"]], ("single", "a/b")])
+def test_controllers_must_be_a_list_of_known_names(controllers, tmp_path):
+    """Not a list (an int raised TypeError, a string was split into letters), empty ("no controller
+    could be built: " and nothing), or a name that is no controller (planned_paths planned it)."""
+    data = tomllib.loads((SCENARIOS / "thesis_case_i.toml").read_text())
+    for call in (lambda: compare.planned_paths(data, tmp_path, controllers),
+                 lambda: compare.compare(data, controllers=controllers, t_final=0.01)):
+        with pytest.raises(ConfigurationError, match="^controllers: "):
+            call()
+
+
+def test_an_unmet_controller_names_the_scenario():
+    data = tomllib.loads((SCENARIOS / "thesis_case_i.toml").read_text())
+    data["models"] = 3
+    with pytest.raises(ConfigurationError, match=r"^<config>: controller 'single': .*\[\[models\]\]"):
+        compare.compare(data, controllers=["single"], t_final=0.01)
+    with pytest.raises(ConfigurationError, match="^source: expected the path of a TOML run configuration"):
+        compare.compare(3)  # (TypeError from pathlib)
+
+
+def test_the_controllers_of_a_comparison_share_one_certified_build():
+    from mmac import certificate
+
+    data = tomllib.loads((SCENARIOS / "thesis_case_i.toml").read_text())
+    certificate.cache_clear()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # (the models' θ_D(0) clipped into the box)
+        compare.compare(data, controllers=["single", "multiple"], t_final=0.004)
+    assert certificate.cache_info().misses == 1
 
 
 def test_payload_scenario_reports_the_mass_estimate(tmp_path):
