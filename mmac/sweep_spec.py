@@ -115,8 +115,11 @@ def expand(parts: list, data: dict, where: str) -> list[list]:
         return [parts]
     i = parts.index("*")
     node = data
-    for key in parts[:i]:
-        node = node.get(key) if isinstance(node, dict) else (node[key] if isinstance(node, list) and key < len(node) else None)
+    for key in parts[:i]:  # (a name looks into a table, an index into an array)
+        if isinstance(key, int):
+            node = node[key] if isinstance(node, list) and key < len(node) else None
+        else:
+            node = node.get(key) if isinstance(node, dict) else None
     if not isinstance(node, list):
         raise ConfigurationError(f"{where}: [*] needs an array in the base configuration at {'.'.join(map(str, parts[:i]))}")
     return [q for k in range(len(node)) for q in expand(parts[:i] + [k] + parts[i + 1:], data, where)]
@@ -216,6 +219,8 @@ def _distribution(path: str, parts: list, table, where: str) -> Distribution:
             raise ConfigurationError(f"{where}.{kind}: low and high have different sizes ({lo.size} and {hi.size})") from None
         if np.any(lo > hi):
             raise ConfigurationError(f"{where}.{kind}: low > high")
+        if kind != "loguniform" and not np.all(np.isfinite(hi - lo)):  # (numpy's uniform raises OverflowError)
+            raise ConfigurationError(f"{where}.{kind}: high − low is beyond the range of a float (about 1.8e308)")
         if kind in ("loguniform", "scale") and np.any(lo <= 0) and kind == "loguniform":
             raise ConfigurationError(f"{where}.loguniform: the bounds must be > 0")
         if kind == "scale" and (lo.ndim or hi.ndim):

@@ -138,6 +138,11 @@ def test_grid_points_vary_last_axis_fastest():
     ({"schemes": {"one": {"models": [3]}}}, "model indices in [0, 2]"),
     ({"schemes": {"one": {"keep": [0]}}}, "unknown key 'keep'"),
     ({"grid": {"controller.kind": ["mmac", "bogus"]}}, "controller.kind: unknown value 'bogus'"),
+    # found by fuzzing: numpy's OverflowError, and a TypeError comparing a name with an array's length
+    ({"random": {"switching.T_min": {"uniform": [-1e308, 1e308]}}}, "uniform: high − low is beyond the range of a float"),
+    ({"random": {"models[*].theta": {"scale": [-1e308, 1e308]}}}, "scale: high − low is beyond the range of a float"),
+    ({"grid": {"models.theta[*]": [1]}}, "grid.models.theta[*]: [*] needs an array in the base configuration at models.theta"),
+    ({"random": {"models.theta[*]": {"uniform": [0, 1]}}}, "random.models.theta[*]: [*] needs an array"),
 ])
 def test_bad_sweeps_are_refused_naming_the_key(change, message):
     with warnings.catch_warnings(), pytest.raises(ConfigurationError) as err:
