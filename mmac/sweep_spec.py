@@ -298,8 +298,15 @@ class SweepSpec:
             target, where = parts[path]
             for target in expand(list(target), data, where):
                 set_path(data, target, copy.deepcopy(value), where)
-        if scheme.models is not None:
-            data["models"] = [data["models"][i] for i in scheme.models]
+        if scheme.models is not None:  # (a [grid] or [random] entry may have changed the base's models)
+            models, where = data.get("models"), f"{self.source}: schemes.{scheme.name}.models"
+            if not isinstance(models, list):
+                raise ConfigurationError(f"{where}: keeps models {list(scheme.models)}, but sample {k} has no array of "
+                                         f"[[models]] (models = {models!r})")
+            if max(scheme.models) >= len(models):
+                raise ConfigurationError(f"{where}: keeps model {max(scheme.models)}, beyond the {len(models)} [[models]] "
+                                         f"of sample {k}")
+            data["models"] = [models[i] for i in scheme.models]
         for path, value in scheme.overrides:
             set_path(data, parse_path(path, path), copy.deepcopy(value), f"{self.source}: schemes.{scheme.name}.set.{path}")
         data["name"] = f"sample{k:06d}_{scheme.name}"

@@ -143,6 +143,9 @@ def test_grid_points_vary_last_axis_fastest():
     ({"random": {"models[*].theta": {"scale": [-1e308, 1e308]}}}, "scale: high − low is beyond the range of a float"),
     ({"grid": {"models.theta[*]": [1]}}, "grid.models.theta[*]: [*] needs an array in the base configuration at models.theta"),
     ({"random": {"models.theta[*]": {"uniform": [0, 1]}}}, "random.models.theta[*]: [*] needs an array"),
+    # a scheme keeping models that a [random] or [grid] entry replaced: TypeError, IndexError
+    ({"random": {"models": {"uniform": [0.5, 1.5]}}}, "schemes.single.models: keeps models [0], but sample 0 has no array"),
+    ({"grid": {"models": [[]]}, "random": {}}, "schemes.single.models: keeps model 0, beyond the 0 [[models]] of sample 0"),
 ])
 def test_bad_sweeps_are_refused_naming_the_key(change, message):
     with warnings.catch_warnings(), pytest.raises(ConfigurationError) as err:
