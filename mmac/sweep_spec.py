@@ -451,6 +451,9 @@ def with_draws(spec: SweepSpec, draws: int) -> SweepSpec:
     """The sweep with ``draws`` draws per grid point (the first ``draws`` of each, same inputs)."""
     if isinstance(draws, bool) or not isinstance(draws, int) or draws < 1:
         raise ConfigurationError(f"draws: expected an integer ≥ 1, got {draws!r}")
+    if spec.points * draws > MAX_SAMPLES:
+        raise ConfigurationError(f"draws: {draws} draws of each of the {spec.points} grid point(s) are "
+                                 f"{spec.points * draws} samples, more than {MAX_SAMPLES}")
     return dataclasses.replace(spec, draws=draws)
 
 

@@ -191,6 +191,17 @@ def test_an_index_into_a_table_names_the_sweep_entry(table):
     assert str(err.value).startswith(f"s.toml: {table}.gains[0]: index [0] needs an array at gains, which is a table")
 
 
+def test_more_draws_than_a_sweep_may_have_are_refused():
+    """``mmac sweep --draws 1000000000`` passed the file's limit of samples by: its task list
+    was built for a billion samples before any worker started."""
+    from mmac.sweep_spec import MAX_SAMPLES, with_draws
+
+    spec = parse_sweep(_sweep(), source="s.toml")
+    assert with_draws(spec, MAX_SAMPLES).samples == MAX_SAMPLES
+    with pytest.raises(ConfigurationError, match=r"^draws: 1000000000 draws .* more than 1000000"):
+        with_draws(spec, 10**9)
+
+
 def test_validating_a_sweep_builds_and_certifies_its_arm_once():
     """The base and each scheme's first sample share one build (the Panda study took 14-35 s
     to load, certifying the same θ_D box five times)."""
