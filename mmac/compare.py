@@ -41,7 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ConfigurationError, MmacError, SimulationError, unknown_name
+from .errors import ConfigurationError, MmacError, SimulationError, check_scalar, unknown_name
 from .results import SimulationResult
 
 __all__ = ["Comparison", "available_controllers", "compare", "comparison_paths", "controller_names", "event_times", "markdown",
@@ -269,6 +269,7 @@ def compare(source, *, controllers=None, t_final=None, dt=None, tol: float = 0.0
     kept in ``skipped``) and a named one that cannot is an error."""
     from .config import parse_config
 
+    tol = check_scalar(tol, "tol", positive=True)  # (before the runs, not after the first one)
     data, base, label = (source, ".", "<config>") if isinstance(source, dict) else _read(source)
     names = controller_names(data, controllers, label)
     asked = controllers is not None

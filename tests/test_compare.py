@@ -112,6 +112,16 @@ def test_an_unmet_controller_names_the_scenario():
         compare.compare(3)  # (TypeError from pathlib)
 
 
+@pytest.mark.parametrize("tol", [float("nan"), 0.0, -1.0, float("inf"), "x"])
+def test_a_bad_tolerance_is_refused_before_any_run(tol):
+    """(--tol nan was refused by the metrics of the first run, after it had run: minutes of a 20 s scenario.)"""
+    data = tomllib.loads((SCENARIOS / "thesis_case_i.toml").read_text())
+    ran = []
+    with pytest.raises(ConfigurationError, match="^tol: expected a number > 0"):
+        compare.compare(data, controllers=["single"], t_final=0.004, tol=tol, progress=lambda *a: ran.append(a))
+    assert ran == []
+
+
 def test_the_controllers_of_a_comparison_share_one_certified_build():
     from mmac import certificate
 
