@@ -41,7 +41,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ConfigurationError, MmacError, SimulationError, check_scalar, unknown_name
+from .errors import (
+    ConfigurationError,
+    MmacError,
+    SimulationError,
+    check_scalar,
+    unknown_name,
+)
 from .results import SimulationResult
 
 __all__ = ["Comparison", "available_controllers", "compare", "comparison_paths", "controller_names", "event_times", "markdown",
@@ -237,24 +243,26 @@ def _period(traj) -> float | None:
 
 
 def _mass_truth(data: dict, cfg, phases: int) -> list | None:
-    """The payload mass held on the adapted link in each phase, from [plant] and its events."""
+    """The payload mass held on the adapted link in each phase, from [plant] and its events
+    (as the run configuration read them: a mass or a time may be arithmetic, "3/2")."""
+    from .config_plant import payload_table
+
     par = data.get("parametrization", {})
     if not isinstance(par, dict) or "payload" not in par:
         return None
-    link = par["payload"].get("link", cfg.robot.link_names[-1])
-    plant = data.get("plant", {}) or {}
+    last = cfg.robot.link_names[-1]
+    link = par["payload"].get("link", last)
+    raw = (data.get("plant", {}) or {}).get("payload", [])
 
-    def mass_of(p):
-        items = p if isinstance(p, list) else [p]
-        return float(sum(i.get("mass", 0.0) for i in items if isinstance(i, dict)
-                         and i.get("link", cfg.robot.link_names[-1]) == link))
+    def mass_of(payloads):
+        return float(sum(p.mass for p in payloads if p.link == link))
 
-    base = held = mass_of(plant.get("payload", []))  # the arm's own payload, from the start
-    truths = [held]
-    for ev in sorted(plant.get("events", []) or [], key=lambda ev: float(ev.get("t", 0.0))):
-        if "payload" in ev:  # picked up: held with what is held already (mmac.PlantEvent)
-            held += mass_of(ev["payload"])
-        elif ev.get("drop") is True:  # every payload picked up so far is put down
+    base = held = mass_of(payload_table(p, cfg.robot, "plant.payload") for p in (raw if isinstance(raw, list) else [raw]))
+    truths = [held]  # the arm's own payload, from the start
+    for ev in sorted(cfg.plant_options.get("events") or [], key=lambda ev: ev.t):
+        if ev.payload is not None:  # picked up: held with what is held already (mmac.PlantEvent)
+            held += mass_of([ev.payload])
+        elif ev.drop:  # every payload picked up so far is put down
             held = base
         truths.append(held)
     return truths[:phases] + [held] * max(0, phases - len(truths))
@@ -285,7 +293,7 @@ def compare(source, *, controllers=None, t_final=None, dt=None, tol: float = 0.0
             out.skipped[n] = str(exc)
     if not out.runs:
         raise ConfigurationError(f"{label}: no controller could be built: " + "; ".join(f"{k}: {v}" for k, v in out.skipped.items()))
-    out.events = _config_events(data)
+    out.events = [{"t": ev.t} for ev in next(iter(out.runs.values())).plant_options.get("events") or []]
     for n, cfg in out.runs.items():
         try:
             res = cfg.simulate(progress=None if progress is None else (lambda d, t, n=n: progress(n, d, t)))
@@ -305,11 +313,6 @@ def compare(source, *, controllers=None, t_final=None, dt=None, tol: float = 0.0
         if out.period is not None:
             out.periods[n] = period_rms(res, out.period)
     return out
-
-
-def _config_events(data: dict) -> list:
-    plant = data.get("plant", {}) or {}
-    return [ev for ev in plant.get("events", []) or [] if isinstance(ev, dict)]
 
 
 # ====================================================================== the files

@@ -122,6 +122,20 @@ def test_a_bad_tolerance_is_refused_before_any_run(tol):
     assert ran == []
 
 
+def test_payload_truth_reads_masses_and_times_written_as_arithmetic():
+    """A plant mass or an event time such as "3/2" is valid in a run configuration; the
+    payload truth per phase summed the raw strings (TypeError) and float()-ed "1/500" (ValueError)."""
+    data = tomllib.loads((SCENARIOS / "ur5_pick_place.toml").read_text())
+    data["plant"]["events"][0].update(t="1/500", payload={**data["plant"]["events"][0]["payload"], "mass": "3/2"})
+    data["plant"]["events"][1]["t"] = "7/1000"
+    data["bounds"] = {}  # (the payload box's certificate is not under test: 5-10 s of the UR5's)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        c = compare.compare(data, controllers=["single"], t_final=0.01)
+    assert c.mass_truth == [0.0, 1.5, 0.0]
+    assert [(round(r["t0"], 9), round(r["t1"], 9)) for r in c.metrics["single"]] == [(0.0, 0.002), (0.002, 0.007), (0.007, 0.01)]
+
+
 def test_the_controllers_of_a_comparison_share_one_certified_build():
     from mmac import certificate
 
