@@ -39,7 +39,6 @@ import hashlib
 import itertools
 import json
 import re
-import sys
 import warnings
 import zlib
 from dataclasses import dataclass, field
@@ -47,12 +46,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .config_values import read_toml
 from .errors import ConfigurationError, MmacError, unknown_name
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
 
 __all__ = ["Distribution", "Scheme", "SweepSpec", "load_sweep", "parse_sweep", "set_path"]
 
@@ -90,8 +85,12 @@ def set_path(data: dict, parts: list, value, where: str) -> None:
     for i, key in enumerate(parts):
         last = i == len(parts) - 1
         if isinstance(key, int):
-            if not isinstance(node, list) or key >= len(node):
-                size = len(node) if isinstance(node, list) else 0
+            if not isinstance(node, list):
+                raise ConfigurationError(f"{where}: index [{key}] needs an array at {path_text(parts[:i]) or 'the top'}, "
+                                         f"which is {'a table' if isinstance(node, dict) else repr(node)} in the base "
+                                         "configuration")
+            if key >= len(node):
+                size = len(node)
                 raise ConfigurationError(f"{where}: index [{key}] is beyond the {size} entr{'y' if size == 1 else 'ies'} "
                                          "of that array in the base configuration")
             if last:
@@ -116,8 +115,11 @@ def expand(parts: list, data: dict, where: str) -> list[list]:
         return [parts]
     i = parts.index("*")
     node = data
-    for key in parts[:i]:
-        node = node.get(key) if isinstance(node, dict) else (node[key] if isinstance(node, list) and key < len(node) else None)
+    for key in parts[:i]:  # (a name looks into a table, an index into an array)
+        if isinstance(key, int):
+            node = node[key] if isinstance(node, list) and key < len(node) else None
+        else:
+            node = node.get(key) if isinstance(node, dict) else None
     if not isinstance(node, list):
         raise ConfigurationError(f"{where}: [*] needs an array in the base configuration at {'.'.join(map(str, parts[:i]))}")
     return [q for k in range(len(node)) for q in expand(parts[:i] + [k] + parts[i + 1:], data, where)]
@@ -217,6 +219,8 @@ def _distribution(path: str, parts: list, table, where: str) -> Distribution:
             raise ConfigurationError(f"{where}.{kind}: low and high have different sizes ({lo.size} and {hi.size})") from None
         if np.any(lo > hi):
             raise ConfigurationError(f"{where}.{kind}: low > high")
+        if kind != "loguniform" and not np.all(np.isfinite(hi - lo)):  # (numpy's uniform raises OverflowError)
+            raise ConfigurationError(f"{where}.{kind}: high − low is beyond the range of a float (about 1.8e308)")
         if kind in ("loguniform", "scale") and np.any(lo <= 0) and kind == "loguniform":
             raise ConfigurationError(f"{where}.loguniform: the bounds must be > 0")
         if kind == "scale" and (lo.ndim or hi.ndim):
@@ -288,12 +292,21 @@ class SweepSpec:
     def config(self, k: int, scheme: Scheme) -> dict:
         """The run-config dict of sample k under ``scheme`` (what a worker builds the run from)."""
         data = copy.deepcopy(self.base)
-        parts = {p: q for p, q, _ in self.grid} | {d.path: list(d.parts) for d in self.random}
+        parts = {p: (q, f"{self.source}: grid.{p}") for p, q, _ in self.grid}
+        parts |= {d.path: (list(d.parts), f"{self.source}: random.{d.path}") for d in self.random}
         for path, value in self.inputs(k).items():
-            for target in expand(list(parts[path]), data, f"{self.source}: {path}"):
-                set_path(data, target, copy.deepcopy(value), f"{self.source}: {path}")
-        if scheme.models is not None:
-            data["models"] = [data["models"][i] for i in scheme.models]
+            target, where = parts[path]
+            for target in expand(list(target), data, where):
+                set_path(data, target, copy.deepcopy(value), where)
+        if scheme.models is not None:  # (a [grid] or [random] entry may have changed the base's models)
+            models, where = data.get("models"), f"{self.source}: schemes.{scheme.name}.models"
+            if not isinstance(models, list):
+                raise ConfigurationError(f"{where}: keeps models {list(scheme.models)}, but sample {k} has no array of "
+                                         f"[[models]] (models = {models!r})")
+            if max(scheme.models) >= len(models):
+                raise ConfigurationError(f"{where}: keeps model {max(scheme.models)}, beyond the {len(models)} [[models]] "
+                                         f"of sample {k}")
+            data["models"] = [models[i] for i in scheme.models]
         for path, value in scheme.overrides:
             set_path(data, parse_path(path, path), copy.deepcopy(value), f"{self.source}: schemes.{scheme.name}.set.{path}")
         data["name"] = f"sample{k:06d}_{scheme.name}"
@@ -304,12 +317,7 @@ def load_sweep(path) -> SweepSpec:
     """Read and validate the sweep file at ``path`` (see the module doc); a
     :class:`~mmac.errors.ConfigurationError` names the file and the key at fault."""
     path = Path(path)
-    if not path.is_file():
-        raise ConfigurationError(f"{path}: no such sweep file")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise ConfigurationError(f"{path}: not a readable TOML file ({exc})") from exc
+    data = read_toml(path, "sweep")
     return parse_sweep(data, base_dir=path.resolve().parent, source=str(path),
                        default_name=re.sub(r"[^A-Za-z0-9_-]", "_", path.stem))
 
@@ -328,7 +336,9 @@ def parse_sweep(data: dict, *, base_dir=".", source: str = "<sweep>", default_na
     under every scheme: a mistake in the base, a key path or an override is reported
     before any worker starts.
     """
-    from .config import load_config, parse_config
+    from .config import parse_config
+
+    reuse = {}  # (the robot and parametrization built once for the base and every scheme's sample: one certificate)
 
     if not isinstance(data, dict):
         raise ConfigurationError(f"{source}: a sweep is a table")
@@ -345,24 +355,23 @@ def parse_sweep(data: dict, *, base_dir=".", source: str = "<sweep>", default_na
     base_dir = Path(base_dir)
     if "base" not in data:
         raise ConfigurationError(f"{source}: base: required (a run config file, or a [base] table)")
-    base = data["base"]
-    from_file = isinstance(base, str)
-    if from_file:
+    base, base_source = data["base"], f"{source}: base"
+    if isinstance(base, str):
+        if not base or "\x00" in base:
+            raise ConfigurationError(f"{base_source}: expected the path of a run config file, got {base!r}")
         base_path = (base_dir / base).resolve()
-        load_config(base_path)  # (validated as a file first: its errors name it)
-        with open(base_path, "rb") as f:
-            base = tomllib.load(f)
-        base_dir = base_path.parent
+        try:
+            base = read_toml(base_path, "config")
+        except ConfigurationError as exc:
+            raise ConfigurationError(f"{base_source}: {exc}") from exc
+        base_dir, base_source = base_path.parent, f"{base_source} {base_path}"
     elif not isinstance(base, dict):
-        raise ConfigurationError(f"{source}: base: expected a file path or a table, got {base!r}")
+        raise ConfigurationError(f"{base_source}: expected a file path or a table, got {base!r}")
     base = copy.deepcopy(base)
     for key in ("t_final", "dt"):
         if key in data:
             base[key] = data[key]
-    with warnings.catch_warnings():
-        if from_file:  # (its warnings were given once, by load_config)
-            warnings.simplefilter("ignore")
-        cfg = parse_config(base, base_dir=base_dir, source=f"{source}: base")
+    cfg = parse_config(base, base_dir=base_dir, source=base_source, reuse=reuse)
     par = cfg.par
     truth = {"theta": np.asarray(par.theta, float), "theta_D": np.asarray(par.theta_D, float),
              "theta_C": np.asarray(par.theta_C, float), "bounds": cfg.theta_D_bounds}
@@ -433,7 +442,8 @@ def parse_sweep(data: dict, *, base_dir=".", source: str = "<sweep>", default_na
             k = point * draws
             with warnings.catch_warnings():  # (the base's warnings were given above; a worker records its own)
                 warnings.simplefilter("ignore")
-                parse_config(spec.config(k, scheme), base_dir=base_dir, source=f"{source}: sample {k} ({scheme.name})")
+                parse_config(spec.config(k, scheme), base_dir=base_dir, source=f"{source}: sample {k} ({scheme.name})",
+                             reuse=reuse)
     return spec
 
 
@@ -441,6 +451,9 @@ def with_draws(spec: SweepSpec, draws: int) -> SweepSpec:
     """The sweep with ``draws`` draws per grid point (the first ``draws`` of each, same inputs)."""
     if isinstance(draws, bool) or not isinstance(draws, int) or draws < 1:
         raise ConfigurationError(f"draws: expected an integer ≥ 1, got {draws!r}")
+    if spec.points * draws > MAX_SAMPLES:
+        raise ConfigurationError(f"draws: {draws} draws of each of the {spec.points} grid point(s) are "
+                                 f"{spec.points * draws} samples, more than {MAX_SAMPLES}")
     return dataclasses.replace(spec, draws=draws)
 
 

@@ -2,6 +2,7 @@
 
 import json
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -89,6 +90,61 @@ def test_unknown_or_unmet_controller_is_named():
     assert "multiple" not in compare.available_controllers(data)
     with pytest.raises(ConfigurationError, match="two or more"):
         compare.compare(data, controllers=["multiple"], t_final=0.01)
+
+
+@pytest.mark.parametrize("controllers", [3, "single", [], [None], [["single"]], ("single", "a/b")])
+def test_controllers_must_be_a_list_of_known_names(controllers, tmp_path):
+    """Not a list (an int raised TypeError, a string was split into letters), empty ("no controller
+    could be built: " and nothing), or a name that is no controller (planned_paths planned it)."""
+    data = tomllib.loads((SCENARIOS / "thesis_case_i.toml").read_text())
+    for call in (lambda: compare.planned_paths(data, tmp_path, controllers),
+                 lambda: compare.compare(data, controllers=controllers, t_final=0.01)):
+        with pytest.raises(ConfigurationError, match="^controllers: "):
+            call()
+
+
+def test_an_unmet_controller_names_the_scenario():
+    data = tomllib.loads((SCENARIOS / "thesis_case_i.toml").read_text())
+    data["models"] = 3
+    with pytest.raises(ConfigurationError, match=r"^<config>: controller 'single': .*\[\[models\]\]"):
+        compare.compare(data, controllers=["single"], t_final=0.01)
+    with pytest.raises(ConfigurationError, match="^source: expected the path of a TOML run configuration"):
+        compare.compare(3)  # (TypeError from pathlib)
+
+
+@pytest.mark.parametrize("tol", [float("nan"), 0.0, -1.0, float("inf"), "x"])
+def test_a_bad_tolerance_is_refused_before_any_run(tol):
+    """(--tol nan was refused by the metrics of the first run, after it had run: minutes of a 20 s scenario.)"""
+    data = tomllib.loads((SCENARIOS / "thesis_case_i.toml").read_text())
+    ran = []
+    with pytest.raises(ConfigurationError, match="^tol: expected a number > 0"):
+        compare.compare(data, controllers=["single"], t_final=0.004, tol=tol, progress=lambda *a: ran.append(a))
+    assert ran == []
+
+
+def test_payload_truth_reads_masses_and_times_written_as_arithmetic():
+    """A plant mass or an event time such as "3/2" is valid in a run configuration; the
+    payload truth per phase summed the raw strings (TypeError) and float()-ed "1/500" (ValueError)."""
+    data = tomllib.loads((SCENARIOS / "ur5_pick_place.toml").read_text())
+    data["plant"]["events"][0].update(t="1/500", payload={**data["plant"]["events"][0]["payload"], "mass": "3/2"})
+    data["plant"]["events"][1]["t"] = "7/1000"
+    data["bounds"] = {}  # (the payload box's certificate is not under test: 5-10 s of the UR5's)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        c = compare.compare(data, controllers=["single"], t_final=0.01)
+    assert c.mass_truth == [0.0, 1.5, 0.0]
+    assert [(round(r["t0"], 9), round(r["t1"], 9)) for r in c.metrics["single"]] == [(0.0, 0.002), (0.002, 0.007), (0.007, 0.01)]
+
+
+def test_the_controllers_of_a_comparison_share_one_certified_build():
+    from mmac import certificate
+
+    data = tomllib.loads((SCENARIOS / "thesis_case_i.toml").read_text())
+    certificate.cache_clear()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # (the models' θ_D(0) clipped into the box)
+        compare.compare(data, controllers=["single", "multiple"], t_final=0.004)
+    assert certificate.cache_info().misses == 1
 
 
 def test_payload_scenario_reports_the_mass_estimate(tmp_path):

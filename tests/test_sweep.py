@@ -138,12 +138,80 @@ def test_grid_points_vary_last_axis_fastest():
     ({"schemes": {"one": {"models": [3]}}}, "model indices in [0, 2]"),
     ({"schemes": {"one": {"keep": [0]}}}, "unknown key 'keep'"),
     ({"grid": {"controller.kind": ["mmac", "bogus"]}}, "controller.kind: unknown value 'bogus'"),
+    # found by fuzzing: numpy's OverflowError, and a TypeError comparing a name with an array's length
+    ({"random": {"switching.T_min": {"uniform": [-1e308, 1e308]}}}, "uniform: high − low is beyond the range of a float"),
+    ({"random": {"models[*].theta": {"scale": [-1e308, 1e308]}}}, "scale: high − low is beyond the range of a float"),
+    ({"grid": {"models.theta[*]": [1]}}, "grid.models.theta[*]: [*] needs an array in the base configuration at models.theta"),
+    ({"random": {"models.theta[*]": {"uniform": [0, 1]}}}, "random.models.theta[*]: [*] needs an array"),
+    # a scheme keeping models that a [random] or [grid] entry replaced: TypeError, IndexError
+    ({"random": {"models": {"uniform": [0.5, 1.5]}}}, "schemes.single.models: keeps models [0], but sample 0 has no array"),
+    ({"grid": {"models": [[]]}, "random": {}}, "schemes.single.models: keeps model 0, beyond the 0 [[models]] of sample 0"),
 ])
 def test_bad_sweeps_are_refused_naming_the_key(change, message):
     with warnings.catch_warnings(), pytest.raises(ConfigurationError) as err:
         warnings.simplefilter("ignore")
         parse_sweep(_sweep(**change), source="s.toml")
     assert message in str(err.value) and str(err.value).startswith("s.toml")
+
+
+@pytest.mark.parametrize("text, message", [
+    ("x = " + "[" * 5000 + "]" * 5000, "nested too deeply"),  # tomllib's RecursionError escaped
+    ("seed = " + "9" * 5000, "holds a number of 5000 digits"),  # int's ValueError escaped
+])
+def test_a_sweep_file_beyond_the_limits_is_refused_naming_it(tmp_path, text, message):
+    from mmac.sweep_spec import load_sweep
+
+    path = tmp_path / "s.toml"
+    path.write_text(text + "\n")
+    with pytest.raises(ConfigurationError, match=re.escape(message)) as err:
+        load_sweep(path)
+    assert str(err.value).startswith(f"{path}: not valid TOML")
+
+
+SWEEPS = Path(__file__).resolve().parents[1] / "examples" / "sweeps"
+
+
+@pytest.mark.parametrize("base, message", [
+    ("../nope.toml", "nope.toml: no such config file"),
+    ("thesis_case_II_mc.toml", "unknown key 'base'"),  # a sweep file is no run config
+    ("", "expected the path of a run config file, got ''"),  # (the folder itself)
+    ("a\x00b", "expected the path of a run config file"),  # (pathlib's ValueError 'embedded null byte' escaped)
+])
+def test_a_bad_base_file_is_refused_naming_the_sweep_and_its_base_key(base, message):
+    with pytest.raises(ConfigurationError, match=re.escape(message)) as err:
+        parse_sweep(_sweep(base=base), base_dir=SWEEPS, source="s.toml")
+    assert str(err.value).startswith("s.toml: base"), str(err.value)
+
+
+@pytest.mark.parametrize("table", ["grid", "random"])
+def test_an_index_into_a_table_names_the_sweep_entry(table):
+    value = [0.5] if table == "grid" else {"uniform": [0.5, 1.0]}
+    with pytest.raises(ConfigurationError) as err:
+        parse_sweep(_sweep(**{table: {"gains[0]": value}}), source="s.toml")
+    assert str(err.value).startswith(f"s.toml: {table}.gains[0]: index [0] needs an array at gains, which is a table")
+
+
+def test_more_draws_than_a_sweep_may_have_are_refused():
+    """``mmac sweep --draws 1000000000`` passed the file's limit of samples by: its task list
+    was built for a billion samples before any worker started."""
+    from mmac.sweep_spec import MAX_SAMPLES, with_draws
+
+    spec = parse_sweep(_sweep(), source="s.toml")
+    assert with_draws(spec, MAX_SAMPLES).samples == MAX_SAMPLES
+    with pytest.raises(ConfigurationError, match=r"^draws: 1000000000 draws .* more than 1000000"):
+        with_draws(spec, 10**9)
+
+
+def test_validating_a_sweep_builds_and_certifies_its_arm_once():
+    """The base and each scheme's first sample share one build (the Panda study took 14-35 s
+    to load, certifying the same θ_D box five times)."""
+    from mmac import certificate
+
+    certificate.cache_clear()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        parse_sweep(_sweep(base="../thesis_2link.toml"), base_dir=SWEEPS, source="s.toml")
+    assert certificate.cache_info().misses == 1
 
 
 def test_wilson_interval_and_pairs():
