@@ -263,6 +263,31 @@ def test_second_level_refuses_what_it_cannot_combine(par):
         mmac.SecondLevelController(_models(par), alpha0=[1, 1, 1])
 
 
+def _kinova_last_link(kind: str, t_final: float) -> dict:
+    """The Kinova with its last link adapted in link parameters, ``physical = true``, models of
+    0 kg (the plant) and 1 kg payload (a user's report)."""
+    known = [f"j2s6s200_link_{i}" for i in range(1, 6)]
+    model = lambda mass: {"payload": {"mass": mass, "com": [0.0, 0.0, -0.1]}, "s_hat": [0.1] * 6}
+    return {"t_final": t_final, "arm": {"robot": "kinova"}, "parametrization": {"known": known},
+            "trajectory": {"kind": "minimum-jerk", "q_start": [0.0, 2.9, 1.3, 4.2, 1.4, 0.0],
+                           "q_goal": [0.5, 3.2, 1.0, 4.0, 1.6, 0.5], "duration": 2.0},
+            "gains": {"Lambda": 5.0, "K0": "30*diag(D(q0))", "Lambda1": 5.0}, "bounds": {"theta_D": {"physical": True}},
+            "models": [model(0.0), model(1.0)], "controller": {"kind": kind}}
+
+
+def test_second_level_keeps_the_models_physically_consistent():
+    """bounds.theta_D.physical reaches the models of kind "second-level" (it was dropped: the
+    models' θ_D then left {P ⪰ ε 1₄} within 1 ms on this arm, D̂_(1) was indefinite at 2 ms and
+    the run diverged at t = 0.011 s, while kind "mmac" with the same models converged)."""
+    from mmac.physical import EPS, lambda_min
+
+    run = parse_config(_kinova_last_link("second-level", 0.03))
+    assert run.controller.inner.theta_D_physical == EPS and run.controller._ext.theta_D_physical == EPS
+    res = run.simulate()
+    assert res.complete
+    assert lambda_min(res.theta_D.reshape(-1, run.par.m_D), 1).min() >= 0.5 * EPS
+
+
 # ====================================================================== configs, CLI, figures, replay
 _KINDS = {
     "ciliz-narendra": {"controller": {"kind": "ciliz-narendra", "Kp": 25.0, "Kv": 10.0},

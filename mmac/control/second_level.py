@@ -234,12 +234,12 @@ def _build(spec: registry.BuildSpec) -> SecondLevelController:
     b, o = spec.boxes, spec.options
     models = AdaptiveController(spec.par, spec.models, Lambda=spec.Lambda, theta_D_bounds=b.get("theta_D"),
                                 theta_bounds=b.get("theta"), theta_C_bounds=b.get("theta_C"), lam=spec.lam, dt=spec.dt,
-                                trajectory=spec.trajectory)
+                                theta_D_physical=b.get("theta_D_physical") or False, trajectory=spec.trajectory)
     forgetting = o.number("forgetting", positive=True) if o.has("forgetting") else None
     return SecondLevelController(models, gamma=o.number("gamma", 1.0, nonnegative=True), forgetting=forgetting)
 
 
-registry.register("second-level", _build, multiple=True, options=("gamma", "forgetting"),
+registry.register("second-level", _build, multiple=True, options=("gamma", "forgetting"), physical=True,
                   summary="second-level adaptation (Han & Narendra 2012) over the thesis's models: u of (4.13) at "
                           "Σ α_i θ_(i), α from the prediction errors s̃_(i)")
 
