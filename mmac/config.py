@@ -429,6 +429,10 @@ class _Builder(EstimateTables):
         models = [AdaptiveModel(e["theta"], e["theta_D"], e["theta_C"], s_hat=s, **g) for e, s, g in zip(estimates, s_hats, gains)]
         lam, T_min, eps0 = switching
         boxes["theta_D_physical"] = self.physical()  # ε, or None (docs/physical.md)
+        if boxes["theta_D_physical"] is not None and not kind.physical:  # (it would be dropped: no projection at all)
+            readers = ", ".join(repr(k) for k, v in sorted(registry.KINDS.items()) if v.physical)
+            raise ConfigurationError(f"bounds.theta_D.physical: controller kind {kind.name!r} does not read it, so nothing "
+                                     f"would be kept physically consistent; the kinds that do: {readers}")
         spec = BuildSpec(par=par, robot=robot, models=models, labels=tuple(labels), Lambda=Lambda, boxes=boxes, lam=lam,
                          T_min=T_min, eps0=eps0, dt=dt, trajectory=traj, q0=q0, options=options,
                          truth=(par.theta, par.theta_D, par.theta_C))

@@ -282,6 +282,16 @@ def test_config_physical_key():
     assert parse_config(_ur5_config(theta_D={"physical": False}), base_dir="examples").controller.theta_D_physical is None
 
 
+@pytest.mark.parametrize("kind", ["ciliz-narendra", "composite", "nominal"])
+def test_config_physical_key_is_refused_by_a_kind_that_does_not_read_it(kind):
+    """A kind that does not read bounds.theta_D.physical (registry.Kind.physical) is not run without it
+    (second-level dropped it, and its models ran with no projection: tests/test_comparison_schemes.py)."""
+    data = _ur5_config(theta_D={"physical": True})
+    data["controller"] = {"kind": kind}
+    with pytest.raises(ConfigurationError, match=f"kind '{kind}' does not read it"):
+        parse_config(data, base_dir="examples")
+
+
 def test_check_bounds_of_a_physical_config(tmp_path, capsys):
     from mmac.cli import main
 
