@@ -57,7 +57,7 @@ class Guard:
         """The plant or the torque is at fault: named with the model that was applied."""
         sigma = self.c.active_model
         model = sigma if sigma >= 0 else None
-        applied = f" (model {sigma + 1} applied)" if model is not None else ""
+        applied = self.c.applied_phrase()
 
         def fail(msg, signal):
             self.fail(msg + applied, signal=signal, model=model, t=t)

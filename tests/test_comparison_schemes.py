@@ -288,6 +288,22 @@ def test_second_level_keeps_the_models_physically_consistent():
     assert lambda_min(res.theta_D.reshape(-1, run.par.m_D), 1).min() >= 0.5 * EPS
 
 
+def test_second_level_divergence_names_the_combination_as_applied(par):
+    """A Diverged message of second-level adaptation says that the combination is applied (with
+    α), not "(model k applied)" for the model of largest α as before."""
+    from mmac.guard import Guard
+
+    sl = mmac.SecondLevelController(_models(par), gamma=0.0, alpha0=[0.2, 0.5, 0.3])
+    said = []
+    guard = Guard(sl, lambda msg, **kw: said.append((msg, kw["model"])))
+    x = sl.initial_state()
+    sl.evaluate(0.0, th.Q0, th.DQ0, x)
+    guard.check(0.0, th.Q0, np.full(2, 1e5), np.zeros(2), x)
+    msg, model = said[0]
+    assert "the combination of the models applied, α = (0.2, 0.5, 0.3); largest weight: model 2" in msg, msg
+    assert "(model 2 applied)" not in msg and model == 1
+
+
 # ====================================================================== configs, CLI, figures, replay
 _KINDS = {
     "ciliz-narendra": {"controller": {"kind": "ciliz-narendra", "Kp": 25.0, "Kv": 10.0},

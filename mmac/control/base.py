@@ -256,6 +256,12 @@ class Controller:
         """The applied model σ (0-based), −1 for a law without models."""
         return -1
 
+    def applied_phrase(self) -> str:
+        """What is applied, for a :class:`~mmac.Diverged` message: " (model σ applied)", or ""
+        for a law without models. A law that applies a combination of its models says so."""
+        model = self.active_model
+        return f" (model {model + 1} applied)" if model >= 0 else ""
+
     @property
     def log(self) -> list:
         """The decisions taken so far (dicts, e.g. the switches), saved with a result."""
@@ -392,7 +398,7 @@ class Controller:
         if not all_finite(u):
             model = self.active_model
             raise Diverged(f"update() at t={t:.9g}: the torque is not finite, u = {u}"
-                           + (f" (model {model + 1} applied)" if model >= 0 else "")
+                           + self.applied_phrase()
                            + "; nothing may reach the motors", t=t, signal="u", model=model if model >= 0 else None)
         return u.copy()
 

@@ -189,6 +189,11 @@ class SecondLevelController(Controller):
         """The model of largest weight α_i (as σ in results and figures)."""
         return int(np.argmax(self._alpha))
 
+    def applied_phrase(self) -> str:
+        """The applied control is (4.13) at the combination, not one model's candidate."""
+        a = ", ".join(f"{w:.3g}" for w in self._alpha)
+        return (f" (the combination of the models applied, α = ({a}); largest weight: model {self.active_model + 1})")
+
     def inverted_matrices(self):
         label, D_hat = self._ext.inverted_matrices()
         return label, D_hat[: self.N]  # the models' (the combination's D̂ is not inverted by the control)
