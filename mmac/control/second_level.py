@@ -189,6 +189,11 @@ class SecondLevelController(Controller):
         """The model of largest weight α_i (as σ in results and figures)."""
         return int(np.argmax(self._alpha))
 
+    def applied_phrase(self) -> str:
+        """The applied control is (4.13) at the combination, not one model's candidate."""
+        a = ", ".join(f"{w:.3g}" for w in self._alpha)
+        return (f" (the combination of the models applied, α = ({a}); largest weight: model {self.active_model + 1})")
+
     def inverted_matrices(self):
         label, D_hat = self._ext.inverted_matrices()
         return label, D_hat[: self.N]  # the models' (the combination's D̂ is not inverted by the control)
@@ -234,12 +239,12 @@ def _build(spec: registry.BuildSpec) -> SecondLevelController:
     b, o = spec.boxes, spec.options
     models = AdaptiveController(spec.par, spec.models, Lambda=spec.Lambda, theta_D_bounds=b.get("theta_D"),
                                 theta_bounds=b.get("theta"), theta_C_bounds=b.get("theta_C"), lam=spec.lam, dt=spec.dt,
-                                trajectory=spec.trajectory)
+                                theta_D_physical=b.get("theta_D_physical") or False, trajectory=spec.trajectory)
     forgetting = o.number("forgetting", positive=True) if o.has("forgetting") else None
     return SecondLevelController(models, gamma=o.number("gamma", 1.0, nonnegative=True), forgetting=forgetting)
 
 
-registry.register("second-level", _build, multiple=True, options=("gamma", "forgetting"),
+registry.register("second-level", _build, multiple=True, options=("gamma", "forgetting"), physical=True,
                   summary="second-level adaptation (Han & Narendra 2012) over the thesis's models: u of (4.13) at "
                           "Σ α_i θ_(i), α from the prediction errors s̃_(i)")
 
