@@ -4,7 +4,9 @@ Each drawing function takes a :class:`~mmac.results.SimulationResult` and return
 :class:`matplotlib.figure.Figure` built with matplotlib's object API on an Agg canvas
 (no ``pyplot``: no window, no display needed, no global state). Its axes, lines,
 labels and titles are there to inspect, as the tests do. Legends sit beside their
-panel, never over the traces.
+panel, never over the traces; in :func:`inertia_parameter_errors`, where each column's
+panels share their parameters, legends too large to sit beside every panel are drawn
+once under their column (up to 60 entries) and the figure grows to hold them.
 
 - :func:`tracking_errors`: e_j(t) = q_j(t) − q_dj(t), one line per joint.
 - :func:`joint_tracking`: q_j(t) against q_dj(t) = q_j − e_j, one panel per joint.
@@ -37,9 +39,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from cycler import cycler
 from matplotlib import colormaps
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.transforms import ScaledTranslation
 
 from .errors import ConfigurationError, ShapeError
 from .labels import (
@@ -74,7 +79,10 @@ __all__ = [
 
 _WIDTH = 9.0  # inches
 _ROW = 2.4  # inches per row of panels
-_MAX_LEGEND = 16  # more lines than this: no legend
+_MAX_LEGEND = 16  # more lines than this: no legend beside a panel
+_MAX_COLUMN_LEGEND = 60  # entries of a legend under a column of panels; past it the rest are summarized
+_AXIS_MARGIN = 1.0  # inches left of a panel for its tick labels and y-label
+_XLABEL_DEPTH = 0.5  # inches below a bottom panel for its tick labels and "t (s)"
 DPI = 110
 
 
@@ -123,6 +131,66 @@ def _legend(ax) -> bool:
     ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize=7 if n > 5 else 8, ncol=1 + (n - 1) // 8,
               handlelength=1.2, borderaxespad=0.0)
     return True
+
+
+def _inches(fig: Figure, artist) -> tuple[float, float]:
+    """Width and height (inches) of ``artist`` as drawn on ``fig``'s canvas."""
+    box = artist.get_window_extent(fig.canvas.get_renderer())
+    return box.width / fig.dpi, box.height / fig.dpi
+
+
+def _side_legend_size(fig: Figure, ax) -> tuple[float, float]:
+    """Width and height (inches) of the legend :func:`_legend` would put beside ``ax``
+    ((0, 0) for no lines, infinite past :data:`_MAX_LEGEND`, which get none beside the
+    panel), measured on a legend made and removed again."""
+    n = len([ln for ln in ax.get_lines() if not ln.get_label().startswith("_")])
+    if n == 0 or n > _MAX_LEGEND:
+        return (0.0, 0.0) if n == 0 else (np.inf, np.inf)
+    legend = ax.legend(fontsize=7 if n > 5 else 8, ncol=1 + (n - 1) // 8, handlelength=1.2)
+    size = _inches(fig, legend)
+    legend.remove()
+    return size
+
+
+def _column_legend(fig: Figure, ax, width: float) -> float:
+    """One legend of ``ax``'s lines under ``ax`` (a bottom panel: below its "t (s)"), with
+    as many columns as fit in ``width`` inches and at most :data:`_MAX_COLUMN_LEGEND`
+    entries (the rest summarized in a last one). Returns its height in inches."""
+    handles, labels = ax.get_legend_handles_labels()
+    if not handles:
+        return 0.0
+    if len(handles) > _MAX_COLUMN_LEGEND:
+        rest = len(handles) - (_MAX_COLUMN_LEGEND - 1)
+        handles = handles[:_MAX_COLUMN_LEGEND - 1] + [Line2D([], [], lw=0)]
+        labels = labels[:_MAX_COLUMN_LEGEND - 1] + [f"… and {rest} more (not listed)"]
+    below = ax.transAxes + ScaledTranslation(0.0, -_XLABEL_DEPTH, fig.dpi_scale_trans)
+    for ncol in range(min(6, len(handles)), 0, -1):  # the most columns that fit
+        legend = ax.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.0), bbox_transform=below,
+                           fontsize=7, ncol=ncol, handlelength=1.6, borderaxespad=0.0, columnspacing=1.0)
+        w, h = _inches(fig, legend)
+        if w <= width or ncol == 1:
+            return h
+        legend.remove()
+    return 0.0  # not reached
+
+
+def _fit_title(fig: Figure, ax, text: str, width: float, fontsize: float = 9) -> None:
+    """``ax``'s title ``text``, kept within ``width`` inches: a title "model i (label),
+    applied …" too wide for one line goes on two, and a label too wide even then is
+    shortened with "…"."""
+    def too_wide(s: str) -> bool:
+        probe = fig.text(0, 0, s, fontsize=fontsize)
+        w = _inches(fig, probe)[0]
+        probe.remove()
+        return w > width
+
+    if too_wide(text):
+        text = text.replace(", applied", "\napplied", 1)
+    lines = text.split("\n")
+    while too_wide(lines[0]) and len(lines[0]) > 12:  # "model i (a very long lab…)"
+        head = lines[0].rstrip(")").removesuffix("…")
+        lines[0] = head[:-2].rstrip() + "…" + (")" if lines[0].endswith(")") else "")
+    ax.set_title("\n".join(lines), fontsize=fontsize)
 
 
 def _models(result: SimulationResult, models) -> list[int]:
@@ -236,8 +304,11 @@ def signals(result: SimulationResult, names=None, *, title: str | None = None) -
 def _estimate_panels(ax, t, est, truth, symbol: str, latex: str, labels=None) -> None:
     """One line per parameter: est[:, k] − truth[k] (or est itself if truth is None);
     ``labels`` (from :func:`parameter_labels`) replace the θ_k symbols. Past 10 lines the
-    colours come from the 20 of tab20 (matplotlib's default cycle has 10)."""
-    if est.shape[1] > 10:
+    colours come from the 20 of tab20 (matplotlib's default cycle has 10), past 20 each
+    colour again dashed, then dotted: 60 lines told apart."""
+    if est.shape[1] > 20:
+        ax.set_prop_cycle(cycler(linestyle=["-", "--", ":"]) * cycler(color=colormaps["tab20"].colors))
+    elif est.shape[1] > 10:
         ax.set_prop_cycle(color=colormaps["tab20"].colors)
     for k in range(est.shape[1]):
         sub = latex if latex and est.shape[1] == 1 else f"{latex}{k + 1}"  # θ_C alone: no index, as the thesis
@@ -292,7 +363,9 @@ def inertia_parameter_errors(result: SimulationResult, *, truth=None, models=Non
                              par=None, names: bool = True) -> Figure:
     """Parameter errors θ_D(i)(t) − θ_D* (left panel) and θ_C(i)(t) − θ_C* (right panel), one row per
     model (default all, 0-based). ``truth`` is (θ*, θ_D*, θ_C*), or None to draw the estimates;
-    ``par``, ``names``: as in :func:`parameter_errors`."""
+    ``par``, ``names``: as in :func:`parameter_errors`. Small legends sit beside each panel;
+    larger ones (many parameters, long names) once under their column
+    (:func:`_column_legends`); a model's title too wide for its panel goes on two lines."""
     tD = tC = None
     if truth is not None:
         tD, tC = (np.asarray(x, float) for x in truth[1:3])
@@ -301,19 +374,37 @@ def inertia_parameter_errors(result: SimulationResult, *, truth=None, models=Non
     if par is not None:
         lD, lC = parameter_labels(par, "theta_D", names=names), parameter_labels(par, "theta_C", names=names)
     idx = _models(result, models)
-    fig, axes = _figure(len(idx), 2, title=title)
-    side = False
+    fig, axes = _figure(len(idx), 2, title=title, row=_row_height(len(idx)))
     uD, uC = parameter_unit_label(par, "theta_D"), parameter_unit_label(par, "theta_C")
     for row, i in zip(axes, idx):
         _estimate_panels(row[0], result.t, result.theta_D[:, i], tD, "theta", "D", lD)
         _estimate_panels(row[1], result.t, result.theta_C[:, i], tC, "theta", "C", lC)
         row[0].set_ylabel((r"$\theta_D - \theta_D^*$" if tD is not None else r"$\theta_D$") + uD)
         row[1].set_ylabel((r"$\theta_C - \theta_C^*$" if tC is not None else r"$\theta_C$") + uC)
-        if len(idx) > 1:
-            row[0].set_title(_panel_title(result, i), fontsize=9)
-        for ax in row:
-            side |= _legend(ax)
-    return _finish(fig, side)
+    panel = _column_legends(fig, axes)
+    if len(idx) > 1:
+        for row, i in zip(axes, idx):
+            _fit_title(fig, row[0], _panel_title(result, i), panel + _AXIS_MARGIN)
+    return _finish(fig, True)
+
+
+def _column_legends(fig: Figure, axes) -> float:
+    """The legends of a grid whose panels in a column draw the same parameters (one row per
+    model): beside each panel, as :func:`_legend`, when they are small (together at most
+    30 % of the width, each no taller than its row); else one legend per column under the
+    grid, the figure made taller to hold it. Returns the width (inches) left to a panel."""
+    W, H = fig.get_size_inches()
+    rows, cols = axes.shape
+    row = (H - 1.0) / rows
+    sizes = [_side_legend_size(fig, ax) for ax in axes[0]]
+    column = W / cols
+    if sum(w for w, _ in sizes) <= 0.3 * W and all(h <= row - 0.2 for _, h in sizes):
+        for ax in axes.flat:
+            _legend(ax)
+        return column - _AXIS_MARGIN - max(w for w, _ in sizes)
+    depth = max(_column_legend(fig, ax, column - 0.3) for ax in axes[-1])
+    fig.set_size_inches(W, H + depth + 0.2)
+    return column - _AXIS_MARGIN
 
 
 def switching(result: SimulationResult, *, title: str | None = None, log: bool = False) -> Figure:

@@ -8,6 +8,8 @@ placement, in display coordinates after drawing.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -221,6 +223,58 @@ def test_new_figures_legends_do_not_cover_traces(runs):
         assert _legend_covers_data(fig) == []
 
 
+def _layout_problems(fig) -> list[str]:
+    """What makes a figure unreadable: a warning while laying it out ("axes sizes collapsed
+    to zero"), a panel under 2 × 1 inches or under a quarter of the figure's width, a
+    panel's title, labels, ticks or legend outside the figure."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        fig.canvas.draw()
+    bad = [f"warning: {w.message}" for w in caught]
+    renderer, page = fig.canvas.get_renderer(), fig.bbox
+    W, H = fig.get_size_inches()
+    for k, ax in enumerate(fig.axes):
+        pos = ax.get_position()
+        if pos.width < 0.25 or pos.width * W < 2.0 or pos.height * H < 1.0:
+            bad.append(f"axes {k}: {pos.width * W:.2f} x {pos.height * H:.2f} inches")
+        box = ax.get_tightbbox(renderer)  # with the title, tick labels, axis labels and legend
+        if box.x0 < page.x0 - 1 or box.y0 < page.y0 - 1 or box.x1 > page.x1 + 1 or box.y1 > page.y1 + 1:
+            bad.append(f"axes {k} ({ax.get_title()!r}): {box} leaves the figure {page}")
+    return bad
+
+
+def _legend_entries(fig) -> set[str]:
+    return {t.get_text() for ax in fig.axes if ax.get_legend() is not None for t in ax.get_legend().get_texts()}
+
+
+@pytest.mark.parametrize("known", [None, -1], ids=["kinova-34-31", "kinova-payload-10-10"])
+def test_theta_D_C_figure_stays_readable_for_many_parameters(known):
+    """Kinova's θ_D, θ_C (34 and 31 parameters; 10 and 10 with a payload): every panel
+    keeps its size, no text leaves the figure, every parameter is named in a legend."""
+    robot = mmac.load_robot("kinova")
+    par = mmac.parametrize(robot) if known is None else mmac.parametrize(robot, known=robot.link_names[:known])
+    labels = ["0 kg", "1.5 kg", "3 kg, the heaviest payload guess of the three"]
+    res = fake_result(np.linspace(0, 1, 21), 6, 3, par.m, m_D=par.m_D, m_C=par.m_C, info={"N": 3, "models": labels})
+    fig = plots.inertia_parameter_errors(res, par=par, title="kinova: estimates $\\theta_{D(i)}$, $\\theta_{C(i)}$")
+    assert len(fig.axes) == 6
+    assert _layout_problems(fig) == []
+    entries = _legend_entries(fig)
+    assert set(plots.parameter_labels(par, "theta_D")) <= entries and set(plots.parameter_labels(par, "theta_C")) <= entries
+    assert "(3 kg" in fig.axes[4].get_title()  # the long label is there, on two lines or shortened
+
+
+@pytest.mark.parametrize("m_D,m_C,N", [(1, 1, 6), (17, 2, 2), (60, 60, 3), (75, 1, 1)])
+def test_theta_D_C_figure_layout_for_any_size(m_D, m_C, N):
+    res = fake_result(np.linspace(0, 1, 21), 2, N, 5, m_D=m_D, m_C=m_C)
+    fig = plots.inertia_parameter_errors(res, truth=(np.zeros(5), np.zeros(m_D), np.zeros(m_C)))
+    assert _layout_problems(fig) == []
+    texts = [t.get_text() for t in fig.axes[-2].get_legend().get_texts()] if m_D > 16 else []
+    if m_D > 60:  # 59 named, the rest summarized
+        assert len(texts) == 60 and texts[-1] == f"… and {m_D - 59} more (not listed)"
+    elif m_D > 16:  # one legend per column, under the grid
+        assert len(texts) == m_D and fig.axes[0].get_legend() is None
+
+
 # ============================================================================ parameter names
 def legend_texts(ax) -> list[str]:
     return [t.get_text() for t in ax.get_legend().get_texts()]
@@ -244,8 +298,9 @@ def test_legends_name_the_parameters(runs, thesis_par):
     assert texts == [r"$\theta_{1}$ link1.Izz … [kg·m²]", r"$\theta_{2}$ link2.Izz [kg·m²]",
                      r"$\theta_{3}$ 0.26 link2.mx [SI]", r"$\theta_{4}$ 9.81 link1.mx … [N·m]",
                      r"$\theta_{5}$ 9.81 link2.mx [N·m]"]
-    fig = plots.inertia_parameter_errors(res, par=thesis_par)
-    assert legend_texts(fig.axes[1]) == [r"$\theta_{C}$ 0.26 link2.mx [SI]"]
+    fig = plots.inertia_parameter_errors(res, par=thesis_par)  # named: too wide beside the panels, one under each column
+    assert fig.axes[1].get_legend() is None
+    assert legend_texts(fig.axes[-1]) == [r"$\theta_{C}$ 0.26 link2.mx [SI]"]
     assert fig.axes[1].get_ylabel() == r"$\theta_C$ (SI)"
 
 
