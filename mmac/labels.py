@@ -14,11 +14,21 @@ from pathlib import Path
 
 from .errors import MmacError
 
-__all__ = ["FORCE_UNITS", "POSITION_UNITS", "common_unit", "joint_units", "parameter_labels", "parameter_unit_label",
-           "robot_of"]
+__all__ = ["FORCE_UNITS", "POSITION_UNITS", "common_unit", "joint_units", "model_name", "parameter_labels",
+           "parameter_unit_label", "robot_of"]
 
 _NAME_TERMS = 1  # terms of a long combination kept in a legend (then "…")
 _ROBOTS: dict = {}
+
+
+def model_name(info, i: int) -> str:
+    """Model ``i``'s (0-based) name in the figures and the replay page: "model i+1", and
+    its label from the config (``info["models"]``, e.g. "model 1 (0 kg)") when it has one
+    other than that."""
+    labels = info.get("models") if isinstance(info, dict) else None
+    label = labels[i] if isinstance(labels, (list, tuple)) and 0 <= i < len(labels) else None
+    default = f"model {i + 1}"
+    return default if label is None or str(label) in ("", default) else f"{default} ({label})"
 
 
 def robot_of(result, robot=None):

@@ -52,6 +52,7 @@ from .labels import (
     POSITION_UNITS,
     common_unit,
     joint_units,
+    model_name,
     parameter_labels,
     parameter_unit_label,
     robot_of,
@@ -199,8 +200,7 @@ def _models(result: SimulationResult, models) -> list[int]:
 
 
 def _panel_title(result: SimulationResult, i: int) -> str:
-    labels = result.info.get("models")
-    name = f"model {i + 1}" if not labels or i >= len(labels) or labels[i] == f"model {i + 1}" else f"model {i + 1} ({labels[i]})"
+    name = model_name(result.info, i)
     applied = np.flatnonzero(result.sigma == i)
     if result.n_models > 1:
         share = 100.0 * applied.size / max(1, result.sigma.size)

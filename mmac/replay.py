@@ -44,7 +44,7 @@ import numpy as np
 
 from .errors import ConfigurationError, MmacError
 from .files import write_text_atomic
-from .replay_page import LIVE_OVERLAY, OVERLAY, OfflineWindow, hex_color
+from .replay_page import LIVE_OVERLAY, OVERLAY, OfflineWindow, hex_color, model_labels
 from .replay_scene import (
     BACKGROUND,
     DESIRED_PATH,
@@ -82,19 +82,25 @@ def save_html(result, path, *, robot: Robot | None = None, fps: float = 30, allo
     result = as_result(result)
     scene = build_scene(None, result, robot, fps=fps, allow_outside_meshes=allow_outside_meshes)
     window = scene.viewer.window
-    info = {
-        "title": html.escape(f"{scene.robot.name}: {result.info.get('case', '')} {result.info.get('scheme', '')}".strip(" :")),
-        "t0": float(scene.t[0]),
-        "sigma": [[ts - float(scene.t[0]), s] for ts, s in scene.switch_times],
-        "colors": [hex_color(c) for c in scene.colors],
-        "desired": hex_color(DESIRED_PATH),
-        "neutral": hex_color(NEUTRAL),
-    }
+    info = _overlay_info(result, scene.robot, scene.colors)
+    info.update(t0=float(scene.t[0]), sigma=[[ts - float(scene.t[0]), s] for ts, s in scene.switch_times])
     window.overlay = OVERLAY.format(info=json.dumps(info))
     if len(scene.t) > 1:  # (a run of one sample is a still picture)
         scene.viewer.set_animation(scene.animation, play=True, repetitions=float("inf"))
     page = scene.viewer.static_html()
     return _write_page(Path(path), page)
+
+
+def _overlay_info(result: SimulationResult, robot: Robot, colors) -> dict:
+    """What the overlay of a page shows beside the scene: its title, each model's colour and
+    name (the figures' names, :func:`~mmac.replay_page.model_labels`), the paths' colours."""
+    return {
+        "title": html.escape(f"{robot.name}: {result.info.get('case', '')} {result.info.get('scheme', '')}".strip(" :")),
+        "colors": [hex_color(c) for c in colors],
+        "labels": model_labels(result.info, len(colors)),
+        "desired": hex_color(DESIRED_PATH),
+        "neutral": hex_color(NEUTRAL),
+    }
 
 
 def _write_page(path: Path, text: str) -> Path:
@@ -209,12 +215,7 @@ def _live_page(result: SimulationResult, robot: Robot) -> str:
     """The page of the live replay: meshcat's viewer, connected back to the server, with
     the overlay of :func:`save_html` fed by the status :func:`_status` sends."""
     N = max(int(result.info.get("N") or 0), int(np.max(np.asarray(result.sigma, int), initial=0)) + 1)
-    info = {
-        "title": html.escape(f"{robot.name}: {result.info.get('case', '')} {result.info.get('scheme', '')}".strip(" :")),
-        "colors": [hex_color(c) for c in model_colors(N)],
-        "desired": hex_color(DESIRED_PATH),
-        "neutral": hex_color(NEUTRAL),
-    }
+    info = _overlay_info(result, robot, model_colors(N))
     window = OfflineWindow(title=f"mmac replay (live): {robot.name}", overlay=LIVE_OVERLAY.format(info=json.dumps(info)))
     return window.get_scene()
 

@@ -30,6 +30,14 @@ def hex_color(rgb) -> str:
     return "#" + "".join(f"{round(255 * float(c)):02x}" for c in rgb[:3])
 
 
+def model_labels(info, N: int) -> list[str]:
+    """The names the page's legend and status line give models 1..N, HTML-escaped: the
+    figures' (:func:`mmac.labels.model_name`), "model 1 (0 kg)" for a labelled model."""
+    from .labels import model_name
+
+    return [html.escape(model_name(info, k)) for k in range(N)]
+
+
 class MeshFile(mg.MeshGeometry):
     """A mesh file's contents as a meshcat geometry, under its current type name
     (``mg.MeshGeometry`` sends the deprecated "_meshfile", which the viewer warns about)."""
@@ -196,9 +204,10 @@ var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
 </html>
 """
 
-#: The legend both overlays draw under their status line: each model's colour (the
-#: applied one bold), the desired ghost and the two tool paths. ``info`` holds the colours.
-LEGEND = """  function label(s) { return s < 0 ? "fixed controller" : "model " + (s + 1); }
+#: The legend both overlays draw under their status line: each model's colour and name
+#: (the applied one bold), the desired ghost and the two tool paths. ``info`` holds the
+#: colours and the names (:func:`model_labels`).
+LEGEND = """  function label(s) { return s < 0 ? "fixed controller" : (info.labels || [])[s] || "model " + (s + 1); }
   function legend(s) {
     var h = "";
     for (var k = 0; k < info.colors.length; k++)

@@ -225,6 +225,39 @@ def test_switch_changes_the_arms_colour_at_the_switch_time(run, page):
     assert all(replay.hex_color(c) in page[1] for c in colors)
 
 
+#: model labels as a config gives them ([[models]] label = ...), one with HTML in it
+LABELS = ["0 kg", "1.5 kg", "<b>2 kg</b>"]
+
+
+@pytest.fixture(scope="module")
+def labelled_page(run, tmp_path_factory):
+    """The page of the run whose models are labelled :data:`LABELS`."""
+    result = mmac.load_result(run[0])
+    result.info["models"] = list(LABELS)
+    path = replay.save_html(result, tmp_path_factory.mktemp("labelled") / "replay.html")
+    return path, path.read_text(encoding="utf-8")
+
+
+def overlay_info(html: str) -> dict:
+    return json.loads(re.search(r"var info = (\{.*?\});\n", html).group(1))
+
+
+def test_page_names_the_models_as_the_figures_do(run, page, labelled_page):
+    """The legend's names are the figures' (plots' panel titles): "model 1 (0 kg)" for a
+    labelled model, HTML-escaped; "model 1" without labels."""
+    from mmac.labels import model_name
+
+    info = overlay_info(labelled_page[1])
+    assert info["labels"] == ["model 1 (0 kg)", "model 2 (1.5 kg)", "model 3 (&lt;b&gt;2 kg&lt;/b&gt;)"]
+    result = mmac.load_result(run[0])
+    result.info["models"] = list(LABELS)
+    assert [model_name(result.info, i) for i in range(3)] == ["model 1 (0 kg)", "model 2 (1.5 kg)", "model 3 (<b>2 kg</b>)"]
+    assert mmac.plots.parameter_errors(result).axes[0].get_title().startswith("model 1 (0 kg), applied")
+    assert overlay_info(page[1])["labels"] == ["model 1", "model 2", "model 3"]  # the thesis run: no labels
+    live = replay._live_page(result, mmac.load_robot("thesis_2link"))
+    assert overlay_info(live)["labels"] == info["labels"]
+
+
 def test_page_size_of_a_20s_thesis_run(thesis_robot, tmp_path):
     """A 20 s run at dt = 1 ms (20 001 samples) gives a page of about 1 MB (meshcat's
     viewer is 0.85 MB of it): frames are sampled at fps, not at dt."""
@@ -462,6 +495,17 @@ def test_page_draws_the_arm_in_the_applied_models_colour(chromium, page):
     assert b1 > 2000 and g1 < b1 / 5, (b1, g1)  # model 1's colour (the path's other half is thin)
     assert g2 > 2000 and b2 < g2 / 5, (b2, g2)  # model 3's colour after the switch at 0.5 s
     assert (np.abs(early - late).max(-1) > 40).sum() > 1000  # the arm moved
+    assert view.console_errors() == []
+
+
+def test_page_legend_shows_the_model_labels_in_chromium(chromium, labelled_page):
+    """Drawn, the status line and legend read the config's labels, as text (not markup)."""
+    view = open_page(chromium, labelled_page[0])
+    view.evaluate("viewer.animator.pause(); viewer.animator.seek(0.25); 0")
+    text = view.wait_for("(s => s.indexOf('applied') >= 0 && s)(document.getElementById('mmac-status').textContent)")
+    assert "applied: model 1 (0 kg)" in text
+    assert "model 2 (1.5 kg)" in text and "model 3 (<b>2 kg</b>)" in text
+    assert view.evaluate("document.querySelectorAll('#mmac-status span.active')[0].textContent") == "model 1 (0 kg)"
     assert view.console_errors() == []
 
 
