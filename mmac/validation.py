@@ -176,7 +176,9 @@ def validate_urdf(path, *, locked_joints=()) -> None:
     ``<inertial>`` with ``<mass>`` and all six ``<inertia>`` entries; revolute and
     prismatic joints with finite limits, lower ≤ upper; yourdfpy's validation; a single
     tree (no dangling link, no second root, no cycle, no link with two parents, no
-    unknown parent/child); supported joint types (no floating base); finite, non-zero
+    unknown parent/child); supported joint types (no floating base); no ``<mimic>`` on
+    a moving joint unless it is locked (a ``<mimic>`` on a fixed joint is ignored, as
+    Pinocchio does: a fixed joint follows nothing); finite, non-zero
     axes of moving joints; finite, non-negative masses and finite inertias; a positive
     definite inertia tensor meeting the triangle inequality for every link with mass;
     at most :data:`MAX_LINKS` links and :data:`MAX_JOINTS` moving (not locked) joints.
@@ -221,7 +223,9 @@ def validate_urdf(path, *, locked_joints=()) -> None:
                 path=path,
                 joint=joint.name,
             )
-        if joint.mimic is not None and joint.name not in set(locked_joints):
+        # a fixed joint cannot follow another joint: Pinocchio (and the URDF's dynamics)
+        # ignore its <mimic>, and so does mmac
+        if joint.mimic is not None and joint.type != "fixed" and joint.name not in set(locked_joints):
             raise URDFError("mimic joints are not supported (lock it with locked_joints=...)", path=path, joint=joint.name)
         if joint.type in _MOVING:
             axis = np.asarray(joint.axis if joint.axis is not None else [1.0, 0.0, 0.0], dtype=float)
@@ -257,11 +261,12 @@ def validate_urdf(path, *, locked_joints=()) -> None:
     for link in robot.links:
         _check_link_inertial(link, path)
 
-    locked = set(locked_joints)
-    joint_names = {j.name for j in robot.joints}
-    for name in locked:
-        if name not in joint_names:
-            moving = [j.name for j in robot.joints if j.type in _MOVING]
+    types = {j.name: j.type for j in robot.joints}
+    moving = [j.name for j in robot.joints if j.type in _MOVING]
+    for name in locked_joints:
+        if types.get(name) == "fixed":
+            raise URDFError(f"cannot lock a fixed joint: it is rigid already; moving joints are {moving}", path=path, joint=name)
+        if name not in types:
             raise URDFError(
                 f"cannot lock unknown joint '{name}'{nearest(name, moving)}; moving joints are {moving}", path=path, joint=name
             )

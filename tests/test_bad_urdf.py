@@ -302,6 +302,23 @@ def test_mimic_joint_must_be_locked():
     assert "mimic" in str(info.value)
 
 
+def test_mimic_on_a_fixed_joint_is_ignored(tmp_path):
+    """A <mimic> on a fixed joint (Talos's grippers) follows nothing: Pinocchio ignores it,
+    so does mmac; the fixed child still merges into the moving body. Locking the fixed
+    joint is refused as what it is, not as an unknown joint."""
+    mimic = '<origin xyz="0.2 0 0" rpy="0 0 0"/>\n    <mimic joint="shoulder" multiplier="1" offset="0"/>'
+    text = arm(link2=GOOD_INERTIAL).replace('<origin xyz="0.2 0 0" rpy="0 0 0"/>', mimic, 1)
+    assert text.count("<mimic") == 1
+    path = write(tmp_path, text)
+    robot = mmac.load_robot(path)
+    assert robot.joint_names == ["shoulder", "elbow"]
+    err = expect_urdf_error(path, joint="tool_joint", locked_joints=("tool_joint",))
+    assert "fixed joint" in str(err) and "unknown" not in str(err)
+    moving = text.replace('name="tool_joint" type="fixed"', 'name="tool_joint" type="revolute"').replace(
+        mimic, mimic + '\n    <axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/>')
+    assert "mimic" in str(expect_urdf_error(write(tmp_path, moving, "moving.urdf"), joint="tool_joint"))
+
+
 def test_lock_every_joint(tmp_path):
     expect_urdf_error(write(tmp_path, arm()), locked_joints=("shoulder", "elbow"))
 
