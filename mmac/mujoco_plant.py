@@ -59,6 +59,8 @@ def mujoco_model(robot: Robot):
     for joint in root.iter("joint"):
         if joint.get("name") in robot.locked_joints:  # held at neutral (0), as Pinocchio's reduced model
             joint.set("type", "fixed")
+    if not root.get("name"):  # a nameless <robot>: mmac named it after the file
+        root.set("name", robot.name)
     for e in root.findall("mujoco"):
         root.remove(e)
     ext = ET.SubElement(root, "mujoco")

@@ -31,6 +31,7 @@ from .robot import (
     example_robot_data_dir,
     load_robot,
 )
+from .validation import named_urdf_xml
 
 #: Colours of the models (matplotlib's tab10), σ = 0, 1, ...; more models get evenly spaced hues.
 TAB10 = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf")
@@ -211,8 +212,10 @@ def _geometry(robot: Robot, allow_outside_meshes: bool = False) -> tuple[pin.Mod
     urdf = str(robot.urdf_path)
     dirs = _package_dirs(robot)
     try:
-        full = pin.buildModelFromUrdf(urdf)
-        geoms = [pin.buildGeomFromUrdf(full, urdf, kind, package_dirs=dirs)
+        named = named_urdf_xml(urdf)  # a <robot> without a name: urdfdom needs one
+        full = pin.buildModelFromUrdf(urdf) if named is None else pin.buildModelFromXML(named)
+        build = pin.buildGeomFromUrdf if named is None else pin.buildGeomFromUrdfString
+        geoms = [build(full, urdf if named is None else named, kind, package_dirs=dirs)
                  for kind in (pin.GeometryType.VISUAL, pin.GeometryType.COLLISION)]
     except (ValueError, RuntimeError, OSError) as exc:  # e.g. a mesh file that cannot be found
         raise URDFError(f"cannot load the geometry (package dirs {dirs}): {exc}", path=urdf) from exc

@@ -41,6 +41,7 @@ from .validation import (
     MAX_JOINTS,
     check_inertia_tensor,
     links_without_inertial,
+    named_urdf_xml,
     validate_urdf,
 )
 
@@ -192,7 +193,7 @@ class Robot:
     """A fixed-base arm: an immutable Pinocchio model plus scratch data.
 
     Attributes:
-        name: the robot's name (URDF ``<robot name>``).
+        name: the robot's name (URDF ``<robot name>``; the file's stem if it has none).
         urdf_path: where it was loaded from (None for a model built in memory).
         locked_joints: the joints locked at neutral when it was loaded.
         model: the ``pin.Model`` (after locking joints).
@@ -483,7 +484,8 @@ def load_robot(source, *, locked_joints=()) -> Robot:
         raise ConfigurationError(f"locked_joints: joint '{twice[0]}' is listed more than once in {list(locked)}")
     validate_urdf(path, locked_joints=locked)
     try:
-        full = pin.buildModelFromUrdf(str(path))
+        named = named_urdf_xml(path)
+        full = pin.buildModelFromUrdf(str(path)) if named is None else pin.buildModelFromXML(named)
     except Exception as exc:  # Pinocchio's parser error, after ours passed
         raise URDFError(f"Pinocchio could not build the model: {exc}", path=path) from exc
     if locked:

@@ -8,6 +8,7 @@ and the link or joint at fault.
 
 from __future__ import annotations
 
+import io
 import logging
 from pathlib import Path
 
@@ -76,8 +77,6 @@ def _check_elements(root, path: Path) -> None:
     for el in root.iter():
         if isinstance(el.tag, str) and el.tag.startswith(_XACRO):
             raise URDFError("this is a xacro file, not a URDF: expand it first (xacro file.xacro > file.urdf)", path=path)
-    if not root.get("name"):
-        raise URDFError("<robot> has no name attribute", path=path)
     seen: dict[str, set] = {"link": set(), "joint": set()}
     for kind in ("link", "joint"):
         for el in root.findall(kind):
@@ -157,8 +156,11 @@ def _parse(path: Path, locked_joints=()):
     _check_elements(root, path)
     # yourdfpy logs schema problems and collects them in .errors
     logging.getLogger("yourdfpy").setLevel(logging.CRITICAL)
+    named = _named(root, path)
     try:
-        urdf = yourdfpy.URDF.load(str(path), build_scene_graph=False, load_meshes=False, load_collision_meshes=False)
+        source = str(path) if named is None else io.BytesIO(named.encode())
+        urdf = yourdfpy.URDF.load(source, build_scene_graph=False, load_meshes=False, load_collision_meshes=False,
+                                  mesh_dir=str(path.parent))
     except Exception as exc:  # lxml.etree.XMLSyntaxError, ValueError, KeyError, ...
         raise URDFError(f"malformed URDF ({type(exc).__name__}: {exc})", path=path) from exc
     if urdf.robot is None:
@@ -166,10 +168,37 @@ def _parse(path: Path, locked_joints=()):
     return urdf
 
 
+def _named(root, path: Path) -> str | None:
+    """The URDF's XML with ``<robot name>`` set to the file's stem if it has none, else None."""
+    if root.get("name"):
+        return None
+    from lxml import etree
+
+    root.set("name", path.stem)
+    return etree.tostring(root, encoding="unicode")
+
+
+def named_urdf_xml(path) -> str | None:
+    """For a URDF whose ``<robot>`` has no name (ur_description's ``ur3.urdf``), its XML
+    with the name set to the file's stem; None when the robot is named (parse the file).
+    The URDF format requires the name and urdfdom (Pinocchio's parser) and yourdfpy refuse
+    a file without it, but nothing in the dynamics uses it: mmac names such a robot after
+    its file."""
+    from lxml import etree
+
+    path = Path(path)
+    try:
+        root = etree.parse(str(path), etree.XMLParser(resolve_entities=False, no_network=True)).getroot()
+    except (OSError, etree.XMLSyntaxError):  # the parser that reads the file says what is wrong
+        return None
+    return _named(root, path)
+
+
 def validate_urdf(path, *, locked_joints=()) -> None:
     """Raise :class:`URDFError` unless the URDF at ``path`` describes a usable fixed-base arm.
 
-    Checks: a non-empty, well-formed XML file (not xacro) with a named ``<robot>`` root;
+    Checks: a non-empty, well-formed XML file (not xacro) with a ``<robot>`` root (one
+    without a name is named after the file's stem, see :func:`named_urdf_xml`);
     every link and joint named once; every joint with a URDF type (the nearest one
     suggested), a ``<parent link>`` and a ``<child link>``; numeric attributes with the
     right count of numbers (origins, axes, masses, inertias, limits, geometry);

@@ -447,7 +447,6 @@ def test_floating_base(tmp_path):
         ("binary garbage", "\x00\x01\x02garbage", ("XML",)),
         ("not XML", "robot: {name: arm}\n", ("XML",)),
         ("an SDF file", '<?xml version="1.0"?><sdf version="1.6"><model name="m"/></sdf>', ("<sdf>", "not <robot>")),
-        ("no robot name", '<?xml version="1.0"?><robot><link name="a"/></robot>', ("name",)),
         ("no link", '<?xml version="1.0"?><robot name="r"/>', ("no link",)),
         ("xacro", ('<?xml version="1.0"?><robot name="r" xmlns:xacro="http://www.ros.org/wiki/xacro">'
                    '<xacro:property name="l" value="1"/><link name="a"/></robot>'), ("xacro",)),
@@ -458,6 +457,16 @@ def test_not_a_urdf(tmp_path, label, text, words):
     message = str(expect_urdf_error(path)).replace(str(path), "<path>")
     for word in words:
         assert word in message, (label, message)
+
+
+def test_robot_without_name_is_named_after_the_file(tmp_path):
+    """ur_description's ur3.urdf has a nameless <robot>: the name names nothing in the
+    dynamics, so the robot is named after the file's stem (urdfdom and yourdfpy refuse
+    the file as it is: mmac hands them a named copy)."""
+    path = write(tmp_path, arm().replace('<robot name="bad_arm">', "<robot>"), name="my_arm.urdf")
+    robot = mmac.load_robot(path)
+    assert robot.name == "my_arm" and robot.joint_names == ["shoulder", "elbow"]
+    assert "my_arm" in repr(robot)
 
 
 def test_directory_is_not_a_urdf(tmp_path):
