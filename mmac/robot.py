@@ -38,8 +38,10 @@ from .errors import (
     unknown_name,
 )
 from .validation import (
+    INERTIA_ROUNDOFF,
     MAX_JOINTS,
     check_inertia_tensor,
+    inertia_scale,
     links_without_inertial,
     named_urdf_xml,
     validate_urdf,
@@ -301,9 +303,10 @@ class Robot:
         """
         pi = check_vector(pi, 10 * self.nv, "pi (link parameters)")
         model = self.model.copy()
+        atol = self.inertia_roundoff()
         for k, j in enumerate(range(1, model.njoints)):
             p = pi[10 * k : 10 * k + 10]
-            _check_body(p, self.link_names[k], self.urdf_path)
+            _check_body(p, self.link_names[k], self.urdf_path, atol)
             # a massless body (no <inertial>): FromDynamicParameters would divide 0 by 0
             model.inertias[j] = pin.Inertia.FromDynamicParameters(p) if p[0] else pin.Inertia.Zero()
         robot = Robot(model, name=self.name, urdf_path=self.urdf_path, package_dirs=self.package_dirs, locked_joints=self.locked_joints)
@@ -327,11 +330,16 @@ class Robot:
             return self.with_parameters(self.dynamic_parameters())
         com = check_vector(com, 3, "payload com")
         inertia = np.zeros((3, 3)) if inertia is None else check_matrix(inertia, (3, 3), "payload inertia")
-        check_inertia_tensor(inertia, link, self.urdf_path, definite=False)
+        check_inertia_tensor(inertia, link, self.urdf_path, definite=False, atol=self.inertia_roundoff())
         k = self.link_names.index(link)
         pi = self.dynamic_parameters()
         pi[10 * k : 10 * k + 10] += pin.Inertia(float(mass), com, inertia).toDynamicParameters()
         return self.with_parameters(pi)
+
+    def inertia_roundoff(self) -> float:
+        """The round-off the inertia checks allow on this robot: :data:`~mmac.validation.INERTIA_ROUNDOFF`
+        times its inertia scale (:func:`~mmac.validation.inertia_scale` of its bodies)."""
+        return INERTIA_ROUNDOFF * inertia_scale(np.asarray(I.inertia) for I in list(self.model.inertias)[1:])
 
     # ------------------------------------------------------------------ dynamics
     def configuration(self, q) -> np.ndarray:
@@ -409,8 +417,10 @@ class Robot:
         return f"Robot({self.name!r}, nv={self.nv}, joints={self.joint_names})"
 
 
-def _check_body(p: np.ndarray, link: str, path) -> None:
-    """Physical checks of one body's dynamic parameters (about the joint origin)."""
+def _check_body(p: np.ndarray, link: str, path, atol: float = 0.0) -> None:
+    """Physical checks of one body's dynamic parameters (about the joint origin), to
+    within the robot's round-off ``atol`` plus that of the recovery I_c = I_o − m S(c)ᵀS(c)
+    (:data:`~mmac.validation.INERTIA_ROUNDOFF` times m |c|²)."""
     m = p[0]
     if not np.all(np.isfinite(p)):
         raise URDFError("non-finite inertial parameters", path=path, link=link)
@@ -422,7 +432,7 @@ def _check_body(p: np.ndarray, link: str, path) -> None:
     I_o = np.array([[p[4], p[5], p[7]], [p[5], p[6], p[8]], [p[7], p[8], p[9]]])
     S = np.array([[0, -c[2], c[1]], [c[2], 0, -c[0]], [-c[1], c[0], 0]])
     I_c = I_o - m * S.T @ S
-    check_inertia_tensor(I_c, link, path)
+    check_inertia_tensor(I_c, link, path, atol=atol + INERTIA_ROUNDOFF * m * float(c @ c))
 
 
 def _upper_filled(A: np.ndarray) -> np.ndarray:
@@ -430,7 +440,7 @@ def _upper_filled(A: np.ndarray) -> np.ndarray:
     return np.triu(A) + np.swapaxes(np.triu(A, 1), -1, -2)
 
 
-def _check_inertia(inertia: pin.Inertia, link: str, path) -> None:
+def _check_inertia(inertia: pin.Inertia, link: str, path, atol: float = 0.0) -> None:
     """Physical checks of one loaded body (merged bodies included), from Pinocchio's own
     mass, centre of mass and inertia about the centre of mass: no cancellation, unlike
     recovering the latter from the parameters about the joint (:func:`_check_body`)."""
@@ -441,7 +451,7 @@ def _check_inertia(inertia: pin.Inertia, link: str, path) -> None:
         return
     if m <= 0:
         raise URDFError(f"moving body has non-positive mass {m}", path=path, link=link)
-    check_inertia_tensor(I_c, link, path)
+    check_inertia_tensor(I_c, link, path, atol=atol)
 
 
 def _iterable(x, name: str):
@@ -505,8 +515,9 @@ def load_robot(source, *, locked_joints=()) -> Robot:
     if model.nv == 0:
         raise URDFError("the arm has no moving joint left", path=path)
     robot = Robot(model, name=model.name, urdf_path=path, package_dirs=package_dirs, locked_joints=locked)
+    atol = robot.inertia_roundoff()
     for link, inertia in zip(robot.link_names, list(model.inertias)[1:]):
-        _check_inertia(inertia, link, path)
+        _check_inertia(inertia, link, path, atol)
     _check_mass_matrix(robot, path)
     return robot
 

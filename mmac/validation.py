@@ -209,7 +209,10 @@ def validate_urdf(path, *, locked_joints=()) -> None:
     a moving joint unless it is locked (a ``<mimic>`` on a fixed joint is ignored, as
     Pinocchio does: a fixed joint follows nothing); finite, non-zero
     axes of moving joints; finite, non-negative masses and finite inertias; a positive
-    definite inertia tensor meeting the triangle inequality for every link with mass;
+    semi-definite inertia tensor meeting the triangle inequality, and no inertia without
+    mass, for every link except those welded to the world (:func:`welded_to_world`:
+    the root and what fixed or locked joints attach to it, whose inertia enters no
+    dynamics), to within the robot's round-off (:data:`INERTIA_ROUNDOFF`);
     at most :data:`MAX_LINKS` links and :data:`MAX_JOINTS` moving (not locked) joints.
     :func:`mmac.load_robot` then checks the model Pinocchio built: its merged bodies and
     its mass matrix, which decides whether massless links are harmless (a link without
@@ -287,9 +290,6 @@ def validate_urdf(path, *, locked_joints=()) -> None:
     if cut:
         raise URDFError(f"link is on a cycle of joints, not reachable from the base '{roots[0]}'", path=path, link=cut[0])
 
-    for link in robot.links:
-        _check_link_inertial(link, path)
-
     types = {j.name: j.type for j in robot.joints}
     moving = [j.name for j in robot.joints if j.type in _MOVING]
     for name in locked_joints:
@@ -299,6 +299,36 @@ def validate_urdf(path, *, locked_joints=()) -> None:
             raise URDFError(
                 f"cannot lock unknown joint '{name}'{nearest(name, moving)}; moving joints are {moving}", path=path, joint=name
             )
+
+    welded = welded_to_world(roots[0], children, locked_joints)
+    atol = INERTIA_ROUNDOFF * inertia_scale(_tensor(link) for link in robot.links if link.name not in welded)
+    for link in robot.links:
+        _check_link_inertial(link, path, atol=atol, welded=link.name in welded)
+
+
+def welded_to_world(root: str, children: dict[str, list], locked_joints=()) -> set[str]:
+    """The links rigidly attached to the world in the model mmac builds: the root and
+    every link reached from it through fixed joints and ``locked_joints`` (Pinocchio's
+    ``buildReducedModel`` merges what a locked joint carries into its parent, here the
+    world). No joint moves them, so their inertia never enters D(q), C or φ (it joins
+    Pinocchio's universe body, which a fixed base never accelerates). A link welded to a
+    *moving* body is not among them: its inertia merges into that body."""
+    locked = set(locked_joints)
+    welded, stack = {root}, [root]
+    while stack:
+        for joint in children[stack.pop()]:
+            if (joint.type == "fixed" or joint.name in locked) and joint.child not in welded:
+                welded.add(joint.child)
+                stack.append(joint.child)
+    return welded
+
+
+def _tensor(link) -> np.ndarray:
+    """The 3×3 inertia tensor of a yourdfpy link (zero without ``<inertial>``)."""
+    inertial = link.inertial
+    if inertial is None or inertial.inertia is None:
+        return np.zeros((3, 3))
+    return np.asarray(inertial.inertia, dtype=float)
 
 
 def _check_size(root, path: Path, locked_joints) -> None:
@@ -323,7 +353,11 @@ def _check_size(root, path: Path, locked_joints) -> None:
         )
 
 
-def _check_link_inertial(link, path: Path) -> None:
+def _check_link_inertial(link, path: Path, *, atol: float = 0.0, welded: bool = False) -> None:
+    """A link's mass and inertia: finite, mass ≥ 0 (every link); and, unless the link is
+    ``welded`` to the world (its inertia enters no dynamics), an inertia tensor that is
+    positive semi-definite and meets the triangle inequality to within ``atol`` (the
+    robot's round-off, :data:`INERTIA_ROUNDOFF`), and none without mass."""
     inertial = link.inertial
     if inertial is None:
         return
@@ -340,27 +374,56 @@ def _check_link_inertial(link, path: Path) -> None:
         raise URDFError("inertia has non-finite entries", path=path, link=link.name)
     if inertial.origin is not None and not np.all(np.isfinite(np.asarray(inertial.origin, float))):
         raise URDFError("inertial origin is not finite", path=path, link=link.name)
+    if welded:
+        return
     if m > 0:
         # a single link may be an idealized rod or point mass; the merged moving body
         # must be positive definite (checked on the Pinocchio model)
-        check_inertia_tensor(I, link.name, path, definite=False)
+        check_inertia_tensor(I, link.name, path, definite=False, atol=atol)
     elif np.abs(I).max() > 0:
         raise URDFError("link has inertia but zero mass", path=path, link=link.name)
 
 
-def check_inertia_tensor(I_c: np.ndarray, link: str, path, *, rtol: float = 1e-9, definite: bool = True) -> None:
+#: Round-off allowed in the inertia checks, relative to the robot's inertia scale
+#: (:func:`inertia_scale`, its largest principal moment): 100 machine epsilons, about
+#: 2e-14. The inertias of a URDF are computed (CAD tools rotate tensors, Pinocchio sums
+#: merged bodies) in double precision, each step off by a few ε of the largest number
+#: involved, so a link whose true tensor is zero or degenerate may come out at ±1e-35
+#: (iCub's head: ixz = 2.4e-35, moments ±2.4e-35). What is within this of zero, relative
+#: to the robot, is zero; a physical inertia is many orders of magnitude above it.
+INERTIA_ROUNDOFF = 100 * float(np.finfo(float).eps)
+
+
+def inertia_scale(tensors) -> float:
+    """The inertia scale of a robot: the largest principal moment of its bodies' 3×3
+    inertia tensors (0 if none: the checks are then exact). Non-finite tensors are left
+    to the checks."""
+    scale = 0.0
+    for I in tensors:
+        I = np.asarray(I, float)
+        if np.all(np.isfinite(I)):
+            scale = max(scale, float(np.abs(np.linalg.eigvalsh(0.5 * (I + I.T))).max()))
+    return scale
+
+
+def check_inertia_tensor(I_c: np.ndarray, link: str, path, *, rtol: float = 1e-9, atol: float = 0.0,
+                         definite: bool = True) -> None:
     """Positive definite (semi-definite if not ``definite``: idealized rods and point
-    masses of single URDF links), and principal moments meeting the triangle inequality."""
+    masses of single URDF links), and principal moments meeting the triangle inequality.
+
+    Both tolerate ``rtol`` times the tensor's own largest moment plus ``atol``, the robot's
+    round-off (:data:`INERTIA_ROUNDOFF` times :func:`inertia_scale`): a moment within
+    ``atol`` of zero counts as zero (so it fails ``definite``)."""
     if not np.all(np.isfinite(I_c)):
         raise URDFError("inertia tensor has non-finite entries", path=path, link=link)
     if np.abs(I_c - I_c.T).max() > 1e-12 * max(1.0, np.abs(I_c).max()):
         raise URDFError("inertia tensor is not symmetric", path=path, link=link)
     lam = np.linalg.eigvalsh(I_c)
     scale = max(abs(lam).max(), 1e-300)
-    if lam[0] <= 0 if definite else lam[0] < -rtol * scale:
+    if lam[0] <= atol if definite else lam[0] < -rtol * scale - atol:
         kind = "positive definite" if definite else "positive semi-definite"
         raise URDFError(f"inertia tensor is not {kind} (principal moments {lam})", path=path, link=link)
-    if lam[0] + lam[1] < lam[2] * (1 - rtol) - rtol * scale:
+    if lam[0] + lam[1] < lam[2] * (1 - rtol) - rtol * scale - atol:
         raise URDFError(
             f"inertia tensor breaks the triangle inequality: principal moments {lam} "
             f"({lam[0]:.6g} + {lam[1]:.6g} < {lam[2]:.6g})",

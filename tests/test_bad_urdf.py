@@ -161,6 +161,67 @@ def test_not_positive_semidefinite(tmp_path):
     expect_urdf_error(write(tmp_path, arm(link2=inertial(ixx="0.01", iyy="0.01", izz="-0.01"))), link="link2")
 
 
+def tool_with(inertial_xml: str) -> str:
+    """The template arm whose fixed tool (merged into link2) carries ``inertial_xml``."""
+    return arm().replace('<link name="tool"/>', f'<link name="tool">{inertial_xml}\n  </link>')
+
+
+def test_round_off_inertia_is_zero(tmp_path):
+    """iCub's head: a point mass whose tensor is zero but for ixz = 2.4e-35, principal
+    moments ±2.4e-35. Relative to the arm's inertias (0.01 kg m²) that is round-off, far
+    below INERTIA_ROUNDOFF times the arm's inertia scale: the tensor is zero and loads."""
+    robot = mmac.load_robot(write(tmp_path, tool_with(inertial(ixx="0", iyy="0", izz="0", ixz="2.40741e-35"))))
+    assert robot.joint_names == ["shoulder", "elbow"]
+    from mmac.validation import INERTIA_ROUNDOFF
+
+    assert 2.4e-35 < INERTIA_ROUNDOFF * 0.01 < 1e-15
+
+
+@pytest.mark.parametrize(("moments", "word"), [(("-1e-12", "1e-12", "1e-12"), "semi-definite"),
+                                              (("1e-12", "1e-12", "3e-12"), "triangle")])
+def test_small_but_real_inertia_errors_are_refused(tmp_path, moments, word):
+    """The tolerance is round-off of the robot's scale, not of the link's: a tensor of
+    1e-12 kg m² that is negative or breaks the triangle inequality is still refused."""
+    ixx, iyy, izz = moments
+    err = expect_urdf_error(write(tmp_path, tool_with(inertial(ixx=ixx, iyy=iyy, izz=izz))), link="tool")
+    assert word in str(err)
+
+
+BAD = inertial(ixx="1", iyy="1", izz="3")  # breaks the triangle inequality
+WELDED_BASE = '<link name="base">' + BAD + "\n  </link>"
+
+
+def test_links_welded_to_the_world_are_not_checked(tmp_path):
+    """anymal's, b1's, go1's dummy base (moments [-2e-22, 8.5e-23, 3e-6]) is the root of a
+    fixed-base model: no joint moves it, its inertia enters no dynamics, so it is not
+    checked. The same inertia on a link that moves is refused, also when it only rides
+    on the moving body through a fixed joint (its inertia merges into the body)."""
+    base = arm().replace('<link name="base"/>', WELDED_BASE)
+    robot = mmac.load_robot(write(tmp_path, base))
+    assert robot.joint_names == ["shoulder", "elbow"]
+    dummy = inertial(ixx="-1.99283e-22", iyy="8.51804e-23", izz="3e-6")
+    mmac.load_robot(write(tmp_path, arm().replace('<link name="base"/>', f'<link name="base">{dummy}\n  </link>'), "d.urdf"))
+    # a sensor fixed to the base is welded to the world too
+    sensor = ('\n  <joint name="imu_joint" type="fixed"><parent link="base"/><child link="imu"/></joint>'
+              f'\n  <link name="imu">{BAD}\n  </link>')
+    mmac.load_robot(write(tmp_path, arm(extra=sensor), "sensor.urdf"))
+    assert "triangle" in str(expect_urdf_error(write(tmp_path, arm(link2=BAD), "moving.urdf"), link="link2"))
+    assert "triangle" in str(expect_urdf_error(write(tmp_path, tool_with(BAD), "tool.urdf"), link="tool"))
+
+
+def test_locked_joints_weld_links_to_the_world(tmp_path):
+    """Locking the shoulder welds link1 to the world (Pinocchio's buildReducedModel merges
+    it into the universe): a bad inertia there no longer matters. Locking the elbow
+    instead welds link2 to link1, which moves: link2's inertia merges into it and is
+    checked."""
+    path = write(tmp_path, arm(link1=BAD))
+    expect_urdf_error(path, link="link1")
+    robot = mmac.load_robot(path, locked_joints=("shoulder",))
+    assert robot.joint_names == ["elbow"]
+    err = expect_urdf_error(write(tmp_path, arm(link2=BAD), "elbow.urdf"), link="link2", locked_joints=("elbow",))
+    assert "triangle" in str(err)
+
+
 def test_inertia_without_mass(tmp_path):
     expect_urdf_error(write(tmp_path, arm(link2=GOOD_INERTIAL, link1=inertial(mass="0"))), link="link1")
 
