@@ -168,7 +168,7 @@ def rk4_step(robot: mmac.Robot, q, dq, tau, h: float):
 
 def default_trajectory(robot: mmac.Robot) -> Sinusoid:
     """Sinusoids about the middle of each joint range (a quarter of the range, at most 0.5 rad / 0.1 m)."""
-    lo, hi = robot.lower, robot.upper
+    lo, hi = robot.sampling_bounds()  # finite: one turn for a revolute joint without limits
     cap = np.array([0.1 if j.kind == "prismatic" else 0.5 for j in robot.joints])
     amplitude = np.minimum(0.25 * (hi - lo), cap)
     omega = 0.8 + 0.25 * np.arange(robot.nv)

@@ -290,7 +290,9 @@ def certify_inertia_box(
     violation (``verdict == "violated"``) from an inconclusive bound.
 
     In q the check is sampled, not proven: a grid over the joint ranges
-    ``par.robot.lower``–``par.robot.upper`` (for nv ≤ 3, at most ``samples`` points)
+    ``par.robot.lower``–``par.robot.upper`` (one turn [−π, π] for a revolute joint
+    without limits; a prismatic one without limits is a URDFError naming it: see
+    :meth:`mmac.Robot.sampling_bounds`) (for nv ≤ 3, at most ``samples`` points)
     plus ``samples`` uniform random configurations, the worst few then refined by a
     bounded local search (``refine``).
 
@@ -378,7 +380,7 @@ def _certify(par, lower, upper, names, samples, seed, method, max_vertices, marg
         )
 
     robot = par.robot
-    lo, hi = np.asarray(robot.lower, float), np.asarray(robot.upper, float)
+    lo, hi = robot.sampling_bounds(required_by=search.SAMPLER)
     rng = np.random.default_rng(seed)
     Q, n_grid = search.q_samples(par, int(samples), rng)
     D0, Dj = search.terms(par, Q)

@@ -15,6 +15,10 @@ import scipy.optimize
 
 from .parametrization import Parametrization
 
+#: What samples q over the joint ranges, for the error of a prismatic joint without limits
+#: (a revolute one is sampled over one turn: :meth:`mmac.Robot.sampling_bounds`).
+SAMPLER = "the Assumption 3.1 check (certify_inertia_box, mmac check-bounds)"
+
 CHUNK_FLOATS = 1 << 22  # entries of one batch of matrices handed to eigvalsh (32 MB)
 REFINE_STARTS = 3
 BRUTE_VERTICES = 64  # up to this many vertices per q, eigvalsh all of them (no screening)
@@ -166,7 +170,7 @@ def vertex_minima(Dc: np.ndarray, rD: np.ndarray, scale: np.ndarray) -> tuple[np
 
 def q_samples(par: Parametrization, samples: int, rng: np.random.Generator) -> tuple[np.ndarray, int]:
     """Grid (nv ≤ 3, at most ``samples`` points, odd count per axis) plus ``samples`` random q."""
-    lo, hi = np.asarray(par.robot.lower, float), np.asarray(par.robot.upper, float)
+    lo, hi = par.robot.sampling_bounds(required_by=SAMPLER)
     nv = lo.size
     parts, n_grid = [], 0
     if 1 <= nv <= 3:

@@ -44,6 +44,7 @@ from .validation import (
     inertia_scale,
     links_without_inertial,
     named_urdf_xml,
+    unlimited_joints,
     validate_urdf,
 )
 
@@ -179,10 +180,19 @@ def _limit(name: str, default: int) -> int:
         return default
 
 
+#: Pinocchio's default position limit (a joint without limits) and above: no limit.
+_BIG = float(np.finfo(float).max)
+#: Half the range in which a prismatic joint without limits is sampled where any generic
+#: configuration will do (:meth:`Robot.sampling_bounds`), m.
+GENERIC_PRISMATIC_RANGE = 1.0
+
+
 @dataclass(frozen=True)
 class JointInfo:
     """One moving joint of the reduced model: its name, Pinocchio kind, the child link
-    whose (merged) body it moves, and its coordinate range (in R^nv units)."""
+    whose (merged) body it moves, and its coordinate range (in R^nv units): the URDF's
+    limits, (−inf, inf) for a revolute or prismatic joint without limits, one turn
+    [−π, π] for a continuous joint (its angle is periodic)."""
 
     name: str
     kind: str  # "revolute" | "continuous" | "prismatic"
@@ -263,7 +273,10 @@ class Robot:
             else:
                 iq = model.idx_qs[j]
                 lo, hi = float(model.lowerPositionLimit[iq]), float(model.upperPositionLimit[iq])
-                if not (np.isfinite(lo) and np.isfinite(hi)) or lo >= hi:
+                # no limit: ±inf, or Pinocchio's default ±DBL_MAX (a model built in memory)
+                lo = lo if lo > -_BIG else -np.inf
+                hi = hi if hi < _BIG else np.inf
+                if lo >= hi:  # lower = upper in the URDF
                     lo, hi = (-np.pi, np.pi) if kind == "revolute" else (-1.0, 1.0)
             out.append(JointInfo(model.names[j], kind, link, lo, hi))
         return tuple(out)
@@ -407,11 +420,42 @@ class Robot:
     def potential_energy(self, q) -> float:
         return float(pin.computePotentialEnergy(self.model, self.data, self.configuration(q)))
 
+    def sampling_bounds(self, *, required_by: str | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) to sample joint coordinates in: the joint ranges where finite.
+
+        Where a limit is infinite (a joint without limits): one turn for a revolute joint
+        ([−π, π], or 2π from its finite limit), which holds every configuration since the
+        dynamics are 2π-periodic in its angle. A prismatic joint has no such range: with
+        ``required_by`` (what samples, for the message) a :class:`URDFError` naming the
+        joint; without, ±:data:`GENERIC_PRISMATIC_RANGE` (from its finite limit if it has
+        one), enough where any generic configuration will do (the load's mass-matrix
+        check, the numerical identification)."""
+        lo, hi = self.lower.copy(), self.upper.copy()
+        for k, joint in enumerate(self.joints):
+            if np.isfinite(lo[k]) and np.isfinite(hi[k]):
+                continue
+            if joint.kind == "prismatic" and required_by is not None:
+                raise URDFError(
+                    f"{required_by} samples q over the joint ranges, and this prismatic joint has no limits "
+                    f"(range [{lo[k]:g}, {hi[k]:g}]): give it <limit lower=... upper=...> in the URDF",
+                    path=self.urdf_path,
+                    joint=joint.name,
+                )
+            width = 2 * np.pi if joint.kind != "prismatic" else 2 * GENERIC_PRISMATIC_RANGE
+            if np.isfinite(lo[k]):
+                hi[k] = lo[k] + width
+            elif np.isfinite(hi[k]):
+                lo[k] = hi[k] - width
+            else:
+                lo[k], hi[k] = -width / 2, width / 2
+        return lo, hi
+
     def random_configuration(self, rng: np.random.Generator) -> np.ndarray:
-        """Uniform joint coordinates within the joint ranges."""
+        """Uniform joint coordinates within the joint ranges (:meth:`sampling_bounds` for
+        joints without limits)."""
         if not isinstance(rng, np.random.Generator):
             raise ConfigurationError(f"rng: expected a numpy.random.Generator (np.random.default_rng(seed)), got {type(rng).__name__}")
-        return rng.uniform(self.lower, self.upper)
+        return rng.uniform(*self.sampling_bounds())
 
     def __repr__(self) -> str:
         return f"Robot({self.name!r}, nv={self.nv}, joints={self.joint_names})"
@@ -498,6 +542,12 @@ def load_robot(source, *, locked_joints=()) -> Robot:
         full = pin.buildModelFromUrdf(str(path)) if named is None else pin.buildModelFromXML(named)
     except Exception as exc:  # Pinocchio's parser error, after ours passed
         raise URDFError(f"Pinocchio could not build the model: {exc}", path=path) from exc
+    unlimited = [full.getJointId(name) for name in unlimited_joints(path) if full.existJointName(name)]
+    if unlimited:  # urdfdom read the missing lower/upper as [0, 0]
+        lower, upper = full.lowerPositionLimit.copy(), full.upperPositionLimit.copy()
+        for j in unlimited:
+            lower[full.idx_qs[j]], upper[full.idx_qs[j]] = -np.inf, np.inf
+        full.lowerPositionLimit, full.upperPositionLimit = lower, upper
     if locked:
         ids = []
         for name in locked:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import io
 import logging
+import re
 from pathlib import Path
 
 import numpy as np
@@ -126,8 +127,22 @@ def _check_elements(root, path: Path) -> None:
             raise URDFError("<axis> has no xyz attribute", path=path, joint=name)
         if jtype in ("revolute", "prismatic"):
             limit = joint.find("limit")
-            if limit is None or limit.get("lower") is None or limit.get("upper") is None:
-                raise URDFError(f"a {jtype} joint needs <limit lower=... upper=...>", path=path, joint=name)
+            if limit is None:  # urdfdom (Pinocchio's parser) refuses it too
+                raise URDFError(
+                    f"a {jtype} joint needs a <limit effort=... velocity=...> element (the URDF format requires it; "
+                    "lower and upper may be left out for a joint without limits)",
+                    path=path,
+                    joint=name,
+                )
+            if (limit.get("lower") is None) != (limit.get("upper") is None):
+                given = "lower" if limit.get("lower") is not None else "upper"
+                raise URDFError(
+                    f"joint limits: <limit> gives {given} only: give both lower and upper, or neither (a joint without limits)",
+                    path=path,
+                    joint=name,
+                )
+            if limit.get("lower") is None:  # no limits: see unlimited_joints
+                continue
             lo, hi = float(limit.get("lower")), float(limit.get("upper"))
             if not (np.isfinite(lo) and np.isfinite(hi)):
                 raise URDFError(f"joint limits: expected finite numbers, got lower={lo:g}, upper={hi:g}", path=path, joint=name)
@@ -184,14 +199,9 @@ def named_urdf_xml(path) -> str | None:
     The URDF format requires the name and urdfdom (Pinocchio's parser) and yourdfpy refuse
     a file without it, but nothing in the dynamics uses it: mmac names such a robot after
     its file."""
-    from lxml import etree
-
     path = Path(path)
-    try:
-        root = etree.parse(str(path), etree.XMLParser(resolve_entities=False, no_network=True)).getroot()
-    except (OSError, etree.XMLSyntaxError):  # the parser that reads the file says what is wrong
-        return None
-    return _named(root, path)
+    root = _root_or_none(path)  # None: the parser that reads the file says what is wrong
+    return None if root is None else _named(root, path)
 
 
 def validate_urdf(path, *, locked_joints=()) -> None:
@@ -203,7 +213,8 @@ def validate_urdf(path, *, locked_joints=()) -> None:
     suggested), a ``<parent link>`` and a ``<child link>``; numeric attributes with the
     right count of numbers (origins, axes, masses, inertias, limits, geometry);
     ``<inertial>`` with ``<mass>`` and all six ``<inertia>`` entries; revolute and
-    prismatic joints with finite limits, lower ≤ upper; yourdfpy's validation; a single
+    prismatic joints with a ``<limit>`` element whose lower and upper are finite, lower ≤
+    upper, or both left out (a joint without limits: :func:`unlimited_joints`); yourdfpy's validation; a single
     tree (no dangling link, no second root, no cycle, no link with two parents, no
     unknown parent/child); supported joint types (no floating base); no ``<mimic>`` on
     a moving joint unless it is locked (a ``<mimic>`` on a fixed joint is ignored, as
@@ -225,8 +236,10 @@ def validate_urdf(path, *, locked_joints=()) -> None:
         ok = urdf.validate()
     except Exception as exc:
         raise URDFError(f"malformed URDF ({type(exc).__name__}: {exc})", path=path) from exc
-    if not ok:
-        raise URDFError(f"yourdfpy validation failed: {'; '.join(map(str, urdf.errors))}", path=path)
+    # yourdfpy wants lower and upper in every <limit>; _check_elements allows neither (no limits)
+    errors = [e for e in urdf.errors if not re.search(r"<limit> of joint is missing attribute '(lower|upper)'", str(e))]
+    if not ok and errors:
+        raise URDFError(f"yourdfpy validation failed: {'; '.join(map(str, errors))}", path=path)
 
     links = {link.name: link for link in robot.links}
     if len(links) != len(robot.links):
@@ -432,15 +445,29 @@ def check_inertia_tensor(I_c: np.ndarray, link: str, path, *, rtol: float = 1e-9
         )
 
 
+def unlimited_joints(path) -> set[str]:
+    """The revolute and prismatic joints of the URDF at ``path`` whose ``<limit>`` gives
+    neither lower nor upper (centauro's wheels, quadruped's knees): joints without limits,
+    like a continuous joint. The URDF format reads the missing values as 0 (urdfdom gives
+    Pinocchio the range [0, 0]); mmac gives them the range (−inf, inf). Empty if the file
+    cannot be read."""
+    root = _root_or_none(path)
+    if root is None:
+        return set()
+    return {
+        j.get("name")
+        for j in root.findall("joint")
+        if j.get("type") in ("revolute", "prismatic") and j.find("limit") is not None
+        and j.find("limit").get("lower") is None and j.find("limit").get("upper") is None
+    }
+
+
 def links_without_inertial(path) -> tuple[set[str], set[str]]:
     """The names of the URDF's links that carry no mass: (those without an ``<inertial>``
     element, those whose ``<mass value>`` is 0), what a singular mass matrix is
     explained by. Empty sets if the file cannot be read."""
-    from lxml import etree
-
-    try:
-        root = etree.parse(str(path), etree.XMLParser(resolve_entities=False, no_network=True)).getroot()
-    except (OSError, etree.XMLSyntaxError):
+    root = _root_or_none(path)
+    if root is None:
         return set(), set()
     without, zero = set(), set()
     for el in root.findall("link"):
@@ -450,6 +477,17 @@ def links_without_inertial(path) -> tuple[set[str], set[str]]:
         elif mass is not None and _float(mass.get("value")) == 0:
             zero.add(el.get("name"))
     return without, zero
+
+
+def _root_or_none(path):
+    """The root element of the XML file at ``path`` (lxml, no entities, no network), or
+    None if it cannot be read or parsed (for helpers of files already validated)."""
+    from lxml import etree
+
+    try:
+        return etree.parse(str(path), etree.XMLParser(resolve_entities=False, no_network=True)).getroot()
+    except (OSError, etree.XMLSyntaxError):
+        return None
 
 
 def _float(text) -> float | None:

@@ -530,6 +530,51 @@ def test_robot_without_name_is_named_after_the_file(tmp_path):
     assert "my_arm" in repr(robot)
 
 
+def unlimited(type2="revolute"):
+    """The template arm whose elbow (of ``type2``) has <limit effort velocity> but no lower
+    and upper: a joint without limits (centauro's wheels, quadruped's knees)."""
+    return arm(type2=type2).replace('<limit lower="-3" upper="3" effort="10" velocity="5"/>\n  </joint>\n  <link name="link2">',
+                                    '<limit effort="10" velocity="5"/>\n  </joint>\n  <link name="link2">')
+
+
+@pytest.mark.parametrize("kind", ["revolute", "prismatic"])
+def test_joint_without_limits_loads(tmp_path, kind):
+    """No lower and upper: the range is (−inf, inf), as for a continuous joint; q is
+    sampled over one turn (revolute) or a generic ±1 m (prismatic) where any q will do."""
+    text = unlimited(kind)
+    assert text.count('<limit effort="10" velocity="5"/>') == 1
+    robot = mmac.load_robot(write(tmp_path, text))
+    assert robot.joints[0].lower == -3 and robot.joints[0].upper == 3
+    assert robot.joints[1].lower == -np.inf and robot.joints[1].upper == np.inf
+    q = np.array([robot.random_configuration(np.random.default_rng(k)) for k in range(200)])
+    assert np.all(np.isfinite(q)) and np.abs(q[:, 1]).max() <= (np.pi if kind == "revolute" else 1.0)
+    lo, hi = robot.sampling_bounds()
+    assert lo[0] == -3 and hi[0] == 3 and -lo[1] == hi[1] == (np.pi if kind == "revolute" else 1.0)
+
+
+def test_certificate_samples_a_joint_without_limits_over_one_turn(tmp_path):
+    """Assumption 3.1's check samples q over the joint ranges: [−π, π] for a revolute
+    joint without limits; a prismatic one has no range to sample, an error naming it."""
+    robot = mmac.load_robot(write(tmp_path, unlimited("revolute")))
+    par = mmac.parametrize(robot)
+    w = 0.05 * np.abs(par.theta_D) + 1e-4
+    cert = mmac.certify_inertia_box(par, par.theta_D - w, par.theta_D + w, samples=50)
+    assert np.isfinite(cert.min_eigenvalue) and abs(cert.q_worst[1]) <= np.pi
+    prismatic = mmac.load_robot(write(tmp_path, unlimited("prismatic"), "p.urdf"))
+    par = mmac.parametrize(prismatic)
+    w = 0.05 * np.abs(par.theta_D) + 1e-4
+    with pytest.raises(mmac.URDFError) as info:
+        mmac.certify_inertia_box(par, par.theta_D - w, par.theta_D + w, samples=50)
+    assert info.value.joint == "elbow" and "no limits" in str(info.value) and "check-bounds" in str(info.value)
+
+
+def test_joint_limits_given_on_one_side_only(tmp_path):
+    """lower without upper: the URDF format would read upper = 0; ambiguous, refused."""
+    text = arm().replace('<limit lower="-3" upper="3"', '<limit lower="-3"', 1)
+    err = expect_urdf_error(write(tmp_path, text), joint="shoulder")
+    assert "lower only" in str(err)
+
+
 def test_directory_is_not_a_urdf(tmp_path):
     err = expect_urdf_error(tmp_path)
     assert "directory" in str(err)
