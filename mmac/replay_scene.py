@@ -219,7 +219,7 @@ def _geometry(robot: Robot, allow_outside_meshes: bool = False) -> tuple[pin.Mod
         warnings.warn(f"{urdf}: {len(missing)} mesh file(s) not found (package dirs {dirs}), drawn as "
                       f"{PLACEHOLDER_RADIUS * 100:g} cm spheres in the replay: {shown}", UserWarning, stacklevel=3)
     try:
-        full = pin.buildModelFromUrdf(urdf)
+        full = pin.buildModelFromXML(text)  # the file's model (its name set if it had none: urdfdom needs one)
         geoms = [pin.buildGeomFromUrdfString(full, text, kind, package_dirs=dirs)
                  for kind in (pin.GeometryType.VISUAL, pin.GeometryType.COLLISION)]
     except (ValueError, RuntimeError, OSError) as exc:  # e.g. a mesh file that cannot be read
@@ -273,6 +273,8 @@ def _with_meshes_found(urdf: Path, dirs: list[str]) -> tuple[str, list[tuple[str
                 continue
             missing.append((link.get("name"), name))
             mesh.getparent().replace(mesh, etree.Element("sphere", radius=repr(PLACEHOLDER_RADIUS)))
+    if not root.get("name"):  # urdfdom needs one; mmac names such a robot after its file (validation.named_urdf_xml)
+        root.set("name", urdf.stem)
     return etree.tostring(root, encoding="unicode"), missing
 
 

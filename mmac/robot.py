@@ -38,9 +38,13 @@ from .errors import (
     unknown_name,
 )
 from .validation import (
+    INERTIA_ROUNDOFF,
     MAX_JOINTS,
     check_inertia_tensor,
+    inertia_scale,
     links_without_inertial,
+    named_urdf_xml,
+    unlimited_joints,
     validate_urdf,
 )
 
@@ -176,10 +180,19 @@ def _limit(name: str, default: int) -> int:
         return default
 
 
+#: Pinocchio's default position limit (a joint without limits) and above: no limit.
+_BIG = float(np.finfo(float).max)
+#: Half the range in which a prismatic joint without limits is sampled where any generic
+#: configuration will do (:meth:`Robot.sampling_bounds`), m.
+GENERIC_PRISMATIC_RANGE = 1.0
+
+
 @dataclass(frozen=True)
 class JointInfo:
     """One moving joint of the reduced model: its name, Pinocchio kind, the child link
-    whose (merged) body it moves, and its coordinate range (in R^nv units)."""
+    whose (merged) body it moves, and its coordinate range (in R^nv units): the URDF's
+    limits, (−inf, inf) for a revolute or prismatic joint without limits, one turn
+    [−π, π] for a continuous joint (its angle is periodic)."""
 
     name: str
     kind: str  # "revolute" | "continuous" | "prismatic"
@@ -192,7 +205,7 @@ class Robot:
     """A fixed-base arm: an immutable Pinocchio model plus scratch data.
 
     Attributes:
-        name: the robot's name (URDF ``<robot name>``).
+        name: the robot's name (URDF ``<robot name>``; the file's stem if it has none).
         urdf_path: where it was loaded from (None for a model built in memory).
         locked_joints: the joints locked at neutral when it was loaded.
         model: the ``pin.Model`` (after locking joints).
@@ -260,7 +273,10 @@ class Robot:
             else:
                 iq = model.idx_qs[j]
                 lo, hi = float(model.lowerPositionLimit[iq]), float(model.upperPositionLimit[iq])
-                if not (np.isfinite(lo) and np.isfinite(hi)) or lo >= hi:
+                # no limit: ±inf, or Pinocchio's default ±DBL_MAX (a model built in memory)
+                lo = lo if lo > -_BIG else -np.inf
+                hi = hi if hi < _BIG else np.inf
+                if lo >= hi:  # lower = upper in the URDF
                     lo, hi = (-np.pi, np.pi) if kind == "revolute" else (-1.0, 1.0)
             out.append(JointInfo(model.names[j], kind, link, lo, hi))
         return tuple(out)
@@ -300,9 +316,10 @@ class Robot:
         """
         pi = check_vector(pi, 10 * self.nv, "pi (link parameters)")
         model = self.model.copy()
+        atol = self.inertia_roundoff()
         for k, j in enumerate(range(1, model.njoints)):
             p = pi[10 * k : 10 * k + 10]
-            _check_body(p, self.link_names[k], self.urdf_path)
+            _check_body(p, self.link_names[k], self.urdf_path, atol)
             # a massless body (no <inertial>): FromDynamicParameters would divide 0 by 0
             model.inertias[j] = pin.Inertia.FromDynamicParameters(p) if p[0] else pin.Inertia.Zero()
         robot = Robot(model, name=self.name, urdf_path=self.urdf_path, package_dirs=self.package_dirs, locked_joints=self.locked_joints)
@@ -326,11 +343,16 @@ class Robot:
             return self.with_parameters(self.dynamic_parameters())
         com = check_vector(com, 3, "payload com")
         inertia = np.zeros((3, 3)) if inertia is None else check_matrix(inertia, (3, 3), "payload inertia")
-        check_inertia_tensor(inertia, link, self.urdf_path, definite=False)
+        check_inertia_tensor(inertia, link, self.urdf_path, definite=False, atol=self.inertia_roundoff())
         k = self.link_names.index(link)
         pi = self.dynamic_parameters()
         pi[10 * k : 10 * k + 10] += pin.Inertia(float(mass), com, inertia).toDynamicParameters()
         return self.with_parameters(pi)
+
+    def inertia_roundoff(self) -> float:
+        """The round-off the inertia checks allow on this robot: :data:`~mmac.validation.INERTIA_ROUNDOFF`
+        times its inertia scale (:func:`~mmac.validation.inertia_scale` of its bodies)."""
+        return INERTIA_ROUNDOFF * inertia_scale(np.asarray(I.inertia) for I in list(self.model.inertias)[1:])
 
     # ------------------------------------------------------------------ dynamics
     def configuration(self, q) -> np.ndarray:
@@ -398,18 +420,51 @@ class Robot:
     def potential_energy(self, q) -> float:
         return float(pin.computePotentialEnergy(self.model, self.data, self.configuration(q)))
 
+    def sampling_bounds(self, *, required_by: str | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) to sample joint coordinates in: the joint ranges where finite.
+
+        Where a limit is infinite (a joint without limits): one turn for a revolute joint
+        ([−π, π], or 2π from its finite limit), which holds every configuration since the
+        dynamics are 2π-periodic in its angle. A prismatic joint has no such range: with
+        ``required_by`` (what samples, for the message) a :class:`URDFError` naming the
+        joint; without, ±:data:`GENERIC_PRISMATIC_RANGE` (from its finite limit if it has
+        one), enough where any generic configuration will do (the load's mass-matrix
+        check, the numerical identification)."""
+        lo, hi = self.lower.copy(), self.upper.copy()
+        for k, joint in enumerate(self.joints):
+            if np.isfinite(lo[k]) and np.isfinite(hi[k]):
+                continue
+            if joint.kind == "prismatic" and required_by is not None:
+                raise URDFError(
+                    f"{required_by} samples q over the joint ranges, and this prismatic joint has no limits "
+                    f"(range [{lo[k]:g}, {hi[k]:g}]): give it <limit lower=... upper=...> in the URDF",
+                    path=self.urdf_path,
+                    joint=joint.name,
+                )
+            width = 2 * np.pi if joint.kind != "prismatic" else 2 * GENERIC_PRISMATIC_RANGE
+            if np.isfinite(lo[k]):
+                hi[k] = lo[k] + width
+            elif np.isfinite(hi[k]):
+                lo[k] = hi[k] - width
+            else:
+                lo[k], hi[k] = -width / 2, width / 2
+        return lo, hi
+
     def random_configuration(self, rng: np.random.Generator) -> np.ndarray:
-        """Uniform joint coordinates within the joint ranges."""
+        """Uniform joint coordinates within the joint ranges (:meth:`sampling_bounds` for
+        joints without limits)."""
         if not isinstance(rng, np.random.Generator):
             raise ConfigurationError(f"rng: expected a numpy.random.Generator (np.random.default_rng(seed)), got {type(rng).__name__}")
-        return rng.uniform(self.lower, self.upper)
+        return rng.uniform(*self.sampling_bounds())
 
     def __repr__(self) -> str:
         return f"Robot({self.name!r}, nv={self.nv}, joints={self.joint_names})"
 
 
-def _check_body(p: np.ndarray, link: str, path) -> None:
-    """Physical checks of one body's dynamic parameters (about the joint origin)."""
+def _check_body(p: np.ndarray, link: str, path, atol: float = 0.0) -> None:
+    """Physical checks of one body's dynamic parameters (about the joint origin), to
+    within the robot's round-off ``atol`` plus that of the recovery I_c = I_o − m S(c)ᵀS(c)
+    (:data:`~mmac.validation.INERTIA_ROUNDOFF` times m |c|²)."""
     m = p[0]
     if not np.all(np.isfinite(p)):
         raise URDFError("non-finite inertial parameters", path=path, link=link)
@@ -421,7 +476,7 @@ def _check_body(p: np.ndarray, link: str, path) -> None:
     I_o = np.array([[p[4], p[5], p[7]], [p[5], p[6], p[8]], [p[7], p[8], p[9]]])
     S = np.array([[0, -c[2], c[1]], [c[2], 0, -c[0]], [-c[1], c[0], 0]])
     I_c = I_o - m * S.T @ S
-    check_inertia_tensor(I_c, link, path)
+    check_inertia_tensor(I_c, link, path, atol=atol + INERTIA_ROUNDOFF * m * float(c @ c))
 
 
 def _upper_filled(A: np.ndarray) -> np.ndarray:
@@ -429,7 +484,7 @@ def _upper_filled(A: np.ndarray) -> np.ndarray:
     return np.triu(A) + np.swapaxes(np.triu(A, 1), -1, -2)
 
 
-def _check_inertia(inertia: pin.Inertia, link: str, path) -> None:
+def _check_inertia(inertia: pin.Inertia, link: str, path, atol: float = 0.0) -> None:
     """Physical checks of one loaded body (merged bodies included), from Pinocchio's own
     mass, centre of mass and inertia about the centre of mass: no cancellation, unlike
     recovering the latter from the parameters about the joint (:func:`_check_body`)."""
@@ -440,7 +495,7 @@ def _check_inertia(inertia: pin.Inertia, link: str, path) -> None:
         return
     if m <= 0:
         raise URDFError(f"moving body has non-positive mass {m}", path=path, link=link)
-    check_inertia_tensor(I_c, link, path)
+    check_inertia_tensor(I_c, link, path, atol=atol)
 
 
 def _iterable(x, name: str):
@@ -483,9 +538,16 @@ def load_robot(source, *, locked_joints=()) -> Robot:
         raise ConfigurationError(f"locked_joints: joint '{twice[0]}' is listed more than once in {list(locked)}")
     validate_urdf(path, locked_joints=locked)
     try:
-        full = pin.buildModelFromUrdf(str(path))
+        named = named_urdf_xml(path)
+        full = pin.buildModelFromUrdf(str(path)) if named is None else pin.buildModelFromXML(named)
     except Exception as exc:  # Pinocchio's parser error, after ours passed
         raise URDFError(f"Pinocchio could not build the model: {exc}", path=path) from exc
+    unlimited = [full.getJointId(name) for name in unlimited_joints(path) if full.existJointName(name)]
+    if unlimited:  # urdfdom read the missing lower/upper as [0, 0]
+        lower, upper = full.lowerPositionLimit.copy(), full.upperPositionLimit.copy()
+        for j in unlimited:
+            lower[full.idx_qs[j]], upper[full.idx_qs[j]] = -np.inf, np.inf
+        full.lowerPositionLimit, full.upperPositionLimit = lower, upper
     if locked:
         ids = []
         for name in locked:
@@ -503,8 +565,9 @@ def load_robot(source, *, locked_joints=()) -> Robot:
     if model.nv == 0:
         raise URDFError("the arm has no moving joint left", path=path)
     robot = Robot(model, name=model.name, urdf_path=path, package_dirs=package_dirs, locked_joints=locked)
+    atol = robot.inertia_roundoff()
     for link, inertia in zip(robot.link_names, list(model.inertias)[1:]):
-        _check_inertia(inertia, link, path)
+        _check_inertia(inertia, link, path, atol)
     _check_mass_matrix(robot, path)
     return robot
 

@@ -8,7 +8,9 @@ and the link or joint at fault.
 
 from __future__ import annotations
 
+import io
 import logging
+import re
 from pathlib import Path
 
 import numpy as np
@@ -76,8 +78,6 @@ def _check_elements(root, path: Path) -> None:
     for el in root.iter():
         if isinstance(el.tag, str) and el.tag.startswith(_XACRO):
             raise URDFError("this is a xacro file, not a URDF: expand it first (xacro file.xacro > file.urdf)", path=path)
-    if not root.get("name"):
-        raise URDFError("<robot> has no name attribute", path=path)
     seen: dict[str, set] = {"link": set(), "joint": set()}
     for kind in ("link", "joint"):
         for el in root.findall(kind):
@@ -127,8 +127,22 @@ def _check_elements(root, path: Path) -> None:
             raise URDFError("<axis> has no xyz attribute", path=path, joint=name)
         if jtype in ("revolute", "prismatic"):
             limit = joint.find("limit")
-            if limit is None or limit.get("lower") is None or limit.get("upper") is None:
-                raise URDFError(f"a {jtype} joint needs <limit lower=... upper=...>", path=path, joint=name)
+            if limit is None:  # urdfdom (Pinocchio's parser) refuses it too
+                raise URDFError(
+                    f"a {jtype} joint needs a <limit effort=... velocity=...> element (the URDF format requires it; "
+                    "lower and upper may be left out for a joint without limits)",
+                    path=path,
+                    joint=name,
+                )
+            if (limit.get("lower") is None) != (limit.get("upper") is None):
+                given = "lower" if limit.get("lower") is not None else "upper"
+                raise URDFError(
+                    f"joint limits: <limit> gives {given} only: give both lower and upper, or neither (a joint without limits)",
+                    path=path,
+                    joint=name,
+                )
+            if limit.get("lower") is None:  # no limits: see unlimited_joints
+                continue
             lo, hi = float(limit.get("lower")), float(limit.get("upper"))
             if not (np.isfinite(lo) and np.isfinite(hi)):
                 raise URDFError(f"joint limits: expected finite numbers, got lower={lo:g}, upper={hi:g}", path=path, joint=name)
@@ -157,8 +171,11 @@ def _parse(path: Path, locked_joints=()):
     _check_elements(root, path)
     # yourdfpy logs schema problems and collects them in .errors
     logging.getLogger("yourdfpy").setLevel(logging.CRITICAL)
+    named = _named(root, path)
     try:
-        urdf = yourdfpy.URDF.load(str(path), build_scene_graph=False, load_meshes=False, load_collision_meshes=False)
+        source = str(path) if named is None else io.BytesIO(named.encode())
+        urdf = yourdfpy.URDF.load(source, build_scene_graph=False, load_meshes=False, load_collision_meshes=False,
+                                  mesh_dir=str(path.parent))
     except Exception as exc:  # lxml.etree.XMLSyntaxError, ValueError, KeyError, ...
         raise URDFError(f"malformed URDF ({type(exc).__name__}: {exc})", path=path) from exc
     if urdf.robot is None:
@@ -166,19 +183,47 @@ def _parse(path: Path, locked_joints=()):
     return urdf
 
 
+def _named(root, path: Path) -> str | None:
+    """The URDF's XML with ``<robot name>`` set to the file's stem if it has none, else None."""
+    if root.get("name"):
+        return None
+    from lxml import etree
+
+    root.set("name", path.stem)
+    return etree.tostring(root, encoding="unicode")
+
+
+def named_urdf_xml(path) -> str | None:
+    """For a URDF whose ``<robot>`` has no name (ur_description's ``ur3.urdf``), its XML
+    with the name set to the file's stem; None when the robot is named (parse the file).
+    The URDF format requires the name and urdfdom (Pinocchio's parser) and yourdfpy refuse
+    a file without it, but nothing in the dynamics uses it: mmac names such a robot after
+    its file."""
+    path = Path(path)
+    root = _root_or_none(path)  # None: the parser that reads the file says what is wrong
+    return None if root is None else _named(root, path)
+
+
 def validate_urdf(path, *, locked_joints=()) -> None:
     """Raise :class:`URDFError` unless the URDF at ``path`` describes a usable fixed-base arm.
 
-    Checks: a non-empty, well-formed XML file (not xacro) with a named ``<robot>`` root;
+    Checks: a non-empty, well-formed XML file (not xacro) with a ``<robot>`` root (one
+    without a name is named after the file's stem, see :func:`named_urdf_xml`);
     every link and joint named once; every joint with a URDF type (the nearest one
     suggested), a ``<parent link>`` and a ``<child link>``; numeric attributes with the
     right count of numbers (origins, axes, masses, inertias, limits, geometry);
     ``<inertial>`` with ``<mass>`` and all six ``<inertia>`` entries; revolute and
-    prismatic joints with finite limits, lower ≤ upper; yourdfpy's validation; a single
+    prismatic joints with a ``<limit>`` element whose lower and upper are finite, lower ≤
+    upper, or both left out (a joint without limits: :func:`unlimited_joints`); yourdfpy's validation; a single
     tree (no dangling link, no second root, no cycle, no link with two parents, no
-    unknown parent/child); supported joint types (no floating base); finite, non-zero
+    unknown parent/child); supported joint types (no floating base); no ``<mimic>`` on
+    a moving joint unless it is locked (a ``<mimic>`` on a fixed joint is ignored, as
+    Pinocchio does: a fixed joint follows nothing); finite, non-zero
     axes of moving joints; finite, non-negative masses and finite inertias; a positive
-    definite inertia tensor meeting the triangle inequality for every link with mass;
+    semi-definite inertia tensor meeting the triangle inequality, and no inertia without
+    mass, for every link except those welded to the world (:func:`welded_to_world`:
+    the root and what fixed or locked joints attach to it, whose inertia enters no
+    dynamics), to within the robot's round-off (:data:`INERTIA_ROUNDOFF`);
     at most :data:`MAX_LINKS` links and :data:`MAX_JOINTS` moving (not locked) joints.
     :func:`mmac.load_robot` then checks the model Pinocchio built: its merged bodies and
     its mass matrix, which decides whether massless links are harmless (a link without
@@ -191,8 +236,10 @@ def validate_urdf(path, *, locked_joints=()) -> None:
         ok = urdf.validate()
     except Exception as exc:
         raise URDFError(f"malformed URDF ({type(exc).__name__}: {exc})", path=path) from exc
-    if not ok:
-        raise URDFError(f"yourdfpy validation failed: {'; '.join(map(str, urdf.errors))}", path=path)
+    # yourdfpy wants lower and upper in every <limit>; _check_elements allows neither (no limits)
+    errors = [e for e in urdf.errors if not re.search(r"<limit> of joint is missing attribute '(lower|upper)'", str(e))]
+    if not ok and errors:
+        raise URDFError(f"yourdfpy validation failed: {'; '.join(map(str, errors))}", path=path)
 
     links = {link.name: link for link in robot.links}
     if len(links) != len(robot.links):
@@ -221,7 +268,9 @@ def validate_urdf(path, *, locked_joints=()) -> None:
                 path=path,
                 joint=joint.name,
             )
-        if joint.mimic is not None and joint.name not in set(locked_joints):
+        # a fixed joint cannot follow another joint: Pinocchio (and the URDF's dynamics)
+        # ignore its <mimic>, and so does mmac
+        if joint.mimic is not None and joint.type != "fixed" and joint.name not in set(locked_joints):
             raise URDFError("mimic joints are not supported (lock it with locked_joints=...)", path=path, joint=joint.name)
         if joint.type in _MOVING:
             axis = np.asarray(joint.axis if joint.axis is not None else [1.0, 0.0, 0.0], dtype=float)
@@ -254,17 +303,45 @@ def validate_urdf(path, *, locked_joints=()) -> None:
     if cut:
         raise URDFError(f"link is on a cycle of joints, not reachable from the base '{roots[0]}'", path=path, link=cut[0])
 
-    for link in robot.links:
-        _check_link_inertial(link, path)
-
-    locked = set(locked_joints)
-    joint_names = {j.name for j in robot.joints}
-    for name in locked:
-        if name not in joint_names:
-            moving = [j.name for j in robot.joints if j.type in _MOVING]
+    types = {j.name: j.type for j in robot.joints}
+    moving = [j.name for j in robot.joints if j.type in _MOVING]
+    for name in locked_joints:
+        if types.get(name) == "fixed":
+            raise URDFError(f"cannot lock a fixed joint: it is rigid already; moving joints are {moving}", path=path, joint=name)
+        if name not in types:
             raise URDFError(
                 f"cannot lock unknown joint '{name}'{nearest(name, moving)}; moving joints are {moving}", path=path, joint=name
             )
+
+    welded = welded_to_world(roots[0], children, locked_joints)
+    atol = INERTIA_ROUNDOFF * inertia_scale(_tensor(link) for link in robot.links if link.name not in welded)
+    for link in robot.links:
+        _check_link_inertial(link, path, atol=atol, welded=link.name in welded)
+
+
+def welded_to_world(root: str, children: dict[str, list], locked_joints=()) -> set[str]:
+    """The links rigidly attached to the world in the model mmac builds: the root and
+    every link reached from it through fixed joints and ``locked_joints`` (Pinocchio's
+    ``buildReducedModel`` merges what a locked joint carries into its parent, here the
+    world). No joint moves them, so their inertia never enters D(q), C or φ (it joins
+    Pinocchio's universe body, which a fixed base never accelerates). A link welded to a
+    *moving* body is not among them: its inertia merges into that body."""
+    locked = set(locked_joints)
+    welded, stack = {root}, [root]
+    while stack:
+        for joint in children[stack.pop()]:
+            if (joint.type == "fixed" or joint.name in locked) and joint.child not in welded:
+                welded.add(joint.child)
+                stack.append(joint.child)
+    return welded
+
+
+def _tensor(link) -> np.ndarray:
+    """The 3×3 inertia tensor of a yourdfpy link (zero without ``<inertial>``)."""
+    inertial = link.inertial
+    if inertial is None or inertial.inertia is None:
+        return np.zeros((3, 3))
+    return np.asarray(inertial.inertia, dtype=float)
 
 
 def _check_size(root, path: Path, locked_joints) -> None:
@@ -289,7 +366,11 @@ def _check_size(root, path: Path, locked_joints) -> None:
         )
 
 
-def _check_link_inertial(link, path: Path) -> None:
+def _check_link_inertial(link, path: Path, *, atol: float = 0.0, welded: bool = False) -> None:
+    """A link's mass and inertia: finite, mass ≥ 0 (every link); and, unless the link is
+    ``welded`` to the world (its inertia enters no dynamics), an inertia tensor that is
+    positive semi-definite and meets the triangle inequality to within ``atol`` (the
+    robot's round-off, :data:`INERTIA_ROUNDOFF`), and none without mass."""
     inertial = link.inertial
     if inertial is None:
         return
@@ -306,27 +387,56 @@ def _check_link_inertial(link, path: Path) -> None:
         raise URDFError("inertia has non-finite entries", path=path, link=link.name)
     if inertial.origin is not None and not np.all(np.isfinite(np.asarray(inertial.origin, float))):
         raise URDFError("inertial origin is not finite", path=path, link=link.name)
+    if welded:
+        return
     if m > 0:
         # a single link may be an idealized rod or point mass; the merged moving body
         # must be positive definite (checked on the Pinocchio model)
-        check_inertia_tensor(I, link.name, path, definite=False)
+        check_inertia_tensor(I, link.name, path, definite=False, atol=atol)
     elif np.abs(I).max() > 0:
         raise URDFError("link has inertia but zero mass", path=path, link=link.name)
 
 
-def check_inertia_tensor(I_c: np.ndarray, link: str, path, *, rtol: float = 1e-9, definite: bool = True) -> None:
+#: Round-off allowed in the inertia checks, relative to the robot's inertia scale
+#: (:func:`inertia_scale`, its largest principal moment): 100 machine epsilons, about
+#: 2e-14. The inertias of a URDF are computed (CAD tools rotate tensors, Pinocchio sums
+#: merged bodies) in double precision, each step off by a few ε of the largest number
+#: involved, so a link whose true tensor is zero or degenerate may come out at ±1e-35
+#: (iCub's head: ixz = 2.4e-35, moments ±2.4e-35). What is within this of zero, relative
+#: to the robot, is zero; a physical inertia is many orders of magnitude above it.
+INERTIA_ROUNDOFF = 100 * float(np.finfo(float).eps)
+
+
+def inertia_scale(tensors) -> float:
+    """The inertia scale of a robot: the largest principal moment of its bodies' 3×3
+    inertia tensors (0 if none: the checks are then exact). Non-finite tensors are left
+    to the checks."""
+    scale = 0.0
+    for I in tensors:
+        I = np.asarray(I, float)
+        if np.all(np.isfinite(I)):
+            scale = max(scale, float(np.abs(np.linalg.eigvalsh(0.5 * (I + I.T))).max()))
+    return scale
+
+
+def check_inertia_tensor(I_c: np.ndarray, link: str, path, *, rtol: float = 1e-9, atol: float = 0.0,
+                         definite: bool = True) -> None:
     """Positive definite (semi-definite if not ``definite``: idealized rods and point
-    masses of single URDF links), and principal moments meeting the triangle inequality."""
+    masses of single URDF links), and principal moments meeting the triangle inequality.
+
+    Both tolerate ``rtol`` times the tensor's own largest moment plus ``atol``, the robot's
+    round-off (:data:`INERTIA_ROUNDOFF` times :func:`inertia_scale`): a moment within
+    ``atol`` of zero counts as zero (so it fails ``definite``)."""
     if not np.all(np.isfinite(I_c)):
         raise URDFError("inertia tensor has non-finite entries", path=path, link=link)
     if np.abs(I_c - I_c.T).max() > 1e-12 * max(1.0, np.abs(I_c).max()):
         raise URDFError("inertia tensor is not symmetric", path=path, link=link)
     lam = np.linalg.eigvalsh(I_c)
     scale = max(abs(lam).max(), 1e-300)
-    if lam[0] <= 0 if definite else lam[0] < -rtol * scale:
+    if lam[0] <= atol if definite else lam[0] < -rtol * scale - atol:
         kind = "positive definite" if definite else "positive semi-definite"
         raise URDFError(f"inertia tensor is not {kind} (principal moments {lam})", path=path, link=link)
-    if lam[0] + lam[1] < lam[2] * (1 - rtol) - rtol * scale:
+    if lam[0] + lam[1] < lam[2] * (1 - rtol) - rtol * scale - atol:
         raise URDFError(
             f"inertia tensor breaks the triangle inequality: principal moments {lam} "
             f"({lam[0]:.6g} + {lam[1]:.6g} < {lam[2]:.6g})",
@@ -335,15 +445,29 @@ def check_inertia_tensor(I_c: np.ndarray, link: str, path, *, rtol: float = 1e-9
         )
 
 
+def unlimited_joints(path) -> set[str]:
+    """The revolute and prismatic joints of the URDF at ``path`` whose ``<limit>`` gives
+    neither lower nor upper (centauro's wheels, quadruped's knees): joints without limits,
+    like a continuous joint. The URDF format reads the missing values as 0 (urdfdom gives
+    Pinocchio the range [0, 0]); mmac gives them the range (−inf, inf). Empty if the file
+    cannot be read."""
+    root = _root_or_none(path)
+    if root is None:
+        return set()
+    return {
+        j.get("name")
+        for j in root.findall("joint")
+        if j.get("type") in ("revolute", "prismatic") and j.find("limit") is not None
+        and j.find("limit").get("lower") is None and j.find("limit").get("upper") is None
+    }
+
+
 def links_without_inertial(path) -> tuple[set[str], set[str]]:
     """The names of the URDF's links that carry no mass: (those without an ``<inertial>``
     element, those whose ``<mass value>`` is 0), what a singular mass matrix is
     explained by. Empty sets if the file cannot be read."""
-    from lxml import etree
-
-    try:
-        root = etree.parse(str(path), etree.XMLParser(resolve_entities=False, no_network=True)).getroot()
-    except (OSError, etree.XMLSyntaxError):
+    root = _root_or_none(path)
+    if root is None:
         return set(), set()
     without, zero = set(), set()
     for el in root.findall("link"):
@@ -353,6 +477,17 @@ def links_without_inertial(path) -> tuple[set[str], set[str]]:
         elif mass is not None and _float(mass.get("value")) == 0:
             zero.add(el.get("name"))
     return without, zero
+
+
+def _root_or_none(path):
+    """The root element of the XML file at ``path`` (lxml, no entities, no network), or
+    None if it cannot be read or parsed (for helpers of files already validated)."""
+    from lxml import etree
+
+    try:
+        return etree.parse(str(path), etree.XMLParser(resolve_entities=False, no_network=True)).getroot()
+    except (OSError, etree.XMLSyntaxError):
+        return None
 
 
 def _float(text) -> float | None:

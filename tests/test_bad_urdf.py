@@ -161,6 +161,67 @@ def test_not_positive_semidefinite(tmp_path):
     expect_urdf_error(write(tmp_path, arm(link2=inertial(ixx="0.01", iyy="0.01", izz="-0.01"))), link="link2")
 
 
+def tool_with(inertial_xml: str) -> str:
+    """The template arm whose fixed tool (merged into link2) carries ``inertial_xml``."""
+    return arm().replace('<link name="tool"/>', f'<link name="tool">{inertial_xml}\n  </link>')
+
+
+def test_round_off_inertia_is_zero(tmp_path):
+    """iCub's head: a point mass whose tensor is zero but for ixz = 2.4e-35, principal
+    moments ±2.4e-35. Relative to the arm's inertias (0.01 kg m²) that is round-off, far
+    below INERTIA_ROUNDOFF times the arm's inertia scale: the tensor is zero and loads."""
+    robot = mmac.load_robot(write(tmp_path, tool_with(inertial(ixx="0", iyy="0", izz="0", ixz="2.40741e-35"))))
+    assert robot.joint_names == ["shoulder", "elbow"]
+    from mmac.validation import INERTIA_ROUNDOFF
+
+    assert 2.4e-35 < INERTIA_ROUNDOFF * 0.01 < 1e-15
+
+
+@pytest.mark.parametrize(("moments", "word"), [(("-1e-12", "1e-12", "1e-12"), "semi-definite"),
+                                              (("1e-12", "1e-12", "3e-12"), "triangle")])
+def test_small_but_real_inertia_errors_are_refused(tmp_path, moments, word):
+    """The tolerance is round-off of the robot's scale, not of the link's: a tensor of
+    1e-12 kg m² that is negative or breaks the triangle inequality is still refused."""
+    ixx, iyy, izz = moments
+    err = expect_urdf_error(write(tmp_path, tool_with(inertial(ixx=ixx, iyy=iyy, izz=izz))), link="tool")
+    assert word in str(err)
+
+
+BAD = inertial(ixx="1", iyy="1", izz="3")  # breaks the triangle inequality
+WELDED_BASE = '<link name="base">' + BAD + "\n  </link>"
+
+
+def test_links_welded_to_the_world_are_not_checked(tmp_path):
+    """anymal's, b1's, go1's dummy base (moments [-2e-22, 8.5e-23, 3e-6]) is the root of a
+    fixed-base model: no joint moves it, its inertia enters no dynamics, so it is not
+    checked. The same inertia on a link that moves is refused, also when it only rides
+    on the moving body through a fixed joint (its inertia merges into the body)."""
+    base = arm().replace('<link name="base"/>', WELDED_BASE)
+    robot = mmac.load_robot(write(tmp_path, base))
+    assert robot.joint_names == ["shoulder", "elbow"]
+    dummy = inertial(ixx="-1.99283e-22", iyy="8.51804e-23", izz="3e-6")
+    mmac.load_robot(write(tmp_path, arm().replace('<link name="base"/>', f'<link name="base">{dummy}\n  </link>'), "d.urdf"))
+    # a sensor fixed to the base is welded to the world too
+    sensor = ('\n  <joint name="imu_joint" type="fixed"><parent link="base"/><child link="imu"/></joint>'
+              f'\n  <link name="imu">{BAD}\n  </link>')
+    mmac.load_robot(write(tmp_path, arm(extra=sensor), "sensor.urdf"))
+    assert "triangle" in str(expect_urdf_error(write(tmp_path, arm(link2=BAD), "moving.urdf"), link="link2"))
+    assert "triangle" in str(expect_urdf_error(write(tmp_path, tool_with(BAD), "tool.urdf"), link="tool"))
+
+
+def test_locked_joints_weld_links_to_the_world(tmp_path):
+    """Locking the shoulder welds link1 to the world (Pinocchio's buildReducedModel merges
+    it into the universe): a bad inertia there no longer matters. Locking the elbow
+    instead welds link2 to link1, which moves: link2's inertia merges into it and is
+    checked."""
+    path = write(tmp_path, arm(link1=BAD))
+    expect_urdf_error(path, link="link1")
+    robot = mmac.load_robot(path, locked_joints=("shoulder",))
+    assert robot.joint_names == ["elbow"]
+    err = expect_urdf_error(write(tmp_path, arm(link2=BAD), "elbow.urdf"), link="link2", locked_joints=("elbow",))
+    assert "triangle" in str(err)
+
+
 def test_inertia_without_mass(tmp_path):
     expect_urdf_error(write(tmp_path, arm(link2=GOOD_INERTIAL, link1=inertial(mass="0"))), link="link1")
 
@@ -302,6 +363,23 @@ def test_mimic_joint_must_be_locked():
     assert "mimic" in str(info.value)
 
 
+def test_mimic_on_a_fixed_joint_is_ignored(tmp_path):
+    """A <mimic> on a fixed joint (Talos's grippers) follows nothing: Pinocchio ignores it,
+    so does mmac; the fixed child still merges into the moving body. Locking the fixed
+    joint is refused as what it is, not as an unknown joint."""
+    mimic = '<origin xyz="0.2 0 0" rpy="0 0 0"/>\n    <mimic joint="shoulder" multiplier="1" offset="0"/>'
+    text = arm(link2=GOOD_INERTIAL).replace('<origin xyz="0.2 0 0" rpy="0 0 0"/>', mimic, 1)
+    assert text.count("<mimic") == 1
+    path = write(tmp_path, text)
+    robot = mmac.load_robot(path)
+    assert robot.joint_names == ["shoulder", "elbow"]
+    err = expect_urdf_error(path, joint="tool_joint", locked_joints=("tool_joint",))
+    assert "fixed joint" in str(err) and "unknown" not in str(err)
+    moving = text.replace('name="tool_joint" type="fixed"', 'name="tool_joint" type="revolute"').replace(
+        mimic, mimic + '\n    <axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/>')
+    assert "mimic" in str(expect_urdf_error(write(tmp_path, moving, "moving.urdf"), joint="tool_joint"))
+
+
 def test_lock_every_joint(tmp_path):
     expect_urdf_error(write(tmp_path, arm()), locked_joints=("shoulder", "elbow"))
 
@@ -430,7 +508,6 @@ def test_floating_base(tmp_path):
         ("binary garbage", "\x00\x01\x02garbage", ("XML",)),
         ("not XML", "robot: {name: arm}\n", ("XML",)),
         ("an SDF file", '<?xml version="1.0"?><sdf version="1.6"><model name="m"/></sdf>', ("<sdf>", "not <robot>")),
-        ("no robot name", '<?xml version="1.0"?><robot><link name="a"/></robot>', ("name",)),
         ("no link", '<?xml version="1.0"?><robot name="r"/>', ("no link",)),
         ("xacro", ('<?xml version="1.0"?><robot name="r" xmlns:xacro="http://www.ros.org/wiki/xacro">'
                    '<xacro:property name="l" value="1"/><link name="a"/></robot>'), ("xacro",)),
@@ -441,6 +518,61 @@ def test_not_a_urdf(tmp_path, label, text, words):
     message = str(expect_urdf_error(path)).replace(str(path), "<path>")
     for word in words:
         assert word in message, (label, message)
+
+
+def test_robot_without_name_is_named_after_the_file(tmp_path):
+    """ur_description's ur3.urdf has a nameless <robot>: the name names nothing in the
+    dynamics, so the robot is named after the file's stem (urdfdom and yourdfpy refuse
+    the file as it is: mmac hands them a named copy)."""
+    path = write(tmp_path, arm().replace('<robot name="bad_arm">', "<robot>"), name="my_arm.urdf")
+    robot = mmac.load_robot(path)
+    assert robot.name == "my_arm" and robot.joint_names == ["shoulder", "elbow"]
+    assert "my_arm" in repr(robot)
+
+
+def unlimited(type2="revolute"):
+    """The template arm whose elbow (of ``type2``) has <limit effort velocity> but no lower
+    and upper: a joint without limits (centauro's wheels, quadruped's knees)."""
+    return arm(type2=type2).replace('<limit lower="-3" upper="3" effort="10" velocity="5"/>\n  </joint>\n  <link name="link2">',
+                                    '<limit effort="10" velocity="5"/>\n  </joint>\n  <link name="link2">')
+
+
+@pytest.mark.parametrize("kind", ["revolute", "prismatic"])
+def test_joint_without_limits_loads(tmp_path, kind):
+    """No lower and upper: the range is (−inf, inf), as for a continuous joint; q is
+    sampled over one turn (revolute) or a generic ±1 m (prismatic) where any q will do."""
+    text = unlimited(kind)
+    assert text.count('<limit effort="10" velocity="5"/>') == 1
+    robot = mmac.load_robot(write(tmp_path, text))
+    assert robot.joints[0].lower == -3 and robot.joints[0].upper == 3
+    assert robot.joints[1].lower == -np.inf and robot.joints[1].upper == np.inf
+    q = np.array([robot.random_configuration(np.random.default_rng(k)) for k in range(200)])
+    assert np.all(np.isfinite(q)) and np.abs(q[:, 1]).max() <= (np.pi if kind == "revolute" else 1.0)
+    lo, hi = robot.sampling_bounds()
+    assert lo[0] == -3 and hi[0] == 3 and -lo[1] == hi[1] == (np.pi if kind == "revolute" else 1.0)
+
+
+def test_certificate_samples_a_joint_without_limits_over_one_turn(tmp_path):
+    """Assumption 3.1's check samples q over the joint ranges: [−π, π] for a revolute
+    joint without limits; a prismatic one has no range to sample, an error naming it."""
+    robot = mmac.load_robot(write(tmp_path, unlimited("revolute")))
+    par = mmac.parametrize(robot)
+    w = 0.05 * np.abs(par.theta_D) + 1e-4
+    cert = mmac.certify_inertia_box(par, par.theta_D - w, par.theta_D + w, samples=50)
+    assert np.isfinite(cert.min_eigenvalue) and abs(cert.q_worst[1]) <= np.pi
+    prismatic = mmac.load_robot(write(tmp_path, unlimited("prismatic"), "p.urdf"))
+    par = mmac.parametrize(prismatic)
+    w = 0.05 * np.abs(par.theta_D) + 1e-4
+    with pytest.raises(mmac.URDFError) as info:
+        mmac.certify_inertia_box(par, par.theta_D - w, par.theta_D + w, samples=50)
+    assert info.value.joint == "elbow" and "no limits" in str(info.value) and "check-bounds" in str(info.value)
+
+
+def test_joint_limits_given_on_one_side_only(tmp_path):
+    """lower without upper: the URDF format would read upper = 0; ambiguous, refused."""
+    text = arm().replace('<limit lower="-3" upper="3"', '<limit lower="-3"', 1)
+    err = expect_urdf_error(write(tmp_path, text), joint="shoulder")
+    assert "lower only" in str(err)
 
 
 def test_directory_is_not_a_urdf(tmp_path):
