@@ -355,7 +355,7 @@ def _run_check_bounds(args: argparse.Namespace) -> int:
             raise ConfigurationError("give either CONFIG.toml or --robot with --lo and --hi, not both")
         from .config import load_config
 
-        cfg = load_config(args.config)
+        cfg = load_config(args.config, certify=False)  # a box failing Assumption 3.1 is what to report, not refuse
         eps = getattr(cfg.controller, "theta_D_physical", None)
         if cfg.theta_D_bounds is None and eps is not None:  # nothing to certify (docs/physical.md)
             print(f"bounds.theta_D.physical: every adapted body's pseudo-inertia is kept ⪰ {eps:g}·1, so D̂(q) ≻ 0 at "

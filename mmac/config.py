@@ -184,10 +184,12 @@ class RunConfig:
 
 
 # ============================================================================ loading
-def load_config(path, *, t_final: float | None = None, dt: float | None = None) -> RunConfig:
+def load_config(path, *, t_final: float | None = None, dt: float | None = None, certify: bool | None = None) -> RunConfig:
     """Read and validate the TOML run configuration at ``path`` (see the module doc).
 
-    ``t_final`` and ``dt`` override the file's values (e.g. a short test run).
+    ``t_final`` and ``dt`` override the file's values (e.g. a short test run); ``certify``
+    the ``[controller] certify`` of a kind that reads it (``mmac check-bounds`` builds with
+    False, to report on a box that fails Assumption 3.1 instead of refusing it).
 
     Raises:
         ConfigurationError: a missing file, invalid TOML, an unknown or missing key, or
@@ -196,6 +198,11 @@ def load_config(path, *, t_final: float | None = None, dt: float | None = None) 
     """
     path = Path(path)
     data = read_toml(path, "config")
+    controller = data.get("controller", {})
+    if certify is not None and isinstance(controller, dict):
+        name = controller.get("kind", registry.DEFAULT)
+        if isinstance(name, str) and name in registry.KINDS and "certify" in registry.KINDS[name].options:
+            data["controller"] = {**controller, "certify": certify}
     return parse_config(data, base_dir=path.resolve().parent, source=str(path), default_name=re.sub(r"[^A-Za-z0-9_-]", "_", path.stem),
                         t_final=t_final, dt=dt)
 

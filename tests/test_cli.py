@@ -419,6 +419,22 @@ def test_check_bounds_errors(capsys, argv, needles):
     one_line_error(capsys, *needles)
 
 
+def test_check_bounds_reports_on_a_config_whose_box_fails(tmp_path, capsys):
+    """`mmac check-bounds CONFIG.toml` with a failing box stopped while building the
+    controller (exit 2), telling the user to run mmac check-bounds; it reports VIOLATED
+    with the worst q and vertex (exit 1), and mmac run's refusal names the TOML keys."""
+    text = (EXAMPLES / "thesis_2link.toml").read_text()
+    start = text.index("[bounds.theta_D]")
+    end = text.index("\n[", start + 1)
+    bad = text[:start] + "[bounds.theta_D]\nlower = [0.1, 0.0, 0.0]\nupper = [0.6, 0.05, 0.05]\n" + text[end:]
+    (tmp_path / "bad.toml").write_text(bad)
+    assert main(["check-bounds", str(tmp_path / "bad.toml"), "--samples", "200"]) == 1
+    out = capsys.readouterr().out
+    assert "VIOLATED" in out and "min λ_min(D̂) = -0.05" in out
+    assert main(["run", str(tmp_path / "bad.toml"), "--out", str(tmp_path / "o"), "--no-progress", "--no-replay"]) == 2
+    one_line_error(capsys, "fail Assumption 3.1", "[controller] certify = false", "[bounds.theta_D] physical = true")
+
+
 def test_check_bounds_config_without_box(tmp_path, capsys):
     (tmp_path / "ok.toml").write_text(BASE)
     assert main(["check-bounds", str(tmp_path / "ok.toml")]) == 2

@@ -404,8 +404,10 @@ class AdaptiveController(TrackingController):
                     f"{cert.min_eigenvalue:.4g} ≤ {cert.margin:g}, at q = {fmt(cert.q_worst)} and θ_D = "
                     f"{fmt(cert.theta_D_worst)}" + (f" (a lower bound; {cert.attained_min:.4g} at an actual box point)"
                                                     if cert.conservative else "")
-                    + ": D̂ may turn singular under projection. Narrow the box (mmac check-bounds), or pass "
-                    "certify=False to build the controller anyway")
+                    + ": D̂ may turn singular under projection. Narrow the box (mmac check-bounds reports on it), keep "
+                    "the estimates physically consistent instead (theta_D_physical=True; in a config [bounds.theta_D] "
+                    "physical = true, docs/physical.md), or build the controller anyway (certify=False; in a config "
+                    "[controller] certify = false)")
 
 
     def _physical_setting(self, value, par):
