@@ -7,6 +7,8 @@ figures and the replay. Derivations: docs/baselines.md."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy.integrate import simpson
@@ -18,6 +20,8 @@ from mmac.config import parse_config
 from mmac.control import CompositeAdaptive, ComputedTorque, PDPlusGravity, SlotineLi
 from mmac.control.kernels import signals
 from mmac.errors import ConfigurationError
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
 PANDA_LOCKS = ["panda_finger_joint1", "panda_finger_joint2"]
 
@@ -72,6 +76,23 @@ def test_computed_torque_error_obeys_2_8(arm, thesis_robot, thesis_par, panda):
             assert res.complete and gap < 1e-6, gap
         else:
             assert gap > 1e-3, gap
+
+
+def test_computed_torque_refuses_an_indefinite_inertia_estimate(thesis_robot, thesis_par, tmp_path):
+    """mmac compare examples/compare/thesis_case_i.toml ran computed torque on the thesis's
+    model 1, θ_D = (0.01, 0.01, 0.01), whose D̂(q) is indefinite: the arm reached 5660 rad/s
+    and 8910 rad of error, reported as a complete run (a new user's report). It is refused,
+    naming θ_D, λ_min and q; certify=False runs it anyway; compare lists it as skipped."""
+    traj = th.trajectory("I")
+    with pytest.raises(mmac.ConfigurationError, match=r"theta_D = \[0.01, 0.01, 0.01\]: D̂\(q\) is not positive definite "
+                                                      r"\(λ_min = -0.01 at q = .*certify=False"):
+        ComputedTorque(thesis_par, theta_D=[0.01, 0.01, 0.01], trajectory=traj)
+    ComputedTorque(thesis_par, theta_D=[0.01, 0.01, 0.01], trajectory=traj, certify=False)
+    ComputedTorque(thesis_par, theta_D=1.2 * thesis_par.theta_D, trajectory=traj)  # positive definite: accepted
+    from mmac.compare import compare
+
+    c = compare(EXAMPLES / "compare" / "thesis_case_i.toml", t_final=0.01)
+    assert "computed-torque" not in c.results and "not positive definite" in c.skipped["computed-torque"]
 
 
 def test_pd_gravity_set_point_energy(thesis_robot, thesis_par):

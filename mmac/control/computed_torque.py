@@ -59,18 +59,40 @@ class ComputedTorque(_FixedModel):
         Kp, Kv: K_p, K_v of (2.7), nv × nv symmetric positive definite (scalars: times I).
         theta, theta_D, theta_C: the fixed estimates (default the URDF's θ*, θ_D*, θ_C*);
             φ̂ uses θ's gravity part, D̂ θ_D, Ĉ θ_C.
+        certify: refuse a θ_D whose D̂(q) is not positive definite at some q of the joint
+            ranges (:meth:`check_inertia`); False runs it anyway.
         dt, trajectory: as every :class:`~mmac.Controller`.
     """
 
     def __init__(self, par: Parametrization, *, Kp=25.0, Kv=10.0, theta=None, theta_D=None, theta_C=None,
-                 dt: float = 1e-3, trajectory=None):
+                 certify=True, dt: float = 1e-3, trajectory=None):
         super().__init__(par, theta=theta, theta_D=theta_D, theta_C=theta_C, dt=dt, trajectory=trajectory)
         self.Kp = check_matrix(Kp, (self.nv, self.nv), "Kp")
         self.Kv = check_matrix(Kv, (self.nv, self.nv), "Kv")
         check_spd(self.Kp, "Kp")
         check_spd(self.Kv, "Kv")
+        if not isinstance(certify, (bool, np.bool_)):
+            raise ConfigurationError(f"certify: expected True or False, got {certify!r}")
+        if certify and theta_D is not None:  # (the URDF's own D is positive definite: load_robot checks it)
+            self.check_inertia()
         self.reset()
         self.warm_up()
+
+    def check_inertia(self) -> None:
+        """Refuse a fixed θ_D with which D̂(q) = Y_D(q, ·) θ_D (3.14) is not positive definite
+        at some sampled q (:func:`~mmac.certificate.certify_inertia_box` on the one-point box):
+        (2.7) then multiplies the commanded acceleration by an indefinite inertia, a positive
+        feedback along its negative direction, and the arm runs away (the thesis's model 1,
+        θ_D = (0.01, 0.01, 0.01), reached 5660 rad/s on Case I)."""
+        from ..certificate import certify_inertia_box
+
+        cert = certify_inertia_box(self.par, self.theta_D, self.theta_D)
+        if not cert.passed:
+            fmt = lambda a: "[" + ", ".join(f"{x:.4g}" for x in a) + "]"
+            raise ConfigurationError(
+                f"theta_D = {fmt(self.theta_D)}: D̂(q) is not positive definite (λ_min = {cert.min_eigenvalue:.4g} at "
+                f"q = {fmt(cert.q_worst)}), so computed torque (2.7) drives the arm away along it; give an estimate with "
+                "a positive definite D̂, or pass certify=False (in a config [controller] certify = false) to run it anyway")
 
     def control(self, t, q, dq, x):
         """Computed torque (2.7): u = D̂(q)(q̈_d − K_v ė − K_p e) + Ĉ(q, q̇) q̇ + φ̂(q)."""
@@ -118,7 +140,7 @@ def _computed_torque(spec) -> Controller:
     """Computed torque (2.7): gains Kp, Kv; estimates from the one [[models]] table if given, else the URDF's."""
     est = _estimates(spec, "computed-torque")
     return ComputedTorque(spec.par, Kp=gain_option(spec, "Kp", 25.0), Kv=gain_option(spec, "Kv", 10.0), dt=spec.dt,
-                          trajectory=spec.trajectory, **est)
+                          trajectory=spec.trajectory, certify=spec.options.get("certify", True), **est)
 
 
 def _pd_gravity(spec) -> Controller:
@@ -128,7 +150,7 @@ def _pd_gravity(spec) -> Controller:
                          trajectory=spec.trajectory, theta=est.get("theta"))
 
 
-register("computed-torque", _computed_torque, options=("Kp", "Kv"), needs_models=False,
+register("computed-torque", _computed_torque, options=("Kp", "Kv", "certify"), needs_models=False,
          summary="computed torque (2.7) on fixed estimates (the one [[models]] table's, else the URDF's)")
 register("pd-gravity", _pd_gravity, options=("Kp", "Kd"), needs_models=False,
          summary="PD plus gravity compensation on fixed estimates (the one [[models]] table's θ, else the URDF's)")
