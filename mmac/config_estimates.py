@@ -127,6 +127,9 @@ class EstimateTables:
                 lo, hi = c - rel * np.abs(c) - ab, c + rel * np.abs(c) + ab
             else:
                 b.string("hull", ("models",))
+                if not estimates:  # (a kind without [[models]], e.g. "nominal" or "pd-gravity")
+                    raise ConfigurationError(f"{b.where('hull')}: a hull of the models needs [[models]] tables, and there "
+                                             "are none: give lower and upper, or center")
                 E = np.array(estimates)
                 lo, hi = E.min(axis=0), E.max(axis=0)
                 pad = rel * (hi - lo) + ab

@@ -95,6 +95,21 @@ def test_computed_torque_refuses_an_indefinite_inertia_estimate(thesis_robot, th
     assert "computed-torque" not in c.results and "not positive definite" in c.skipped["computed-torque"]
 
 
+@pytest.mark.parametrize("law", ["pd-gravity", "computed-torque"])
+def test_a_fixed_gain_law_too_stiff_for_dt_says_so(law, thesis_robot, thesis_par):
+    """pd-gravity's default gains diverged in 3 ms on a Kinova (D66 = 7.8e-4 kg m²) with
+    only "joint speed exceeds 10000": the Diverged message now gives the error dynamics'
+    fastest pole against dt. A law that does not diverge gets no hint."""
+    traj = th.trajectory("I")
+    stiff = (PDPlusGravity(thesis_par, Kp=1e6, Kd=1e5, trajectory=traj) if law == "pd-gravity"
+             else ComputedTorque(thesis_par, Kp=1e8, Kv=2e4, trajectory=traj))
+    with pytest.raises(mmac.Diverged, match=r"fastest pole \|λ\| = .* 1/s, \|λ\|·dt = .* at dt = 0.001 s: too stiff"):
+        mmac.simulate(thesis_robot, stiff, traj, th.Q0, th.DQ0, t_final=0.5, dt=1e-3)
+    assert stiff.failure_hint(np.zeros(0)) != ""
+    calm = PDPlusGravity(thesis_par, trajectory=traj) if law == "pd-gravity" else ComputedTorque(thesis_par, trajectory=traj)
+    assert calm.failure_hint(np.zeros(0)) == ""
+
+
 def test_pd_gravity_set_point_energy(thesis_robot, thesis_par):
     """PD + exact gravity at a set point: V = ½ q̇ᵀ D q̇ + ½ eᵀ K_p e never increases (V̇ =
     −q̇ᵀ K_d q̇) and e → 0. Allowed increase between samples: 1e-10 V(0), RK4's error at 1 ms."""

@@ -305,3 +305,15 @@ def test_plant_saturate_clips_the_torque_to_the_urdf_effort_limits(tmp_path, cap
     path.write_text((EXAMPLES / "thesis_2link.toml").read_text() + "\n[plant]\nsaturate = true\n")
     assert main(["run", str(path), "--out", str(tmp_path / "o"), "--no-progress", "--no-replay", "--t-final", "0.02"]) == 0
     assert "torque saturated at the effort limits" in capsys.readouterr().out
+
+
+def test_a_hull_box_without_models_is_named():
+    """A kind without [[models]] (pd-gravity) with bounds.theta_D.hull = "models" raised
+    numpy's "zero-size array to reduction operation minimum" (a new user's config)."""
+    data = tomllib.loads((EXAMPLES / "thesis_2link.toml").read_text())
+    del data["models"]
+    data["controller"] = {"kind": "pd-gravity"}
+    data["bounds"] = {"theta_D": {"hull": "models", "relative": 0.1}}
+    with pytest.raises(mmac.ConfigurationError, match=r"<t>: bounds.theta_D.hull: a hull of the models needs "
+                                                      r"\[\[models\]\] tables, and there are none"):
+        parse_config(data, base_dir=EXAMPLES, source="<t>", t_final=0.01)

@@ -42,6 +42,30 @@ class _FixedModel(Controller):
         self._layout = {name: block_layout(par, name) for name in ("gravity", "D", "C")}
         self._theta_g = np.ascontiguousarray(self.theta[par.gravity])
 
+    def _gain_matrices(self):
+        """(M, K_p, K_d) of the law's error dynamics near the trajectory, M ë + K_d ė + K_p e ≈ 0."""
+        raise NotImplementedError
+
+    def failure_hint(self, x: np.ndarray) -> str:
+        """When the run diverged: how stiff the fixed gains make the loop for this dt. The
+        error dynamics M ë + K_d ė + K_p e ≈ 0 have poles λ (the eigenvalues of
+        [[0, 1], [−M⁻¹K_p, −M⁻¹K_d]], M = D(q_d(0)) for PD, 1 for computed torque); with
+        |λ|·dt beyond about 2 (RK4's real-axis limit is 2.8, a torque held over dt holds less)
+        the run blows up in a few ticks however good the law is; below that, nothing is said."""
+        try:
+            M, Kp, Kd = self._gain_matrices()
+            A = np.block([[np.zeros((self.nv, self.nv)), np.eye(self.nv)],
+                          [-np.linalg.solve(M, Kp), -np.linalg.solve(M, Kd)]])
+            lam = np.linalg.eigvals(A)
+        except (np.linalg.LinAlgError, ValueError, NotImplementedError):
+            return ""
+        fast = float(np.max(np.abs(lam)))
+        if not np.isfinite(fast) or fast * self.dt < 2.0:
+            return ""
+        return (f"; the gains make the error dynamics' fastest pole |λ| = {fast:.3g} 1/s, |λ|·dt = {fast * self.dt:.3g} at "
+                f"dt = {self.dt:g} s: too stiff to integrate (RK4 is unstable beyond about 2.8, a torque held over dt sooner); "
+                "lower the gains, or scale them with the inertia (e.g. \"30*diag(D(q0))\" in a config), or lower dt")
+
     def gravity_estimate(self, qp) -> np.ndarray:
         """φ̂(q): the gravity block of (3.3), W_g(q) mapped onto θ's gravity part, plus its known remainder."""
         return theta_blocks(self.calls.gravity(qp), *self._layout["gravity"], self._theta_g)
@@ -77,6 +101,10 @@ class ComputedTorque(_FixedModel):
             self.check_inertia()
         self.reset()
         self.warm_up()
+
+    def _gain_matrices(self):
+        """(2.8): ë + K_v ė + K_p e = 0, whatever the arm."""
+        return np.eye(self.nv), self.Kp, self.Kv
 
     def check_inertia(self) -> None:
         """Refuse a fixed θ_D with which D̂(q) = Y_D(q, ·) θ_D (3.14) is not positive definite
@@ -121,6 +149,10 @@ class PDPlusGravity(_FixedModel):
         check_spd(self.Kd, "Kd")
         self.reset()
         self.warm_up()
+
+    def _gain_matrices(self):
+        """D(q_d(0)) ë + K_d ė + K_p e ≈ 0 near the start (the URDF's D)."""
+        return self.par.robot.mass_matrix(self.desired(0.0)[0]), self.Kp, self.Kd
 
     def control(self, t, q, dq, x):
         """PD plus gravity compensation: u = φ̂(q) − K_p e − K_d ė."""
