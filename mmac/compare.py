@@ -376,7 +376,8 @@ def markdown(c: Comparison) -> str:
                        "Park 2018's metric), rad:"), "", "| controller | " + " | ".join(f"p = {p + 1}" for p in range(P)) + " |",
                   "|---|" + "---|" * P]
         for n, v in c.periods.items():
-            lines.append(f"| {n} | " + " | ".join(f"{x:.4g}" for x in v.mean(axis=1)) + " |")
+            means = [f"{x:.4g}" for x in v.mean(axis=1)]  # a run stopped early has fewer whole periods
+            lines.append(f"| {n} | " + " | ".join(means + ["—"] * (P - len(means))) + " |")
     if c.failed:
         lines += ["", "Stopped (the rows above are up to there): " + "; ".join(f"{k} ({v})" for k, v in c.failed.items())]
     if c.skipped:

@@ -73,6 +73,21 @@ def test_a_run_shorter_than_one_period_says_so_instead_of_an_empty_table():
     assert "shorter than one period: no per-period errors" in text and "| controller |  |" not in text
 
 
+def test_a_run_stopped_early_has_dashes_for_the_periods_it_did_not_reach():
+    """Ciliz–Narendra stopped at 4 ms in thesis Case II's comparison: its row of the period
+    table was "| ciliz-narendra |  |", one empty cell beside three columns."""
+    t = np.arange(0.0, 10.0 + 1e-9, 1e-3)
+    e = np.column_stack([np.sin(t), np.cos(t)])
+    c = compare.Comparison(name="two", period=2.0)
+    for n, upto in (("whole", t.size), ("stopped", 2500)):
+        c.metrics[n] = compare.phase_metrics(_result(t[:upto], e[:upto]))
+        c.periods[n] = compare.period_rms(_result(t[:upto], e[:upto]), c.period)
+    assert c.periods["whole"].shape[0] == 5 and c.periods["stopped"].shape[0] == 1
+    text = compare.markdown(c)
+    periods = [line for line in text.splitlines() if line.startswith("| stopped |") and line.count("|") == 7]
+    assert periods and periods[0].endswith("| — | — | — | — |"), text
+
+
 def test_case_ii_scenario_is_the_thesis_run():
     data = tomllib.loads((SCENARIOS / "thesis_case_ii.toml").read_text())
     c = compare.compare(data, controllers=["multiple", "single"], t_final=0.3)
