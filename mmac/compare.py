@@ -182,7 +182,7 @@ def available_controllers(data: dict) -> list[str]:
 
     models = data.get("models") if isinstance(data.get("models"), list) else []
     out = [s for s, ok in (("single", bool(models)), ("multiple", len(models) > 1)) if ok]
-    out += [k for k, kind in registry.KINDS.items() if k != registry.DEFAULT and (models or not kind.needs_models)]
+    out += [k for k, kind in registry.kinds().items() if k != registry.DEFAULT and (models or not kind.needs_models)]
     return out
 
 
@@ -194,7 +194,7 @@ def controller_names(data: dict, controllers, label: str) -> list[str]:
     valid = available_controllers(data)
     if controllers is None:
         return valid
-    known = [*SCHEMES, *(k for k in registry.KINDS if k != registry.DEFAULT)]
+    known = [*SCHEMES, *(k for k in registry.kinds() if k != registry.DEFAULT)]
     if isinstance(controllers, str) or not isinstance(controllers, (list, tuple)) or not controllers:
         raise ConfigurationError(f"controllers: expected a non-empty list of names ({', '.join(known)}), got {controllers!r}")
     for n in controllers:

@@ -201,7 +201,7 @@ def load_config(path, *, t_final: float | None = None, dt: float | None = None, 
     controller = data.get("controller", {})
     if certify is not None and isinstance(controller, dict):
         name = controller.get("kind", registry.DEFAULT)
-        if isinstance(name, str) and name in registry.KINDS and "certify" in registry.KINDS[name].options:
+        if isinstance(name, str) and name in registry.kinds() and "certify" in registry.kinds()[name].options:
             data["controller"] = {**controller, "certify": certify}
     return parse_config(data, base_dir=path.resolve().parent, source=str(path), default_name=re.sub(r"[^A-Za-z0-9_-]", "_", path.stem),
                         t_final=t_final, dt=dt)
@@ -406,7 +406,7 @@ class _Builder(EstimateTables):
         lam, T_min, eps0 = switching
         boxes["theta_D_physical"] = self.physical()  # ε, or None (docs/physical.md)
         if boxes["theta_D_physical"] is not None and not kind.physical:  # (it would be dropped: no projection at all)
-            readers = ", ".join(repr(k) for k, v in sorted(registry.KINDS.items()) if v.physical)
+            readers = ", ".join(repr(k) for k, v in sorted(registry.kinds().items()) if v.physical)
             raise ConfigurationError(f"bounds.theta_D.physical: controller kind {kind.name!r} does not read it, so nothing "
                                      f"would be kept physically consistent; the kinds that do: {readers}")
         spec = BuildSpec(par=par, robot=robot, models=models, labels=tuple(labels), Lambda=Lambda, boxes=boxes, lam=lam,
@@ -430,7 +430,7 @@ class _Builder(EstimateTables):
         thesis's scheme) and the table with the keys that kind reads."""
         raw = self.top.get("controller", {})
         kind_t = Table({"kind": raw["kind"]} if isinstance(raw, dict) and "kind" in raw else {}, "controller", ("kind",))
-        kind = registry.kind(kind_t.string("kind", tuple(registry.KINDS), default=registry.DEFAULT))
+        kind = registry.kind(kind_t.string("kind", tuple(registry.kinds()), default=registry.DEFAULT))
         return kind, self.top.table("controller", ("kind", *kind.options))
 
     def model_entries(self, models_raw: list) -> list[tuple[dict, str]]:

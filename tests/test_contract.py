@@ -291,3 +291,42 @@ def test_a_declared_state_gives_the_defaults_and_the_loops_keep_its_box():
     for k in range(1000):  # x2 runs down at rate 1 and stops at its lower bound 0
         ctrl.update(k * 1e-3, np.zeros(1), np.zeros(1))
     assert ctrl.loop.x[1] == 0.0 and 0.3 < ctrl.loop.x[0] < 0.4
+
+
+def test_a_kind_from_another_package_reaches_the_configs(tmp_path, monkeypatch):
+    """A law outside mmac reached simulate() but not mmac run, compare or sweep, which know
+    only the registry's kinds (a new user's report): an installed package's entry point in
+    the group "mmac.controllers" registers its kind, loaded at the first lookup; a plugin that
+    fails to load is left out with a warning naming it."""
+    import sys
+    import tomllib
+    from pathlib import Path
+
+    from mmac.config import parse_config
+    from mmac.control import registry
+
+    (tmp_path / "mmac_test_plugin.py").write_text(
+        "from mmac.control import PDPlusGravity, registry\n"
+        "def setup():\n"
+        "    registry.register('test-pd', lambda spec: PDPlusGravity(spec.par, Kp=50.0, Kd=10.0, dt=spec.dt,\n"
+        "                      trajectory=spec.trajectory), needs_models=False, summary='a test plugin')\n"
+        "def broken():\n"
+        "    raise RuntimeError('no licence server')\n")
+    info = tmp_path / "mmac_test_plugin-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: mmac-test-plugin\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text("[mmac.controllers]\ntest-pd = mmac_test_plugin:setup\n"
+                                           "broken = mmac_test_plugin:broken\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setattr(registry, "_plugins", {"loaded": False})
+    monkeypatch.setattr(registry, "KINDS", dict(registry.KINDS))
+    examples = Path(__file__).resolve().parent.parent / "examples"
+    data = tomllib.loads((examples / "thesis_2link.toml").read_text())
+    del data["models"], data["bounds"]
+    data["controller"] = {"kind": "test-pd"}
+    with pytest.warns(UserWarning, match=r"controller plugin 'broken' \(mmac_test_plugin:broken\) was not loaded: "
+                                         "RuntimeError: no licence server"):
+        cfg = parse_config(data, base_dir=examples, source="<t>", t_final=0.01)
+    assert type(cfg.controller).__name__ == "PDPlusGravity" and cfg.controller.Kp[0, 0] == 50.0
+    assert cfg.simulate().complete
+    assert "broken" not in registry.kinds() and "mmac_test_plugin" in sys.modules

@@ -6,10 +6,16 @@ trajectory, the models' estimates and gains, the boxes, the switching settings) 
 :class:`BuildSpec`; the kind's builder makes its controller from it. A control law in
 its own file registers its kind with :func:`register` at import; ``"mmac"`` (the
 thesis's scheme) is the default.
+
+A law outside mmac reaches ``mmac run``, ``compare`` and ``sweep`` (and their Dask
+workers) through an entry point of its package in the group :data:`ENTRY_POINTS`, naming
+a module that calls :func:`register` when imported, or a function of no arguments that
+does (docs/architecture.md, "Adding a controller"): :func:`kinds` loads them once.
 """
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -84,9 +90,35 @@ def register(name: str, build: Callable[[BuildSpec], Controller], *, options=(),
 
 def kind(name: str) -> Kind:
     """The registered kind ``name`` (an unknown one is named with the nearest)."""
-    if name not in KINDS:
-        raise ConfigurationError(unknown_name("controller.kind", name, sorted(KINDS)))
-    return KINDS[name]
+    known = kinds()
+    if name not in known:
+        raise ConfigurationError(unknown_name("controller.kind", name, sorted(known)))
+    return known[name]
+
+
+#: The entry-point group of controller kinds from other packages, e.g. in their pyproject.toml
+#: ``[project.entry-points."mmac.controllers"] my-law = "my_package.my_law"``.
+ENTRY_POINTS = "mmac.controllers"
+_plugins = {"loaded": False}
+
+
+def kinds() -> dict[str, Kind]:
+    """Every kind: mmac's own and, loaded at the first call, those of installed packages'
+    :data:`ENTRY_POINTS`. A plugin that fails to load is left out with a warning naming
+    it and its error (someone else's code must not stop mmac's own kinds)."""
+    if not _plugins["loaded"]:
+        _plugins["loaded"] = True
+        from importlib.metadata import entry_points
+
+        for ep in entry_points(group=ENTRY_POINTS):
+            try:
+                obj = ep.load()
+                if callable(obj):
+                    obj()
+            except Exception as exc:  # noqa: BLE001 - a third-party plugin's failure, reported, not raised
+                warnings.warn(f"controller plugin {ep.name!r} ({ep.value}) was not loaded: {type(exc).__name__}: {exc}",
+                              UserWarning, stacklevel=2)
+    return KINDS
 
 
 def _mmac(spec: BuildSpec) -> Controller:
