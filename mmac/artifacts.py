@@ -96,11 +96,13 @@ def thesis_paths(out_dir, keys, *, replay: bool = True) -> list[Path]:
     return out
 
 
-def refuse_overwrite(paths, *, force: bool) -> None:
+def refuse_overwrite(paths, *, force: bool, elsewhere: str = "another output folder") -> None:
     """Raise :class:`~mmac.errors.MmacError` naming the first of ``paths`` that exists, unless
     ``force``; and, even with ``force``, naming the first one that exists but is not a
     regular file (a symlink, even a broken one, a device, a FIFO, a folder:
-    :func:`mmac.files.check_target`), which no artifact may be written through."""
+    :func:`mmac.files.check_target`), which no artifact may be written through.
+    ``elsewhere``: what the message suggests choosing instead ("another file name" for a
+    command that writes one file the user named)."""
     from .files import check_target
 
     paths = [Path(p) for p in paths]
@@ -112,7 +114,7 @@ def refuse_overwrite(paths, *, force: bool) -> None:
     if existing:
         more = f" (and {len(existing) - 1} more file(s) this job would write)" if len(existing) > 1 else ""
         raise MmacError(f"{existing[0]} exists{more}: refusing to overwrite existing results; "
-                        "use --force (force=True) to overwrite, or choose another output folder")
+                        f"use --force (force=True) to overwrite, or choose {elsewhere}")
 
 
 # ============================================================================ writing

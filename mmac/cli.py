@@ -110,14 +110,35 @@ def _run_demo(args: argparse.Namespace) -> int:
 
 # ====================================================================== mmac robots
 def _configure_robots(p: argparse.ArgumentParser) -> None:
-    pass
+    p.add_argument("--urdfs", action="store_true",
+                   help="also list every URDF file of example-robot-data by path (any of them loads by its path)")
+    p.add_argument("--check", action="store_true",
+                   help="with --urdfs: load each one and say whether mmac accepts it, or why not")
 
 
 def _run_robots(args: argparse.Namespace) -> int:
-    from . import available_robots
+    from . import available_robots, load_robot
+    from .errors import ConfigurationError
+    from .robot import example_robot_data_dir
 
+    if args.check and not args.urdfs:
+        raise ConfigurationError("--check checks the files of --urdfs: give both")
     for name in available_robots():
         print(name)
+    if args.urdfs:
+        root = example_robot_data_dir() / "robots"
+        print(f"\nexample-robot-data's URDF files (under {root}):")
+        for path in sorted(root.rglob("*.urdf")):
+            line = f"  {path.relative_to(root)}"
+            if args.check:
+                try:
+                    with warnings.catch_warnings():
+                        warnings.simplefilter("ignore")
+                        robot = load_robot(path)
+                    line += f": loads, nv = {robot.nv}"
+                except MmacError as exc:
+                    line += f": refused: {' '.join(str(exc).replace(str(path) + ': ', '').split())}"
+            print(line, flush=True)
     return 0
 
 
@@ -415,7 +436,7 @@ def _run_replay(args: argparse.Namespace) -> int:
         stem = stem.with_suffix("")
     path = Path(args.html) if args.html else stem.with_name(stem.name + ".html")
     _prepare_out(path.parent)
-    artifacts.refuse_overwrite([path], force=args.force)
+    artifacts.refuse_overwrite([path], force=args.force, elsewhere="another --html file")
     path = replay.save_html(res, path, fps=args.fps, allow_outside_meshes=args.allow_outside_meshes)
     print(f"wrote {path}")
     return 0

@@ -455,7 +455,7 @@ def test_replay_html(saved_run, tmp_path, capsys):
     assert f"wrote {page}" in capsys.readouterr().out
     assert page.read_text().lstrip().lower().startswith("<!doctype html")
     assert main(["replay", str(saved_run.with_suffix(".npz")), "--html", str(page)]) == 2
-    one_line_error(capsys, f"{page} exists", "--force")
+    one_line_error(capsys, f"{page} exists", "--force", "or choose another --html file")  # (not "output folder")
     assert main(["replay", str(saved_run.with_suffix(".npz")), "--html", str(page), "--force"]) == 0
 
 
@@ -517,3 +517,14 @@ def test_run_header_of_a_law_without_models(tmp_path, capsys):
     assert main(["run", str(cfg), "--out", str(tmp_path / "out"), "--no-progress", "--no-replay"]) == 0
     out = capsys.readouterr().out
     assert "PDPlusGravity, no adaptive model" in out and "N = 0" not in out
+
+
+def test_robots_lists_every_example_robot_data_urdf_and_whether_it_loads(capsys):
+    """A new user could not find example-robot-data's other URDFs (loadable by path only):
+    `mmac robots --urdfs` lists them under their folder, `--check` says which load."""
+    assert main(["robots", "--urdfs", "--check"]) == 0
+    out = capsys.readouterr().out
+    assert "ur_description/urdf/ur5_robot.urdf: loads, nv = 6" in out
+    assert "tiago_description/robots/tiago_dual.urdf: refused: 101 moving joints" in out
+    assert main(["robots", "--check"]) == 2
+    one_line_error(capsys, "--check checks the files of --urdfs")
