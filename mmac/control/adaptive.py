@@ -380,7 +380,7 @@ class AdaptiveController(TrackingController):
         urdf = float(lambda_min(self.par.theta_D[: 10 * b], b).min())
         starts = float(lambda_min(self.unpack(self._x0)[2][..., : 10 * b], b).min())
         which = ", ".join(f"model {i + 1} (λ_min(P̂) = {lam[i]:.2g})" for i in low)
-        hint = 0.3 * min(urdf, starts)  # the shipped files' margins are 22% (Panda) to 34% (a Kinova) of the smaller
+        hint = 0.3 * min(urdf, starts)  # the shipped Panda file's margin is 22% of it; 34% ran a noisy Kinova (docs)
         example = f", e.g. {hint:.2g}, 30% of the smaller," if hint > eps else ""
         return (f". The physically consistent θ_D of {which} had reached the margin ε = {eps:g}, where D̂ may be "
                 "nearly singular for the predictor (4.1): a larger margin ([bounds.theta_D] physical = ε, or "
