@@ -100,6 +100,8 @@ def read_toml(path: Path, what: str) -> dict:
     """The tables of the TOML file at ``path`` (a ``what`` file: "config", "sweep"), within the
     limits above; a :class:`ConfigurationError` names the file and what is wrong with it."""
     if not path.is_file():
+        if path.is_dir():
+            raise ConfigurationError(f"{path}: a folder, not a {what} file (give the .toml file in it)")
         raise ConfigurationError(f"{path}: no such {what} file")
     try:
         size = path.stat().st_size

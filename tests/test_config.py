@@ -275,6 +275,8 @@ def test_bad_values_are_refused_clearly(edit, error, match):
 def test_file_errors(tmp_path):
     with pytest.raises(ConfigurationError, match=r"no such config file"):
         load_config(tmp_path / "missing.toml")
+    with pytest.raises(ConfigurationError, match=r"a folder, not a config file \(give the .toml file in it\)"):
+        load_config(tmp_path)  # was "no such config file" (a new user's `mmac run /tmp/nu`)
     (tmp_path / "bad.toml").write_text("t_final = [1,\n")
     with pytest.raises(ConfigurationError, match=r"bad.toml: not valid TOML"):
         load_config(tmp_path / "bad.toml")
