@@ -231,6 +231,16 @@ def test_config_doc_complete_examples_load(index, tmp_path):
     assert again.t_final == run.t_final and again.labels == run.labels
 
 
+def test_config_doc_examples_said_to_be_a_shipped_file_are_that_file():
+    """A block introduced as "(`examples/NAME.toml`)" is that file's tables (config.md's
+    UR5 had drifted from examples/ur5.toml: s_hat lines the file no longer has, no Γ_D, Γ_C)."""
+    text = (ROOT / "docs" / "config.md").read_text(encoding="utf-8")
+    found = re.findall(r"\(`(examples/[\w/]+\.toml)`\)[^`]*?```toml\n(.*?)```", text, re.S)
+    assert found
+    for name, block in found:
+        assert tomllib.loads(block) == tomllib.loads((ROOT / name).read_text()), name
+
+
 # ---------------------------------------------------------------- conventions
 def _anchors(path: Path) -> set[str]:
     return set(re.findall(r'<a id="([^"]+)"></a>', path.read_text(encoding="utf-8")))
