@@ -363,16 +363,18 @@ def _configure_check_bounds(p: argparse.ArgumentParser) -> None:
                         "thesis_2link, else default")
     p.add_argument("--lo", nargs="+", type=float, metavar="X", help="lower bounds of θ_D (with --robot)")
     p.add_argument("--hi", nargs="+", type=float, metavar="X", help="upper bounds of θ_D (with --robot)")
+    p.add_argument("--relative", type=float, metavar="R",
+                   help="with --robot, instead of --lo/--hi: the box θ_D* ± R |θ_D*| about the URDF's values")
     p.add_argument("--samples", type=int, default=2000, help="configurations q sampled (default: %(default)s)")
 
 
 def _run_check_bounds(args: argparse.Namespace) -> int:
     from . import load_robot, parametrize, thesis
     from .certificate import certify_inertia_box
-    from .errors import ConfigurationError, check_vector
+    from .errors import ConfigurationError, check_scalar, check_vector
 
     if args.config is not None:
-        if args.robot or args.lo or args.hi or args.lock or args.known:
+        if args.robot or args.lo or args.hi or args.lock or args.known or args.relative is not None:
             raise ConfigurationError("give either CONFIG.toml or --robot with --lo and --hi, not both")
         from .config import load_config
 
@@ -386,8 +388,10 @@ def _run_check_bounds(args: argparse.Namespace) -> int:
             raise ConfigurationError(f"{cfg.source}: no bounds.theta_D to check")
         par, (lo, hi) = cfg.par, cfg.theta_D_bounds
     else:
-        if args.robot is None or args.lo is None or args.hi is None:
-            raise ConfigurationError("give a CONFIG.toml, or --robot NAME with --lo and --hi (the θ_D box)")
+        if args.relative is not None and (args.lo is not None or args.hi is not None):
+            raise ConfigurationError("give --relative or --lo and --hi, not both")
+        if args.robot is None or (args.relative is None and (args.lo is None or args.hi is None)):
+            raise ConfigurationError("give a CONFIG.toml, or --robot NAME with --lo and --hi (the θ_D box) or --relative R")
         robot = load_robot(args.robot, locked_joints=tuple(args.lock))
         kind = args.parametrization
         if kind == "auto":
@@ -395,10 +399,17 @@ def _run_check_bounds(args: argparse.Namespace) -> int:
         if kind == "thesis" and args.known:
             raise ConfigurationError("--known applies to the default parametrization only")
         par = thesis.parametrization(robot) if kind == "thesis" else parametrize(robot, known=tuple(args.known))
-        names = ", ".join(par.theta_D_names)
-        lo = check_vector(args.lo, par.m_D, f"--lo (θ_D: {names})")
-        hi = check_vector(args.hi, par.m_D, f"--hi (θ_D: {names})")
+        if args.relative is not None:
+            r = check_scalar(args.relative, "--relative", nonnegative=True)
+            lo, hi = par.theta_D - r * np.abs(par.theta_D), par.theta_D + r * np.abs(par.theta_D)
+        else:
+            names = ", ".join(par.theta_D_names)
+            lo = check_vector(args.lo, par.m_D, f"--lo (θ_D: {names})")
+            hi = check_vector(args.hi, par.m_D, f"--hi (θ_D: {names})")
     print("θ_D box: " + ", ".join(f"{n} ∈ [{a:.6g}, {b:.6g}]" for n, a, b in zip(par.theta_D_names, lo, hi)))
+    free = int(np.sum(np.asarray(hi) > np.asarray(lo)))
+    print(f"checking D̂(q, θ_D) ≻ 0 over the box ({free} interval(s)) and {args.samples} sampled q and more; "
+          "a large box takes seconds …", flush=True)
     cert = certify_inertia_box(par, lo, hi, samples=args.samples)
     print(cert.summary())
     return 0 if cert.passed else 1

@@ -413,10 +413,23 @@ def test_check_bounds_for_a_robot(capsys):
     ([], ["give a CONFIG.toml"]),
     ([str(EXAMPLES / "panda.toml"), "--robot", "panda"], ["not both"]),
     (["--robot", "pandaa", "--lo", "1", "--hi", "2"], ["unknown robot 'pandaa'", "did you mean 'panda'?"]),
+    (["--robot", "thesis_2link", "--relative", "0.1", "--lo", "1"], ["give --relative or --lo and --hi, not both"]),
+    (["--robot", "thesis_2link", "--relative", "-0.1"], ["--relative"]),
 ])
 def test_check_bounds_errors(capsys, argv, needles):
     assert main(["check-bounds", *argv]) == 2
     one_line_error(capsys, *needles)
+
+
+def test_check_bounds_relative_to_the_urdf(capsys):
+    """--relative R checks θ_D* ± R|θ_D*| (a UR10's 34 numbers each for --lo and --hi were
+    what a new user had to type), and says what it checks before the seconds it takes."""
+    par = th.parametrization(mmac.load_robot("thesis_2link"))
+    assert main(["check-bounds", "--robot", "thesis_2link", "--relative", "0.1", "--samples", "200"]) == 0
+    out = capsys.readouterr().out
+    lo, hi = 0.9 * par.theta_D[0], 1.1 * par.theta_D[0]
+    assert f"theta_D1 ∈ [{lo:.6g}, {hi:.6g}]" in out and "checking D̂(q, θ_D) ≻ 0 over the box (3 interval(s))" in out
+    assert "CERTIFIED" in out
 
 
 def test_check_bounds_reports_on_a_config_whose_box_fails(tmp_path, capsys):
