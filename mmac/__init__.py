@@ -52,6 +52,7 @@ from .errors import (
     RobotDescriptionError,
     ShapeError,
     SimulationError,
+    TimingError,
     UnknownRobotError,
     URDFError,
 )
@@ -88,6 +89,7 @@ __all__ = [
     "SetPoint",
     "ShapeError",
     "SimulationError",
+    "TimingError",
     "Diverged",
     "Friction",
     "Noise",

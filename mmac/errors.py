@@ -10,7 +10,8 @@ Pinocchio. The hierarchy:
     ├── UnknownRobotError          a robot name that does not exist (also a KeyError)
     ├── ParametrizationError       a parameter declaration that does not fit the robot
     ├── ConfigurationError         a bad controller, trajectory or simulation setting
-    │   └── ShapeError             an array of the wrong shape or with non-finite entries
+    │   ├── ShapeError             an array of the wrong shape or with non-finite entries
+    │   └── TimingError            update() called off its fixed rate (a missed tick, time backwards)
     └── SimulationError            a run that could not go on (``partial`` result)
         └── Diverged               a run whose state left the plausible region
 
@@ -71,6 +72,13 @@ class ConfigurationError(MmacError, ValueError):
 
 class ShapeError(ConfigurationError):
     """An array argument with the wrong shape or non-finite entries."""
+
+
+class TimingError(ConfigurationError):
+    """A real-time loop's call of :meth:`mmac.Controller.update` off its fixed rate: a
+    missed tick (unless ``missed_ticks = "advance"``), a time beyond the jitter tolerance,
+    a repeated or backward time. A fault of the loop at run time, not of the settings; a
+    ConfigurationError still, so code that caught that catches it."""
 
 
 class SimulationError(MmacError):

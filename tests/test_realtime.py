@@ -31,8 +31,11 @@ def test_missed_ticks_raise_or_advance_as_chosen(thesis_robot):
     c = th.controller("I", "multiple", robot=thesis_robot)
     c.update(0.0, th.Q0, th.DQ0)
     c.update(1e-3, th.Q0, th.DQ0)
-    with pytest.raises(mmac.ConfigurationError, match=r"missed 2 tick\(s\)"):
+    with pytest.raises(mmac.TimingError, match=r"missed 2 tick\(s\)"):  # a timing fault (still a ConfigurationError)
         c.update(4e-3, th.Q0, th.DQ0)
+    with pytest.raises(mmac.TimingError, match=r"expected t=0.002, got 0.001"):  # backwards: the same tick again
+        c.update(1e-3, th.Q0, th.DQ0)
+    assert issubclass(mmac.TimingError, mmac.ConfigurationError)
     c.missed_ticks = "advance"
     x1, dx1 = c.loop.x.copy(), c.loop.dx.copy()
     c.update(4e-3, th.Q0, th.DQ0)

@@ -33,6 +33,7 @@ from ..errors import (
     ConfigurationError,
     Diverged,
     MmacError,
+    TimingError,
     all_finite,
     check_scalar,
     check_vector,
@@ -352,7 +353,8 @@ class Controller:
         """One control instant: measurements (q, q̇) at time t in, torque u out.
 
         Call at a fixed rate, t = t_0 + k·dt, within :attr:`jitter`; after missed ticks see
-        :attr:`missed_ticks`. The returned torque is meant to be held until the next call;
+        :attr:`missed_ticks` (a call off the rate raises :class:`~mmac.errors.TimingError`).
+        The returned torque is meant to be held until the next call;
         it is always finite (a non-finite one raises :class:`~mmac.errors.Diverged`, naming
         the time and the model). One evaluation per call: the state advances from t_{k−1}
         to t_k by the two-step Adams–Bashforth rule x_k = x_{k−1} + h (3/2 f_{k−1} −
@@ -376,12 +378,12 @@ class Controller:
             if abs(step - self.dt) > self._jitter:
                 ticks = round(step / self.dt)
                 if ticks < 2 or abs(step - ticks * self.dt) > self._jitter:
-                    raise ConfigurationError(
+                    raise TimingError(
                         f"update() is called at a fixed rate dt={self.dt:g} (jitter ≤ {self._jitter:g} s): expected "
                         f"t={loop.t + self.dt:.9g}, got {t:.9g}"
                     )
                 if self._missed == "raise":
-                    raise ConfigurationError(
+                    raise TimingError(
                         f"update() at t={t:.9g} missed {ticks - 1} tick(s) after t={loop.t:.9g} (dt={self.dt:g}); "
                         "set missed_ticks = 'advance' to go on over the elapsed time"
                     )
