@@ -142,7 +142,9 @@ def _markdown(summary: dict) -> str:
     lines = [f"# Sweep {summary['name']}", "",
              f"{summary['rows']} runs ({summary['samples']} samples × {len(summary['schemes'])} schemes: "
              f"{', '.join(summary['schemes'])}); status: "
-             + ", ".join(f"{k} {v}" for k, v in summary["status"].items()), "",
+             + ", ".join(f"{k} {v}" for k, v in summary["status"].items())
+             + (f". The folder also holds the rows of {summary['samples_not_reported']} more sample(s), from a run "
+                "with more draws; --draws reports on them." if summary.get("samples_not_reported") else ""), "",
              ("Win rate of the first scheme over the second (lower is better; Wilson 95% interval), and the median "
               "paired difference and ratio, over the samples where both runs are ok. `inf` convergence time: not "
               "within the run."), ""]
@@ -191,6 +193,13 @@ def report(out, spec=None, *, figures: bool = True) -> dict:
     rows = read_rows(out)
     if not rows:
         raise MmacError(f"{out}: no sweep rows to report on ({out / 'runs.parquet'} is empty or missing)")
+    beyond = 0
+    if spec is not None:  # the spec's samples only: an earlier run with more draws left more rows (a sweep without a grid)
+        keep = rows["sample"] < spec.samples
+        beyond = int(np.unique(rows["sample"][~keep]).size)
+        rows = {k: v[keep] for k, v in rows.items()}
+        if not rows["sample"].size:
+            raise MmacError(f"{out}: no rows of this sweep's {spec.samples} sample(s) to report on")
     schemes = [s.name for s in spec.schemes] if spec is not None else sorted(set(rows["scheme"]))
     status, counts = np.unique(rows["status"], return_counts=True)
     bad = [{"sample": int(rows["sample"][i]), "scheme": str(rows["scheme"][i]), "status": str(rows["status"][i]),
@@ -199,7 +208,7 @@ def report(out, spec=None, *, figures: bool = True) -> dict:
     summary = {"name": spec.name if spec is not None else out.name, "rows": int(rows["sample"].size),
                "samples": int(np.unique(rows["sample"]).size), "schemes": schemes,
                "status": {str(s): int(c) for s, c in zip(status, counts)},
-               "comparisons": _comparisons(rows, schemes), "not_ok": bad}
+               "comparisons": _comparisons(rows, schemes), "not_ok": bad, "samples_not_reported": beyond}
     if spec is not None and spec.grid:
         from .sweep_spec import grid_points
 

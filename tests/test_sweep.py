@@ -310,6 +310,21 @@ def test_a_folder_holds_one_sweep(tmp_path, cluster):
     assert out.computed == 2 and len(read_rows(tmp_path)["sample"]) == 2
 
 
+def test_the_report_covers_the_samples_asked_for(tmp_path, cluster):
+    """After --draws 3, the file's draws = 2 printed "2 sample(s)" and reported on all 3
+    samples in the folder (a new user's report): it reports on its own 2 and says the
+    folder holds one more."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        three, two = parse_sweep(_sweep(draws=3)), parse_sweep(_sweep(draws=2))
+    sweep(three, out=tmp_path, scheduler=cluster)
+    assert sweep(two, out=tmp_path, scheduler=cluster).computed == 0  # (no grid: the same sweep, extended)
+    summary = report(tmp_path, two, figures=False)
+    assert (summary["samples"], summary["rows"], summary["samples_not_reported"]) == (2, 4, 1)
+    assert "holds the rows of 1 more sample(s)" in (tmp_path / "summary.md").read_text()
+    assert report(tmp_path, three, figures=False)["samples"] == 3
+
+
 def test_diverging_sample_is_a_row_and_the_sweep_goes_on(tmp_path, cluster):
     data = _sweep(draws=1, random={}, grid={"gains.K0": [1.0, 1e6, 2.0]})
     out = sweep(data, out=tmp_path, scheduler=cluster)
