@@ -278,11 +278,11 @@ def compare(source, *, controllers=None, t_final=None, dt=None, tol: float = 0.0
     from .config import parse_config
 
     tol = check_scalar(tol, "tol", positive=True)  # (before the runs, not after the first one)
-    data, base, label = (source, ".", "<config>") if isinstance(source, dict) else _read(source)
+    reuse = {}  # (an arm, parametrization and θ_D box built once, and certified once, for the file and every controller)
+    data, base, label = (source, ".", "<config>") if isinstance(source, dict) else _read(source, reuse)
     names = controller_names(data, controllers, label)
     asked = controllers is not None
     out = Comparison(name=str(data.get("name", Path(label).stem if label != "<config>" else "compare")), tol=tol)
-    reuse = {}  # (an arm, parametrization and θ_D box built once, and certified once, for every controller)
     for n in names:
         try:
             out.runs[n] = parse_config(_variant(data, n), base_dir=base, source=f"{label} [{n}]", t_final=t_final, dt=dt,
@@ -330,19 +330,22 @@ def planned_paths(source, out_dir, controllers=None, *, replay: bool = True) -> 
     return comparison_paths(out_dir, names, payload=isinstance(par, dict) and "payload" in par, replay=replay)
 
 
-def _read(source):
-    """(data, base folder, label) of a TOML path, after the file's own checks."""
-    from .config import load_config
+def _read(source, reuse: dict | None = None):
+    """(data, base folder, label) of a TOML path, after the file's own checks (those of
+    :func:`mmac.config.load_config`; ``reuse`` as :func:`~mmac.config.parse_config`'s)."""
+    from .config import parse_config
     from .config_values import read_toml
 
     if not isinstance(source, (str, os.PathLike)):
         raise ConfigurationError(f"source: expected the path of a TOML run configuration or its tables (a dict), "
                                  f"got {type(source).__name__} {source!r}")
     path = Path(source)
+    data = read_toml(path, "config")
+    base = path.resolve().parent
     with warnings.catch_warnings():  # its warnings come again with each controller
         warnings.simplefilter("ignore")
-        load_config(path)
-    return read_toml(path, "config"), path.parent, str(path)
+        parse_config(copy.deepcopy(data), base_dir=base, source=str(path), reuse=reuse)
+    return data, base, str(path)
 
 
 def comparison_paths(out_dir, names, *, payload: bool, replay: bool) -> list[Path]:

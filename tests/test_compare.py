@@ -139,12 +139,13 @@ def test_payload_truth_reads_masses_and_times_written_as_arithmetic():
 def test_the_controllers_of_a_comparison_share_one_certified_build():
     from mmac import certificate
 
-    data = tomllib.loads((SCENARIOS / "thesis_case_i.toml").read_text())
-    certificate.cache_clear()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # (the models' θ_D(0) clipped into the box)
-        compare.compare(data, controllers=["single", "multiple"], t_final=0.004)
-    assert certificate.cache_info().misses == 1
+    path = SCENARIOS / "thesis_case_i.toml"
+    for source in (tomllib.loads(path.read_text()), path):  # (a file is checked as a whole first: the same build)
+        certificate.cache_clear()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # (the models' θ_D(0) clipped into the box)
+            compare.compare(source, controllers=["single", "multiple"], t_final=0.004)
+        assert certificate.cache_info().misses == 1, source
 
 
 def test_payload_scenario_reports_the_mass_estimate(tmp_path):
