@@ -21,9 +21,30 @@ non-finite result, never a hang (each example runs under a time limit). What is 
   ``examples/thesis_2link.toml`` with one to three mutations: a key removed, renamed or
   added, a value replaced by another kind, a list shortened or lengthened; then a
   10-tick run of what is accepted.
+- sweep specs (``mmac sweep`` TOML, :func:`mmac.sweep_spec.parse_sweep` and
+  :func:`~mmac.sweep_spec.load_sweep`): a shipped ``examples/sweeps/*.toml`` with a
+  mutation: the generic ones above; a number written as arithmetic; a ``[random]``
+  distribution broken (lo > hi, bounds of the wrong shape or overflowing a float, NaN, an
+  unknown or a second kind, clip or within where they do not apply, an empty choice);
+  key paths that do not fit the base (indices out of range or into a table, [*] where no
+  array is, names that do not exist, malformed paths); a ``[grid]`` axis empty or of bad
+  values; ``draws``/``seed`` negative, huge or not integers; schemes with models out of
+  range, bad overrides or not tables; ``base`` missing, a folder, a sweep file, not a
+  path; a bad ``t_final``/``dt``. As a dict or written as a file, which may also be
+  truncated, garbage, not UTF-8, nested too deep, hold a 5000-digit number, be missing or
+  a folder. A refusal is a ConfigurationError naming the sweep (and the entry at fault);
+  an accepted sweep builds its first and last samples' configs.
+- compare scenarios (``mmac compare``, :func:`mmac.compare.planned_paths` and
+  :func:`~mmac.compare.compare`): a shipped ``examples/compare/*.toml`` (plant events
+  moved inside 0.01 s) with a generic or arithmetic mutation, or a broken payload
+  parametrization, plant events, controller table, models list or bounds; the controllers
+  asked for drawn valid, unknown or not a list; as a dict or a (maybe spoiled) file. A
+  refusal names the scenario (or the controllers asked for); what is accepted runs 0.01 s
+  with each controller, with finite metrics, and only to files planned_paths planned.
 - the command line (``mmac.cli.main``): every subcommand with options drawn valid or
   not (numbers, names, paths, files of garbage); it must return an exit code or exit
-  through argparse, never raise.
+  through argparse, never raise. ``mmac sweep`` is stopped where it would start its Dask
+  cluster (its runs are tests/test_sweep.py's); ``mmac compare`` runs 4 ms.
 
 The default run is a CI-sized subset; ``pytest -m slow tests/test_fuzz.py`` runs
 more than 1000 examples in all. Both are derandomized (the same examples every run).
@@ -32,6 +53,7 @@ more than 1000 examples in all. Both are derandomized (the same examples every r
 from __future__ import annotations
 
 import contextlib
+import re
 import signal
 import string
 import sys
@@ -58,7 +80,8 @@ else:  # pragma: no cover
 
 #: examples per family: (default run, slow run); the slow total is > 1000
 BUDGET = {"urdf": (60, 1000), "config": (40, 600), "arrays": (40, 500), "trajectory": (15, 200), "names": (15, 200),
-          "run_config": (25, 300), "cli": (12, 120)}
+          "run_config": (25, 300), "cli": (20, 160),
+          "sweep_spec": (50, 150), "compare_spec": (40, 60)}
 TIME_LIMIT = 30.0  # seconds per example: a hang fails the test instead of blocking CI
 
 
@@ -296,7 +319,6 @@ def bad_urdfs(draw):
     elif kind == "not_urdf":
         text = text.replace("<robot ", "<sdf ", 1).replace("</robot>", "</sdf>")
     elif kind == "attribute":
-        import re
 
         spans = [m.span(1) for m in re.finditer(r'="([^"]*)"', text)]
         a, b = draw(st.sampled_from(spans))
@@ -647,12 +669,10 @@ TOML_VALUES = st.one_of(
 )
 
 
-@st.composite
-def run_configs(draw):
-    import copy
-
-    data = copy.deepcopy(BASE_CONFIG)
-    for _ in range(draw(st.integers(1, 3))):
+def mutate(draw, data, times):
+    """Apply ``times`` mutations to the TOML dict ``data`` in place: a key removed, renamed or
+    added, a value replaced by another kind, a list shortened or lengthened."""
+    for _ in range(times):
         paths = list(_paths(data))
         if not paths:
             break
@@ -681,6 +701,13 @@ def run_configs(draw):
     return data
 
 
+@st.composite
+def run_configs(draw):
+    import copy
+
+    return mutate(draw, copy.deepcopy(BASE_CONFIG), draw(st.integers(1, 3)))
+
+
 def check_run_config(data):
     from mmac.config import RunConfig, parse_config
 
@@ -706,6 +733,384 @@ def test_fuzz_run_configs_full(data):
     check_run_config(data)
 
 
+# ====================================================================== sweep and compare specs
+SWEEPS, SCENARIOS = EXAMPLES / "sweeps", EXAMPLES / "compare"
+SWEEP_SPECS = {p.stem: d for p in sorted(SWEEPS.glob("*.toml")) if "base" in (d := tomllib.loads(p.read_text()))}
+COMPARE_SPECS = {p.stem: tomllib.loads(p.read_text()) for p in sorted(SCENARIOS.glob("*.toml"))}
+#: the specs cheap enough for the default run (the thesis arm); the slow run draws every one
+QUICK_SWEEPS = tuple(n for n in SWEEP_SPECS if n.startswith(("thesis", "sensitivity")))
+QUICK_SCENARIOS = ("thesis_case_i", "thesis_case_ii", "panda_payload_3kg_physical")
+#: key paths: names of the run config (and not), each with indices or not, joined by "."
+PATH_SEGMENTS = st.tuples(
+    st.sampled_from(["models", "theta", "theta_D", "s_hat", "gains", "Lambda", "switching", "T_min", "plant", "events",
+                     "payload", "mass", "bounds", "lower", "controller", "kind", "trajectory", "arm", "robot", "x"]),
+    st.sampled_from(["", "", "", "[0]", "[1]", "[*]", "[9]", "[0][0]", "[*][*]"])).map("".join)
+BAD_PATHS = st.one_of(
+    st.sampled_from(["models[9].theta", "models[*].nope", "nope.x", "gains.Lambda.x", "gains[*]", "gains[0]",
+                     "models[99999999999999999999].theta", "models[-1].theta", "", "a..b", ".x", "x.", "models[*]",
+                     "arm.robot[0]", "models[0][0]", "plant.events[5].t", "models[*].theta[0]", "é", "x[*].y",
+                     "models.theta[*]", "models.theta"]),
+    st.lists(PATH_SEGMENTS, min_size=1, max_size=4).map(".".join))
+EXTREMES = st.one_of(st.floats(), st.sampled_from([0.0, -0.0, 5e-324, 1e-300, 1e308, -1e308, 1.7e308]), st.integers(-3, 3))
+DISTRIBUTIONS = st.one_of(
+    st.sampled_from([{"uniform": [2.0, 1.0]}, {"uniform": [1.0]}, {"uniform": [[0.0, 1.0], [1.0]]}, {"uniform": [[[1.0]], [[2.0]]]},
+                     {"uniform": ["nan", 1.0]}, {"uniform": [float("nan"), 1.0]}, {"uniform": [0.0, float("inf")]},
+                     {"loguniform": [0.0, 1.0]}, {"loguniform": [-1.0, 1.0]}, {"loguniform": [1e-300, 1e300]},
+                     {"scale": [[0.5, 0.5], [1.5, 1.5]]}, {"scale": [1.5, 0.5]}, {"within": "bounds"}, {"within": "box"},
+                     {"choice": []}, {"choice": "abc"}, {"choice": [[], {}, "x"]}, {"normal": [0.0, 1.0]}, {},
+                     {"uniform": [0, 1], "choice": [1]}, {"uniform": [0, 1], "clip": "bounds"}, {"scale": [0.5, 1.5], "clip": "box"},
+                     {"uniform": [1e308, 1.7e308]}, {"uniform": [-1e308, 1e308]}, {"uniform": [True, False]}, {"uniform": {}}]),
+    st.dictionaries(st.sampled_from(["uniform", "loguniform", "scale"]), st.one_of(
+        st.lists(EXTREMES, min_size=1, max_size=3), st.lists(st.lists(EXTREMES, max_size=3), min_size=2, max_size=2)),
+        min_size=1, max_size=1).map(lambda d: {**d, "clip": "bounds"} if len(str(d)) % 3 == 0 else d),
+    st.dictionaries(st.sampled_from(["uniform", "loguniform", "scale", "within", "choice", "clip", "x"]), TOML_VALUES,
+                    max_size=2),
+    TOML_VALUES,
+)
+INTEGERS = st.one_of(st.integers(-3, 3), st.sampled_from([10**7, 2**63, -(2**63), 10**30]), TOML_VALUES)
+
+
+def arithmetic(draw, data):
+    """``data`` with one of its numbers written as arithmetic text ("1.5*1"), as a run config allows."""
+    def leaf(path):
+        node = data
+        for k in path:
+            node = node[k]
+        return node
+
+    numbers = [p for p in _paths(data) if isinstance(leaf(p), (int, float)) and not isinstance(leaf(p), bool)]
+    if numbers:
+        path = draw(st.sampled_from(numbers))
+        x = leaf(path)
+        leaf(path[:-1])[path[-1]] = draw(st.sampled_from([f"{x!r}*1", f"({x!r})", f"{x!r}/1", f"{x!r} + 0"]))
+    return data
+
+
+def _entry(draw, data, table):
+    """(key, value) of a drawn entry of ``data[table]`` (a new one if the table is empty or not a table)."""
+    t = data.get(table)
+    if not isinstance(t, dict):
+        t = data[table] = {}
+    if t and draw(st.booleans()):
+        return t, draw(st.sampled_from(sorted(t)))
+    return t, draw(st.one_of(BAD_PATHS, st.sampled_from(["models[*].theta", "models[0].theta_D", "switching.T_min", "dt"])))
+
+
+@st.composite
+def sweep_specs(draw, names):
+    """(name, data, fault): a shipped sweep with a mutation; ``fault`` a key a refusal must name
+    (None: the generic mutations, whose refusal must name the sweep)."""
+    import copy
+
+    name = draw(st.sampled_from(names))
+    data = copy.deepcopy(SWEEP_SPECS[name])
+    kind = draw(st.sampled_from(["mutate", "mutate", "random", "random", "grid", "path", "integers", "scheme", "base",
+                                 "horizon", "arithmetic", "none"]))
+    fault = None
+    if kind == "mutate":
+        mutate(draw, data, draw(st.integers(1, 3)))
+    elif kind == "arithmetic":
+        arithmetic(draw, data)
+    elif kind == "random":
+        table, key = _entry(draw, data, "random")
+        table[key] = draw(DISTRIBUTIONS)
+        fault = f"random.{key}" if key else "random"
+    elif kind == "grid":
+        table, key = _entry(draw, data, "grid")
+        table[key] = draw(st.one_of(st.just([]), TOML_VALUES, st.lists(TOML_VALUES, min_size=1, max_size=3)))
+        fault = key
+    elif kind == "path":
+        where = draw(st.sampled_from(["grid", "random", "set"]))
+        path = draw(BAD_PATHS)
+        if where == "set":
+            schemes = data.setdefault("schemes", {"run": {}})
+            sname = draw(st.sampled_from(sorted(schemes))) if isinstance(schemes, dict) and schemes else "run"
+            schemes = schemes if isinstance(schemes, dict) else {}
+            schemes.setdefault(sname, {}).setdefault("set", {})[path] = draw(TOML_VALUES)
+            data["schemes"] = schemes
+            fault = f"schemes.{sname}"
+        else:
+            data.setdefault(where, {})[path] = {"uniform": [0.5, 1.5]} if where == "random" else [0.5, 1.0]
+            fault = f"{where}.{path}" if path else where
+    elif kind == "integers":
+        key = draw(st.sampled_from(["draws", "seed"]))
+        data[key] = draw(INTEGERS)
+        fault = key
+    elif kind == "scheme":
+        schemes = data.get("schemes", {"run": {}})
+        sname = draw(st.one_of(st.sampled_from(sorted(schemes)), st.text(max_size=6)))
+        table = schemes.setdefault(sname, {})
+        what = draw(st.sampled_from(["models", "set", "table", "key"]))
+        if what == "models":
+            table["models"] = draw(st.one_of(st.lists(st.integers(-2, 6), max_size=4), st.just([True]), st.just([0, 0]),
+                                             st.just([2**64]), TOML_VALUES))
+        elif what == "set":
+            table["set"] = draw(st.one_of(TOML_VALUES, st.dictionaries(st.one_of(BAD_PATHS, st.sampled_from(
+                ["controller.kind", "switching.T_min", "models[0].theta", "bounds"])), TOML_VALUES, min_size=1, max_size=2)))
+        elif what == "table":
+            schemes[sname] = draw(TOML_VALUES)
+        else:
+            table[draw(st.text(min_size=1, max_size=6))] = draw(TOML_VALUES)
+        data["schemes"] = schemes
+        fault = f"schemes.{sname}"
+    elif kind == "base":
+        data["base"] = draw(st.one_of(
+            st.sampled_from(["../nope.toml", "..", ".", "", "thesis_case_I_mc.toml", "../../README.md", "../ur5.toml",
+                             "../compare", "/dev/null", "\x00", "a" * 300]), TOML_VALUES))
+        fault = "base"
+    elif kind == "horizon":
+        data[draw(st.sampled_from(["t_final", "dt"]))] = draw(st.one_of(
+            st.sampled_from([0.0, -1.0, 1e-9, 1e308, float("nan"), float("inf"), "x", "1/0", True]), TOML_VALUES))
+    return name, data, fault
+
+
+def toml_text(data: dict) -> str:
+    """TOML text of a dict of TOML values (every table inline)."""
+    import json
+    import math
+
+    def quoted(s):
+        return json.dumps(s, ensure_ascii=False).replace("\x7f", "\\u007f")
+
+    def value(x):
+        if isinstance(x, bool):
+            return "true" if x else "false"
+        if isinstance(x, str):
+            return quoted(x)
+        if isinstance(x, float) and not math.isfinite(x):
+            return "nan" if math.isnan(x) else ("inf" if x > 0 else "-inf")
+        if isinstance(x, (int, float)):
+            return repr(x)
+        if isinstance(x, list):
+            return "[" + ", ".join(map(value, x)) + "]"
+        return "{" + ", ".join(f"{quoted(k)} = {value(v)}" for k, v in x.items()) + "}"
+
+    return "".join(f"{quoted(k)} = {value(v)}\n" for k, v in data.items())
+
+
+#: a spec file's text spoiled: (what, how); "text" keeps the mutated spec's text
+FILE_KINDS = st.sampled_from(["text"] * 6 + ["truncate", "character", "garbage", "latin1", "empty", "deep", "digits",
+                                              "missing", "dir"])
+
+
+def spec_file(draw, data: dict, folder: Path) -> Path:
+    """The spec ``data`` written as a TOML file into ``folder`` (made fresh), maybe spoiled."""
+    import shutil
+
+    shutil.rmtree(folder, ignore_errors=True)
+    folder.mkdir(parents=True)
+    path = folder / "fuzz.toml"
+    how = draw(FILE_KINDS)
+    text = toml_text(data)
+    if how == "truncate":
+        text = text[: draw(st.integers(0, max(len(text) - 1, 0)))]
+    elif how == "character" and text:
+        i = draw(st.integers(0, len(text) - 1))
+        text = text[:i] + draw(st.characters(codec="utf-8")) + text[i + 1:]
+    elif how == "empty":
+        text = ""
+    elif how == "deep":
+        text = "x = " + "[" * 5000 + "]" * 5000 + "\n" + text
+    elif how == "digits":
+        text = "x = " + "9" * 5000 + "\n" + text
+    elif how == "missing":
+        return folder / "missing.toml"
+    elif how == "dir":
+        return folder
+    if how == "garbage":
+        path.write_bytes(draw(st.binary(max_size=64)))
+    elif how == "latin1":
+        path.write_bytes(text.encode("utf-8") + "é = 1\n".encode("latin-1"))
+    else:
+        path.write_text(text, encoding="utf-8")
+    return path
+
+
+def absolute_base(data: dict) -> dict:
+    """``data`` with a relative ``base`` file path resolved from examples/sweeps (a spec written elsewhere)."""
+    if isinstance(data.get("base"), str) and "\x00" not in data["base"] and not Path(data["base"]).is_absolute():
+        data = {**data, "base": str(SWEEPS / data["base"])}
+    return data
+
+
+def check_sweep_spec(case, data, tmp: Path):
+    """The mutated sweep parsed as a dict (``parse_sweep``) or written as a file (``load_sweep``)."""
+    from mmac.sweep_spec import SweepSpec, load_sweep, parse_sweep
+
+    name, spec_data, fault = case
+    if data.draw(st.booleans(), label="as a file"):
+        source = label = spec_file(data.draw, absolute_base(spec_data), tmp)
+        spec = outcome(lambda: load_sweep(source))
+        fault = None  # (a spoiled file's fault is the file's)
+    else:
+        label = "<fuzz>"
+        spec = outcome(lambda: parse_sweep(spec_data, base_dir=SWEEPS, source=label, default_name=name))
+    if isinstance(spec, mmac.MmacError):
+        event(f"refused: {type(spec).__name__}")
+        assert isinstance(spec, mmac.ConfigurationError), f"{type(spec).__name__}: {spec}"
+        assert str(spec).startswith(f"{label}: "), f"the error does not name the sweep {label}: {spec}"
+        if fault is not None:  # the entry, or (a sample's run config refused) a key of the path it sets
+            keys = re.findall(r"[A-Za-z_][A-Za-z0-9_]*", fault.split(".", 1)[-1])
+            assert fault in str(spec) or any(k in str(spec) for k in keys), \
+                f"the error does not name {fault!r}: {spec}"
+        return
+    event("accepted")
+    assert isinstance(spec, SweepSpec) and spec.samples >= 1
+    for k in (0, spec.samples - 1):  # the first sample, which parse_sweep checks, and the farthest from it
+        inputs = outcome(lambda k=k: spec.inputs(k))
+        assert not isinstance(inputs, mmac.MmacError), inputs
+        for scheme in spec.schemes:
+            cfg = outcome(lambda k=k, scheme=scheme: spec.config(k, scheme))
+            assert isinstance(cfg, dict), f"sample {k} ({scheme.name}) of an accepted sweep: {cfg}"
+    assert isinstance(spec.fingerprint, str)
+
+
+@given(sweep_specs(QUICK_SWEEPS), st.data())
+@fuzz("sweep_spec", slow=False)
+def test_fuzz_sweep_specs(tmp_path_factory, case, data):
+    check_sweep_spec(case, data, tmp_path_factory.getbasetemp() / "sweep")
+
+
+@pytest.mark.slow
+@given(sweep_specs(sorted(SWEEP_SPECS)), st.data())
+@fuzz("sweep_spec", slow=True)
+def test_fuzz_sweep_specs_full(tmp_path_factory, case, data):
+    check_sweep_spec(case, data, tmp_path_factory.getbasetemp() / "sweep_full")
+
+
+# ---------------------------------------------------------------------- compare
+def fit_horizon(data: dict, scale: float = 0.002) -> dict:
+    """``data`` with its plant events moved to ``scale`` times their time: inside a 0.01 s run."""
+    plant = data.get("plant")
+    for ev in plant.get("events", []) if isinstance(plant, dict) else []:
+        ev["t"] = ev["t"] * scale
+    return data
+
+
+CONTROLLER_NAMES = ["single", "multiple", "nominal", "slotine-li", "second-level", "composite", "ciliz-narendra",
+                    "computed-torque", "pd-gravity"]
+
+
+@st.composite
+def compare_specs(draw, names):
+    """(name, data, controllers, fault): a shipped scenario (events within 0.01 s) with a mutation,
+    and the controllers asked for (None: every one it can build)."""
+    import copy
+
+    name = draw(st.sampled_from(names))
+    data = fit_horizon(copy.deepcopy(COMPARE_SPECS[name]))
+    kind = draw(st.sampled_from(["mutate", "mutate", "mutate", "payload", "events", "controller", "models", "bounds",
+                                 "arithmetic", "arithmetic", "none"]))
+    fault = None
+    if kind == "mutate":
+        mutate(draw, data, draw(st.integers(1, 3)))
+    elif kind == "arithmetic":
+        arithmetic(draw, data)
+    elif kind == "payload":
+        par = data.setdefault("parametrization", {})
+        par = par if isinstance(par, dict) else {}
+        par["payload"] = draw(st.one_of(
+            st.sampled_from([{"link": "nope"}, {"link": 3}, {}, {"grasp": [0, 0]}, {"link": "panda_link7", "grasp": "x"}]),
+            st.dictionaries(st.sampled_from(["link", "grasp", "x"]), TOML_VALUES, max_size=2), TOML_VALUES))
+        data["parametrization"] = par
+        fault = "payload"
+    elif kind == "events":
+        plant = data.setdefault("plant", {}) if isinstance(data.get("plant", {}), dict) else {}
+        events = draw(st.lists(st.one_of(
+            st.sampled_from([{"t": 0.005, "drop": True}, {"t": "x", "drop": True}, {"t": 0.005}, {"drop": True},
+                             {"t": 0.002, "payload": {"mass": 1.0}}, {"t": 0.005, "drop": "yes"},
+                             {"t": float("nan"), "drop": True}, {"t": 0.002, "payload": {"mass": "heavy"}},
+                             {"t": 0.002, "payload": [{"mass": 1.0}, 3]}, {"t": -1.0, "drop": True}]),
+            st.dictionaries(st.sampled_from(["t", "drop", "payload", "x"]), TOML_VALUES, max_size=3), TOML_VALUES),
+            max_size=3))
+        plant["events"] = events if draw(st.booleans()) else draw(TOML_VALUES)
+        data["plant"] = plant
+        fault = "events"
+    elif kind == "controller":
+        data["controller"] = draw(st.one_of(
+            st.fixed_dictionaries({"kind": st.one_of(st.sampled_from(CONTROLLER_NAMES + ["mmac", "nope", ""]), TOML_VALUES)}),
+            st.dictionaries(st.sampled_from(["kind", "certify", "K_D", "gamma", "x"]), TOML_VALUES, max_size=3),
+            TOML_VALUES))
+        fault = "controller"
+    elif kind == "models":
+        data["models"] = draw(st.one_of(st.just([]), st.lists(st.just({}), min_size=1, max_size=2), TOML_VALUES,
+                                        st.just(data.get("models", [])[:1])))
+        fault = "models"
+    elif kind == "bounds":
+        data["bounds"] = draw(st.one_of(
+            st.sampled_from([{"theta_D": {"physical": True}}, {"theta_D": {"physical": "x"}}, {"theta_D": {}},
+                             {"theta": {"physical": True}}, {"theta_D": {"physical": True, "lower": [0]}}, {}]),
+            st.dictionaries(st.sampled_from(["theta", "theta_D", "theta_C", "x"]), TOML_VALUES, max_size=2), TOML_VALUES))
+        fault = "bounds"
+    controllers = draw(st.one_of(
+        st.none(), st.none(), st.none(),
+        st.lists(st.sampled_from(CONTROLLER_NAMES), min_size=1, max_size=3),
+        st.lists(st.one_of(st.sampled_from(CONTROLLER_NAMES + ["mmac", "nope", "", "../x", "a/b"]), st.text(max_size=4)),
+                 max_size=3),
+        st.sampled_from(["single", "", (), ("single",), [None], [1], [["single"]], 3]),
+    ))
+    return name, data, controllers, fault
+
+
+def check_comparison(c, controllers):
+    assert c.runs and set(c.results) <= set(c.runs), c
+    if controllers is not None:
+        assert set(c.runs) | set(c.skipped) <= set(controllers)
+    for n, rows in c.metrics.items():
+        for row in rows:
+            for key in ("rms_e", "peak_e", "rms_u"):
+                assert_finite(row[key], f"{n}: {key}")
+        if n in c.periods:
+            assert_finite(c.periods[n], f"{n}: period RMS")
+
+
+def check_compare_spec(case, data, tmp: Path):
+    """The mutated scenario as a dict or written as a file: planned_paths, then compare with t_final = 0.01."""
+    from mmac import compare
+
+    _, spec_data, controllers, fault = case
+    valid_names = controllers is None or (
+        isinstance(controllers, list) and controllers and all(isinstance(n, str) and n in CONTROLLER_NAMES for n in controllers))
+    if data.draw(st.booleans(), label="as a file"):
+        source = label = spec_file(data.draw, spec_data, tmp / "spec")
+    else:
+        source, label = spec_data, "<config>"
+    out = tmp / "out"
+
+    def check_error(err, what):
+        named = str(err).startswith((f"{label}: ", f"{label} [")) or not valid_names and str(err).startswith("controllers: ")
+        assert named, f"{what}: the error names neither the scenario {label} nor the controllers asked for: {err}"
+        if fault is not None and valid_names and label == "<config>":  # (a spoiled file's fault is the file's)
+            assert fault in str(err), f"{what}: the error does not name {fault!r}: {err}"
+
+    plan = outcome(lambda: compare.planned_paths(source, out, controllers))
+    if isinstance(plan, mmac.MmacError):
+        check_error(plan, "planned_paths")
+    else:
+        assert all(p.parent == out for p in plan), f"planned paths outside {out}: {plan}"
+    c = outcome(lambda: compare.compare(source, controllers=controllers, t_final=0.01))
+    event(f"compare: {type(c).__name__}")
+    if isinstance(c, mmac.MmacError):
+        check_error(c, "compare")
+        return
+    assert not isinstance(plan, mmac.MmacError), f"planned_paths refused what compare ran: {plan}"
+    check_comparison(c, controllers)
+    assert {out / f"{n}.npz" for n in c.results} <= set(plan), "compare ran a controller planned_paths did not plan"
+
+
+@given(compare_specs(QUICK_SCENARIOS), st.data())
+@fuzz("compare_spec", slow=False)
+def test_fuzz_compare_specs(tmp_path_factory, case, data):
+    check_compare_spec(case, data, tmp_path_factory.getbasetemp() / "compare")
+
+
+@pytest.mark.slow
+@given(compare_specs(sorted(COMPARE_SPECS)), st.data())
+@fuzz("compare_spec", slow=True)
+def test_fuzz_compare_specs_full(tmp_path_factory, case, data):
+    check_compare_spec(case, data, tmp_path_factory.getbasetemp() / "compare_full")
+
+
 # ====================================================================== the command line
 CLI_NUMBERS = st.sampled_from(["0.004", "0.01", "1e-3", "2e-3", "0", "-1", "nan", "inf", "1e308", "x", "", "1/2"])
 
@@ -713,7 +1118,8 @@ CLI_NUMBERS = st.sampled_from(["0.004", "0.01", "1e-3", "2e-3", "0", "-1", "nan"
 @st.composite
 def cli_argvs(draw):
     """(argv, files): files are written into the example's folder before the call."""
-    cmd = draw(st.sampled_from(["thesis", "run", "run", "check-bounds", "check-bounds", "replay", "demo", "robots"]))
+    cmd = draw(st.sampled_from(["thesis", "run", "run", "check-bounds", "check-bounds", "replay", "demo", "robots",
+                                "sweep", "sweep", "compare", "compare"]))
     argv, files = [cmd], {}
 
     def maybe(flag, values, p=0.5):
@@ -721,11 +1127,12 @@ def cli_argvs(draw):
             argv.extend([flag, draw(values)])
 
     path_kind = st.sampled_from(["example", "garbage", "missing", "empty", "dir"])
+    mostly_examples = st.sampled_from(["example"] * 4 + ["garbage", "missing", "empty", "dir"])  # (to get past the file)
 
-    def a_file(stem, suffix):
-        kind = draw(path_kind)
+    def a_file(stem, suffix, examples=(EXAMPLES / "thesis_2link.toml", EXAMPLES / "ur5.toml"), kinds=path_kind):
+        kind = draw(kinds)
         if kind == "example":
-            return str(EXAMPLES / draw(st.sampled_from(["thesis_2link.toml", "ur5.toml"]))) if suffix == ".toml" else "{saved}"
+            return str(draw(st.sampled_from(examples))) if suffix == ".toml" else "{saved}"
         if kind == "garbage":
             files[stem + suffix] = draw(st.text(max_size=40))
         elif kind == "empty":
@@ -757,6 +1164,23 @@ def cli_argvs(draw):
         argv.append(a_file("res", draw(st.sampled_from([".npz", ".json", ""]))))
         maybe("--html", st.sampled_from(["{tmp}/page.html", "{dir}", "{tmp}/no/such/dir/page.html"]))
         maybe("--fps", st.sampled_from(["30", "0", "-1", "1000000", "x"]))
+    elif cmd == "sweep":  # (never runs: the fuzz stops it where it would start its Dask cluster)
+        argv += [a_file("sweep", ".toml", [SWEEPS / f"{n}.toml" for n in QUICK_SWEEPS], mostly_examples), "--no-progress"]
+        out = draw(st.sampled_from(["{tmp}/out", "{tmp}/out", "{dir}", "{tmp}/afile", "{tmp}/afile/out"]))
+        files["afile"] = "not a folder"
+        argv += ["--out", out]
+        maybe("--draws", st.sampled_from(["1", "1", "2", "0", "-1", "x", "1e3", "1000000000"]), p=0.7)
+        maybe("--workers", st.sampled_from(["1", "1", "0", "-2", "x"]))
+        maybe("--scheduler", st.sampled_from(["tcp://127.0.0.1:1", "nope"]), p=0.1)
+        argv += draw(st.lists(st.sampled_from(["--no-report", "--force", "--keep-results"]), unique=True, max_size=2))
+    elif cmd == "compare":
+        argv += [a_file("cfg", ".toml", [SCENARIOS / f"{n}.toml" for n in QUICK_SCENARIOS], mostly_examples), "--out", "{tmp}/out",
+                 "--no-progress", "--no-replay"]
+        argv += ["--t-final", draw(st.sampled_from(["0.004", "0.004", "0", "-1", "nan", "x", "1e308"]))]
+        maybe("--dt", CLI_NUMBERS, p=0.3)
+        maybe("--tol", st.sampled_from(["0.02", "0", "-1", "nan", "inf", "x"]), p=0.3)
+        maybe("--controllers", st.sampled_from(["single", "single,multiple", "nominal,pd-gravity", ",", "", "nope",
+                                                "single,,single", "a/b", "mmac"]))
     elif cmd == "demo":
         argv += ["--robot", draw(st.sampled_from(["thesis_2link", "ur5", "panda", "nope", ""]))]
         if draw(st.booleans()):
@@ -771,9 +1195,19 @@ def saved_result(tmp_path_factory):
     return path
 
 
+class ClusterStarted(Exception):
+    """``mmac sweep`` reached the start of its Dask cluster: the CLI fuzz stops it there (the runs of a
+    sweep are far too slow for it; tests/test_sweep.py runs small sweeps)."""
+
+
+def no_cluster(*args, **kw):
+    raise ClusterStarted()
+
+
 def check_cli(case, saved, tmp):
     import io
     import shutil
+    from unittest import mock
 
     from mmac.cli import main
 
@@ -785,12 +1219,16 @@ def check_cli(case, saved, tmp):
         (tmp / name).write_text(text)
     argv = [a.replace("{tmp}", str(tmp)).replace("{dir}", str(tmp / "adir")).replace("{saved}", str(saved)) for a in argv]
     err = io.StringIO()
-    with time_limit(60), warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
+    with time_limit(60), warnings.catch_warnings(), contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err), \
+            mock.patch("mmac.sweeps._client", no_cluster):
         warnings.simplefilter("ignore")
         try:
             code = main(argv)
         except SystemExit as exc:  # argparse: a usage error
             code = exc.code
+        except ClusterStarted:  # mmac sweep got through every check
+            code = 0
+            event("sweep: would start its cluster")
     event(f"{argv[0]}: exit {code}")
     assert code in (0, 1, 2), f"exit code {code!r} for {argv}"
     if code == 2:
