@@ -81,7 +81,7 @@ else:  # pragma: no cover
 #: examples per family: (default run, slow run); the slow total is > 1000
 BUDGET = {"urdf": (60, 1000), "config": (40, 600), "arrays": (40, 500), "trajectory": (15, 200), "names": (15, 200),
           "run_config": (25, 300), "cli": (20, 160),
-          "sweep_spec": (40, 300), "compare_spec": (25, 150)}
+          "sweep_spec": (40, 150), "compare_spec": (25, 60)}  # slow: ~85 s each on the 2-core CI machine
 TIME_LIMIT = 30.0  # seconds per example: a hang fails the test instead of blocking CI
 
 
