@@ -449,9 +449,12 @@ def test_an_unphysical_plant_names_its_config_key(plant, match):
 
 # ============================================================================ small points (issue 19 items 3, 9)
 def test_demo_prints_the_asked_robot_first(capsys):
+    """The robot asked for comes first (issue 19), then its own parameter table: the thesis
+    arm's, printed after it "for reference", was what a new user saw for any robot."""
     assert cli.main(["demo", "--robot", "ur5"]) == 0
     out = capsys.readouterr().out
-    assert out.startswith("Robot 'ur5'") and out.index("Robot 'ur5'") < out.index("Thesis arm (for reference)")
+    assert out.startswith("Robot 'ur5'") and out.index("Robot 'ur5'") < out.index("Default parametrization, true values")
+    assert "Thesis arm" not in out
 
 
 def test_certificate_summary_states_the_minimum_against_the_margin(capsys):
