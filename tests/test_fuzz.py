@@ -458,7 +458,7 @@ def check_run(res, of: str):
     if isinstance(res, mmac.MmacError):
         assert isinstance(res, mmac.SimulationError), f"{type(res).__name__} from a run of a valid {of}: {res}"
         return None
-    for name in ARRAYS:
+    for name in (*CORE, *res.signals):  # the signals its controller records (a baseline has no J)
         assert_finite(getattr(res, name), name)
     return res
 
@@ -703,9 +703,16 @@ def mutate(draw, data, times):
 
 @st.composite
 def run_configs(draw):
+    """The thesis example, half the time under another controller kind (so that the
+    mutations reach every kind's reading of the shared tables), mutated 1 to 3 times."""
     import copy
 
-    return mutate(draw, copy.deepcopy(BASE_CONFIG), draw(st.integers(1, 3)))
+    from mmac.control import registry
+
+    data = copy.deepcopy(BASE_CONFIG)
+    if draw(st.booleans()):
+        data["controller"] = {"kind": draw(st.sampled_from(sorted(registry.kinds())))}
+    return mutate(draw, data, draw(st.integers(1, 3)))
 
 
 def check_run_config(data):
