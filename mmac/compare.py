@@ -278,6 +278,9 @@ def compare(source, *, controllers=None, t_final=None, dt=None, tol: float = 0.0
     from .config import parse_config
 
     tol = check_scalar(tol, "tol", positive=True)  # (before the runs, not after the first one)
+    # the overrides once, not once per controller (a bad --t-final was reported 9 times)
+    t_final = None if t_final is None else check_scalar(t_final, "t_final (--t-final)", positive=True)
+    dt = None if dt is None else check_scalar(dt, "dt (--dt)", positive=True)
     reuse = {}  # (an arm, parametrization and θ_D box built once, and certified once, for the file and every controller)
     data, base, label = (source, ".", "<config>") if isinstance(source, dict) else _read(source, reuse)
     names = controller_names(data, controllers, label)

@@ -137,6 +137,17 @@ def test_a_bad_tolerance_is_refused_before_any_run(tol):
     assert ran == []
 
 
+@pytest.mark.parametrize("key, value", [("t_final", -1.0), ("t_final", float("nan")), ("dt", 0.0)])
+def test_a_bad_horizon_override_is_one_error(key, value):
+    """A bad --t-final or --dt was refused by each controller's build, so the error came once
+    per controller (9 times); it is refused once, naming the option, before any build."""
+    data = tomllib.loads((SCENARIOS / "thesis_case_i.toml").read_text())
+    with pytest.raises(ConfigurationError) as info:
+        compare.compare(data, **{key: value})
+    assert str(info.value).startswith(f"{key} (--{key.replace('_', '-')}): expected a number > 0")
+    assert str(info.value).count("expected") == 1
+
+
 def test_payload_truth_reads_masses_and_times_written_as_arithmetic():
     """A plant mass or an event time such as "3/2" is valid in a run configuration; the
     payload truth per phase summed the raw strings (TypeError) and float()-ed "1/500" (ValueError)."""
