@@ -333,13 +333,15 @@ def _run_compare(args: argparse.Namespace) -> int:
     with _lock(out, args):
         from . import artifacts
 
-        artifacts.refuse_overwrite(compare.planned_paths(args.config, out, names, replay=not args.no_replay), force=args.force)
+        reuse = {}  # the file's build, certified once for the check of the files and the runs
+        artifacts.refuse_overwrite(compare.planned_paths(args.config, out, names, replay=not args.no_replay, reuse=reuse),
+                                   force=args.force)
         bar = _progress(args, "simulating")
         notice = CompileNotice()
         hook = notice.wrap(bar)
         try:
             c = compare.compare(args.config, controllers=names, t_final=args.t_final, dt=args.dt, tol=args.tol,
-                                progress=lambda n, d, t: hook(d, t))
+                                progress=lambda n, d, t: hook(d, t), reuse=reuse)
         finally:
             notice.done()
             if bar is not None:

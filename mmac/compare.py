@@ -268,20 +268,23 @@ def _mass_truth(data: dict, cfg, phases: int) -> list | None:
     return truths[:phases] + [held] * max(0, phases - len(truths))
 
 
-def compare(source, *, controllers=None, t_final=None, dt=None, tol: float = 0.02, progress=None) -> Comparison:
+def compare(source, *, controllers=None, t_final=None, dt=None, tol: float = 0.02, progress=None,
+            reuse: dict | None = None) -> Comparison:
     """Run the configuration ``source`` (a TOML path or a parsed dict) with each controller.
 
     ``controllers``: names (a scheme or a kind); default: :func:`available_controllers`,
     ``progress(controller, done, total)`` optional;
     where a default one that cannot be built from this configuration is skipped (its reason
-    kept in ``skipped``) and a named one that cannot is an error."""
+    kept in ``skipped``) and a named one that cannot is an error. ``reuse``: the build
+    cache of :func:`~mmac.config.parse_config`, shared with :func:`planned_paths` (the
+    command line's check of the files), so that the arm is built and its box certified once."""
     from .config import parse_config
 
     tol = check_scalar(tol, "tol", positive=True)  # (before the runs, not after the first one)
     # the overrides once, not once per controller (a bad --t-final was reported 9 times)
     t_final = None if t_final is None else check_scalar(t_final, "t_final (--t-final)", positive=True)
     dt = None if dt is None else check_scalar(dt, "dt (--dt)", positive=True)
-    reuse = {}  # (an arm, parametrization and θ_D box built once, and certified once, for the file and every controller)
+    reuse = {} if reuse is None else reuse  # (the arm, parametrization and θ_D box: built and certified once)
     data, base, label = (source, ".", "<config>") if isinstance(source, dict) else _read(source, reuse)
     names = controller_names(data, controllers, label)
     asked = controllers is not None
@@ -325,9 +328,10 @@ def _fmt(x, unit="") -> str:
     return f"{x:.4g}{unit}"
 
 
-def planned_paths(source, out_dir, controllers=None, *, replay: bool = True) -> list[Path]:
-    """Every file :func:`write_comparison` may write for ``source`` (checked before the runs)."""
-    data, _, label = (source, ".", "<config>") if isinstance(source, dict) else _read(source)
+def planned_paths(source, out_dir, controllers=None, *, replay: bool = True, reuse: dict | None = None) -> list[Path]:
+    """Every file :func:`write_comparison` may write for ``source`` (checked before the runs;
+    ``reuse`` as :func:`compare`'s)."""
+    data, _, label = (source, ".", "<config>") if isinstance(source, dict) else _read(source, reuse)
     names = controller_names(data, controllers, label)
     par = data.get("parametrization", {})
     return comparison_paths(out_dir, names, payload=isinstance(par, dict) and "payload" in par, replay=replay)

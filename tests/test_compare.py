@@ -232,3 +232,17 @@ def test_a_diverging_controller_is_kept_up_to_its_divergence(tmp_path):
     assert c.results["single"].t.size >= 1 and not c.results["single"].complete
     cmp.write_comparison(c, tmp_path, replay=False)
     assert "Stopped" in (tmp_path / "compare.md").read_text()
+
+
+def test_the_command_line_builds_the_scenario_once(tmp_path, monkeypatch, capsys):
+    """mmac compare checked its files on one build of the scenario and ran on another: the
+    UR5 pick-and-place loaded its arm and certified its payload box twice, about 5 s more."""
+    import mmac.config
+    from mmac.cli import main
+
+    loads = []
+    real = mmac.config.load_robot
+    monkeypatch.setattr(mmac.config, "load_robot", lambda *a, **k: loads.append(a) or real(*a, **k))
+    assert main(["compare", str(SCENARIOS / "thesis_case_i.toml"), "--controllers", "single,multiple", "--t-final",
+                 "0.01", "--out", str(tmp_path), "--no-replay", "--no-progress"]) == 0
+    assert len(loads) == 1, loads
