@@ -282,7 +282,8 @@ def _run_locked(args, cfg, out: Path, replay: bool) -> int:
     models = f"N = {c.N} model(s) ({', '.join(cfg.labels[:c.N])})" if c.N else f"{type(c).__name__}, no adaptive model"
     print(f"{cfg.source}: {cfg.robot!r}; θ: {par.m}, θ_D: {par.m_D}, θ_C: {par.m_C} parameters; {models}; {cfg.plant_summary()}"
           f"{'' if cfg.truth is not None else ' (outside the parametrization: no parameter errors)'}; "
-          f"{cfg.t_final:g} s at dt = {cfg.dt:g} s ({cfg.method})", flush=True)
+          f"{cfg.t_final:g} s at dt = {cfg.dt:g} s ({cfg.method}"
+          f"{f', integrator {c.integrator}' if cfg.method == 'sampled' and c.state_size else ''})", flush=True)
     bar = _progress(args, "simulating")
     notice = CompileNotice()
     try:
@@ -304,6 +305,7 @@ def _run_locked(args, cfg, out: Path, replay: bool) -> int:
         log = "; ".join(f"{s['from_model'] + 1} → {s['to_model'] + 1} at {s['t']:.3f} s" for s in res.switches) or "none"
         print(f"switches: {log}; final model {int(res.sigma[-1]) + 1}; final J = "
               + "[" + ", ".join(f"{j:.3g}" for j in res.J[-1]) + "]")
+    _lyapunov_line(res, c)
     sat = res.info.get("saturation")
     if sat is not None:
         print(f"torque saturated at the effort limits [{', '.join(f'{x:g}' for x in sat['limits'])}] N·m in "
@@ -311,6 +313,27 @@ def _run_locked(args, cfg, out: Path, replay: bool) -> int:
     print(f"wrote {written.npz} (+ .json), {len(written.figures)} figure(s) {out}/{cfg.name}_*.png"
           + (f", replay page {written.replay}" if written.replay else ""))
     return 0
+
+
+def _lyapunov_line(res, c) -> None:
+    """Say so when a model's V_(i) grew by more than 10× in a sampled run: Lemma 4.1 has it
+    non-increasing (for a plant inside the parametrization, measured exactly), and under the
+    two-step rule a model not applied can diverge (docs/performance.md)."""
+    V = res.signals.get("V") if isinstance(res.signals, dict) else None
+    if V is None or res.info.get("method") != "sampled" or len(V) < 2:
+        return
+    V = np.asarray(V, float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        growth = np.nanmax(V / V[0], axis=0)
+    worst = int(np.nanargmax(growth)) if np.isfinite(growth).any() else 0
+    if not growth[worst] > 10:
+        return
+    integrator = res.info.get("integrator", "ab2")
+    print(f"V of model {worst + 1} (3.22) grew {growth[worst]:.3g}× during the run (Lemma 4.1: non-increasing for a "
+          "plant inside the parametrization, measured exactly)"
+          + (": under the two-step rule (integrator 'ab2') a model not applied can diverge where its D̂ nears "
+             "singular; integrator = \"rk4\" keeps it (docs/performance.md#the-sampled-loops-integrator)"
+             if integrator == "ab2" and c.N > 1 else ""))
 
 
 # ====================================================================== mmac compare

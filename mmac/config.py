@@ -16,6 +16,7 @@ characters and arithmetic strings of at most 200 (:mod:`mmac.config_values`).
     t_final = 20.0                      # required, s
     dt = 1e-3                           # control period and RK4 step, s (default 1e-3)
     method = "rk4"                      # or "sampled" (see mmac.simulation); substeps = 1
+    # integrator = "rk4"                # sampled only: how update() advances the state (default "ab2"; mmac.Controller.integrator)
 
     [arm]
     robot = "thesis_2link"              # a robot name (`mmac robots`) or a URDF path, relative to this file
@@ -94,6 +95,7 @@ from .config_values import (
     vector,
 )
 from .control import AdaptiveModel, Controller, registry
+from .control.base import INTEGRATORS
 from .control.registry import BuildSpec
 from .errors import ConfigurationError, MmacError, ParametrizationError
 from .model_grid import expand_table
@@ -112,8 +114,8 @@ GAIN_KEYS = ("K0", "Lambda1", "Gamma", "Gamma_D", "Gamma_C")
 MODEL_KEYS = ("label", "theta", "theta_D", "theta_C", "s_hat", "payload", "gains", "grid")
 GRID_KEYS = ("theta", "theta_D", "theta_C", "s_hat", "payload", *GAIN_KEYS)  # ESTIMATES, then the rest
 
-_TOP = ("name", "t_final", "dt", "method", "substeps", "arm", "parametrization", "initial", "trajectory", "gains",
-        "switching", "bounds", "models", "plant", "controller")
+_TOP = ("name", "t_final", "dt", "method", "substeps", "integrator", "arm", "parametrization", "initial", "trajectory",
+        "gains", "switching", "bounds", "models", "plant", "controller")
 _TRAJECTORY_KEYS = {
     "set-point": ("kind", "q_d"),
     "sinusoid": ("kind", "offset", "amplitude", "omega", "phase"),
@@ -291,6 +293,7 @@ class _Builder(EstimateTables):
         horizon = A(self.horizon, t_final, dt)
         method = A(top.string, "method", METHODS, default="rk4")
         substeps = A(self.substeps)
+        integrator = A(self.integrator, method)
         sw = A(top.table, "switching", ("lam", "T_min", "eps0"), sink=[])  # (unknown keys: check_tables)
         switching = F
         if sw is not F:
@@ -421,6 +424,11 @@ class _Builder(EstimateTables):
                 raise type(exc)(f"controller (kind {kind.name!r}): {exc}") from exc
         for w in caught:
             warnings.warn(f"{self.source}: {w.message}", UserWarning, stacklevel=3)
+        if integrator not in (None, F):
+            try:
+                controller.integrator = integrator
+            except MmacError as exc:
+                raise type(exc)(f"integrator (controller kind {kind.name!r}): {exc}") from exc
         return RunConfig(self.source, name, robot, plant, par, controller, q0, dq0, t_final, dt, method, int(substeps),
                          truth, boxes["theta_D"], tuple(labels), running)
 
@@ -458,6 +466,18 @@ class _Builder(EstimateTables):
         dt = self.top.number("dt", 1e-3, positive=True) if dt is None else float(dt)
         t_final, dt, _ = check_horizon(t_final, dt)  # with the overrides too: at least one step of dt
         return t_final, dt
+
+    def integrator(self, method) -> str | None:
+        """The top-level ``integrator`` (None: the controller's default), which the sampled
+        loop's :meth:`~mmac.Controller.update` advances the state by: refused for another
+        method, where it would do nothing."""
+        if not self.top.has("integrator"):
+            return None
+        value = self.top.string("integrator", INTEGRATORS)
+        if method is not _FAILED and method != "sampled":
+            raise ConfigurationError(f"integrator: how the sampled loop's update() advances the controller's state; "
+                                     f"method = {method!r} integrates it with the plant: use method = \"sampled\"")
+        return value
 
     def substeps(self) -> float:
         substeps = self.top.number("substeps", 1.0, positive=True)

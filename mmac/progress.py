@@ -91,8 +91,8 @@ def numba_cache_warm() -> bool | None:
 
         from .control import step
 
-        indexes = [d._cache._cache_file for d in vars(step).values()
-                   if isinstance(d, CPUDispatcher) and d._cache._enabled]
+        indexes = [d._cache._cache_file for d in vars(step).values()  # (an inlined helper has no cache)
+                   if isinstance(d, CPUDispatcher) and getattr(d._cache, "_enabled", False)]
         present = [ix for ix in indexes if os.path.exists(ix._index_path)]
         return bool(present) and all(ix._load_index() for ix in present)
     except Exception:  # numba's cache layout is not public API: do not guess

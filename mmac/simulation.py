@@ -283,6 +283,8 @@ def simulate(
             "controller": type(controller).__name__, "N": int(controller.N)}
     if record_every > 1:
         info["record_every"] = int(record_every)
+    if method == "sampled" and controller.state_size:
+        info["integrator"] = controller.integrator  # how update() advanced the state (Controller.integrator)
     if phases is not None:
         info["events"] = [dict(e) for e in phases.records]
     if friction is not None:
@@ -573,7 +575,7 @@ def _run_rk4(robot, controller, rec, guard, q, dq, steps, dt, info, limit, *, pr
             break
         y = _step_with_events(F, t, y, dt, k1, lo, hi, clip)
     # the controller is left as update() would leave it, so a real-time loop can go on
-    controller.resume(t=steps * dt, tick=steps, x=y[2 * n :], u=u, dx=dx, dx_prev=dx_prev)
+    controller.resume(t=steps * dt, tick=steps, x=y[2 * n :], u=u, dx=dx, dx_prev=dx_prev, q=y[:n], dq=y[n : 2 * n])
 
 
 __all__ = ["ENGINES", "LIMITS", "METHODS", "simulate"]

@@ -141,6 +141,31 @@ def test_state_shapes_and_evaluation(make):
     assert A.ndim == 3 and A.shape[1:] == (c.nv, c.nv)
 
 
+def test_driven_by_its_own_torque_is_driven_by_none(make):
+    """Every law that takes ``u_applied`` (what ``integrator = "rk4"``'s held-torque stages
+    need): given its own torque, evaluate() returns that torque and the same derivative as
+    without it; given another, it returns the other. Then the sampled loop runs under
+    either integrator."""
+    c = make()
+    c.reset(trajectory=c.trajectory or th.trajectory("II"))
+    x = c.initial_state()
+    q, dq = th.Q0 + 0.1, th.DQ0 - 0.2
+    u, dx = (a.copy() for a in c.evaluate(0.1, q, dq, x.copy()))
+    if not c.takes_held_torque():  # (a user's law may not: it runs under "ab2")
+        with pytest.raises(mmac.ConfigurationError, match="takes no u_applied"):
+            c.integrator = "rk4"
+        return
+    u2, dx2 = c.evaluate(0.1, q, dq, x.copy(), u_applied=u.copy())
+    np.testing.assert_array_equal(u2, u)
+    np.testing.assert_allclose(dx2, dx, rtol=1e-12, atol=1e-12)
+    w = u + 1.0
+    u3, _ = c.evaluate(0.1, q, dq, x.copy(), u_applied=w)
+    np.testing.assert_array_equal(u3, w)
+    c.integrator = "rk4"
+    for k in range(4):
+        assert np.all(np.isfinite(c.update(k * c.dt, q, dq)))
+
+
 @pytest.mark.parametrize("method", ["rk4", "sampled"])
 def test_signals_recorded_and_saved_equal(make, method, thesis_robot, tmp_path):
     c = make()

@@ -184,13 +184,16 @@ def _compiled_overloads() -> int:
     return sum(len(d.overloads) for d in seen.values())
 
 
+@pytest.mark.parametrize("integrator", ["ab2", "rk4"])
 @pytest.mark.parametrize("scheme", ["single", "multiple"])
-def test_no_tick_after_construction_compiles_or_loads_code(thesis_robot, scheme):
+def test_no_tick_after_construction_compiles_or_loads_code(thesis_robot, scheme, integrator):
     """Issue 20, item 1, mmac's part of it: after the constructor, the ticks up to and past
     the first switching decision (tick round(T_min / dt), which cost 3.4 ms when it loaded
-    code; the first tick 21–37 ms) compile or load no numba signature. (What the ticks ask
-    of the kernel, page faults and waits, the bench counts: docs/performance.md.)"""
+    code; the first tick 21–37 ms) compile or load no numba signature, under either
+    integrator chosen after it. (What the ticks ask of the kernel, page faults and waits,
+    the bench counts: docs/performance.md.)"""
     c = th.controller("I", scheme, robot=thesis_robot)
+    c.integrator = integrator
     meas = [(th.Q0 + 0.01 * np.sin(1e-3 * k), th.DQ0 + 0.01 * np.cos(1e-3 * k)) for k in range(2 * c.dwell_ticks + 20)]
     loaded = _compiled_overloads()
     for k, (q, dq) in enumerate(meas):

@@ -365,6 +365,17 @@ class AdaptiveController(TrackingController):
         return self._physical_eps if self._physical_offsets.size else None
 
     def failure_hint(self, x: np.ndarray) -> str:
+        """What may have made a run fail: :meth:`_margin_hint`, and, in the sampled loop with
+        the two-step rule and models not applied, the integrator that keeps them stable."""
+        hint = self._margin_hint(x)
+        if self.loop.t is not None and self.integrator == "ab2" and self.N > 1:
+            hint += (". In the sampled loop, update()'s two-step rule (integrator 'ab2') can make a model not applied "
+                     "diverge where its D̂ nears singular; integrator = \"rk4\" (in a config; Controller.integrator) "
+                     "keeps every model's V_(i) non-increasing (Lemma 4.1), at four evaluations a tick "
+                     "(docs/performance.md#the-sampled-loops-integrator)")
+        return hint
+
+    def _margin_hint(self, x: np.ndarray) -> str:
         """With physically consistent θ_D: the models whose link parameters had reached the
         margin ε (λ_min(P̂_b) ≤ 100 ε) in the last recorded state. There D̂_(i) may be nearly
         singular, and the predictor (4.1) inverts it: the set {P ⪰ ε 1₄} bounds D̂ away from

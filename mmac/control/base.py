@@ -15,8 +15,10 @@ figures and the replay work with. A control law defines
 Both loops use only these. The continuous-time loop (``simulate(method="rk4")``)
 integrates x with the plant and calls :meth:`evaluate` at every RK stage; the sampled
 loop, as hardware runs it, calls :meth:`update` once per control instant, which
-advances x by the two-step Adams–Bashforth rule from the derivatives :meth:`evaluate`
-gave. Decisions are taken at the control instants only, in both.
+advances x over the period by :attr:`Controller.integrator`: RK4 under the torque held
+over it (``evaluate(..., u_applied=u)``), or the two-step Adams–Bashforth rule from the
+derivatives :meth:`evaluate` gave. Decisions are taken at the control instants only, in
+both.
 
 A controller with no state needs only :meth:`control`; see the README's PD example.
 """
@@ -24,7 +26,9 @@ A controller with no state needs only :meth:`control`; see the README's PD examp
 from __future__ import annotations
 
 import copy
+import inspect
 import math
+from types import SimpleNamespace
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -40,7 +44,10 @@ from ..errors import (
     fast_vector,
 )
 from ..trajectories import MinimumJerk, SetPoint, Sinusoid, as_trajectory
-from .step import adams_bashforth
+from .step import adams_bashforth, lerp, rk4_finish, rk4_stage
+
+#: how :meth:`Controller.update` advances the state over a period (:attr:`Controller.integrator`)
+INTEGRATORS = ("rk4", "ab2")
 
 
 @dataclass(frozen=True)
@@ -76,7 +83,8 @@ class LoopState:
 
     t, tick: the last control instant (None and −1 before the first); x: the state there;
     u: the torque returned there; dx, dx_prev: the state derivative at the last two
-    instants (the Adams–Bashforth update reads both).
+    instants (the Adams–Bashforth update reads both; RK4's first stage is dx);
+    q, dq: the measurement there (RK4's stages interpolate from it; None: not known).
     """
 
     x: np.ndarray
@@ -86,6 +94,8 @@ class LoopState:
     dx: np.ndarray | None = None
     dx_prev: np.ndarray | None = None
     extra: dict = field(default_factory=dict)
+    q: np.ndarray | None = None
+    dq: np.ndarray | None = None
 
 
 def writable(trajectory):
@@ -142,6 +152,7 @@ class Controller:
         self._outputs = None
         self.jitter = 0.25 * self.dt
         self.missed_ticks = "raise"
+        self._integrator = "ab2"
 
     # ------------------------------------------------------------------ real-time settings
     @property
@@ -171,6 +182,39 @@ class Controller:
         if value not in ("raise", "advance"):
             raise ConfigurationError(f"missed_ticks: expected 'raise' or 'advance', got {value!r}")
         self._missed = value
+
+    @property
+    def integrator(self) -> str:
+        """How :meth:`update` advances the state x from t_{k−1} to t_k:
+
+        - ``"ab2"`` (the default): the two-step Adams–Bashforth rule x_k = x_{k−1} +
+          h (3/2 f_{k−1} − 1/2 f_{k−2}) (Euler on the first step), from the derivatives of
+          the last two ticks: one evaluation a tick.
+        - ``"rk4"`` (a law whose :meth:`evaluate` takes ``u_applied``): the classical RK4
+          over the period, every stage driven by the torque u_{k−1} the motors held over
+          it, at (q, q̇) interpolated linearly between the two measurements: three
+          evaluations more a tick. It keeps every model's V_(i) non-increasing (Lemma 4.1)
+          where the two-step rule need not: a model whose D̂ comes near singular makes its
+          predictor and adaptation too fast for it, and the models not applied diverge
+          (docs/performance.md, "The sampled loop's integrator", with what each costs and
+          how closely each follows the continuous-time loop).
+        """
+        return self._integrator
+
+    @integrator.setter
+    def integrator(self, value) -> None:
+        if value not in INTEGRATORS:
+            raise ConfigurationError(f"integrator: expected one of {', '.join(map(repr, INTEGRATORS))}, got {value!r}")
+        if value == "rk4" and not self.takes_held_torque():
+            raise ConfigurationError(
+                f"integrator 'rk4': {type(self).__name__}.evaluate() takes no u_applied (the torque held over the "
+                "period, which the RK4 stages are driven by): use 'ab2'")
+        self._integrator = value
+
+    def takes_held_torque(self) -> bool:
+        """Whether :meth:`evaluate` takes ``u_applied`` (the state derivative under a given
+        torque): what ``integrator = "rk4"`` needs."""
+        return "u_applied" in inspect.signature(self.evaluate).parameters
 
     # ------------------------------------------------------------------ the law
     #: x(0), its box and its event bounds as :meth:`declare_state` set them (None: not declared)
@@ -228,19 +272,25 @@ class Controller:
         """ẋ at (t, q, q̇, x) under the applied torque u (after the torque limit)."""
         return np.zeros(0)
 
-    def evaluate(self, t: float, q: np.ndarray, dq: np.ndarray, x: np.ndarray, *, clip: bool = False, out=None):
+    def evaluate(self, t: float, q: np.ndarray, dq: np.ndarray, x: np.ndarray, *, clip: bool = False, out=None,
+                 u_applied=None):
         """(u, ẋ): the applied torque (clipped to ±:attr:`torque_limit` if set) and the
         state derivative. ``clip``: x may lie slightly outside :meth:`state_bounds` (an RK
         stage): clip it in place first. ``out``: optional (u, ẋ) arrays to write into.
+        ``u_applied``: the torque the state is driven by, if not this u (the torque held
+        over a period, at :meth:`update`'s RK4 stages); u is then ``u_applied``.
         (q, q̇, x are checked float arrays here: this is the loops' hot path.)"""
         if clip and x.size:
             box = self.state_bounds()
             if box is not None:
                 np.clip(x, box[0], box[1], out=x)
             self.project_state(x)
-        u = self.control(t, q, dq, x)
-        if self.torque_limit is not None:
-            u = self.saturate(u)
+        if u_applied is None:
+            u = self.control(t, q, dq, x)
+            if self.torque_limit is not None:
+                u = self.saturate(u)
+        else:
+            u = u_applied
         dx = self.derivative(t, q, dq, x, u)
         if out is not None:
             out[0][...] = u
@@ -356,14 +406,11 @@ class Controller:
         :attr:`missed_ticks` (a call off the rate raises :class:`~mmac.errors.TimingError`).
         The returned torque is meant to be held until the next call;
         it is always finite (a non-finite one raises :class:`~mmac.errors.Diverged`, naming
-        the time and the model). One evaluation per call: the state advances from t_{k−1}
-        to t_k by the two-step Adams–Bashforth rule x_k = x_{k−1} + h (3/2 f_{k−1} −
-        1/2 f_{k−2}) (Euler on the first step), h the elapsed time, with f_j the state
-        derivative at tick j under the torque applied from t_j; then the decisions are
-        taken and the law evaluated at (t_k, q_k, q̇_k, x_k), which also gives f_k.
-        (Against the continuous-time loop it is closer than the trapezoidal rule at every
-        dt tried, at half its cost: docs/performance.md.) Call :meth:`warm_up` once before
-        a hard real-time loop starts.
+        the time and the model). The state advances from t_{k−1} to t_k, h the elapsed
+        time, by :attr:`integrator` (RK4 under the held torque u_{k−1}, or the two-step
+        Adams–Bashforth rule); then the decisions are taken and the law evaluated at
+        (t_k, q_k, q̇_k, x_k), which also gives the derivative f_k there. Call
+        :meth:`warm_up` once before a hard real-time loop starts.
         """
         q = fast_vector(q, self.nv, "q")
         dq = fast_vector(dq, self.nv, "dq")
@@ -389,7 +436,10 @@ class Controller:
                     )
             if loop.x.size:
                 box = self.state_bounds() or (_NONE, _NONE)
-                adams_bashforth(loop.x, step, loop.dx, _NONE if loop.dx_prev is None else loop.dx_prev, *box)
+                if self._integrator == "rk4":
+                    self._rk4_step(loop, t, step, q, dq, box)
+                else:
+                    adams_bashforth(loop.x, step, loop.dx, _NONE if loop.dx_prev is None else loop.dx_prev, *box)
                 self.project_state(loop.x)
             loop.dx_prev = loop.dx
         loop.tick += ticks
@@ -397,6 +447,11 @@ class Controller:
         self.decide(loop.tick, t, loop.x)
         u, dx = self.evaluate(t, q, dq, loop.x, out=self._tick_outputs(loop.tick))
         loop.u, loop.dx = u, dx
+        if self._integrator == "rk4":
+            b = self._outputs[3]
+            b.q[...] = q
+            b.dq[...] = dq
+            loop.q, loop.dq = b.q, b.dq
         if not all_finite(u):
             model = self.active_model
             raise Diverged(f"update() at t={t:.9g}: the torque is not finite, u = {u}"
@@ -404,25 +459,47 @@ class Controller:
                            + "; nothing may reach the motors", t=t, signal="u", model=model if model >= 0 else None)
         return u.copy()
 
+    def _rk4_step(self, loop, t: float, h: float, q, dq, box) -> None:
+        """x from t_{k−1} to t = t_{k−1} + h by the classical RK4 in place (:attr:`integrator`):
+        every stage is driven by the torque u_{k−1} held over the period, at (q, q̇)
+        interpolated linearly between the two measurements; the first stage is the
+        derivative the last tick gave. Without the last measurement (a loop resumed
+        without it) the stages take this one."""
+        b = self._output_buffers()[3]
+        q0, dq0 = (b.q, b.dq) if loop.q is not None else (q, dq)
+        t0, x, u, ev = loop.t, loop.x, loop.u, self.evaluate
+        lerp(q0, q, 0.5, b.q_mid)
+        lerp(dq0, dq, 0.5, b.dq_mid)
+        rk4_stage(x, 0.5 * h, loop.dx, b.x)
+        ev(t0 + 0.5 * h, b.q_mid, b.dq_mid, b.x, clip=True, out=(b.u, b.k2), u_applied=u)
+        rk4_stage(x, 0.5 * h, b.k2, b.x)
+        ev(t0 + 0.5 * h, b.q_mid, b.dq_mid, b.x, clip=True, out=(b.u, b.k3), u_applied=u)
+        rk4_stage(x, h, b.k3, b.x)
+        ev(t, q, dq, b.x, clip=True, out=(b.u, b.k4), u_applied=u)
+        rk4_finish(x, h, loop.dx, b.k2, b.k3, b.k4, *box)
+
     def warm_up(self) -> None:
         """Run the compiled paths of a tick once, on a copy (this controller is unchanged),
         so that no later tick pays for loading compiled code (tens of ms on the first
         tick, milliseconds at the first switching decision). The constructors of mmac's
         controllers call it; call it again for a trajectory of another kind bound later
-        (its values are then of other array types). Before the first tick it also touches
-        this controller's own scratch, and leaves it reset."""
+        (its values are then of other array types). It runs both :attr:`integrator` rules
+        where the law takes them. Before the first tick it also touches this controller's
+        own scratch, and leaves it reset."""
         if self._desired is None:
             return
         twin = copy.deepcopy(self)
         q, dq = np.zeros(self.nv), np.zeros(self.nv)
         with np.errstate(all="ignore"):
-            try:
-                twin.reset()
-                for k in range(3):
-                    twin.update(k * self.dt, q, dq)
-                twin.decide(2**40, 1.0, twin.loop.x)  # a decision past any dwell
-            except (MmacError, FloatingPointError, ArithmeticError):
-                pass  # a zero state may be no valid one: the calls were made all the same
+            for integrator in INTEGRATORS if self.takes_held_torque() else ("ab2",):  # either may be chosen later
+                try:
+                    twin.integrator = integrator
+                    twin.reset()
+                    for k in range(3):
+                        twin.update(k * self.dt, q, dq)
+                    twin.decide(2**40, 1.0, twin.loop.x)  # a decision past any dwell
+                except (MmacError, FloatingPointError, ArithmeticError):
+                    pass  # a zero state may be no valid one: the calls were made all the same
             if self.loop.t is None:  # not started: this controller's own scratch too, then back to the start
                 self._output_buffers()
                 try:
@@ -440,20 +517,32 @@ class Controller:
         return out[0], out[1][out[2]]
 
     def _output_buffers(self) -> list:
-        """[u, (ẋ, ẋ'), parity], allocated once, before the first tick (:meth:`warm_up`),
-        and written through (``np.full``: a page of ``np.empty`` may be mapped only by the
-        tick that first writes it)."""
+        """[u, (ẋ, ẋ'), parity, RK4 scratch], allocated once, before the first tick
+        (:meth:`warm_up`), and written through (``np.full``: a page of ``np.empty`` may be
+        mapped only by the tick that first writes it). The scratch: the stage state x and
+        derivatives k2–k4, the stage torque u, the midpoint measurement and the last
+        measurement (q, dq)."""
         if self._outputs is None:
-            size = self.state_size
-            self._outputs = [np.full(self.nv, 0.0), (np.full(size, 0.0), np.full(size, 0.0)), 0]
+            size, nv = self.state_size, self.nv
+            rk = SimpleNamespace(x=np.full(size, 0.0), k2=np.full(size, 0.0), k3=np.full(size, 0.0),
+                                 k4=np.full(size, 0.0), u=np.full(nv, 0.0), q_mid=np.full(nv, 0.0),
+                                 dq_mid=np.full(nv, 0.0), q=np.full(nv, 0.0), dq=np.full(nv, 0.0))
+            self._outputs = [np.full(nv, 0.0), (np.full(size, 0.0), np.full(size, 0.0)), 0, rk]
         return self._outputs
 
-    def resume(self, *, t: float, tick: int, x: np.ndarray, u: np.ndarray, dx: np.ndarray, dx_prev=None) -> None:
+    def resume(self, *, t: float, tick: int, x: np.ndarray, u: np.ndarray, dx: np.ndarray, dx_prev=None, q=None,
+               dq=None) -> None:
         """Set the real-time loop to go on from an instant reached elsewhere (the end of a
-        simulation): the next :meth:`update` is at t + dt."""
+        simulation): the next :meth:`update` is at t + dt. (q, q̇): the measurement at t, which
+        the first RK4 step interpolates from (without it, its stages take the next one)."""
         self.loop = LoopState(x=check_vector(x, self.state_size, "x (controller state)").copy(), t=float(t), tick=int(tick),
                               u=None if u is None else np.array(u, float), dx=None if dx is None else np.array(dx, float),
                               dx_prev=None if dx_prev is None else np.array(dx_prev, float))
+        if q is not None and dq is not None:
+            b = self._output_buffers()[3]
+            b.q[...] = check_vector(q, self.nv, "q")
+            b.dq[...] = check_vector(dq, self.nv, "dq")
+            self.loop.q, self.loop.dq = b.q, b.dq
 
 
 __all__ = ["Controller", "LoopState", "Signal", "writable"]

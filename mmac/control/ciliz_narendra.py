@@ -155,10 +155,12 @@ class CilizNarendraController(Controller):
         return ("theta" if col < self.par.m else "J"), model
 
     # ---- the equations --------------------------------------------------------------------
-    def evaluate(self, t, q, dq, x, *, clip=False, out=None, weights=None):
+    def evaluate(self, t, q, dq, x, *, clip=False, out=None, weights=None, u_applied=None):
         """(u, ẋ) of the N models at (t, q, q̇, x): (2.37)–(2.38) Y_f, (2.54) τ̃_f(i), (2.55)
         θ̇_(i), (2.56) u_(i), the index (2.60); a decision marked by :meth:`decide` at t is
-        taken here, before the torque (class doc)."""
+        taken here, before the torque (class doc). ``u_applied``: the torque the filter
+        (2.37) sees, if not the law's (the torque held over a period, at the RK4 stages of
+        :meth:`~mmac.Controller.update`); u is then ``u_applied``."""
         if clip:
             np.clip(x, self._lo, self._hi, out=x)
         n, m, a = self.nv, self.par.m, self.alpha
@@ -199,9 +201,12 @@ class CilizNarendraController(Controller):
         # (2.56): −(1/α) D̂ [d/dt D̂⁻¹] τ̃ = (1/α) (d/dt D̂) D̂⁻¹ τ̃;  −(1/α) Y_f p̃̇ = (1/α) Y_f θ̇
         u_models = (D_hat @ r + C_hat @ dq + phi_hat + (dtheta @ Yf.T + np.einsum("nij,nj->ni", dD, Dinv_tt)) / a)
         w = self.rule.weights if weights is None else weights
-        u = w @ u_models
-        if self.torque_limit is not None:
-            u = self.saturate(u)
+        if u_applied is not None:
+            u = u_applied
+        else:
+            u = w @ u_models
+            if self.torque_limit is not None:
+                u = self.saturate(u)
         dx = np.empty(x.size) if out is None else out[1]
         dtau, dPhi, dth, dI = self.unpack(dx)
         dtau[...] = a * (u - tau_f)

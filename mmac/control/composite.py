@@ -177,9 +177,11 @@ class CompositeAdaptive(SlotineLi):
         self.epsilon[...] = 0.0
 
     # ---- the law ------------------------------------------------------------------------
-    def evaluate(self, t, q, dq, x, *, clip=False, out=None):
+    def evaluate(self, t, q, dq, x, *, clip=False, out=None, u_applied=None):
         """(u, ẋ) of the composite law (module doc) at (t, q, q̇, x): the workspace's bases
-        (:meth:`~mmac.workspace.Workspace.evaluate`), then :func:`composite_law`."""
+        (:meth:`~mmac.workspace.Workspace.evaluate`), then :func:`composite_law`.
+        ``u_applied``: the torque the filter τ_f sees, if not the law's (the torque held over
+        a period, at the RK4 stages of :meth:`~mmac.Controller.update`); u is then it."""
         if clip and self.theta_bounds is not None:  # the filter states are free
             theta = x[: self._mZ[0]]
             np.clip(theta, *self.theta_bounds, out=theta)
@@ -196,8 +198,8 @@ class CompositeAdaptive(SlotineLi):
                       self._M if first else self._start[1], self._W, self._Y, self._M, self._N, u, dx, self.epsilon)
         if first:
             self._start = (float(t), self._M.copy())
-        if self.torque_limit is not None:
-            u[...] = self.saturate(u)
+        if u_applied is not None or self.torque_limit is not None:
+            u[...] = self.saturate(u) if u_applied is None else u_applied
             tau_f = x[x.size - self.nv :]
             dx[x.size - self.nv :] = self.lambda_f * (u - tau_f)  # the filter sees the applied torque
         self.s[...] = s

@@ -136,11 +136,12 @@ class SecondLevelController(Controller):
         s_hat, theta, theta_D, theta_C, _ = self.inner.unpack(x[: self._n_in])
         return a @ theta, a @ theta_D, a @ theta_C, a @ s_hat
 
-    def evaluate(self, t, q, dq, x, *, clip=False, out=None):
+    def evaluate(self, t, q, dq, x, *, clip=False, out=None, u_applied=None):
         """(u, ẋ): the control (4.13) at the combined estimates (module doc), the models' laws
-        under it, and the second-level law β̇ = −γ (EᵀE β + Eᵀ ε_N) (or its forgetting-factor
-        form). The first two are one :meth:`AdaptiveController.evaluate` of the models plus
-        the combination as model N + 1, applied (:meth:`_with_combination`)."""
+        under it (or under ``u_applied``, the torque held over a period), and the second-level
+        law β̇ = −γ (EᵀE β + Eᵀ ε_N) (or its forgetting-factor form). The first two are one
+        :meth:`AdaptiveController.evaluate` of the models plus the combination as model
+        N + 1, applied (:meth:`_with_combination`)."""
         if clip:  # RK stages: into the box, and the models onto their consistent set (as the models' own evaluate)
             np.clip(x, self._lo, self._hi, out=x)
             self.inner.project_state(x[: self._n_in])
@@ -157,7 +158,7 @@ class SecondLevelController(Controller):
         ext = self._ext
         ext.torque_limit = self.torque_limit
         u = np.empty(n) if out is None else out[0]
-        ext.evaluate(t, q, dq, xe, out=(u, self._dx_ext), weights=self._combined_weight)
+        ext.evaluate(t, q, dq, xe, out=(u, self._dx_ext), weights=self._combined_weight, u_applied=u_applied)
         self.saturated = ext.saturated
         dx = np.empty(x.size) if out is None else out[1]
         dx[:n_in] = self._dx_ext[:n_in]

@@ -276,8 +276,10 @@ class SlotineLi(TrackingController):
         qp = calls.configuration(q)
         return calls.zero_gravity(qp, A[5], A[6], 0), calls.zero_gravity(qp, A[4], self._neg, 1), calls.gravity(qp)
 
-    def evaluate(self, t, q, dq, x, *, clip=False, out=None):
-        """(u, θ̂̇) of Slotine–Li (:func:`slotine_li_law`) at (t, q, q̇, θ̂ = x)."""
+    def evaluate(self, t, q, dq, x, *, clip=False, out=None, u_applied=None):
+        """(u, θ̂̇) of Slotine–Li (:func:`slotine_li_law`) at (t, q, q̇, θ̂ = x). θ̂̇ does not
+        depend on the torque: ``u_applied`` (the torque held over a period, at the RK4 stages
+        of :meth:`~mmac.Controller.update`) is only returned as u."""
         if clip and self.theta_bounds is not None:
             np.clip(x, *self.theta_bounds, out=x)
         if clip and self._offsets.size:
@@ -289,7 +291,9 @@ class SlotineLi(TrackingController):
         law = slotine_li_law if self.physical is None else slotine_li_link_law
         law(Wp, Wm, Wg, self._args[4], x, *self._consts, self._W_in, self._Y, u, dx)
         self.s[...] = self._args[4]
-        if self.torque_limit is not None:
+        if u_applied is not None:
+            u[...] = u_applied
+        elif self.torque_limit is not None:
             u[...] = self.saturate(u)
         return u, dx
 

@@ -34,16 +34,42 @@ from .kernels import (
 from .linalg import matmul_t, matvec
 
 
+@njit(inline="always")
+def _clipped(v, lo, hi, r):
+    """v clipped to [lo[r], hi[r]], or v if the box is empty."""
+    return min(max(v, lo[r]), hi[r]) if lo.shape[0] > 0 else v
+
+
 @njit(cache=True, error_model="numpy")
 def adams_bashforth(x, h, f, f_prev, lo, hi):
     """The real-time loop's state update (:meth:`mmac.Controller.update`) in place, clipped to
     [lo, hi] (empty: not): x ← x + h (3/2 f − 1/2 f_prev), or x + h f (Euler) if f_prev
     is empty. (In place: a compiled function's returned array costs about 0.3 µs.)"""
     for r in range(x.shape[0]):
-        v = x[r] + h * f[r] if f_prev.shape[0] == 0 else x[r] + h * (1.5 * f[r] - 0.5 * f_prev[r])
-        if lo.shape[0] > 0:
-            v = min(max(v, lo[r]), hi[r])
-        x[r] = v
+        x[r] = _clipped(x[r] + h * f[r] if f_prev.shape[0] == 0 else x[r] + h * (1.5 * f[r] - 0.5 * f_prev[r]), lo, hi, r)
+
+
+@njit(cache=True, error_model="numpy")
+def rk4_stage(x, h, k, out):
+    """An RK stage's state out ← x + h k (:meth:`mmac.Controller.update`, ``integrator="rk4"``)."""
+    for r in range(x.shape[0]):
+        out[r] = x[r] + h * k[r]
+
+
+@njit(cache=True, error_model="numpy")
+def rk4_finish(x, h, k1, k2, k3, k4, lo, hi):
+    """The classical RK4 update in place, clipped to [lo, hi] (empty: not):
+    x ← x + h/6 (k1 + 2 k2 + 2 k3 + k4)."""
+    c = h / 6.0
+    for r in range(x.shape[0]):
+        x[r] = _clipped(x[r] + c * (k1[r] + 2.0 * k2[r] + 2.0 * k3[r] + k4[r]), lo, hi, r)
+
+
+@njit(cache=True, error_model="numpy")
+def lerp(a, b, w, out):
+    """out ← a + w (b − a): a measurement between two ticks (the RK stages' q, q̇)."""
+    for r in range(a.shape[0]):
+        out[r] = a[r] + w * (b[r] - a[r])
 
 
 @structref.register
@@ -262,4 +288,5 @@ class StepBinding:
         return new
 
 
-__all__ = ["StepBinding", "StepConstants", "adams_bashforth", "adaptive_step", "apply", "step_constants"]
+__all__ = ["StepBinding", "StepConstants", "adams_bashforth", "adaptive_step", "apply", "lerp", "rk4_finish", "rk4_stage",
+           "step_constants"]
