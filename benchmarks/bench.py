@@ -17,6 +17,8 @@ Prints a table and optionally writes JSON (``--json FILE``) with
   the same run at a quarter of its step (sampled at the coarse run's ticks);
 - ``thesis_mm_case1_floor_s``: the same run's Pinocchio calls (as the run makes them)
   and its RK4 stage arithmetic alone, without the controller's algebra;
+- ``integrator_tick_us``: thesis arm N = 3 and Panda N = 8, the median tick under each
+  ``Controller.integrator`` ("ab2", "rk4") timed in alternating blocks, and their ratio;
 - ``latency``: every tick's latency over ``--latency-ticks`` (10 000) ticks of a freshly
   built controller, thesis arm N = 3 and Panda N = 8: median, p99, p99.9, max, the ticks
   above 3× the median, the first tick and the first switching decision, and the same
@@ -195,6 +197,33 @@ def _tail(us: np.ndarray) -> dict:
     return {"median_us": round(med, 1), "p99_us": round(float(np.percentile(us, 99)), 1),
             "p999_us": round(float(np.percentile(us, 99.9)), 1), "max_us": round(float(us.max()), 1),
             "max_over_median": round(float(us.max()) / med, 2), "over_3x_median": int(np.sum(us > 3.0 * med))}
+
+
+def integrator_figures(name: str, locks, N: int, ticks: int) -> dict:
+    """Median update() µs under each :attr:`mmac.Controller.integrator` ("ab2": one
+    evaluation a tick; "rk4": four), two controllers timed in alternating blocks of 100
+    ticks along the same measurements (one machine, one run: the ratio is the figure)."""
+    robot = mmac.load_robot(name, locked_joints=locks)
+    traj = _trajectory(robot)
+    ctrls = {}
+    for integrator in ("ab2", "rk4"):
+        c = _controller(name, robot, N)
+        c.integrator = integrator
+        c.reset(trajectory=traj)
+        c.warm_up()
+        ctrls[integrator] = c
+    meas = _measurements(traj, 1e-3, ticks + 200)
+    samples = {k: [] for k in ctrls}
+    for start in range(0, len(meas), 100):
+        for integrator, c in ctrls.items():
+            for k in range(start, min(start + 100, len(meas))):
+                q, dq = meas[k]
+                t0 = time.perf_counter()
+                c.update(k * c.dt, q, dq)
+                samples[integrator].append(time.perf_counter() - t0)
+    out = {k: round(_median_us(v[200:]), 1) for k, v in samples.items()}
+    out["ratio"] = round(out["rk4"] / out["ab2"], 2)
+    return out
 
 
 def latency_figures(name: str, locks, N: int, ticks: int = 10_000) -> dict:
@@ -468,6 +497,12 @@ def main(argv=None) -> int:
     tick, irr = tick_figures("panda", ARMS["panda"][0], 8, args.ticks, physical=True)  # bounds.theta_D.physical
     out["tick_us"]["panda_physical"], out["irreducible_us"]["panda_physical"] = {"8": round(tick, 1)}, {"8": round(irr, 1)}
     print(f"{'panda physical':14s} {8:3d} {tick:9.1f} {irr:13.1f} {tick / irr:6.2f}", flush=True)
+    out["integrator_tick_us"] = {}
+    for name, locks, N in (("thesis_2link", (), 3), ("panda", ARMS["panda"][0], 8)):
+        f = integrator_figures(name, locks, N, args.ticks)
+        out["integrator_tick_us"][f"{name}/{N}"] = f
+        print(f"{name:14s} {N:3d} tick by integrator: ab2 {f['ab2']:.1f} us, rk4 {f['rk4']:.1f} us "
+              f"(rk4 / ab2 = {f['ratio']:.2f}, alternating blocks)", flush=True)
     out["latency"] = {}
     print(f"{'latency':14s} {'N':>3s} {'median':>8s} {'p99':>8s} {'p99.9':>8s} {'max':>9s} {'>3×med':>7s} {'first':>8s} "
           f"{'decision':>9s}   (floor: the same for a busy-wait of the median tick, interleaved)")
