@@ -306,6 +306,9 @@ def _run_locked(args, cfg, out: Path, replay: bool) -> int:
         print(f"switches: {log}; final model {int(res.sigma[-1]) + 1}; final J = "
               + "[" + ", ".join(f"{j:.3g}" for j in res.J[-1]) + "]")
     _lyapunov_line(res, c)
+    if res.info.get("split_ticks"):
+        print(f"rk4 split {res.info['split_ticks']} tick(s) into substeps where the state was too fast for one step "
+              f"(max_substeps = {c.max_substeps})")
     sat = res.info.get("saturation")
     if sat is not None:
         print(f"torque saturated at the effort limits [{', '.join(f'{x:g}' for x in sat['limits'])}] N·m in "

@@ -17,6 +17,7 @@ characters and arithmetic strings of at most 200 (:mod:`mmac.config_values`).
     dt = 1e-3                           # control period and RK4 step, s (default 1e-3)
     method = "rk4"                      # or "sampled" (see mmac.simulation); substeps = 1
     # integrator = "rk4"                # sampled only: how update() advances the state (default "ab2"; mmac.Controller.integrator)
+    # max_substeps = 16                 # with integrator = "rk4": the most substeps of a stiff tick (1: never split)
 
     [arm]
     robot = "thesis_2link"              # a robot name (`mmac robots`) or a URDF path, relative to this file
@@ -114,8 +115,8 @@ GAIN_KEYS = ("K0", "Lambda1", "Gamma", "Gamma_D", "Gamma_C")
 MODEL_KEYS = ("label", "theta", "theta_D", "theta_C", "s_hat", "payload", "gains", "grid")
 GRID_KEYS = ("theta", "theta_D", "theta_C", "s_hat", "payload", *GAIN_KEYS)  # ESTIMATES, then the rest
 
-_TOP = ("name", "t_final", "dt", "method", "substeps", "integrator", "arm", "parametrization", "initial", "trajectory",
-        "gains", "switching", "bounds", "models", "plant", "controller")
+_TOP = ("name", "t_final", "dt", "method", "substeps", "integrator", "max_substeps", "arm", "parametrization", "initial",
+        "trajectory", "gains", "switching", "bounds", "models", "plant", "controller")
 _TRAJECTORY_KEYS = {
     "set-point": ("kind", "q_d"),
     "sinusoid": ("kind", "offset", "amplitude", "omega", "phase"),
@@ -294,6 +295,7 @@ class _Builder(EstimateTables):
         method = A(top.string, "method", METHODS, default="rk4")
         substeps = A(self.substeps)
         integrator = A(self.integrator, method)
+        max_substeps = A(self.max_substeps, integrator)
         sw = A(top.table, "switching", ("lam", "T_min", "eps0"), sink=[])  # (unknown keys: check_tables)
         switching = F
         if sw is not F:
@@ -429,6 +431,8 @@ class _Builder(EstimateTables):
                 controller.integrator = integrator
             except MmacError as exc:
                 raise type(exc)(f"integrator (controller kind {kind.name!r}): {exc}") from exc
+        if max_substeps not in (None, F):
+            controller.max_substeps = max_substeps
         return RunConfig(self.source, name, robot, plant, par, controller, q0, dq0, t_final, dt, method, int(substeps),
                          truth, boxes["theta_D"], tuple(labels), running)
 
@@ -478,6 +482,19 @@ class _Builder(EstimateTables):
             raise ConfigurationError(f"integrator: how the sampled loop's update() advances the controller's state; "
                                      f"method = {method!r} integrates it with the plant: use method = \"sampled\"")
         return value
+
+    def max_substeps(self, integrator) -> int | None:
+        """The top-level ``max_substeps`` (None: the controller's default), read with
+        ``integrator = "rk4"`` only (:attr:`mmac.Controller.max_substeps`)."""
+        if not self.top.has("max_substeps"):
+            return None
+        n = self.top.number("max_substeps", positive=True)
+        if n != int(n) or int(n) & (int(n) - 1):
+            raise ConfigurationError(f"max_substeps: expected a power of two (1, 2, 4, …), got {n:g}")
+        if integrator != "rk4":
+            raise ConfigurationError("max_substeps: how far integrator = \"rk4\" may split a stiff tick; give "
+                                     "integrator = \"rk4\" (with method = \"sampled\") too")
+        return int(n)
 
     def substeps(self) -> float:
         substeps = self.top.number("substeps", 1.0, positive=True)

@@ -324,6 +324,9 @@ def simulate(
             if method == "sampled":
                 controller.torque_limit = limit
                 engine = _engine(plant, robot, dt, int(substeps), tau_f, friction)
+                split = controller.state_size > 0 and controller.integrator == "rk4" and controller.max_substeps > 1
+                if split:
+                    info["split_ticks"] = 0
                 starts = {} if phases is None else dict(zip(phases.ticks[1:], phases.robots[1:]))
                 if phases is not None and phases.robots[0] is not robot:  # an event at t = 0
                     engine.set_plant(phases.robots[0])
@@ -338,6 +341,8 @@ def simulate(
                         u = controller.update(t, mq, mdq)
                     except Diverged as exc:  # a non-finite torque: stopped with the partial result
                         fail(str(exc), exc, signal=exc.signal, model=exc.model, t=t)
+                    if split:  # the ticks whose RK4 update was split (Controller.max_substeps)
+                        info["split_ticks"] = controller.loop.split_ticks
                     ddq = engine.acceleration(q, dq, u)  # unchecked: NaN -> the guard
                     x = controller.loop.x
                     guard.check(t, q, dq, u, x, ddq)

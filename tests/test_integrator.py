@@ -51,6 +51,63 @@ def test_rk4_keeps_every_model_lyapunov_non_increasing_where_ab2_does_not(capsys
     assert capsys.readouterr().out == ""
 
 
+def _kinova(tmp_path, *, mass, z, eps, t_final, integrator="rk4"):
+    """tests/data/kinova_sampled.toml with another payload, margin ε, horizon and integrator."""
+    import re
+
+    text = KINOVA.read_text().replace("t_final = 0.3", f"t_final = {t_final}")
+    text = re.sub(r"^physical = .*$", f"physical = {eps}", text, flags=re.M)
+    text = re.sub(r"^payload = \{mass = 0\.7.*$", f"payload = {{mass = {mass}, com = [0.0, 0.0, {z}], inertia = 0.0005}}",
+                  text, flags=re.M)
+    text = text.replace('method = "sampled"', f'method = "sampled"\nintegrator = "{integrator}"')
+    path = tmp_path / "kinova.toml"
+    path.write_text(text)
+    return load_config(path)
+
+
+def test_rk4_splits_the_ticks_too_fast_for_one_step(tmp_path):
+    """A plant where one RK4 step a tick is not enough either (a draw of
+    benchmarks/sampled_integrator.py: payload 0.528 kg, ε = 1e-4): at t = 0.43 s model 1's
+    D̂ neared singular, its stages' h·|λ| reached ~90, and its V went 0.43 → 5.9e12 until the
+    run stopped at 0.82 s. Split where the stages show h·|λ| > 1.5 (up to 16 substeps),
+    every V stays non-increasing; 89 of the 3000 ticks were split."""
+    cfg = _kinova(tmp_path, mass=0.5285, z=-0.0545, eps=1e-4, t_final=1.0)
+    cfg.controller.max_substeps = 1
+    with pytest.raises(mmac.Diverged) as err:
+        cfg.simulate()
+    V = err.value.partial.signals["V"]
+    assert err.value.partial.t[-1] < 0.9 and V[-1, 0] > 1e6 * V[0, 0]
+    cfg.controller.max_substeps = 16
+    res = cfg.simulate()
+    V = res.signals["V"]
+    assert np.all(V <= V[0] * (1 + 1e-9)), (V / V[0]).max(axis=0)
+    assert 0 < res.info["split_ticks"] == cfg.controller.loop.split_ticks < 0.1 * len(res.t)
+
+
+def test_rk4_splits_nothing_where_one_step_is_enough(thesis_robot):
+    """The thesis's Case I with three models, 2 s at 1 ms: few ticks are split (the cost of
+    "rk4" is its four evaluations, not its substeps)."""
+    c = th.controller("I", "multiple", robot=thesis_robot)
+    c.integrator = "rk4"
+    res = mmac.simulate(thesis_robot, c, c.trajectory, th.Q0, th.DQ0, t_final=2.0, dt=1e-3, method="sampled")
+    assert res.info["split_ticks"] < 0.01 * len(res.t)  # measured 12 of 2001
+
+
+def test_max_substeps_is_checked(tmp_path):
+    c = th.controller("I", "multiple")
+    assert c.max_substeps == 16
+    for bad, match in ((3, "power of two"), (0, "max_substeps"), (1.5, "max_substeps")):
+        with pytest.raises(mmac.ConfigurationError, match=match):
+            c.max_substeps = bad
+    text = KINOVA.read_text()
+    path = tmp_path / "k.toml"
+    path.write_text(text.replace('method = "sampled"', 'method = "sampled"\nintegrator = "rk4"\nmax_substeps = 4'))
+    assert load_config(path).controller.max_substeps == 4
+    path.write_text(text.replace('method = "sampled"', 'method = "sampled"\nmax_substeps = 4'))
+    with pytest.raises(mmac.ConfigurationError, match=r'max_substeps: .*give integrator = "rk4"'):
+        load_config(path)
+
+
 def _one_model_without_box(robot, dt, model=3):
     """Model 3 of the thesis (estimates near θ*), no box: the state stays off every bound,
     so one tick is the held-torque ODE alone."""
@@ -78,6 +135,7 @@ def _one_tick_error(robot, dt, integrator):
 
     sol = solve_ivp(f, (0.0, dt), x0, method="DOP853", rtol=1e-13, atol=1e-15)
     c.update(dt, q1, dq1)
+    assert c.loop.substeps == 1  # (one RK4 step: not split)
     return np.abs(c.loop.x - sol.y[:, -1]).max()
 
 

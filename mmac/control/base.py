@@ -44,10 +44,13 @@ from ..errors import (
     fast_vector,
 )
 from ..trajectories import MinimumJerk, SetPoint, Sinusoid, as_trajectory
-from .step import adams_bashforth, lerp, rk4_finish, rk4_stage
+from .step import adams_bashforth, lerp, rk4_finish, rk4_stage, rk4_stiffness
 
 #: how :meth:`Controller.update` advances the state over a period (:attr:`Controller.integrator`)
 INTEGRATORS = ("rk4", "ab2")
+#: "rk4" splits a step whose stages show h·|λ| above this (the estimate :func:`~mmac.control.step.rk4_stiffness`;
+#: RK4 is stable to 2.8 on the real and the imaginary axis)
+STIFF = 1.5
 
 
 @dataclass(frozen=True)
@@ -85,6 +88,8 @@ class LoopState:
     u: the torque returned there; dx, dx_prev: the state derivative at the last two
     instants (the Adams–Bashforth update reads both; RK4's first stage is dx);
     q, dq: the measurement there (RK4's stages interpolate from it; None: not known).
+    substeps: how many RK4 substeps the last tick's state update took (1 unless split);
+    split_ticks: the ticks so far whose update was split (:attr:`Controller.max_substeps`).
     """
 
     x: np.ndarray
@@ -96,6 +101,8 @@ class LoopState:
     extra: dict = field(default_factory=dict)
     q: np.ndarray | None = None
     dq: np.ndarray | None = None
+    substeps: int = 1
+    split_ticks: int = 0
 
 
 def writable(trajectory):
@@ -153,6 +160,7 @@ class Controller:
         self.jitter = 0.25 * self.dt
         self.missed_ticks = "raise"
         self._integrator = "ab2"
+        self.max_substeps = 16
 
     # ------------------------------------------------------------------ real-time settings
     @property
@@ -193,11 +201,13 @@ class Controller:
         - ``"rk4"`` (a law whose :meth:`evaluate` takes ``u_applied``): the classical RK4
           over the period, every stage driven by the torque u_{k−1} the motors held over
           it, at (q, q̇) interpolated linearly between the two measurements: three
-          evaluations more a tick. It keeps every model's V_(i) non-increasing (Lemma 4.1)
-          where the two-step rule need not: a model whose D̂ comes near singular makes its
-          predictor and adaptation too fast for it, and the models not applied diverge
-          (docs/performance.md, "The sampled loop's integrator", with what each costs and
-          how closely each follows the continuous-time loop).
+          evaluations more a tick. A step whose stages show the state's fastest mode beyond
+          what RK4 resolves (h·|λ| > :data:`STIFF`) is split in halves, up to
+          :attr:`max_substeps` substeps. It keeps every model's V_(i) non-increasing
+          (Lemma 4.1) where the two-step rule need not: a model whose D̂ comes near singular
+          makes its predictor and adaptation too fast for it, and the models not applied
+          diverge (docs/performance.md, "The sampled loop's integrator", with what each
+          costs and how closely each follows the continuous-time loop).
         """
         return self._integrator
 
@@ -210,6 +220,21 @@ class Controller:
                 f"integrator 'rk4': {type(self).__name__}.evaluate() takes no u_applied (the torque held over the "
                 "period, which the RK4 stages are driven by): use 'ab2'")
         self._integrator = value
+
+    @property
+    def max_substeps(self) -> int:
+        """The most substeps, a power of two, into which ``integrator = "rk4"`` may split a
+        tick's state update where the state is too fast for one RK4 step (default 16; 1:
+        never, a fixed four evaluations a tick). A split tick costs about four evaluations
+        more per substep: :attr:`LoopState.substeps <LoopState>` and ``split_ticks`` count them."""
+        return self._max_substeps
+
+    @max_substeps.setter
+    def max_substeps(self, value) -> None:
+        n = check_scalar(value, "max_substeps", positive=True, integer=True)
+        if n & (n - 1):
+            raise ConfigurationError(f"max_substeps: expected a power of two (1, 2, 4, …), got {n}")
+        self._max_substeps = int(n)
 
     def takes_held_torque(self) -> bool:
         """Whether :meth:`evaluate` takes ``u_applied`` (the state derivative under a given
@@ -464,19 +489,44 @@ class Controller:
         every stage is driven by the torque u_{k−1} held over the period, at (q, q̇)
         interpolated linearly between the two measurements; the first stage is the
         derivative the last tick gave. Without the last measurement (a loop resumed
-        without it) the stages take this one."""
+        without it) the stages take this one.
+
+        Where a step's stages show h·|λ| > :data:`STIFF` (:func:`~mmac.control.step.rk4_stiffness`),
+        the step is halved and tried again, down to h / :attr:`max_substeps`; the period is
+        then covered by equal substeps, each clipped to the box and projected as a tick is."""
         b = self._output_buffers()[3]
         q0, dq0 = (b.q, b.dq) if loop.q is not None else (q, dq)
         t0, x, u, ev = loop.t, loop.x, loop.u, self.evaluate
-        lerp(q0, q, 0.5, b.q_mid)
-        lerp(dq0, dq, 0.5, b.dq_mid)
-        rk4_stage(x, 0.5 * h, loop.dx, b.x)
-        ev(t0 + 0.5 * h, b.q_mid, b.dq_mid, b.x, clip=True, out=(b.u, b.k2), u_applied=u)
-        rk4_stage(x, 0.5 * h, b.k2, b.x)
-        ev(t0 + 0.5 * h, b.q_mid, b.dq_mid, b.x, clip=True, out=(b.u, b.k3), u_applied=u)
-        rk4_stage(x, h, b.k3, b.x)
-        ev(t, q, dq, b.x, clip=True, out=(b.u, b.k4), u_applied=u)
-        rk4_finish(x, h, loop.dx, b.k2, b.k3, b.k4, *box)
+        k1 = loop.dx
+        pos, size, n, taken = 0.0, 1.0, 1, 0  # where the substep starts, its length (fractions of the period), 1 / length
+        while True:
+            w = pos + 0.5 * size
+            lerp(q0, q, w, b.q_mid)
+            lerp(dq0, dq, w, b.dq_mid)
+            rk4_stage(x, 0.5 * size * h, k1, b.x)
+            ev(t0 + w * h, b.q_mid, b.dq_mid, b.x, clip=True, out=(b.u, b.k2), u_applied=u)
+            rk4_stage(x, 0.5 * size * h, b.k2, b.x)
+            ev(t0 + w * h, b.q_mid, b.dq_mid, b.x, clip=True, out=(b.u, b.k3), u_applied=u)
+            if n < self._max_substeps and rk4_stiffness(k1, b.k2, b.k3) > STIFF:
+                size, n = 0.5 * size, 2 * n  # (k1 is at pos still)
+                continue
+            end = pos + size
+            last = end >= 1.0 - 0.25 * size
+            lerp(q0, q, 1.0 if last else end, b.q_mid)
+            lerp(dq0, dq, 1.0 if last else end, b.dq_mid)
+            rk4_stage(x, size * h, b.k3, b.x)
+            ev(t if last else t0 + end * h, b.q_mid, b.dq_mid, b.x, clip=True, out=(b.u, b.k4), u_applied=u)
+            rk4_finish(x, size * h, k1, b.k2, b.k3, b.k4, *box)
+            taken += 1
+            if last:
+                break
+            self.project_state(x)
+            pos = end
+            k1 = b.k1  # the next substep's first stage, at its start
+            ev(t0 + pos * h, b.q_mid, b.dq_mid, x, out=(b.u, k1), u_applied=u)
+        loop.substeps = taken
+        if taken > 1:
+            loop.split_ticks += 1
 
     def warm_up(self) -> None:
         """Run the compiled paths of a tick once, on a copy (this controller is unchanged),
@@ -520,11 +570,11 @@ class Controller:
         """[u, (ẋ, ẋ'), parity, RK4 scratch], allocated once, before the first tick
         (:meth:`warm_up`), and written through (``np.full``: a page of ``np.empty`` may be
         mapped only by the tick that first writes it). The scratch: the stage state x and
-        derivatives k2–k4, the stage torque u, the midpoint measurement and the last
-        measurement (q, dq)."""
+        derivatives k1–k4 (k1 of a substep after the first), the stage torque u, a stage's
+        measurement and the last measurement (q, dq)."""
         if self._outputs is None:
             size, nv = self.state_size, self.nv
-            rk = SimpleNamespace(x=np.full(size, 0.0), k2=np.full(size, 0.0), k3=np.full(size, 0.0),
+            rk = SimpleNamespace(x=np.full(size, 0.0), k1=np.full(size, 0.0), k2=np.full(size, 0.0), k3=np.full(size, 0.0),
                                  k4=np.full(size, 0.0), u=np.full(nv, 0.0), q_mid=np.full(nv, 0.0),
                                  dq_mid=np.full(nv, 0.0), q=np.full(nv, 0.0), dq=np.full(nv, 0.0))
             self._outputs = [np.full(nv, 0.0), (np.full(size, 0.0), np.full(size, 0.0)), 0, rk]

@@ -66,6 +66,19 @@ def rk4_finish(x, h, k1, k2, k3, k4, lo, hi):
 
 
 @njit(cache=True, error_model="numpy")
+def rk4_stiffness(k1, k2, k3):
+    """h·|λ| of the state's fastest mode along the step, from the two RK4 stages at the same
+    time (c2 = c3 = 1/2): k3 − k2 ≈ J (h/2)(k2 − k1), so h‖J‖ ≈ 2‖k3 − k2‖ / ‖k2 − k1‖
+    (the stiffness estimate of explicit RK methods, Hairer & Wanner, Solving ODEs II,
+    Sect. IV.2); 0 where k2 = k1."""
+    num, den = 0.0, 0.0
+    for r in range(k1.shape[0]):
+        num += (k3[r] - k2[r]) ** 2
+        den += (k2[r] - k1[r]) ** 2
+    return 2.0 * np.sqrt(num / den) if den > 0.0 else 0.0
+
+
+@njit(cache=True, error_model="numpy")
 def lerp(a, b, w, out):
     """out ← a + w (b − a): a measurement between two ticks (the RK stages' q, q̇)."""
     for r in range(a.shape[0]):
@@ -289,4 +302,4 @@ class StepBinding:
 
 
 __all__ = ["StepBinding", "StepConstants", "adams_bashforth", "adaptive_step", "apply", "lerp", "rk4_finish", "rk4_stage",
-           "step_constants"]
+           "rk4_stiffness", "step_constants"]
