@@ -9,7 +9,10 @@ docs/performance.md, "The sampled loop's integrator". Nothing is asserted.
    delay: whether the run completes, and the largest factor by which a model's V grew
    from its start.
 
-    python benchmarks/sampled_integrator.py [--skip-thesis] [--skip-kinova]
+3. With ``--draws N``: the Kinova at ε = 1e-4 over N random payloads and q̇ noise levels,
+   how many runs stop and in how many a model's V grew more than 10×, per integrator.
+
+    python benchmarks/sampled_integrator.py [--skip-thesis] [--skip-kinova] [--draws N]
 """
 
 from __future__ import annotations
@@ -90,20 +93,73 @@ def kinova_table() -> None:
                     except mmac.Diverged as exc:
                         res, end = exc.partial, f"stops at {exc.partial.t[-1]:.2f} s"
                     V = res.signals["V"]
-                    row.append(f"{integrator}: {end}, V × {np.max(V[-1] / V[0]):.2g} (max rise {_max_rise(V):.2g})")
+                    split = f", {res.info['split_ticks']} ticks split" if res.info.get("split_ticks") else ""
+                    row.append(f"{integrator}: {end}, V × {np.max(V[-1] / V[0]):.2g} (max rise {_max_rise(V):.2g}){split}")
                 print(f"  ε = {eps}, {label:28s} " + "  |  ".join(row), flush=True)
+
+
+def kinova_draws(draws: int, seed: int = 0) -> None:
+    """The same Kinova task at ε = 1e-4 (the margin hint's 30%) over random plants and
+    measurements: payload mass U(0, 1.2) kg at z U(−0.15, −0.05) m, q̇ noise σ drawn from
+    {0, 1e-3, 1e-2}, noise seeds drawn; each draw run under both integrators. Counted: the
+    runs that stop, and those in which some model's V grew more than 10× (Lemma 4.1)."""
+    rng = np.random.default_rng(seed)
+    base = re.sub(r"^physical = .*$", "physical = 1e-4", KINOVA.read_text().replace("t_final = 0.3", "t_final = 3.0"),
+                  flags=re.M)
+    counts = {i: {"stops": 0, "V > 10×": 0, "ise": {}, "bad": [], "split": 0, "ticks": 0} for i in ("ab2", "rk4")}
+    with tempfile.TemporaryDirectory() as tmp:
+        for d in range(draws):
+            mass, z = rng.uniform(0.0, 1.2), rng.uniform(-0.15, -0.05)
+            sigma, nseed = rng.choice([0.0, 1e-3, 1e-2]), int(rng.integers(1 << 30))
+            plant = f"payload = {{mass = {mass:.4f}, com = [0.0, 0.0, {z:.4f}], inertia = 0.0005}}"
+            noise = f"noise = {{dq = {sigma:g}, seed = {nseed}}}\n" if sigma else ""
+            for integrator in ("ab2", "rk4"):
+                text = base.replace('method = "sampled"', f'method = "sampled"\nintegrator = "{integrator}"')
+                text = re.sub(r"^payload = \{mass = 0\.7.*$", noise + plant, text, flags=re.M)
+                path = Path(tmp) / "k.toml"
+                path.write_text(text)
+                c = counts[integrator]
+                try:
+                    res = load_config(path).simulate()
+                except mmac.Diverged as exc:
+                    res = exc.partial
+                    c["stops"] += 1
+                else:
+                    c["ise"][d] = res.ise().sum()
+                V = res.signals["V"]
+                c["split"] += res.info.get("split_ticks", 0)
+                c["ticks"] += len(res.t)
+                grew = float(np.max(V / V[0]))
+                c["V > 10×"] += grew > 10
+                if grew > 10:
+                    c["bad"].append(f"{mass:.2f} kg, σ = {sigma:g}: V × {grew:.2g}"
+                                    + ("" if d in c["ise"] else f", stopped at {res.t[-1]:.2f} s"))
+    print(f"Kinova at ε = 1e-4, {draws} random plants and measurements (seed {seed}), 3 s each:")
+    both = sorted(set(counts["ab2"]["ise"]) & set(counts["rk4"]["ise"]))
+    for integrator, c in counts.items():
+        print(f"  {integrator}: {c['stops']} stopped, {c['V > 10×']} with a model's V grown more than 10×"
+              + (f"; {c['split']} of {c['ticks']} ticks split" if integrator == "rk4" else ""))
+        for line in c["bad"]:
+            print(f"      {line}")
+    if both:
+        ratio = np.array([counts["rk4"]["ise"][d] / counts["ab2"]["ise"][d] for d in both])
+        print(f"  the {len(both)} draws both completed: ISE rk4 / ab2 median {np.median(ratio):.3g} "
+              f"(range {ratio.min():.3g} … {ratio.max():.3g})")
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--skip-thesis", action="store_true")
     ap.add_argument("--skip-kinova", action="store_true")
+    ap.add_argument("--draws", type=int, default=0, help="also the Kinova over this many random plants (default: none)")
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore")  # (the thesis's clipped starts, said once per run)
     if not args.skip_thesis:
         thesis_table()
     if not args.skip_kinova:
         kinova_table()
+    if args.draws:
+        kinova_draws(args.draws)
     return 0
 
 
