@@ -704,7 +704,8 @@ def mutate(draw, data, times):
 @st.composite
 def run_configs(draw):
     """The thesis example, half the time under another controller kind (so that the
-    mutations reach every kind's reading of the shared tables), mutated 1 to 3 times."""
+    mutations reach every kind's reading of the shared tables), a third of the time in the
+    sampled loop under a drawn integrator (and rk4's max_substeps), mutated 1 to 3 times."""
     import copy
 
     from mmac.control import registry
@@ -712,6 +713,11 @@ def run_configs(draw):
     data = copy.deepcopy(BASE_CONFIG)
     if draw(st.booleans()):
         data["controller"] = {"kind": draw(st.sampled_from(sorted(registry.kinds())))}
+    if draw(st.integers(0, 2)) == 0:
+        data["method"] = "sampled"
+        data["integrator"] = draw(st.sampled_from(["ab2", "rk4"]))
+        if data["integrator"] == "rk4" and draw(st.booleans()):
+            data["max_substeps"] = draw(st.sampled_from([1, 2, 16]))
     return mutate(draw, data, draw(st.integers(1, 3)))
 
 
