@@ -67,7 +67,7 @@ def thesis_table() -> None:
             dq, ise, rise = [], [], []
             for dt in (2e-3, 1e-3, 5e-4):
                 s = run(case, scheme, dt, "sampled", integrator, T=T)
-                dq.append(np.abs(s.q - ref.q[:: int(round(dt / 5e-4))]).max())
+                dq.append(np.abs(s.q - ref.q[:: round(dt / 5e-4)]).max())
                 ise.append(s.ise().sum())
                 rise.append(_max_rise(s.signals["V"]))
             print(f"    {integrator}: |Δq| {' / '.join(f'{v:.2g}' for v in dq)};  ISE {' / '.join(f'{v:.4f}' for v in ise)};"
@@ -82,7 +82,7 @@ def kinova_table() -> None:
             for label, lines in PERTURBATIONS:
                 row = []
                 for integrator in ("ab2", "rk4"):
-                    text = re.sub(r"^physical = .*$", f"physical = {eps}", base, flags=re.M)
+                    text = re.sub(r"^physical = .*$", f"physical = {eps}", base, flags=re.MULTILINE)
                     text = text.replace('method = "sampled"', f'method = "sampled"\nintegrator = "{integrator}"')
                     text = text.replace("[plant]\n", f"[plant]\n{lines}\n")
                     path = Path(tmp) / "k.toml"
@@ -105,7 +105,7 @@ def kinova_draws(draws: int, seed: int = 0) -> None:
     runs that stop, and those in which some model's V grew more than 10× (Lemma 4.1)."""
     rng = np.random.default_rng(seed)
     base = re.sub(r"^physical = .*$", "physical = 1e-4", KINOVA.read_text().replace("t_final = 0.3", "t_final = 3.0"),
-                  flags=re.M)
+                  flags=re.MULTILINE)
     counts = {i: {"stops": 0, "V > 10×": 0, "ise": {}, "bad": [], "split": 0, "ticks": 0} for i in ("ab2", "rk4")}
     with tempfile.TemporaryDirectory() as tmp:
         for d in range(draws):
@@ -115,7 +115,7 @@ def kinova_draws(draws: int, seed: int = 0) -> None:
             noise = f"noise = {{dq = {sigma:g}, seed = {nseed}}}\n" if sigma else ""
             for integrator in ("ab2", "rk4"):
                 text = base.replace('method = "sampled"', f'method = "sampled"\nintegrator = "{integrator}"')
-                text = re.sub(r"^payload = \{mass = 0\.7.*$", noise + plant, text, flags=re.M)
+                text = re.sub(r"^payload = \{mass = 0\.7.*$", noise + plant, text, flags=re.MULTILINE)
                 path = Path(tmp) / "k.toml"
                 path.write_text(text)
                 c = counts[integrator]

@@ -96,7 +96,7 @@ from .config_values import (
     vector,
 )
 from .control import AdaptiveModel, Controller, registry
-from .control.base import INTEGRATORS
+from .control.base import INTEGRATORS, MAX_SUBSTEPS
 from .control.registry import BuildSpec
 from .errors import ConfigurationError, MmacError, ParametrizationError
 from .model_grid import expand_table
@@ -489,9 +489,9 @@ class _Builder(EstimateTables):
         if not self.top.has("max_substeps"):
             return None
         n = self.top.number("max_substeps", positive=True)
-        if n != int(n) or int(n) & (int(n) - 1):
-            raise ConfigurationError(f"max_substeps: expected a power of two (1, 2, 4, …), got {n:g}")
-        if integrator != "rk4":
+        if n != int(n) or int(n) & (int(n) - 1) or n > MAX_SUBSTEPS:
+            raise ConfigurationError(f"max_substeps: expected a power of two (1, 2, 4, …) up to {MAX_SUBSTEPS}, got {n:g}")
+        if integrator is not _FAILED and integrator != "rk4":
             raise ConfigurationError("max_substeps: how far integrator = \"rk4\" may split a stiff tick; give "
                                      "integrator = \"rk4\" (with method = \"sampled\") too")
         return int(n)

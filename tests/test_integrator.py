@@ -56,9 +56,9 @@ def _kinova(tmp_path, *, mass, z, eps, t_final, integrator="rk4"):
     import re
 
     text = KINOVA.read_text().replace("t_final = 0.3", f"t_final = {t_final}")
-    text = re.sub(r"^physical = .*$", f"physical = {eps}", text, flags=re.M)
+    text = re.sub(r"^physical = .*$", f"physical = {eps}", text, flags=re.MULTILINE)
     text = re.sub(r"^payload = \{mass = 0\.7.*$", f"payload = {{mass = {mass}, com = [0.0, 0.0, {z}], inertia = 0.0005}}",
-                  text, flags=re.M)
+                  text, flags=re.MULTILINE)
     text = text.replace('method = "sampled"', f'method = "sampled"\nintegrator = "{integrator}"')
     path = tmp_path / "kinova.toml"
     path.write_text(text)
@@ -96,7 +96,7 @@ def test_rk4_splits_nothing_where_one_step_is_enough(thesis_robot):
 def test_max_substeps_is_checked(tmp_path):
     c = th.controller("I", "multiple")
     assert c.max_substeps == 16
-    for bad, match in ((3, "power of two"), (0, "max_substeps"), (1.5, "max_substeps")):
+    for bad, match in ((3, "power of two"), (0, "max_substeps"), (1.5, "max_substeps"), (2**11, "up to 1024")):
         with pytest.raises(mmac.ConfigurationError, match=match):
             c.max_substeps = bad
     text = KINOVA.read_text()
@@ -105,6 +105,9 @@ def test_max_substeps_is_checked(tmp_path):
     assert load_config(path).controller.max_substeps == 4
     path.write_text(text.replace('method = "sampled"', 'method = "sampled"\nmax_substeps = 4'))
     with pytest.raises(mmac.ConfigurationError, match=r'max_substeps: .*give integrator = "rk4"'):
+        load_config(path)
+    path.write_text(text.replace('method = "sampled"', 'method = "sampled"\nintegrator = "rk4"\nmax_substeps = 1e300'))
+    with pytest.raises(mmac.ConfigurationError, match=r"max_substeps: expected a power of two .* up to 1024"):
         load_config(path)
 
 

@@ -28,8 +28,8 @@ from __future__ import annotations
 import copy
 import inspect
 import math
-from types import SimpleNamespace
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -51,6 +51,8 @@ INTEGRATORS = ("rk4", "ab2")
 #: "rk4" splits a step whose stages show h·|λ| above this (the estimate :func:`~mmac.control.step.rk4_stiffness`;
 #: RK4 is stable to 2.8 on the real and the imaginary axis)
 STIFF = 1.5
+#: the most substeps :attr:`Controller.max_substeps` may allow (a tick's cost stays bounded)
+MAX_SUBSTEPS = 1024
 
 
 @dataclass(frozen=True)
@@ -232,8 +234,8 @@ class Controller:
     @max_substeps.setter
     def max_substeps(self, value) -> None:
         n = check_scalar(value, "max_substeps", positive=True, integer=True)
-        if n & (n - 1):
-            raise ConfigurationError(f"max_substeps: expected a power of two (1, 2, 4, …), got {n}")
+        if n & (n - 1) or n > MAX_SUBSTEPS:
+            raise ConfigurationError(f"max_substeps: expected a power of two (1, 2, 4, …) up to {MAX_SUBSTEPS}, got {n}")
         self._max_substeps = int(n)
 
     def takes_held_torque(self) -> bool:
