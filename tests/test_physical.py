@@ -338,7 +338,7 @@ def test_a_divergence_on_the_margin_names_it(tmp_path):
     with pytest.raises(mmac.Diverged) as info:
         cfg.simulate(save_path=tmp_path / "run")
     message = str(info.value)
-    assert "model 1 (λ_min(P̂) = 1e-08), model 2 (λ_min(P̂) = 1e-08) had reached the margin ε = 1e-08" in message
+    assert "model 1 (λ_min(P̂) = 1e-08), model 2 (λ_min(P̂) = 1e-08) had reached the margin ε = 1e-08 (the projection keeps λ_min(P̂) ≥ ε/2)" in message
     assert "the URDF's is 0.002" in message and "docs/physical.md#margin" in message and "model 3 (" not in message
     starts = ph.lambda_min(cfg.controller.unpack(cfg.controller.initial_state())[2][..., :10], 1).min()
     urdf = ph.lambda_min(cfg.par.theta_D[:10], 1).min()

@@ -393,7 +393,8 @@ class AdaptiveController(TrackingController):
         which = ", ".join(f"model {i + 1} (λ_min(P̂) = {lam[i]:.2g})" for i in low)
         hint = 0.3 * min(urdf, starts)  # the shipped Panda file's margin is 22% of it; 34% ran a noisy Kinova (docs)
         example = f", e.g. {hint:.2g}, 30% of the smaller," if hint > eps else ""
-        return (f". The physically consistent θ_D of {which} had reached the margin ε = {eps:g}, where D̂ may be "
+        return (f". The physically consistent θ_D of {which} had reached the margin ε = {eps:g} (the projection "
+                "keeps λ_min(P̂) ≥ ε/2), where D̂ may be "
                 "nearly singular for the predictor (4.1): a larger margin ([bounds.theta_D] physical = ε, or "
                 f"theta_D_physical=ε) below the plant's λ_min(P) (the URDF's is {urdf:.2g}) and the models' starts "
                 f"({starts:.2g}){example} keeps D̂ away from singular (docs/physical.md#margin)")
