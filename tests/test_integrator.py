@@ -99,16 +99,18 @@ def test_max_substeps_is_checked(tmp_path):
     for bad, match in ((3, "power of two"), (0, "max_substeps"), (1.5, "max_substeps"), (2**11, "up to 1024")):
         with pytest.raises(mmac.ConfigurationError, match=match):
             c.max_substeps = bad
-    text = KINOVA.read_text()
-    path = tmp_path / "k.toml"
-    path.write_text(text.replace('method = "sampled"', 'method = "sampled"\nintegrator = "rk4"\nmax_substeps = 4'))
-    assert load_config(path).controller.max_substeps == 4
-    path.write_text(text.replace('method = "sampled"', 'method = "sampled"\nmax_substeps = 4'))
+    assert _with_top(tmp_path, 'method = "sampled"\nintegrator = "rk4"\nmax_substeps = 4').controller.max_substeps == 4
     with pytest.raises(mmac.ConfigurationError, match=r'max_substeps: .*give integrator = "rk4"'):
-        load_config(path)
-    path.write_text(text.replace('method = "sampled"', 'method = "sampled"\nintegrator = "rk4"\nmax_substeps = 1e300'))
+        _with_top(tmp_path, 'method = "sampled"\nmax_substeps = 4')
     with pytest.raises(mmac.ConfigurationError, match=r"max_substeps: expected a power of two .* up to 1024"):
-        load_config(path)
+        _with_top(tmp_path, 'method = "sampled"\nintegrator = "rk4"\nmax_substeps = 1e300')
+
+
+def _with_top(tmp_path, lines: str):
+    """tests/data/kinova_sampled.toml loaded with its ``method = "sampled"`` line replaced by ``lines``."""
+    path = tmp_path / "k.toml"
+    path.write_text(KINOVA.read_text().replace('method = "sampled"', lines))
+    return load_config(path)
 
 
 def _one_model_without_box(robot, dt, model=3):
@@ -173,16 +175,11 @@ def test_integrator_setting_is_checked(thesis_robot):
 
 
 def test_config_integrator_key(tmp_path):
-    text = KINOVA.read_text()
-    path = tmp_path / "k.toml"
-    path.write_text(text.replace('method = "sampled"', 'method = "sampled"\nintegrator = "rk4"'))
-    assert load_config(path).controller.integrator == "rk4"
-    path.write_text(text.replace('method = "sampled"', 'method = "rk4"\nintegrator = "rk4"'))
+    assert _with_top(tmp_path, 'method = "sampled"\nintegrator = "rk4"').controller.integrator == "rk4"
     with pytest.raises(mmac.ConfigurationError, match=r"integrator: .*method = 'rk4' integrates it with the plant"):
-        load_config(path)
-    path.write_text(text.replace('method = "sampled"', 'method = "sampled"\nintegrator = "euler"'))
+        _with_top(tmp_path, 'method = "rk4"\nintegrator = "rk4"')
     with pytest.raises(mmac.ConfigurationError, match=r"integrator: unknown value 'euler'"):
-        load_config(path)
+        _with_top(tmp_path, 'method = "sampled"\nintegrator = "euler"')
 
 
 def test_diverged_in_the_sampled_loop_names_the_integrator(thesis_robot):
